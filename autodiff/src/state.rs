@@ -1,0 +1,94 @@
+//! A batch of complex statevectors: the quantum value type of the tape.
+//!
+//! Layout (fixed; every kernel relies on it): amplitude-major with the **batch index
+//! innermost**, real and imaginary parts in **separate arrays**:
+//!
+//! ```text
+//! re[k * batch + b] = Re <k|psi_b>,   im[k * batch + b] = Im <k|psi_b>
+//! ```
+//!
+//! for basis index `k` in `0..2^n_qubits` and sample `b` in `0..batch`. Wire 0 is the most
+//! significant bit of `k` (PennyLane and Cirq order): on 2 qubits, `k = 2*q0 + q1`.
+//! With the batch innermost, a gate's inner loop runs over `b` with unit stride, which
+//! vectorises without shuffles; separate re/im arrays avoid interleaving.
+
+use crate::Scalar;
+
+/// A batch of `batch` statevectors on `n_qubits` qubits (see the module docs for the layout).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateBatch<T: Scalar> {
+    pub n_qubits: usize,
+    pub batch: usize,
+    pub re: Vec<T>,
+    pub im: Vec<T>,
+}
+
+impl<T: Scalar> StateBatch<T> {
+    /// Number of amplitudes of one statevector, `2^n_qubits`.
+    #[inline]
+    pub fn dim(&self) -> usize {
+        1usize << self.n_qubits
+    }
+
+    /// `batch` copies of |0...0>.
+    pub fn zero_state(n_qubits: usize, batch: usize) -> Self {
+        let len = (1usize << n_qubits) * batch;
+        let mut re = vec![T::zero(); len];
+        let im = vec![T::zero(); len];
+        re[..batch].fill(T::one());
+        Self {
+            n_qubits,
+            batch,
+            re,
+            im,
+        }
+    }
+
+    /// All-zero amplitudes (not a valid state; the starting value of an adjoint).
+    pub fn zeros(n_qubits: usize, batch: usize) -> Self {
+        let len = (1usize << n_qubits) * batch;
+        Self {
+            n_qubits,
+            batch,
+            re: vec![T::zero(); len],
+            im: vec![T::zero(); len],
+        }
+    }
+
+    /// Amplitude `<k|psi_b>` as (re, im).
+    #[inline]
+    pub fn amp(&self, k: usize, b: usize) -> (T, T) {
+        let i = k * self.batch + b;
+        (self.re[i], self.im[i])
+    }
+
+    /// Squared norm of sample `b`'s statevector.
+    pub fn norm_sqr(&self, b: usize) -> T {
+        (0..self.dim())
+            .map(|k| {
+                let (r, i) = self.amp(k, b);
+                r * r + i * i
+            })
+            .sum()
+    }
+
+    /// Sample `b` as a vector of (re, im) pairs, basis index order.
+    pub fn sample(&self, b: usize) -> Vec<(T, T)> {
+        (0..self.dim()).map(|k| self.amp(k, b)).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zero_state_is_normalised_basis_zero() {
+        let s = StateBatch::<f64>::zero_state(3, 4);
+        for b in 0..4 {
+            assert_eq!(s.amp(0, b), (1.0, 0.0));
+            assert_eq!(s.norm_sqr(b), 1.0);
+        }
+        assert_eq!(s.re.len(), 8 * 4);
+    }
+}

@@ -1,0 +1,5 @@
+//! The command-line subcommands: argument structs (clap) and `run` functions. `anyhow` lives
+//! here, at the edge; the library modules return `thiserror` errors.
+
+pub mod benchmark;
+pub mod circuit;

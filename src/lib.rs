@@ -1,0 +1,4 @@
+//! qsac: hybrid quantum-classical models, the robotic arm environment, Soft Actor-Critic and the
+//! paper's experiments, on the `qsac-autodiff` tape and `qsac-circuits` simulator.
+
+pub mod cli;

@@ -1,0 +1,37 @@
+//! The `qsac` command line: one subcommand per job, each defined in `qsac::cli::<name>`.
+
+use clap::{Parser, Subcommand};
+use qsac::cli;
+
+#[derive(Parser)]
+#[command(
+    name = "qsac",
+    version,
+    about = "Hybrid quantum-classical ML and quantum Soft Actor-Critic"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Evaluate circuits from JSON files (expectations and gradients).
+    #[command(subcommand)]
+    Circuit(cli::circuit::CircuitCommand),
+    /// Run the deterministic inverse-kinematics benchmark on the arm.
+    Benchmark(cli::benchmark::BenchmarkArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Circuit(cmd) => cli::circuit::run(cmd),
+        Command::Benchmark(args) => cli::benchmark::run(args),
+    };
+    if let Err(err) = result {
+        // Bad input (files, flags, configs) is the common failure: exit 2, never a panic.
+        eprintln!("error: {err:#}");
+        std::process::exit(2);
+    }
+}
