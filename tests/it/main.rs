@@ -1,0 +1,2 @@
+//! The one integration-test binary: cross-crate agreement tests and CLI tests, one module per
+//! area.
