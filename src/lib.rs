@@ -2,3 +2,5 @@
 //! paper's experiments, on the `qsac-autodiff` tape and `qsac-circuits` simulator.
 
 pub mod cli;
+pub mod plot;
+pub mod rl;
