@@ -397,3 +397,144 @@ pub fn best_point(points: &[GridPoint]) -> Option<GridPoint> {
             _ => Some(*p),
         })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn policy() -> IkPolicy {
+        IkPolicy::new(&ArmConfig::default(), DEFAULT_C1, DEFAULT_C2).unwrap()
+    }
+
+    /// Forward kinematics with the environment's convention, in f64.
+    fn fk(theta: f64, phi: f64) -> [f64; 2] {
+        [
+            -0.5 * (theta.sin() + phi.sin()),
+            -0.5 * (theta.cos() + phi.cos()),
+        ]
+    }
+
+    #[test]
+    fn both_configurations_reach_the_target() {
+        let p = policy();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        for _ in 0..1000 {
+            let (r, a) = (0.95 * rng.random::<f64>().sqrt(), TAU * rng.random::<f64>());
+            let target = [r * a.cos(), r * a.sin()];
+            for (t, ph) in p.configurations(target) {
+                assert!((0.0..TAU).contains(&t) && (0.0..TAU).contains(&ph));
+                let e = fk(t, ph);
+                assert!(
+                    (e[0] - target[0]).abs() < 1e-9 && (e[1] - target[1]).abs() < 1e-9,
+                    "{target:?}"
+                );
+                // phi* is the direction from the middle joint to the target.
+                let m = [-0.5 * t.sin(), -0.5 * t.cos()];
+                let dir = wrap_tau((-(target[0] - m[0])).atan2(-(target[1] - m[1])));
+                let diff = (dir - ph + PI).rem_euclid(TAU) - PI;
+                assert!(diff.abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn chosen_configuration_is_closest_to_rest() {
+        let p = policy();
+        // Target at (0.5, -0.5): to the right and below. beta = atan2(-0.5, 0.5) = -pi/4 -> 7pi/4,
+        // d_c = sqrt(1/2), alpha = acos(sqrt(1/2)) = pi/4: configurations (3pi/2, 0) and (0, 3pi/2).
+        let [c1, c2] = p.configurations([0.5, -0.5]);
+        assert!((c1.0 - 1.5 * PI).abs() < 1e-12 && c1.1.min(TAU - c1.1) < 1e-12);
+        assert!(c2.0.min(TAU - c2.0) < 1e-12 && (c2.1 - 1.5 * PI).abs() < 1e-12);
+        // Link 1 already hangs at theta = 0: configuration 2 (delta = 0) is chosen.
+        let (t, _) = p.target_configuration([0.5, -0.5]);
+        assert!(t.min(TAU - t) < 1e-12);
+    }
+
+    #[test]
+    fn action_signs_turn_the_short_way() {
+        let p = policy();
+        // Target just left of straight down-left: theta* small and positive (clockwise): link 1
+        // must turn clockwise, a negative (clockwise) action.
+        let target = [-0.6f32, -0.6];
+        let (ts, _) = p.target_configuration([target[0] as f64, target[1] as f64]);
+        assert!(ts > 0.0 && ts < PI);
+        let a = p.act(&[target[0], target[1], 0.0, -1.0, 0.0, 0.0]);
+        assert!(a[0] < 0.0);
+        // The mirror image: theta* > pi, link 1 turns counter-clockwise.
+        let a = p.act(&[0.6, -0.6, 0.0, -1.0, 0.0, 0.0]);
+        assert!(a[0] > 0.0);
+    }
+
+    #[test]
+    fn tie_break_sends_link_2_with_link_1() {
+        // A target whose configuration has theta* >= pi in the inertia form.
+        let p = policy();
+        let target = [0.3f32, 0.2];
+        let (ts, ps) = p.target_configuration([target[0] as f64, target[1] as f64]);
+        assert!(
+            ts >= PI && ts - PI < ps && ps < ts,
+            "({ts}, {ps}) is the inertia case"
+        );
+        for phi in [0.0f32, 1e-6, TAU as f32 - 1e-6] {
+            let a = p.act(&[target[0], target[1], 0.0, -1.0, 0.0, phi]);
+            assert!(
+                a[0] > 0.0 && a[1] > 0.0,
+                "phi = {phi}: link 2 turns counter-clockwise too, {a:?}"
+            );
+        }
+        let literal = IkPolicy {
+            literal_phi: true,
+            ..p
+        };
+        assert!(
+            literal.act(&[target[0], target[1], 0.0, -1.0, 0.0, 0.0])[1] < 0.0,
+            "the trap"
+        );
+    }
+
+    #[test]
+    fn describe_matches_pandas() {
+        // pandas.Series([1, 2, 3, 4]).describe(): mean 2.5, std sqrt(5/3), 25% 1.75, 50% 2.5, 75% 3.25.
+        let d = Describe::of(&[4.0, 1.0, 3.0, 2.0]);
+        assert_eq!((d.count, d.mean, d.min, d.max), (4, 2.5, 1.0, 4.0));
+        assert!((d.std - (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
+        assert_eq!((d.p25, d.p50, d.p75), (1.75, 2.5, 3.25));
+        let one = Describe::of(&[7.0]);
+        assert_eq!((one.p25, one.p75, one.max), (7.0, 7.0, 7.0));
+        assert!(one.std.is_nan());
+        assert_eq!(Describe::of(&[]).count, 0);
+    }
+
+    #[test]
+    fn benchmark_is_deterministic_and_thread_independent() {
+        let cfg = ArmConfig::default();
+        let p = policy();
+        let a = run_benchmark(&cfg, &p, 130, 3, &|_| {}).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let b = pool.install(|| run_benchmark(&cfg, &p, 130, 3, &|_| {}).unwrap());
+        assert_eq!(a.episodes, b.episodes);
+        assert_eq!(a.failed, 0);
+        assert_eq!(a.steps.count, 130);
+        // Distinct episode seeds give distinct targets.
+        assert_ne!(a.episodes[0].target, a.episodes[1].target);
+    }
+
+    #[test]
+    fn best_point_skips_failures() {
+        let pt = |c1, r, failed| GridPoint {
+            c1,
+            c2: 1.0,
+            steps_mean: 0.0,
+            return_mean: r,
+            failed,
+        };
+        let best = best_point(&[pt(1.0, -20.0, 0), pt(2.0, -10.0, 3), pt(3.0, -15.0, 0)]).unwrap();
+        assert_eq!(best.c1, 3.0);
+        assert!(best_point(&[pt(1.0, 0.0, 1)]).is_none());
+    }
+}

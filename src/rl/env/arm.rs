@@ -505,3 +505,265 @@ impl Env for ArmEnv {
         super::render::render_rgb(&self.view(), width, height)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f32::consts::{PI, TAU};
+
+    fn env(seed: u64) -> ArmEnv {
+        ArmEnv::new(ArmConfig::default(), seed).unwrap()
+    }
+
+    #[test]
+    fn defaults_are_the_papers_table_1() {
+        let c = ArmConfig::default();
+        assert_eq!(
+            (c.n_links, c.link_mass, c.link_length, c.link_width),
+            (2, 0.01, 0.5, 0.1)
+        );
+        assert_eq!((c.max_steps, c.fps, c.threshold), (250, 50.0, 0.25));
+        assert_eq!(
+            (c.max_joint_velocity, c.max_joint_torque, c.gravity),
+            (2.5, 1000.0, -9.81)
+        );
+        assert_eq!(c.dt(), 0.02);
+        assert_eq!(c.reach(), 1.0);
+    }
+
+    #[test]
+    fn config_toml_round_trip_and_rejections() {
+        let c: ArmConfig = toml::from_str("n_links = 3\nthreshold = 0.1").unwrap();
+        assert_eq!((c.n_links, c.threshold, c.link_length), (3, 0.1, 0.5));
+        let back: ArmConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        assert_eq!(back, c);
+        assert!(
+            toml::from_str::<ArmConfig>("treshold = 0.1").is_err(),
+            "unknown fields are rejected"
+        );
+        let bad = ArmConfig {
+            link_length: -1.0,
+            ..Default::default()
+        };
+        assert!(matches!(
+            ArmEnv::new(bad, 0),
+            Err(EnvError::InvalidConfig {
+                field: "link_length",
+                ..
+            })
+        ));
+        let bad = ArmConfig {
+            n_links: 0,
+            ..Default::default()
+        };
+        assert!(matches!(
+            ArmEnv::new(bad, 0),
+            Err(EnvError::InvalidConfig {
+                field: "n_links",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn wrap_angle_is_half_open() {
+        assert_eq!(wrap_angle(0.0), 0.0);
+        assert_eq!(wrap_angle(TAU), 0.0);
+        // -1e-9 rem_euclid TAU rounds to exactly TAU in f32: folded to 0.
+        assert_eq!(wrap_angle(-1e-9), 0.0);
+        assert!((wrap_angle(-PI / 2.0) - 1.5 * PI).abs() < 1e-6);
+    }
+
+    #[test]
+    fn forward_kinematics_closed_form() {
+        // theta = pi/2 (link 1 points left), phi = pi (link 2 points up):
+        // x_e = -L (sin theta + sin phi) = -0.5, y_e = -L (cos theta + cos phi) = +0.5.
+        let p = forward_kinematics(&[PI / 2.0, PI], 0.5);
+        assert!((p[0][0] + 0.5).abs() < 1e-6 && p[0][1].abs() < 1e-6);
+        assert!((p[1][0] + 0.5).abs() < 1e-6 && (p[1][1] - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn end_effector_is_forward_kinematics_of_the_observed_angles() {
+        for n_links in [2, 3] {
+            let mut e = ArmEnv::new(
+                ArmConfig {
+                    n_links,
+                    ..Default::default()
+                },
+                7,
+            )
+            .unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            let mut obs = e.reset(Some(3));
+            assert_eq!(obs.len(), 4 + n_links);
+            for _ in 0..200 {
+                let a: Vec<f32> = (0..n_links)
+                    .map(|_| rng.random_range(-1.0f32..1.0))
+                    .collect();
+                let t = e.step_into(&a, &mut obs).unwrap();
+                let fk = forward_kinematics(&obs[4..], 0.5);
+                let ee = fk[n_links - 1];
+                assert!(
+                    (ee[0] - obs[2]).abs() < 1e-5 && (ee[1] - obs[3]).abs() < 1e-5,
+                    "{ee:?} vs {obs:?}"
+                );
+                for (p, q) in fk.iter().zip(e.joint_positions()) {
+                    assert!((p[0] - q[0]).abs() < 1e-5 && (p[1] - q[1]).abs() < 1e-5);
+                }
+                assert!(obs[4..].iter().all(|a| (0.0..TAU).contains(a)));
+                if t.done() {
+                    e.reset_into(None, &mut obs).unwrap();
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn reset_hangs_down_at_rest_and_targets_are_uniform_in_area() {
+        let mut e = env(11);
+        let r = 0.95 * 1.0;
+        let mut sum_r2 = 0.0f64;
+        let n = 4000;
+        for _ in 0..n {
+            let obs = e.reset(None);
+            assert_eq!(&obs[2..], &[0.0, -1.0, 0.0, 0.0]);
+            assert!(e.angular_velocities().iter().all(|w| *w == 0.0));
+            let r2 = (obs[0] * obs[0] + obs[1] * obs[1]) as f64;
+            assert!(r2 <= (r * r) as f64 * (1.0 + 1e-6));
+            sum_r2 += r2 / (r * r) as f64;
+        }
+        // Uniform in area: r^2 / R^2 ~ U(0, 1), mean 1/2, standard error sqrt(1/12 / 4000) = 0.0046.
+        let mean = sum_r2 / n as f64;
+        assert!((mean - 0.5).abs() < 0.02, "mean r^2/R^2 = {mean}");
+    }
+
+    #[test]
+    fn motor_reaches_target_speed_in_one_step_and_the_other_joint_holds() {
+        let v = 2.5;
+        // (action, expected absolute angular velocities, CCW positive): joint 2 is relative.
+        let cases = [
+            ([1.0, 0.0], [v, v]),
+            ([0.0, -1.0], [0.0, -v]),
+            ([1.0, -1.0], [v, 0.0]),
+            ([-1.0, 1.0], [-v, 0.0]),
+        ];
+        for (a, w) in cases {
+            let mut e = env(0);
+            let before: Vec<f32> = e.angles().collect();
+            e.step(&a).unwrap();
+            let got = e.angular_velocities();
+            for k in 0..2 {
+                assert!(
+                    (got[k] - w[k]).abs() < 0.01,
+                    "action {a:?}: w = {got:?}, expected {w:?}"
+                );
+            }
+            // Clockwise angles move by -w dt.
+            for (k, after) in e.angles().enumerate() {
+                let moved = (after - before[k] + PI).rem_euclid(TAU) - PI;
+                assert!((moved + w[k] * 0.02).abs() < 2e-3, "link {k} moved {moved}");
+            }
+        }
+    }
+
+    #[test]
+    fn actions_are_clipped_and_bad_actions_are_errors() {
+        let (mut a, mut b) = (env(4), env(4));
+        assert_eq!(a.step(&[5.0, -7.0]).unwrap(), b.step(&[1.0, -1.0]).unwrap());
+        assert!(
+            matches!(a.step(&[f32::NAN, 0.0]), Err(EnvError::NonFiniteAction { index: 0, value }) if value.is_nan())
+        );
+        assert!(matches!(
+            a.step(&[0.0, f32::INFINITY]),
+            Err(EnvError::NonFiniteAction { index: 1, .. })
+        ));
+        assert_eq!(
+            a.step(&[0.0]),
+            Err(EnvError::ActionLength {
+                expected: 2,
+                got: 1
+            })
+        );
+        let mut short = [0.0f32; 5];
+        assert_eq!(
+            a.step_into(&[0.0, 0.0], &mut short),
+            Err(EnvError::ObsLength {
+                expected: 6,
+                got: 5
+            })
+        );
+        // The failed calls did not advance the episode.
+        assert_eq!(a.steps(), 1);
+    }
+
+    #[test]
+    fn reward_and_termination() {
+        let mut e = env(0);
+        // Target far away (top of the disk): reward is -d, d from the observation.
+        e.set_target([0.0, 0.9]);
+        let s = e.step(&[0.0, 0.0]).unwrap();
+        let d = ((s.obs[2] - 0.0).powi(2) + (s.obs[3] - 0.9).powi(2)).sqrt();
+        assert_eq!(s.reward, -d);
+        assert!(d > 1.8 && !s.terminated && !s.truncated);
+        // Target 0.2 m from the hanging end effector (0, -1): within the threshold 0.25.
+        e.set_target([0.0, -0.8]);
+        let s = e.step(&[0.0, 0.0]).unwrap();
+        assert_eq!((s.reward, s.terminated, s.truncated), (5.0, true, false));
+        assert_eq!(e.step(&[0.0, 0.0]), Err(EnvError::EpisodeOver { steps: 2 }));
+    }
+
+    #[test]
+    fn truncation_after_250_steps() {
+        let mut e = env(0);
+        e.set_target([0.0, 0.9]);
+        let mut ret = 0.0f64;
+        for k in 1..=250 {
+            let s = e.step(&[0.0, 0.0]).unwrap();
+            ret += s.reward as f64;
+            assert!(!s.terminated);
+            assert_eq!(s.truncated, k == 250, "step {k}");
+        }
+        assert!(ret < -250.0 * 1.8);
+        assert!(matches!(
+            e.step(&[0.0, 0.0]),
+            Err(EnvError::EpisodeOver { steps: 250 })
+        ));
+        e.reset(None);
+        assert!(e.step(&[0.0, 0.0]).is_ok());
+    }
+
+    #[test]
+    fn same_seed_same_episodes_bit_for_bit() {
+        let run = |seed: u64| {
+            let mut e = env(seed);
+            let mut rng = ChaCha8Rng::seed_from_u64(99);
+            let mut trace = e.reset(Some(seed));
+            let mut obs = vec![0.0; 6];
+            for _ in 0..600 {
+                let a = [
+                    rng.random_range(-1.0f32..1.0),
+                    rng.random_range(-1.0f32..1.0),
+                ];
+                let t = e.step_into(&a, &mut obs).unwrap();
+                trace.extend_from_slice(&obs);
+                trace.push(t.reward);
+                if t.done() {
+                    e.reset_into(None, &mut obs).unwrap();
+                    trace.extend_from_slice(&obs);
+                }
+            }
+            trace.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        };
+        assert_eq!(run(5), run(5));
+        assert_ne!(run(5), run(6));
+    }
+
+    #[test]
+    fn render_draws_something() {
+        let e = env(0);
+        let f = e.render(96, 96).unwrap();
+        assert_eq!(f.rgb.len(), 96 * 96 * 3);
+        assert!(f.rgb.iter().any(|&b| b < 200), "not a blank frame");
+    }
+}
