@@ -9,6 +9,9 @@ use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 
 fn env_steps(c: &mut Criterion) {
+    // criterion's HTML plots draw text through plotters; with the ab_glyph feature unified into
+    // the build there is no system font, so register the shipped one or the report panics.
+    qsac::plot::ensure_fonts();
     const STEPS: u64 = 1000;
     let mut group = c.benchmark_group("arm_env");
     group.throughput(Throughput::Elements(STEPS));
@@ -30,6 +33,7 @@ fn env_steps(c: &mut Criterion) {
             black_box(&obs);
         })
     });
+    group.throughput(Throughput::Elements(1));
     group.bench_function("reset", |b| {
         let mut env = ArmEnv::new(ArmConfig::default(), 0).unwrap();
         let mut obs = [0.0f32; 6];

@@ -10,13 +10,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::plot::{Labels, scatter_colored};
 use crate::rl::benchmark::{
-    BenchmarkReport, DEFAULT_C1, DEFAULT_C2, GridPoint, IkPolicy, best_point, grid_search,
-    run_benchmark,
+    BenchmarkReport, DEFAULT_C1, DEFAULT_C2, GRID_C1, GRID_C2, GridPoint, IkPolicy, best_point,
+    grid_search, run_benchmark,
 };
 use crate::rl::env::ArmConfig;
-
-/// The gains tried by `--grid` for both `c1` and `c2`.
-pub const GRID_GAINS: [f64; 8] = [0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0];
 
 #[derive(Args, Debug)]
 pub struct BenchmarkArgs {
@@ -32,8 +29,9 @@ pub struct BenchmarkArgs {
     /// Gain on link 2's angle error.
     #[arg(long, default_value_t = DEFAULT_C2)]
     pub c2: f64,
-    /// Grid-search c1 and c2 (over 0.25 .. 4), report every pair and the best (highest mean
-    /// return, no failure), then the table of the best pair.
+    /// Grid-search c1 in {0.25, 0.5, 0.75, 1} and c2 in {0.5, 1, 2, 4} (on the same episodes),
+    /// report every pair and the best (highest mean return, no failure), then the table of the
+    /// best pair.
     #[arg(long)]
     pub grid: bool,
     /// Print one JSON object (`steps`, `return`, `failed`) instead of the table.
@@ -71,14 +69,14 @@ pub fn run(args: BenchmarkArgs) -> anyhow::Result<()> {
     let config = ArmConfig::default();
     let (c1, c2, grid) = if args.grid {
         let pb = progress_bar(
-            GRID_GAINS.len() * GRID_GAINS.len(),
+            GRID_C1.len() * GRID_C2.len(),
             "grid",
-            args.episodes * 64 < 50_000,
+            args.episodes * 16 < 50_000,
         );
         let points = grid_search(
             &config,
-            &GRID_GAINS,
-            &GRID_GAINS,
+            &GRID_C1,
+            &GRID_C2,
             args.episodes,
             args.seed,
             &|n| pb.set_position(n as u64),

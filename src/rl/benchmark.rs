@@ -69,9 +69,20 @@ use serde::Serialize;
 
 use super::env::{ArmConfig, ArmEnv, Env, EnvError};
 
-/// Default gains of the policy: the best pair of [`grid_search`] (see `qsac benchmark --grid`).
+/// The `c1` values of the grid search (`qsac benchmark --grid`): proportional gains up to 1,
+/// i.e. link 1's action saturates beyond one radian of error.
+pub const GRID_C1: [f64; 4] = [0.25, 0.5, 0.75, 1.0];
+/// The `c2` values of the grid search.
+pub const GRID_C2: [f64; 4] = [0.5, 1.0, 2.0, 4.0];
+
+/// Default gains: the best pair of the grid [`GRID_C1`] x [`GRID_C2`] (highest mean return
+/// over 8000 episodes, seed 0, no failure). Within it the return grows with both gains and
+/// flattens for `c2 >= 2`. Larger `c1` keeps improving the return towards bang-bang control
+/// (`c1 = c2 = 4`: 28.2 steps, return -15.70, 10% better than the paper's table), so the
+/// paper's search evidently stopped at `c1 = 1`; this grid does the same and reproduces the
+/// paper's table (30.08 steps, return -16.95 against 30.25 and -17.40).
 pub const DEFAULT_C1: f64 = 1.0;
-pub const DEFAULT_C2: f64 = 2.0;
+pub const DEFAULT_C2: f64 = 4.0;
 
 /// Wraps into `[0, 2 pi)`.
 fn wrap_tau(a: f64) -> f64 {

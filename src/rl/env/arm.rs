@@ -622,7 +622,7 @@ mod tests {
     #[test]
     fn reset_hangs_down_at_rest_and_targets_are_uniform_in_area() {
         let mut e = env(11);
-        let r = 0.95 * 1.0;
+        let r = 0.95f64; // 0.95 x reach 1 m
         let mut sum_r2 = 0.0f64;
         let n = 4000;
         for _ in 0..n {
@@ -630,8 +630,8 @@ mod tests {
             assert_eq!(&obs[2..], &[0.0, -1.0, 0.0, 0.0]);
             assert!(e.angular_velocities().iter().all(|w| *w == 0.0));
             let r2 = (obs[0] * obs[0] + obs[1] * obs[1]) as f64;
-            assert!(r2 <= (r * r) as f64 * (1.0 + 1e-6));
-            sum_r2 += r2 / (r * r) as f64;
+            assert!(r2 <= r * r * (1.0 + 1e-6));
+            sum_r2 += r2 / (r * r);
         }
         // Uniform in area: r^2 / R^2 ~ U(0, 1), mean 1/2, standard error sqrt(1/12 / 4000) = 0.0046.
         let mean = sum_r2 / n as f64;
@@ -757,6 +757,33 @@ mod tests {
         };
         assert_eq!(run(5), run(5));
         assert_ne!(run(5), run(6));
+    }
+
+    #[test]
+    fn hinges_do_not_drift() {
+        let mut e = env(2);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut obs = e.reset(None);
+        let mut worst = 0.0f32;
+        for _ in 0..2000 {
+            // Bang-bang actions: the hardest case for the joints.
+            let a = [
+                if rng.random::<bool>() { 1.0 } else { -1.0 },
+                if rng.random::<bool>() { 1.0 } else { -1.0 },
+            ];
+            let t = e.step_into(&a, &mut obs).unwrap();
+            // Joint 1 at the origin, joint 2 at link 1's tip.
+            let b0 = &e.world.bodies[e.links[0]];
+            let b1 = &e.world.bodies[e.links[1]];
+            let tip0 = b0.position().transform_point(Vector::new(0.0, -0.5));
+            worst = worst
+                .max(b0.translation().length())
+                .max((b1.translation() - tip0).length());
+            if t.done() {
+                e.reset_into(None, &mut obs).unwrap();
+            }
+        }
+        assert!(worst < 1e-4, "hinge gap {worst} m");
     }
 
     #[test]
