@@ -272,7 +272,7 @@ pub fn scatter_colored(
             }))
             .map_err(err)?;
         let mut cb = ChartBuilder::on(&bar)
-            .margin_top(50)
+            .margin_top(64)
             .margin_bottom(56)
             .margin_right(8)
             .y_label_area_size(60)

@@ -115,3 +115,16 @@ fn cli_benchmark_rejects_bad_arguments() {
         );
     }
 }
+
+#[test]
+fn literal_phi_reading_falls_into_the_trap() {
+    // Without the explicit tie-break, link 2 goes the long way round for theta* >= pi targets
+    // of the inertia form: the paper's maximum of 58 steps is far exceeded.
+    let cfg = ArmConfig::default();
+    let p = IkPolicy {
+        literal_phi: true,
+        ..IkPolicy::new(&cfg, DEFAULT_C1, DEFAULT_C2).unwrap()
+    };
+    let r = run_benchmark(&cfg, &p, 300, 42, &|_| {}).unwrap();
+    assert!(r.steps.max > 80.0, "max steps {}", r.steps.max);
+}
