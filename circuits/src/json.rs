@@ -1,0 +1,386 @@
+//! The circuit file format the CLI reads, and its validation errors (each names the field):
+//!
+//! ```json
+//! {"qubits": 3, "params": [0.1, 0.2],
+//!  "ops": [{"gate": "h", "wires": [0]}, {"gate": "rx", "wires": [1], "param": 0},
+//!          {"gate": "crz", "wires": [0, 2], "param": 1},
+//!          {"gate": "u3", "wires": [2], "param": [0, 1, 0]},
+//!          {"gate": "rz", "wires": [2], "angle": 0.25}],
+//!  "observable": [{"coeff": 1.0, "paulis": "Z", "wires": [0]},
+//!                 {"coeff": -0.5, "paulis": "ZX", "wires": [0, 2]}]}
+//! ```
+//!
+//! `param` is an index into `params` (a list for multi-angle gates; a parameter may be used
+//! by several ops), `angle` a constant (a list for multi-angle gates); `observable` is
+//! optional. Unknown fields are rejected (a typo must not silently drop an angle). JSON cannot
+//! spell NaN or infinity; numbers beyond the f64 range are reported as non-finite with the
+//! field that holds them.
+
+use crate::circuit::{Angle, Circuit};
+use crate::error::CircuitError;
+use crate::gate::Gate;
+use crate::observable::Observable;
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use thiserror::Error;
+
+/// A circuit with bound parameter values and an optional observable.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CircuitFile {
+    pub circuit: Circuit,
+    pub params: Vec<f64>,
+    pub observable: Option<Observable>,
+}
+
+/// What is wrong with a circuit file, and where (`field` is a path such as `ops[3].wires`).
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum JsonError {
+    #[error("invalid circuit file: {message}")]
+    Syntax { message: String },
+    #[error("{field}: unknown gate `{name}`")]
+    UnknownGate { field: String, name: String },
+    #[error("{field}: wire {wire} out of range for {n_qubits} qubits")]
+    WireOutOfRange { field: String, wire: usize, n_qubits: usize },
+    #[error("{field}: gate {gate} acts on {expected} wire(s), got {got}")]
+    WrongWireCount { field: String, gate: String, expected: usize, got: usize },
+    #[error("{field}: wire {wire} used twice")]
+    DuplicateWire { field: String, wire: usize },
+    #[error("{field}: parameter index {index} out of range ({n_params} params given)")]
+    ParamOutOfRange { field: String, index: usize, n_params: usize },
+    #[error("{field}: gate {gate} takes {expected} angle(s), got {got}")]
+    WrongAngleCount { field: String, gate: String, expected: usize, got: usize },
+    #[error("{field}: gate {gate} takes {expected} angle(s): give `param` (indices) or `angle` (values)")]
+    MissingAngle { field: String, gate: String, expected: usize },
+    #[error("{field}: give either `param` or `angle`, not both")]
+    ParamAndAngle { field: String },
+    #[error("{field}: not a finite number")]
+    NonFinite { field: String },
+    #[error("{field}: {problem}")]
+    Invalid { field: String, problem: String },
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum OneOrMany<T> {
+    One(T),
+    Many(Vec<T>),
+}
+
+impl<T: Clone> OneOrMany<T> {
+    fn to_vec(&self) -> Vec<T> {
+        match self {
+            OneOrMany::One(x) => vec![x.clone()],
+            OneOrMany::Many(v) => v.clone(),
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOp {
+    gate: String,
+    wires: Vec<usize>,
+    #[serde(default)]
+    param: Option<OneOrMany<usize>>,
+    #[serde(default, deserialize_with = "de_angle")]
+    angle: Option<OneOrMany<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTerm {
+    coeff: f64,
+    paulis: String,
+    wires: Vec<usize>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    qubits: usize,
+    #[serde(default, deserialize_with = "de_params")]
+    params: Vec<f64>,
+    #[serde(deserialize_with = "de_ops")]
+    ops: Vec<RawOp>,
+    #[serde(default)]
+    observable: Option<Vec<RawTerm>>,
+}
+
+/// serde_json's message without its trailing position (the outer error adds one), with its
+/// out-of-range wording replaced by ours.
+fn inner_message(e: impl fmt::Display) -> String {
+    let s = e.to_string();
+    let s = s.split(" at line ").next().unwrap_or(&s).to_string();
+    if s.contains("number out of range") { "not a finite number (out of the f64 range)".into() } else { s }
+}
+
+fn de_angle<'de, D: Deserializer<'de>>(d: D) -> Result<Option<OneOrMany<f64>>, D::Error> {
+    Option::<OneOrMany<f64>>::deserialize(d).map_err(|e| de::Error::custom(format!("angle: {}", inner_message(e))))
+}
+
+fn de_params<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    struct V;
+    impl<'de> Visitor<'de> for V {
+        type Value = Vec<f64>;
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("a list of numbers")
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<f64>, A::Error> {
+            let mut out = Vec::new();
+            loop {
+                let i = out.len();
+                match seq.next_element::<f64>() {
+                    Ok(Some(v)) => out.push(v),
+                    Ok(None) => return Ok(out),
+                    Err(e) => return Err(de::Error::custom(format!("params[{i}]: {}", inner_message(e)))),
+                }
+            }
+        }
+    }
+    d.deserialize_seq(V)
+}
+
+fn de_ops<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<RawOp>, D::Error> {
+    struct V;
+    impl<'de> Visitor<'de> for V {
+        type Value = Vec<RawOp>;
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("a list of ops")
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<RawOp>, A::Error> {
+            let mut out = Vec::new();
+            loop {
+                let i = out.len();
+                match seq.next_element::<RawOp>() {
+                    Ok(Some(v)) => out.push(v),
+                    Ok(None) => return Ok(out),
+                    Err(e) => return Err(de::Error::custom(format!("ops[{i}]: {}", inner_message(e)))),
+                }
+            }
+        }
+    }
+    d.deserialize_seq(V)
+}
+
+/// Parse and validate a circuit file.
+pub fn parse(text: &str) -> Result<CircuitFile, JsonError> {
+    let raw: RawFile = serde_json::from_str(text).map_err(|e| JsonError::Syntax { message: e.to_string() })?;
+    let n = raw.qubits;
+    let mut circuit = Circuit::new(n).map_err(|e| JsonError::Invalid { field: "qubits".into(), problem: e.to_string() })?;
+    for (i, v) in raw.params.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(JsonError::NonFinite { field: format!("params[{i}]") });
+        }
+    }
+    let np = raw.params.len();
+    circuit.reserve_params(np);
+    for (i, op) in raw.ops.iter().enumerate() {
+        let field = |f: &str| format!("ops[{i}].{f}");
+        let gate = Gate::from_name(&op.gate.to_ascii_lowercase())
+            .ok_or_else(|| JsonError::UnknownGate { field: field("gate"), name: op.gate.clone() })?;
+        if op.wires.len() != gate.arity() {
+            return Err(JsonError::WrongWireCount {
+                field: field("wires"),
+                gate: gate.name().into(),
+                expected: gate.arity(),
+                got: op.wires.len(),
+            });
+        }
+        for (j, &w) in op.wires.iter().enumerate() {
+            if w >= n {
+                return Err(JsonError::WireOutOfRange { field: format!("ops[{i}].wires[{j}]"), wire: w, n_qubits: n });
+            }
+            if op.wires[..j].contains(&w) {
+                return Err(JsonError::DuplicateWire { field: field("wires"), wire: w });
+            }
+        }
+        let na = gate.n_angles();
+        let angles: Vec<Angle> = match (&op.param, &op.angle) {
+            (Some(_), Some(_)) => return Err(JsonError::ParamAndAngle { field: format!("ops[{i}]") }),
+            (None, None) if na == 0 => vec![],
+            (None, None) => {
+                return Err(JsonError::MissingAngle { field: format!("ops[{i}]"), gate: gate.name().into(), expected: na });
+            }
+            (Some(p), None) => {
+                let idx = p.to_vec();
+                if let Some((j, &k)) = idx.iter().enumerate().find(|(_, k)| **k >= np) {
+                    let f = if matches!(p, OneOrMany::One(_)) { field("param") } else { format!("ops[{i}].param[{j}]") };
+                    return Err(JsonError::ParamOutOfRange { field: f, index: k, n_params: np });
+                }
+                idx.into_iter().map(Angle::Param).collect()
+            }
+            (None, Some(a)) => {
+                let v = a.to_vec();
+                if let Some(j) = v.iter().position(|x| !x.is_finite()) {
+                    return Err(JsonError::NonFinite { field: format!("ops[{i}].angle[{j}]") });
+                }
+                v.into_iter().map(Angle::Const).collect()
+            }
+        };
+        if angles.len() != na {
+            let f = if op.param.is_some() { field("param") } else { field("angle") };
+            return Err(JsonError::WrongAngleCount { field: f, gate: gate.name().into(), expected: na, got: angles.len() });
+        }
+        circuit
+            .push(gate, &op.wires, &angles)
+            .map_err(|e| JsonError::Invalid { field: format!("ops[{i}]"), problem: e.to_string() })?;
+    }
+    let observable = match raw.observable {
+        None => None,
+        Some(terms) => {
+            let mut obs = Observable::empty();
+            for (t, term) in terms.iter().enumerate() {
+                let field = format!("observable[{t}]");
+                if !term.coeff.is_finite() {
+                    return Err(JsonError::NonFinite { field: format!("{field}.coeff") });
+                }
+                obs.add_term(term.coeff, &term.paulis, &term.wires)
+                    .map_err(|e| observable_error(&field, e, n))?;
+            }
+            obs.validate(n).map_err(|e| observable_error("observable", e, n))?;
+            Some(obs)
+        }
+    };
+    Ok(CircuitFile { circuit, params: raw.params, observable })
+}
+
+fn observable_error(field: &str, e: CircuitError, n_qubits: usize) -> JsonError {
+    match e {
+        CircuitError::ObservableWire { term, wire, .. } => {
+            JsonError::WireOutOfRange { field: format!("observable[{term}].wires"), wire, n_qubits }
+        }
+        CircuitError::BadPauli { .. } | CircuitError::PauliWireCount { .. } => {
+            JsonError::Invalid { field: format!("{field}.paulis"), problem: e.to_string() }
+        }
+        other => JsonError::Invalid { field: field.into(), problem: other.to_string() },
+    }
+}
+
+#[derive(Serialize)]
+struct OutOp {
+    gate: &'static str,
+    wires: Vec<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    param: Option<serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    angle: Option<serde_json::Value>,
+}
+
+#[derive(Serialize)]
+struct OutTerm {
+    coeff: f64,
+    paulis: String,
+    wires: Vec<usize>,
+}
+
+/// Write a circuit file. Ops that mix parameters and constants, or use input features, have
+/// no spelling in this format: they are bound to values (inputs must then be bound first).
+pub fn to_json(f: &CircuitFile) -> Result<String, JsonError> {
+    let mut ops = Vec::new();
+    for (i, op) in f.circuit.ops().iter().enumerate() {
+        let all_params: Option<Vec<usize>> =
+            op.angles.iter().map(|a| if let Angle::Param(k) = a { Some(*k) } else { None }).collect();
+        let all_const: Option<Vec<f64>> =
+            op.angles.iter().map(|a| if let Angle::Const(v) = a { Some(*v) } else { None }).collect();
+        let one = op.angles.len() == 1;
+        let (param, angle) = if op.angles.is_empty() {
+            (None, None)
+        } else if let Some(p) = all_params {
+            (Some(if one { p[0].into() } else { p.into() }), None)
+        } else if let Some(v) = all_const {
+            (None, Some(if one { v[0].into() } else { v.into() }))
+        } else {
+            let mut v = Vec::new();
+            for a in &op.angles {
+                v.push(match *a {
+                    Angle::Const(x) => x,
+                    Angle::Param(k) => f.params[k],
+                    Angle::Input(_) => {
+                        return Err(JsonError::Invalid {
+                            field: format!("ops[{i}]"),
+                            problem: "input-feature angles cannot be written to a circuit file".into(),
+                        });
+                    }
+                });
+            }
+            (None, Some(serde_json::Value::from(v)))
+        };
+        ops.push(OutOp { gate: op.gate.name(), wires: op.wires.clone(), param, angle });
+    }
+    let observable = f.observable.as_ref().map(|o| {
+        o.terms
+            .iter()
+            .map(|t| OutTerm {
+                coeff: t.coeff,
+                paulis: t.paulis.iter().map(|(p, _)| p.to_char()).collect(),
+                wires: t.paulis.iter().map(|(_, w)| *w).collect(),
+            })
+            .collect::<Vec<_>>()
+    });
+    let v = serde_json::json!({
+        "qubits": f.circuit.n_qubits(),
+        "params": f.params,
+        "ops": ops,
+        "observable": observable,
+    });
+    let mut v = v;
+    if f.observable.is_none() {
+        v.as_object_mut().map(|m| m.remove("observable"));
+    }
+    Ok(serde_json::to_string(&v).expect("serialisable"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"{"qubits": 3, "params": [0.1, 0.2], "ops": [{"gate": "h", "wires": [0]},
+        {"gate": "rx", "wires": [1], "param": 0}, {"gate": "crz", "wires": [0, 2], "param": 1},
+        {"gate": "u3", "wires": [2], "param": [0, 1, 0]}, {"gate": "rz", "wires": [2], "angle": 0.25}],
+        "observable": [{"coeff": 1.0, "paulis": "Z", "wires": [0]}, {"coeff": -0.5, "paulis": "ZX", "wires": [0, 2]}]}"#;
+
+    #[test]
+    fn parses_the_issue_example_and_round_trips() {
+        let f = parse(GOOD).unwrap();
+        assert_eq!(f.circuit.ops().len(), 5);
+        assert_eq!(f.circuit.ops()[3].angles, vec![Angle::Param(0), Angle::Param(1), Angle::Param(0)]);
+        assert_eq!(f.observable.as_ref().unwrap().terms.len(), 2);
+        let back = parse(&to_json(&f).unwrap()).unwrap();
+        assert_eq!(back, f);
+    }
+
+    fn err(text: &str) -> String {
+        parse(text).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let e = err(r#"{"qubits": 2, "ops": [{"gate": "h", "wires": [0]}, {"gate": "foo", "wires": [0]}]}"#);
+        assert_eq!(e, "ops[1].gate: unknown gate `foo`");
+        let e = err(r#"{"qubits": 2, "ops": [{"gate": "h", "wires": [2]}]}"#);
+        assert_eq!(e, "ops[0].wires[0]: wire 2 out of range for 2 qubits");
+        let e = err(r#"{"qubits": 2, "ops": [{"gate": "cx", "wires": [0]}]}"#);
+        assert_eq!(e, "ops[0].wires: gate cx acts on 2 wire(s), got 1");
+        let e = err(r#"{"qubits": 2, "params": [0.5], "ops": [{"gate": "rx", "wires": [0], "param": 1}]}"#);
+        assert_eq!(e, "ops[0].param: parameter index 1 out of range (1 params given)");
+        let e = err(r#"{"qubits": 2, "params": [0.5], "ops": [{"gate": "u3", "wires": [0], "param": [0, 0, 3]}]}"#);
+        assert_eq!(e, "ops[0].param[2]: parameter index 3 out of range (1 params given)");
+        let e = err(r#"{"qubits": 2, "params": [0.5, 1e999], "ops": []}"#);
+        assert!(e.contains("params[1]: not a finite number"), "{e}");
+        let e = err(r#"{"qubits": 2, "ops": [{"gate": "rx", "wires": [0], "angle": -1e400}]}"#);
+        assert!(e.contains("ops[0]: angle: not a finite number"), "{e}");
+        let e = err(r#"{"qubits": 2, "ops": [{"gate": "rx", "wires": [0]}]}"#);
+        assert!(e.starts_with("ops[0]: gate rx takes 1 angle(s)"), "{e}");
+        let e = err(r#"{"qubits": 2, "ops": [{"gate": "rx", "wires": [0], "parm": 0}]}"#);
+        assert!(e.contains("ops[0]: unknown field `parm`"), "{e}");
+        let e = err(r#"{"qubits": 2, "ops": [], "observable": [{"coeff": 1, "paulis": "Z", "wires": [5]}]}"#);
+        assert_eq!(e, "observable[0].wires: wire 5 out of range for 2 qubits");
+        let e = err(r#"{"qubits": 2, "ops": [], "observable": [{"coeff": 1, "paulis": "Q", "wires": [0]}]}"#);
+        assert!(e.starts_with("observable[0].paulis"), "{e}");
+        let e = err(r#"{"qubits": 0, "ops": []}"#);
+        assert!(e.starts_with("qubits:"), "{e}");
+        let e = err(r#"{"qubits": 2}"#);
+        assert!(e.contains("missing field `ops`"), "{e}");
+    }
+}

@@ -1,0 +1,1 @@
+//! OpenQASM 2.0 export (angles bound to numbers) and import of the same subset.

@@ -1,0 +1,121 @@
+//! The batched forward simulator: run a [`Circuit`] on a batch of inputs, in place, gate by
+//! gate through the [`crate::kernels`] primitives, and the result type shared by the three
+//! gradient methods.
+
+use crate::circuit::Circuit;
+use crate::error::CircuitError;
+use crate::kernels::{self, GateAngles, Parallelism};
+use crate::observable::{self, Observable};
+use qsac_autodiff::{Scalar, StateBatch};
+
+/// Expectation values and their gradients for a batch (every method returns this).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExpectationGradient<T> {
+    /// `<O>` for each sample.
+    pub values: Vec<T>,
+    /// `d<O>_b / d params[k]` at `[b * n_params + k]` (per sample; with batch 1 simply the
+    /// gradient).
+    pub d_params: Vec<T>,
+    /// `d<O>_b / d inputs[b, i]` at `[b * n_inputs + i]`.
+    pub d_inputs: Vec<T>,
+}
+
+impl<T: Scalar> ExpectationGradient<T> {
+    /// `Σ_b d<O>_b / d params[k]`.
+    pub fn d_params_summed(&self, n_params: usize) -> Vec<T> {
+        let mut s = vec![T::zero(); n_params];
+        for row in self.d_params.chunks(n_params.max(1)) {
+            for (a, &v) in s.iter_mut().zip(row) {
+                *a += v;
+            }
+        }
+        s
+    }
+}
+
+/// A shift of one angle slot of one op, for parameter shift (`(op, slot, delta)`).
+pub(crate) type SlotShift = Option<(usize, usize, f64)>;
+
+fn shifted(mut a: GateAngles, slot: usize, delta: f64, n_angles: usize) -> GateAngles {
+    match &mut a {
+        GateAngles::Shared(v) => v[slot] += delta,
+        GateAngles::PerSample(v) => v.iter_mut().skip(slot).step_by(n_angles).for_each(|x| *x += delta),
+    }
+    a
+}
+
+/// Apply every op of `circ` to `state` in place (arguments already checked).
+pub(crate) fn run_ops<T: Scalar>(
+    circ: &Circuit,
+    state: &mut StateBatch<T>,
+    params: &[T],
+    inputs: &[T],
+    shift: SlotShift,
+    par: Parallelism,
+) {
+    let batch = state.batch;
+    for (i, op) in circ.ops().iter().enumerate() {
+        let mut a = op.resolve(params, inputs, circ.n_inputs(), batch);
+        if let Some((j, slot, d)) = shift
+            && j == i
+        {
+            a = shifted(a, slot, d, op.gate.n_angles());
+        }
+        kernels::apply_gate(state, op.gate, &op.wires, &a, par);
+    }
+}
+
+/// Run `circ` from `|0...0>` for a batch: `params` (length `n_params`), `inputs` sample-major
+/// (`batch x n_inputs`).
+pub fn forward<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    par: Parallelism,
+) -> Result<StateBatch<T>, CircuitError> {
+    circ.check_args(params, inputs, batch)?;
+    let mut s = StateBatch::zero_state(circ.n_qubits(), batch);
+    run_ops(circ, &mut s, params, inputs, None, par);
+    Ok(s)
+}
+
+/// Run `circ` on a given initial batch, in place.
+pub fn forward_from<T: Scalar>(
+    circ: &Circuit,
+    state: &mut StateBatch<T>,
+    params: &[T],
+    inputs: &[T],
+    par: Parallelism,
+) -> Result<(), CircuitError> {
+    circ.check_args(params, inputs, state.batch)?;
+    if state.n_qubits != circ.n_qubits() {
+        return Err(CircuitError::WireOutOfRange { op: 0, wire: circ.n_qubits() - 1, n_qubits: state.n_qubits });
+    }
+    run_ops(circ, state, params, inputs, None, par);
+    Ok(())
+}
+
+/// `<Z_q>` for every sample and qubit (`[b * n_qubits + q]`).
+pub fn z_expectations<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    par: Parallelism,
+) -> Result<Vec<T>, CircuitError> {
+    Ok(observable::expect_z(&forward(circ, params, inputs, batch, par)?))
+}
+
+/// `<O>` for every sample.
+pub fn expectation<T: Scalar>(
+    circ: &Circuit,
+    obs: &Observable,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    par: Parallelism,
+) -> Result<Vec<T>, CircuitError> {
+    obs.validate(circ.n_qubits())?;
+    Ok(obs.expectation(&forward(circ, params, inputs, batch, par)?))
+}

@@ -1,0 +1,282 @@
+//! Cross-module tests: kernels against the dense reference for every gate in both angle
+//! modes, qubit order, norm preservation, and agreement of the three gradient methods.
+
+use crate::circuit::{Angle, Circuit};
+use crate::gate::Gate;
+use crate::kernels::{self, GateAngles, Parallelism, reference};
+use crate::observable::{self, Observable};
+use crate::{adjoint, finite_diff, shift, simulate};
+use num_complex::Complex64 as C64;
+use qsac_autodiff::{Scalar, StateBatch};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+pub(crate) fn random_state(n: usize, batch: usize, rng: &mut ChaCha8Rng) -> StateBatch<f64> {
+    let mut s = StateBatch::<f64>::zeros(n, batch);
+    for x in s.re.iter_mut().chain(s.im.iter_mut()) {
+        *x = rng.random_range(-1.0..1.0);
+    }
+    for b in 0..batch {
+        let norm: f64 = s.norm_sqr(b).sqrt();
+        for k in 0..s.dim() {
+            s.re[k * batch + b] /= norm;
+            s.im[k * batch + b] /= norm;
+        }
+    }
+    s
+}
+
+fn column(s: &StateBatch<f64>, b: usize) -> Vec<C64> {
+    s.sample(b).into_iter().map(|(r, i)| C64::new(r, i)).collect()
+}
+
+fn random_wires(g: Gate, n: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
+    let a = rng.random_range(0..n);
+    if g.arity() == 1 {
+        return vec![a];
+    }
+    let mut b = rng.random_range(0..n - 1);
+    if b >= a {
+        b += 1;
+    }
+    vec![a, b]
+}
+
+/// A seeded random circuit over every gate: angles are constants, parameters (reused) or
+/// input features, each with probability 1/3.
+pub(crate) fn random_circuit(
+    rng: &mut ChaCha8Rng,
+    n: usize,
+    n_ops: usize,
+    n_params: usize,
+    n_inputs: usize,
+) -> Circuit {
+    let mut c = Circuit::new(n).unwrap();
+    c.reserve_params(n_params);
+    c.reserve_inputs(n_inputs);
+    let gates: Vec<Gate> = Gate::ALL.into_iter().filter(|g| g.arity() <= n).collect();
+    for _ in 0..n_ops {
+        let g = gates[rng.random_range(0..gates.len())];
+        let w = random_wires(g, n, rng);
+        let a: Vec<Angle> = (0..g.n_angles())
+            .map(|_| match rng.random_range(0..3) {
+                0 => Angle::Const(rng.random_range(-3.0..3.0)),
+                1 if n_params > 0 => Angle::Param(rng.random_range(0..n_params)),
+                _ if n_inputs > 0 => Angle::Input(rng.random_range(0..n_inputs)),
+                _ => Angle::Const(rng.random_range(-3.0..3.0)),
+            })
+            .collect();
+        c.push(g, &w, &a).unwrap();
+    }
+    c
+}
+
+pub(crate) fn random_observable(n: usize, rng: &mut ChaCha8Rng) -> Observable {
+    let mut o = Observable::empty();
+    for _ in 0..3 {
+        let k = rng.random_range(1..=n.min(3));
+        let mut wires: Vec<usize> = Vec::new();
+        while wires.len() < k {
+            let w = rng.random_range(0..n);
+            if !wires.contains(&w) {
+                wires.push(w);
+            }
+        }
+        let letters: String = (0..k).map(|_| ['I', 'X', 'Y', 'Z'][rng.random_range(0..4)]).collect();
+        o.add_term(rng.random_range(-1.0..1.0), &letters, &wires).unwrap();
+    }
+    o
+}
+
+fn to_f32(s: &StateBatch<f64>) -> StateBatch<f32> {
+    StateBatch {
+        n_qubits: s.n_qubits,
+        batch: s.batch,
+        re: s.re.iter().map(|&x| x as f32).collect(),
+        im: s.im.iter().map(|&x| x as f32).collect(),
+    }
+}
+
+#[test]
+fn kernels_match_dense_reference_for_every_gate_and_angle_mode() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let batch = 3;
+    for n in [2usize, 3, 4] {
+        for g in Gate::ALL {
+            for _ in 0..4 {
+                let wires = random_wires(g, n, &mut rng);
+                let na = g.n_angles();
+                let per: Vec<f64> = (0..batch * na).map(|_| rng.random_range(-3.0..3.0)).collect();
+                let modes = [GateAngles::Shared(per[..na].to_vec()), GateAngles::PerSample(per.clone())];
+                for (mode_i, angles) in modes.iter().enumerate() {
+                    if na == 0 && mode_i == 1 {
+                        continue;
+                    }
+                    let ang = |b: usize| if mode_i == 0 { per[..na].to_vec() } else { per[b * na..(b + 1) * na].to_vec() };
+                    let s0 = random_state(n, batch, &mut rng);
+                    for inverse in [false, true] {
+                        let mut s = s0.clone();
+                        let mut s32 = to_f32(&s0);
+                        let mut sp = s0.clone();
+                        let par = Parallelism::Rayon { min_elems: 0 };
+                        if inverse {
+                            kernels::apply_gate_inverse(&mut s, g, &wires, angles, Parallelism::Serial);
+                            kernels::apply_gate_inverse(&mut s32, g, &wires, angles, Parallelism::Serial);
+                            kernels::apply_gate_inverse(&mut sp, g, &wires, angles, par);
+                        } else {
+                            kernels::apply_gate(&mut s, g, &wires, angles, Parallelism::Serial);
+                            kernels::apply_gate(&mut s32, g, &wires, angles, Parallelism::Serial);
+                            kernels::apply_gate(&mut sp, g, &wires, angles, par);
+                        }
+                        assert_eq!(s, sp, "{g:?}: parallel result differs from serial");
+                        for b in 0..batch {
+                            let m = g.matrix(&ang(b));
+                            let m = if inverse { m.dagger() } else { m };
+                            let want = reference::apply(&reference::embed(n, &m, &wires), &column(&s0, b));
+                            for (k, w) in want.iter().enumerate() {
+                                let (r, i) = s.amp(k, b);
+                                assert!((C64::new(r, i) - w).norm() < 1e-14, "{g:?} {wires:?} mode {mode_i} inv {inverse}");
+                                let (r, i) = s32.amp(k, b);
+                                assert!((C64::new(r as f64, i as f64) - w).norm() < 1e-6, "{g:?} f32");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn derivative_contraction_matches_dense_reference() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let (n, batch) = (3, 2);
+    for g in Gate::ALL {
+        for k in 0..g.n_angles() {
+            let wires = random_wires(g, n, &mut rng);
+            let na = g.n_angles();
+            let per: Vec<f64> = (0..batch * na).map(|_| rng.random_range(-3.0..3.0)).collect();
+            for mode in 0..2 {
+                let angles = if mode == 0 { GateAngles::Shared(per[..na].to_vec()) } else { GateAngles::PerSample(per.clone()) };
+                let lam = random_state(n, batch, &mut rng);
+                let psi = random_state(n, batch, &mut rng);
+                let mut out = vec![0.0; batch];
+                kernels::gate_angle_derivative(&lam, &psi, g, &wires, &angles, k, &mut out);
+                for b in 0..batch {
+                    let a = if mode == 0 { per[..na].to_vec() } else { per[b * na..(b + 1) * na].to_vec() };
+                    let dpsi = reference::apply(&reference::embed(n, &g.derivative(&a, k), &wires), &column(&psi, b));
+                    let want: f64 = 2.0 * column(&lam, b).iter().zip(&dpsi).map(|(l, d)| l.conj() * d).sum::<C64>().re;
+                    assert!((out[b] - want).abs() < 1e-13, "{g:?} angle {k} mode {mode}: {} vs {want}", out[b]);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn qubit_order_wire_zero_is_the_most_significant_bit() {
+    let none = GateAngles::none();
+    let mut s = StateBatch::<f64>::zero_state(3, 1);
+    kernels::apply_gate(&mut s, Gate::X, &[0], &none, Parallelism::Serial);
+    // |100> has index 4.
+    assert_eq!(s.amp(4, 0), (1.0, 0.0));
+    kernels::apply_gate(&mut s, Gate::Cx, &[0, 2], &none, Parallelism::Serial);
+    // |101> = 5
+    assert_eq!(s.amp(5, 0), (1.0, 0.0));
+    // <Z_0> = <Z_2> = -1, <Z_1> = +1
+    assert_eq!(observable::expect_z(&s), vec![-1.0, 1.0, -1.0]);
+    // Observable with Z on wire 1 only: +1; X on wire 1 flips to |111> which is orthogonal.
+    assert_eq!(Observable::z(1).expectation(&s), vec![1.0]);
+}
+
+#[test]
+fn norm_is_preserved_after_ten_thousand_random_gates() {
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let (n, batch) = (6, 2);
+    let circ = random_circuit(&mut rng, n, 10_000, 8, 2);
+    let params: Vec<f64> = (0..8).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let inputs: Vec<f64> = (0..batch * 2).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let s = simulate::forward(&circ, &params, &inputs, batch, Parallelism::Serial).unwrap();
+    for b in 0..batch {
+        assert!((s.norm_sqr(b) - 1.0).abs() < 1e-12, "norm drift {}", s.norm_sqr(b) - 1.0);
+    }
+}
+
+fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn adjoint_parameter_shift_and_finite_differences_agree() {
+    let mut rng = ChaCha8Rng::seed_from_u64(14);
+    for (n, n_ops) in [(1usize, 12usize), (2, 20), (3, 30), (5, 40), (8, 40), (10, 30)] {
+        let (np, ni, batch) = (6, 3, 2);
+        let circ = random_circuit(&mut rng, n, n_ops, np, ni);
+        let obs = random_observable(n, &mut rng);
+        let params: Vec<f64> = (0..np).map(|_| rng.random_range(-3.0..3.0)).collect();
+        let inputs: Vec<f64> = (0..batch * ni).map(|_| rng.random_range(-3.0..3.0)).collect();
+        let a = adjoint::expectation_gradient(&circ, &obs, &params, &inputs, batch).unwrap();
+        let s = shift::expectation_gradient(&circ, &obs, &params, &inputs, batch, None).unwrap();
+        let f = finite_diff::expectation_gradient(&circ, &obs, &params, &inputs, batch, finite_diff::DEFAULT_STEP).unwrap();
+        assert!(max_abs_diff(&a.values, &s.values) < 1e-12);
+        let tol = 1e-8;
+        assert!(max_abs_diff(&a.d_params, &s.d_params) < 1e-10, "n={n}: adjoint vs shift params");
+        assert!(max_abs_diff(&a.d_inputs, &s.d_inputs) < 1e-10, "n={n}: adjoint vs shift inputs");
+        assert!(max_abs_diff(&a.d_params, &f.d_params) < tol, "n={n}: adjoint vs fd params {}", max_abs_diff(&a.d_params, &f.d_params));
+        assert!(max_abs_diff(&a.d_inputs, &f.d_inputs) < tol, "n={n}: adjoint vs fd inputs");
+        // The gradient is not trivially zero.
+        assert!(a.d_params.iter().any(|v| v.abs() > 1e-3) || n == 1);
+    }
+}
+
+#[test]
+fn vjp_equals_weighted_sum_of_z_gradients() {
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    let (n, batch) = (4, 3);
+    let circ = crate::templates::reuploading(n, 3);
+    let params: Vec<f64> = (0..circ.n_params()).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let inputs: Vec<f64> = (0..batch * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let g: Vec<f64> = (0..batch * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let v = adjoint::vjp_z(&circ, &params, &inputs, batch, &g, Parallelism::Serial).unwrap();
+    let mut want_p = vec![0.0; circ.n_params()];
+    let mut want_x = vec![0.0; batch * n];
+    for q in 0..n {
+        let e = adjoint::expectation_gradient(&circ, &Observable::z(q), &params, &inputs, batch).unwrap();
+        for b in 0..batch {
+            assert!((e.values[b] - v.z[b * n + q]).abs() < 1e-14);
+            for k in 0..circ.n_params() {
+                want_p[k] += g[b * n + q] * e.d_params[b * circ.n_params() + k];
+            }
+            for i in 0..n {
+                want_x[b * n + i] += g[b * n + q] * e.d_inputs[b * n + i];
+            }
+        }
+    }
+    assert!(max_abs_diff(&v.d_params, &want_p) < 1e-12);
+    assert!(max_abs_diff(&v.d_inputs, &want_x) < 1e-12);
+    // f32 VJP close to f64.
+    let f = |x: &[f64]| x.iter().map(|&v| v as f32).collect::<Vec<f32>>();
+    let v32 = adjoint::vjp_z(&circ, &f(&params), &f(&inputs), batch, &f(&g), Parallelism::Serial).unwrap();
+    for (a, b) in v32.d_params.iter().zip(&v.d_params) {
+        assert!((Scalar::to_f64(*a) - b).abs() < 1e-4);
+    }
+}
+
+#[test]
+fn parameter_shift_with_shots_approaches_the_exact_gradient() {
+    let mut rng = ChaCha8Rng::seed_from_u64(16);
+    let circ = crate::templates::strongly_entangling_layers(3, 2);
+    let obs = Observable::sum_z(3);
+    let params: Vec<f64> = (0..circ.n_params()).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let exact = shift::expectation_gradient(&circ, &obs, &params, &[], 1, None).unwrap();
+    let shots = crate::sampling::Shots { shots: 20_000, seed: 3 };
+    let est = shift::expectation_gradient(&circ, &obs, &params, &[], 1, Some(shots)).unwrap();
+    let again = shift::expectation_gradient(&circ, &obs, &params, &[], 1, Some(shots)).unwrap();
+    assert_eq!(est, again, "same seed, same estimate");
+    // Each slot's estimate has standard error <= sqrt(Σ a_j^2 * 2 * 3 / shots); generous bound.
+    // Per parameter (one use, two-term rule): Var <= 2 * (1/2)^2 * 3 terms * 1/shots.
+    let tol = 5.0 * (1.5 / shots.shots as f64).sqrt();
+    assert!(exact.d_params.iter().any(|v| v.abs() > 0.1));
+    assert!(max_abs_diff(&exact.d_params, &est.d_params) < tol, "{:?} vs {:?}", exact.d_params, est.d_params);
+}
