@@ -76,7 +76,11 @@ pub fn expectation_gradient_par<T: Scalar>(
     let values = obs.expectation(&psi);
     let lam = obs.apply(&psi);
     let (d_params, d_inputs) = sweep(circ, params, inputs, psi, lam, par);
-    Ok(ExpectationGradient { values, d_params, d_inputs })
+    Ok(ExpectationGradient {
+        values,
+        d_params,
+        d_inputs,
+    })
 }
 
 /// The tape's vector-Jacobian product for the `<Z_q>` readout.
@@ -102,7 +106,10 @@ pub fn vjp_z<T: Scalar>(
 ) -> Result<ZVjp<T>, CircuitError> {
     let n = circ.n_qubits();
     if g.len() != batch * n {
-        return Err(CircuitError::UpstreamShape { expected: batch * n, got: g.len() });
+        return Err(CircuitError::UpstreamShape {
+            expected: batch * n,
+            got: g.len(),
+        });
     }
     let psi = simulate::forward(circ, params, inputs, batch, par)?;
     let z = observable::expect_z(&psi);
@@ -115,5 +122,9 @@ pub fn vjp_z<T: Scalar>(
             *a += v;
         }
     }
-    Ok(ZVjp { z, d_params, d_inputs })
+    Ok(ZVjp {
+        z,
+        d_params,
+        d_inputs,
+    })
 }

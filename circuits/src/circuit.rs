@@ -42,7 +42,13 @@ impl Op {
     }
 
     /// The angles of this op for a batch (params and inputs already validated by the caller).
-    pub fn resolve<T: Scalar>(&self, params: &[T], inputs: &[T], n_inputs: usize, batch: usize) -> GateAngles {
+    pub fn resolve<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        n_inputs: usize,
+        batch: usize,
+    ) -> GateAngles {
         let value = |a: &Angle, b: usize| match *a {
             Angle::Const(v) => v,
             Angle::Param(k) => Scalar::to_f64(params[k]),
@@ -152,7 +158,12 @@ impl Circuit {
     }
 
     /// Append an op after checking wires and angles.
-    pub fn push(&mut self, gate: Gate, wires: &[usize], angles: &[Angle]) -> Result<&mut Self, CircuitError> {
+    pub fn push(
+        &mut self,
+        gate: Gate,
+        wires: &[usize],
+        angles: &[Angle],
+    ) -> Result<&mut Self, CircuitError> {
         let op = self.ops.len();
         if wires.len() != gate.arity() {
             return Err(CircuitError::WrongWireCount {
@@ -164,7 +175,11 @@ impl Circuit {
         }
         for (i, &w) in wires.iter().enumerate() {
             if w >= self.n_qubits {
-                return Err(CircuitError::WireOutOfRange { op, wire: w, n_qubits: self.n_qubits });
+                return Err(CircuitError::WireOutOfRange {
+                    op,
+                    wire: w,
+                    n_qubits: self.n_qubits,
+                });
             }
             if wires[..i].contains(&w) {
                 return Err(CircuitError::DuplicateWire { op, wire: w });
@@ -201,7 +216,12 @@ impl Circuit {
         self.push(gate, wires, &[])
     }
     /// Append a one-angle gate.
-    pub fn rot(&mut self, gate: Gate, wires: &[usize], angle: Angle) -> Result<&mut Self, CircuitError> {
+    pub fn rot(
+        &mut self,
+        gate: Gate,
+        wires: &[usize],
+        angle: Angle,
+    ) -> Result<&mut Self, CircuitError> {
         self.push(gate, wires, &[angle])
     }
 
@@ -216,19 +236,34 @@ impl Circuit {
     }
 
     /// Check a batch's parameter and input slices against this circuit.
-    pub fn check_args<T: Scalar>(&self, params: &[T], inputs: &[T], batch: usize) -> Result<(), CircuitError> {
+    pub fn check_args<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+    ) -> Result<(), CircuitError> {
         if batch == 0 {
             return Err(CircuitError::EmptyBatch);
         }
         if params.len() != self.n_params {
-            return Err(CircuitError::ParamCount { expected: self.n_params, got: params.len() });
+            return Err(CircuitError::ParamCount {
+                expected: self.n_params,
+                got: params.len(),
+            });
         }
         if let Some((index, v)) = params.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-            return Err(CircuitError::NonFiniteParam { index, value: Scalar::to_f64(*v) });
+            return Err(CircuitError::NonFiniteParam {
+                index,
+                value: Scalar::to_f64(*v),
+            });
         }
         let expected = batch * self.n_inputs;
         if inputs.len() != expected {
-            return Err(CircuitError::InputShape { n_inputs: self.n_inputs, expected, got: inputs.len() });
+            return Err(CircuitError::InputShape {
+                n_inputs: self.n_inputs,
+                expected,
+                got: inputs.len(),
+            });
         }
         Ok(())
     }
@@ -240,7 +275,9 @@ impl Circuit {
         let mut c = Circuit::new(self.n_qubits)?;
         for op in &self.ops {
             let a: Vec<Angle> = match op.resolve(params, inputs, self.n_inputs, 1) {
-                GateAngles::Shared(v) | GateAngles::PerSample(v) => v.into_iter().map(Angle::Const).collect(),
+                GateAngles::Shared(v) | GateAngles::PerSample(v) => {
+                    v.into_iter().map(Angle::Const).collect()
+                }
             };
             c.push(op.gate, &op.wires, &a)?;
         }
@@ -270,13 +307,25 @@ mod tests {
         let mut c = Circuit::new(2).unwrap();
         assert_eq!(
             c.fixed(Gate::Cx, &[0]).unwrap_err(),
-            CircuitError::WrongWireCount { op: 0, gate: "cx", expected: 2, got: 1 }
+            CircuitError::WrongWireCount {
+                op: 0,
+                gate: "cx",
+                expected: 2,
+                got: 1
+            }
         );
         assert_eq!(
             c.fixed(Gate::H, &[2]).unwrap_err(),
-            CircuitError::WireOutOfRange { op: 0, wire: 2, n_qubits: 2 }
+            CircuitError::WireOutOfRange {
+                op: 0,
+                wire: 2,
+                n_qubits: 2
+            }
         );
-        assert!(matches!(c.fixed(Gate::Cz, &[1, 1]), Err(CircuitError::DuplicateWire { .. })));
+        assert!(matches!(
+            c.fixed(Gate::Cz, &[1, 1]),
+            Err(CircuitError::DuplicateWire { .. })
+        ));
         assert!(matches!(
             c.rot(Gate::Rx, &[0], Angle::Const(f64::NAN)),
             Err(CircuitError::NonFiniteAngle { op: 0, slot: 0, .. })

@@ -5,17 +5,35 @@ use thiserror::Error;
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum CircuitError {
     #[error("op {op}: wire {wire} out of range for {n_qubits} qubits")]
-    WireOutOfRange { op: usize, wire: usize, n_qubits: usize },
+    WireOutOfRange {
+        op: usize,
+        wire: usize,
+        n_qubits: usize,
+    },
     #[error("op {op}: gate {gate} acts on {expected} wire(s), got {got}")]
-    WrongWireCount { op: usize, gate: &'static str, expected: usize, got: usize },
+    WrongWireCount {
+        op: usize,
+        gate: &'static str,
+        expected: usize,
+        got: usize,
+    },
     #[error("op {op}: wire {wire} used twice")]
     DuplicateWire { op: usize, wire: usize },
     #[error("op {op}: gate {gate} takes {expected} angle(s), got {got}")]
-    WrongAngleCount { op: usize, gate: &'static str, expected: usize, got: usize },
+    WrongAngleCount {
+        op: usize,
+        gate: &'static str,
+        expected: usize,
+        got: usize,
+    },
     #[error("op {op}: angle {slot} is not finite ({value})")]
     NonFiniteAngle { op: usize, slot: usize, value: f64 },
     #[error("op {op}: parameter index {index} out of range for {n_params} parameters")]
-    ParamOutOfRange { op: usize, index: usize, n_params: usize },
+    ParamOutOfRange {
+        op: usize,
+        index: usize,
+        n_params: usize,
+    },
     #[error("a circuit needs at least one qubit")]
     NoQubits,
     #[error("{n_qubits} qubits is too many for a statevector (at most 30)")]
@@ -25,15 +43,27 @@ pub enum CircuitError {
     #[error("parameter {index} is not finite ({value})")]
     NonFiniteParam { index: usize, value: f64 },
     #[error("inputs: expected batch x {n_inputs} = {expected} values, got {got}")]
-    InputShape { n_inputs: usize, expected: usize, got: usize },
+    InputShape {
+        n_inputs: usize,
+        expected: usize,
+        got: usize,
+    },
     #[error("batch must be at least 1")]
     EmptyBatch,
     #[error("observable term {term}: wire {wire} out of range for {n_qubits} qubits")]
-    ObservableWire { term: usize, wire: usize, n_qubits: usize },
+    ObservableWire {
+        term: usize,
+        wire: usize,
+        n_qubits: usize,
+    },
     #[error("observable term {term}: `{symbol}` is not a Pauli (use I, X, Y or Z)")]
     BadPauli { term: usize, symbol: char },
     #[error("observable term {term}: {n_paulis} Pauli letter(s) for {n_wires} wire(s)")]
-    PauliWireCount { term: usize, n_paulis: usize, n_wires: usize },
+    PauliWireCount {
+        term: usize,
+        n_paulis: usize,
+        n_wires: usize,
+    },
     #[error("observable term {term}: wire {wire} used twice")]
     ObservableDuplicateWire { term: usize, wire: usize },
     #[error("observable term {term}: coefficient is not finite ({value})")]

@@ -56,5 +56,9 @@ pub fn expectation_gradient<T: Scalar>(
             d_inputs[b * ni + i] = (plus[b] - minus[b]) / two_h;
         }
     }
-    Ok(ExpectationGradient { values, d_params, d_inputs })
+    Ok(ExpectationGradient {
+        values,
+        d_params,
+        d_inputs,
+    })
 }

@@ -333,7 +333,12 @@ impl Gate {
     /// The matrix as a function of the angles (`angles.len() == self.n_angles()`).
     pub fn matrix(self, angles: &[f64]) -> Matrix {
         use Gate::*;
-        assert_eq!(angles.len(), self.n_angles(), "{}: wrong number of angles", self.name());
+        assert_eq!(
+            angles.len(),
+            self.n_angles(),
+            "{}: wrong number of angles",
+            self.name()
+        );
         let a = |i: usize| angles[i];
         let (ch, sh) = if angles.is_empty() {
             (1.0, 0.0)
@@ -362,10 +367,7 @@ impl Gate {
             U3 => {
                 let (t, p, l) = (a(0), a(1), a(2));
                 let (ct, st) = ((t / 2.0).cos(), (t / 2.0).sin());
-                Matrix::from_rows([
-                    [c(ct, 0.0), -eix(l) * st],
-                    [eix(p) * st, eix(p + l) * ct],
-                ])
+                Matrix::from_rows([[c(ct, 0.0), -eix(l) * st], [eix(p) * st, eix(p + l) * ct]])
             }
             Cx => Matrix::controlled(&pauli_x()),
             Cy => Matrix::controlled(&pauli_y()),
@@ -486,7 +488,9 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn random_angles(g: Gate, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        (0..g.n_angles()).map(|_| rng.random_range(-3.5..3.5)).collect()
+        (0..g.n_angles())
+            .map(|_| rng.random_range(-3.5..3.5))
+            .collect()
     }
 
     /// The exponential of `-i a H` for Hermitian `H` by a Taylor series (independent of the
@@ -564,10 +568,7 @@ mod tests {
             &m(Gate::X)
         ));
         // Y = i X Z
-        assert!(close(
-            &m(Gate::X).mul(&m(Gate::Z)).scale(I1),
-            &m(Gate::Y)
-        ));
+        assert!(close(&m(Gate::X).mul(&m(Gate::Z)).scale(I1), &m(Gate::Y)));
         // CX|10> = |11> in the |control target> basis.
         assert_eq!(m(Gate::Cx).get(3, 2), ONE);
         assert_eq!(m(Gate::Swap).get(1, 2), ONE);
@@ -617,7 +618,10 @@ mod tests {
                 let e = fd.max_diff(&g.derivative(&a, k));
                 assert!(e < 1e-9, "{g:?} angle {k}: generator vs dU/dθ: {e}");
                 let (_, gn) = g.generator(&a, k);
-                assert!(gn.max_diff(&gn.dagger()) < 1e-15, "{g:?} generator not Hermitian");
+                assert!(
+                    gn.max_diff(&gn.dagger()) < 1e-15,
+                    "{g:?} generator not Hermitian"
+                );
             }
         }
     }
@@ -636,7 +640,8 @@ mod tests {
                 let mut o = Matrix::zeros(d);
                 for r in 0..d {
                     for cc in 0..d {
-                        o.m[r * d + cc] = c(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+                        o.m[r * d + cc] =
+                            c(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
                     }
                 }
                 let o = {
@@ -646,9 +651,13 @@ mod tests {
                     s
                 };
                 let apply = |m: &Matrix, v: &[C64]| -> Vec<C64> {
-                    (0..d).map(|r| (0..d).map(|cc| m.get(r, cc) * v[cc]).sum()).collect()
+                    (0..d)
+                        .map(|r| (0..d).map(|cc| m.get(r, cc) * v[cc]).sum())
+                        .collect()
                 };
-                let dot = |a: &[C64], b: &[C64]| -> C64 { a.iter().zip(b).map(|(x, y)| x.conj() * y).sum() };
+                let dot = |a: &[C64], b: &[C64]| -> C64 {
+                    a.iter().zip(b).map(|(x, y)| x.conj() * y).sum()
+                };
                 let a = random_angles(g, &mut rng);
                 let f = |th: f64| {
                     let mut b = a.clone();

@@ -41,17 +41,41 @@ pub enum JsonError {
     #[error("{field}: unknown gate `{name}`")]
     UnknownGate { field: String, name: String },
     #[error("{field}: wire {wire} out of range for {n_qubits} qubits")]
-    WireOutOfRange { field: String, wire: usize, n_qubits: usize },
+    WireOutOfRange {
+        field: String,
+        wire: usize,
+        n_qubits: usize,
+    },
     #[error("{field}: gate {gate} acts on {expected} wire(s), got {got}")]
-    WrongWireCount { field: String, gate: String, expected: usize, got: usize },
+    WrongWireCount {
+        field: String,
+        gate: String,
+        expected: usize,
+        got: usize,
+    },
     #[error("{field}: wire {wire} used twice")]
     DuplicateWire { field: String, wire: usize },
     #[error("{field}: parameter index {index} out of range ({n_params} params given)")]
-    ParamOutOfRange { field: String, index: usize, n_params: usize },
+    ParamOutOfRange {
+        field: String,
+        index: usize,
+        n_params: usize,
+    },
     #[error("{field}: gate {gate} takes {expected} angle(s), got {got}")]
-    WrongAngleCount { field: String, gate: String, expected: usize, got: usize },
-    #[error("{field}: gate {gate} takes {expected} angle(s): give `param` (indices) or `angle` (values)")]
-    MissingAngle { field: String, gate: String, expected: usize },
+    WrongAngleCount {
+        field: String,
+        gate: String,
+        expected: usize,
+        got: usize,
+    },
+    #[error(
+        "{field}: gate {gate} takes {expected} angle(s): give `param` (indices) or `angle` (values)"
+    )]
+    MissingAngle {
+        field: String,
+        gate: String,
+        expected: usize,
+    },
     #[error("{field}: give either `param` or `angle`, not both")]
     ParamAndAngle { field: String },
     #[error("{field}: not a finite number")]
@@ -112,11 +136,16 @@ struct RawFile {
 fn inner_message(e: impl fmt::Display) -> String {
     let s = e.to_string();
     let s = s.split(" at line ").next().unwrap_or(&s).to_string();
-    if s.contains("number out of range") { "not a finite number (out of the f64 range)".into() } else { s }
+    if s.contains("number out of range") {
+        "not a finite number (out of the f64 range)".into()
+    } else {
+        s
+    }
 }
 
 fn de_angle<'de, D: Deserializer<'de>>(d: D) -> Result<Option<OneOrMany<f64>>, D::Error> {
-    Option::<OneOrMany<f64>>::deserialize(d).map_err(|e| de::Error::custom(format!("angle: {}", inner_message(e))))
+    Option::<OneOrMany<f64>>::deserialize(d)
+        .map_err(|e| de::Error::custom(format!("angle: {}", inner_message(e))))
 }
 
 fn de_params<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
@@ -133,7 +162,12 @@ fn de_params<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
                 match seq.next_element::<f64>() {
                     Ok(Some(v)) => out.push(v),
                     Ok(None) => return Ok(out),
-                    Err(e) => return Err(de::Error::custom(format!("params[{i}]: {}", inner_message(e)))),
+                    Err(e) => {
+                        return Err(de::Error::custom(format!(
+                            "params[{i}]: {}",
+                            inner_message(e)
+                        )));
+                    }
                 }
             }
         }
@@ -155,7 +189,9 @@ fn de_ops<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<RawOp>, D::Error> {
                 match seq.next_element::<RawOp>() {
                     Ok(Some(v)) => out.push(v),
                     Ok(None) => return Ok(out),
-                    Err(e) => return Err(de::Error::custom(format!("ops[{i}]: {}", inner_message(e)))),
+                    Err(e) => {
+                        return Err(de::Error::custom(format!("ops[{i}]: {}", inner_message(e))));
+                    }
                 }
             }
         }
@@ -165,20 +201,31 @@ fn de_ops<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<RawOp>, D::Error> {
 
 /// Parse and validate a circuit file.
 pub fn parse(text: &str) -> Result<CircuitFile, JsonError> {
-    let raw: RawFile = serde_json::from_str(text).map_err(|e| JsonError::Syntax { message: e.to_string() })?;
+    let raw: RawFile = serde_json::from_str(text).map_err(|e| JsonError::Syntax {
+        message: e.to_string(),
+    })?;
     let n = raw.qubits;
-    let mut circuit = Circuit::new(n).map_err(|e| JsonError::Invalid { field: "qubits".into(), problem: e.to_string() })?;
+    let mut circuit = Circuit::new(n).map_err(|e| JsonError::Invalid {
+        field: "qubits".into(),
+        problem: e.to_string(),
+    })?;
     for (i, v) in raw.params.iter().enumerate() {
         if !v.is_finite() {
-            return Err(JsonError::NonFinite { field: format!("params[{i}]") });
+            return Err(JsonError::NonFinite {
+                field: format!("params[{i}]"),
+            });
         }
     }
     let np = raw.params.len();
     circuit.reserve_params(np);
     for (i, op) in raw.ops.iter().enumerate() {
         let field = |f: &str| format!("ops[{i}].{f}");
-        let gate = Gate::from_name(&op.gate.to_ascii_lowercase())
-            .ok_or_else(|| JsonError::UnknownGate { field: field("gate"), name: op.gate.clone() })?;
+        let gate = Gate::from_name(&op.gate.to_ascii_lowercase()).ok_or_else(|| {
+            JsonError::UnknownGate {
+                field: field("gate"),
+                name: op.gate.clone(),
+            }
+        })?;
         if op.wires.len() != gate.arity() {
             return Err(JsonError::WrongWireCount {
                 field: field("wires"),
@@ -189,42 +236,79 @@ pub fn parse(text: &str) -> Result<CircuitFile, JsonError> {
         }
         for (j, &w) in op.wires.iter().enumerate() {
             if w >= n {
-                return Err(JsonError::WireOutOfRange { field: format!("ops[{i}].wires[{j}]"), wire: w, n_qubits: n });
+                return Err(JsonError::WireOutOfRange {
+                    field: format!("ops[{i}].wires[{j}]"),
+                    wire: w,
+                    n_qubits: n,
+                });
             }
             if op.wires[..j].contains(&w) {
-                return Err(JsonError::DuplicateWire { field: field("wires"), wire: w });
+                return Err(JsonError::DuplicateWire {
+                    field: field("wires"),
+                    wire: w,
+                });
             }
         }
         let na = gate.n_angles();
         let angles: Vec<Angle> = match (&op.param, &op.angle) {
-            (Some(_), Some(_)) => return Err(JsonError::ParamAndAngle { field: format!("ops[{i}]") }),
+            (Some(_), Some(_)) => {
+                return Err(JsonError::ParamAndAngle {
+                    field: format!("ops[{i}]"),
+                });
+            }
             (None, None) if na == 0 => vec![],
             (None, None) => {
-                return Err(JsonError::MissingAngle { field: format!("ops[{i}]"), gate: gate.name().into(), expected: na });
+                return Err(JsonError::MissingAngle {
+                    field: format!("ops[{i}]"),
+                    gate: gate.name().into(),
+                    expected: na,
+                });
             }
             (Some(p), None) => {
                 let idx = p.to_vec();
                 if let Some((j, &k)) = idx.iter().enumerate().find(|(_, k)| **k >= np) {
-                    let f = if matches!(p, OneOrMany::One(_)) { field("param") } else { format!("ops[{i}].param[{j}]") };
-                    return Err(JsonError::ParamOutOfRange { field: f, index: k, n_params: np });
+                    let f = if matches!(p, OneOrMany::One(_)) {
+                        field("param")
+                    } else {
+                        format!("ops[{i}].param[{j}]")
+                    };
+                    return Err(JsonError::ParamOutOfRange {
+                        field: f,
+                        index: k,
+                        n_params: np,
+                    });
                 }
                 idx.into_iter().map(Angle::Param).collect()
             }
             (None, Some(a)) => {
                 let v = a.to_vec();
                 if let Some(j) = v.iter().position(|x| !x.is_finite()) {
-                    return Err(JsonError::NonFinite { field: format!("ops[{i}].angle[{j}]") });
+                    return Err(JsonError::NonFinite {
+                        field: format!("ops[{i}].angle[{j}]"),
+                    });
                 }
                 v.into_iter().map(Angle::Const).collect()
             }
         };
         if angles.len() != na {
-            let f = if op.param.is_some() { field("param") } else { field("angle") };
-            return Err(JsonError::WrongAngleCount { field: f, gate: gate.name().into(), expected: na, got: angles.len() });
+            let f = if op.param.is_some() {
+                field("param")
+            } else {
+                field("angle")
+            };
+            return Err(JsonError::WrongAngleCount {
+                field: f,
+                gate: gate.name().into(),
+                expected: na,
+                got: angles.len(),
+            });
         }
         circuit
             .push(gate, &op.wires, &angles)
-            .map_err(|e| JsonError::Invalid { field: format!("ops[{i}]"), problem: e.to_string() })?;
+            .map_err(|e| JsonError::Invalid {
+                field: format!("ops[{i}]"),
+                problem: e.to_string(),
+            })?;
     }
     let observable = match raw.observable {
         None => None,
@@ -233,27 +317,40 @@ pub fn parse(text: &str) -> Result<CircuitFile, JsonError> {
             for (t, term) in terms.iter().enumerate() {
                 let field = format!("observable[{t}]");
                 if !term.coeff.is_finite() {
-                    return Err(JsonError::NonFinite { field: format!("{field}.coeff") });
+                    return Err(JsonError::NonFinite {
+                        field: format!("{field}.coeff"),
+                    });
                 }
                 obs.add_term(term.coeff, &term.paulis, &term.wires)
                     .map_err(|e| observable_error(&field, e, n))?;
             }
-            obs.validate(n).map_err(|e| observable_error("observable", e, n))?;
+            obs.validate(n)
+                .map_err(|e| observable_error("observable", e, n))?;
             Some(obs)
         }
     };
-    Ok(CircuitFile { circuit, params: raw.params, observable })
+    Ok(CircuitFile {
+        circuit,
+        params: raw.params,
+        observable,
+    })
 }
 
 fn observable_error(field: &str, e: CircuitError, n_qubits: usize) -> JsonError {
     match e {
-        CircuitError::ObservableWire { term, wire, .. } => {
-            JsonError::WireOutOfRange { field: format!("observable[{term}].wires"), wire, n_qubits }
-        }
-        CircuitError::BadPauli { .. } | CircuitError::PauliWireCount { .. } => {
-            JsonError::Invalid { field: format!("{field}.paulis"), problem: e.to_string() }
-        }
-        other => JsonError::Invalid { field: field.into(), problem: other.to_string() },
+        CircuitError::ObservableWire { term, wire, .. } => JsonError::WireOutOfRange {
+            field: format!("observable[{term}].wires"),
+            wire,
+            n_qubits,
+        },
+        CircuitError::BadPauli { .. } | CircuitError::PauliWireCount { .. } => JsonError::Invalid {
+            field: format!("{field}.paulis"),
+            problem: e.to_string(),
+        },
+        other => JsonError::Invalid {
+            field: field.into(),
+            problem: other.to_string(),
+        },
     }
 }
 
@@ -279,10 +376,28 @@ struct OutTerm {
 pub fn to_json(f: &CircuitFile) -> Result<String, JsonError> {
     let mut ops = Vec::new();
     for (i, op) in f.circuit.ops().iter().enumerate() {
-        let all_params: Option<Vec<usize>> =
-            op.angles.iter().map(|a| if let Angle::Param(k) = a { Some(*k) } else { None }).collect();
-        let all_const: Option<Vec<f64>> =
-            op.angles.iter().map(|a| if let Angle::Const(v) = a { Some(*v) } else { None }).collect();
+        let all_params: Option<Vec<usize>> = op
+            .angles
+            .iter()
+            .map(|a| {
+                if let Angle::Param(k) = a {
+                    Some(*k)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        let all_const: Option<Vec<f64>> = op
+            .angles
+            .iter()
+            .map(|a| {
+                if let Angle::Const(v) = a {
+                    Some(*v)
+                } else {
+                    None
+                }
+            })
+            .collect();
         let one = op.angles.len() == 1;
         let (param, angle) = if op.angles.is_empty() {
             (None, None)
@@ -299,14 +414,20 @@ pub fn to_json(f: &CircuitFile) -> Result<String, JsonError> {
                     Angle::Input(_) => {
                         return Err(JsonError::Invalid {
                             field: format!("ops[{i}]"),
-                            problem: "input-feature angles cannot be written to a circuit file".into(),
+                            problem: "input-feature angles cannot be written to a circuit file"
+                                .into(),
                         });
                     }
                 });
             }
             (None, Some(serde_json::Value::from(v)))
         };
-        ops.push(OutOp { gate: op.gate.name(), wires: op.wires.clone(), param, angle });
+        ops.push(OutOp {
+            gate: op.gate.name(),
+            wires: op.wires.clone(),
+            param,
+            angle,
+        });
     }
     let observable = f.observable.as_ref().map(|o| {
         o.terms
@@ -344,7 +465,10 @@ mod tests {
     fn parses_the_issue_example_and_round_trips() {
         let f = parse(GOOD).unwrap();
         assert_eq!(f.circuit.ops().len(), 5);
-        assert_eq!(f.circuit.ops()[3].angles, vec![Angle::Param(0), Angle::Param(1), Angle::Param(0)]);
+        assert_eq!(
+            f.circuit.ops()[3].angles,
+            vec![Angle::Param(0), Angle::Param(1), Angle::Param(0)]
+        );
         assert_eq!(f.observable.as_ref().unwrap().terms.len(), 2);
         let back = parse(&to_json(&f).unwrap()).unwrap();
         assert_eq!(back, f);
@@ -356,16 +480,28 @@ mod tests {
 
     #[test]
     fn errors_name_the_field() {
-        let e = err(r#"{"qubits": 2, "ops": [{"gate": "h", "wires": [0]}, {"gate": "foo", "wires": [0]}]}"#);
+        let e = err(
+            r#"{"qubits": 2, "ops": [{"gate": "h", "wires": [0]}, {"gate": "foo", "wires": [0]}]}"#,
+        );
         assert_eq!(e, "ops[1].gate: unknown gate `foo`");
         let e = err(r#"{"qubits": 2, "ops": [{"gate": "h", "wires": [2]}]}"#);
         assert_eq!(e, "ops[0].wires[0]: wire 2 out of range for 2 qubits");
         let e = err(r#"{"qubits": 2, "ops": [{"gate": "cx", "wires": [0]}]}"#);
         assert_eq!(e, "ops[0].wires: gate cx acts on 2 wire(s), got 1");
-        let e = err(r#"{"qubits": 2, "params": [0.5], "ops": [{"gate": "rx", "wires": [0], "param": 1}]}"#);
-        assert_eq!(e, "ops[0].param: parameter index 1 out of range (1 params given)");
-        let e = err(r#"{"qubits": 2, "params": [0.5], "ops": [{"gate": "u3", "wires": [0], "param": [0, 0, 3]}]}"#);
-        assert_eq!(e, "ops[0].param[2]: parameter index 3 out of range (1 params given)");
+        let e = err(
+            r#"{"qubits": 2, "params": [0.5], "ops": [{"gate": "rx", "wires": [0], "param": 1}]}"#,
+        );
+        assert_eq!(
+            e,
+            "ops[0].param: parameter index 1 out of range (1 params given)"
+        );
+        let e = err(
+            r#"{"qubits": 2, "params": [0.5], "ops": [{"gate": "u3", "wires": [0], "param": [0, 0, 3]}]}"#,
+        );
+        assert_eq!(
+            e,
+            "ops[0].param[2]: parameter index 3 out of range (1 params given)"
+        );
         let e = err(r#"{"qubits": 2, "params": [0.5, 1e999], "ops": []}"#);
         assert!(e.contains("params[1]: not a finite number"), "{e}");
         let e = err(r#"{"qubits": 2, "ops": [{"gate": "rx", "wires": [0], "angle": -1e400}]}"#);
@@ -374,9 +510,13 @@ mod tests {
         assert!(e.starts_with("ops[0]: gate rx takes 1 angle(s)"), "{e}");
         let e = err(r#"{"qubits": 2, "ops": [{"gate": "rx", "wires": [0], "parm": 0}]}"#);
         assert!(e.contains("ops[0]: unknown field `parm`"), "{e}");
-        let e = err(r#"{"qubits": 2, "ops": [], "observable": [{"coeff": 1, "paulis": "Z", "wires": [5]}]}"#);
+        let e = err(
+            r#"{"qubits": 2, "ops": [], "observable": [{"coeff": 1, "paulis": "Z", "wires": [5]}]}"#,
+        );
         assert_eq!(e, "observable[0].wires: wire 5 out of range for 2 qubits");
-        let e = err(r#"{"qubits": 2, "ops": [], "observable": [{"coeff": 1, "paulis": "Q", "wires": [0]}]}"#);
+        let e = err(
+            r#"{"qubits": 2, "ops": [], "observable": [{"coeff": 1, "paulis": "Q", "wires": [0]}]}"#,
+        );
         assert!(e.starts_with("observable[0].paulis"), "{e}");
         let e = err(r#"{"qubits": 0, "ops": []}"#);
         assert!(e.starts_with("qubits:"), "{e}");

@@ -61,20 +61,39 @@ struct Word {
 impl Observable {
     /// `<Z_q>`.
     pub fn z(q: usize) -> Self {
-        Observable { terms: vec![PauliTerm { coeff: 1.0, paulis: vec![(Pauli::Z, q)] }] }
+        Observable {
+            terms: vec![PauliTerm {
+                coeff: 1.0,
+                paulis: vec![(Pauli::Z, q)],
+            }],
+        }
     }
     /// `Σ_q Z_q` on `n` qubits.
     pub fn sum_z(n: usize) -> Self {
         Observable {
-            terms: (0..n).map(|q| PauliTerm { coeff: 1.0, paulis: vec![(Pauli::Z, q)] }).collect(),
+            terms: (0..n)
+                .map(|q| PauliTerm {
+                    coeff: 1.0,
+                    paulis: vec![(Pauli::Z, q)],
+                })
+                .collect(),
         }
     }
     /// Append `coeff * paulis` with one letter per wire (`"ZX"`, `[0, 2]`).
-    pub fn add_term(&mut self, coeff: f64, paulis: &str, wires: &[usize]) -> Result<&mut Self, CircuitError> {
+    pub fn add_term(
+        &mut self,
+        coeff: f64,
+        paulis: &str,
+        wires: &[usize],
+    ) -> Result<&mut Self, CircuitError> {
         let term = self.terms.len();
         let letters: Vec<char> = paulis.chars().collect();
         if letters.len() != wires.len() {
-            return Err(CircuitError::PauliWireCount { term, n_paulis: letters.len(), n_wires: wires.len() });
+            return Err(CircuitError::PauliWireCount {
+                term,
+                n_paulis: letters.len(),
+                n_wires: wires.len(),
+            });
         }
         let mut ps = Vec::new();
         for (&c, &w) in letters.iter().zip(wires) {
@@ -92,11 +111,18 @@ impl Observable {
     pub fn validate(&self, n_qubits: usize) -> Result<(), CircuitError> {
         for (term, t) in self.terms.iter().enumerate() {
             if !t.coeff.is_finite() {
-                return Err(CircuitError::NonFiniteCoeff { term, value: t.coeff });
+                return Err(CircuitError::NonFiniteCoeff {
+                    term,
+                    value: t.coeff,
+                });
             }
             for (i, &(_, w)) in t.paulis.iter().enumerate() {
                 if w >= n_qubits {
-                    return Err(CircuitError::ObservableWire { term, wire: w, n_qubits });
+                    return Err(CircuitError::ObservableWire {
+                        term,
+                        wire: w,
+                        n_qubits,
+                    });
                 }
                 if t.paulis[..i].iter().any(|&(_, v)| v == w) {
                     return Err(CircuitError::ObservableDuplicateWire { term, wire: w });
@@ -110,7 +136,12 @@ impl Observable {
         self.terms
             .iter()
             .map(|t| {
-                let mut w = Word { coeff: t.coeff, xmask: 0, zmask: 0, n_y: 0 };
+                let mut w = Word {
+                    coeff: t.coeff,
+                    xmask: 0,
+                    zmask: 0,
+                    n_y: 0,
+                };
                 for &(p, q) in &t.paulis {
                     let bit = 1usize << (n - 1 - q);
                     match p {
@@ -180,7 +211,11 @@ impl Observable {
                 _ => (0.0, -w.coeff),
             };
             for k in 0..s.dim() {
-                let sign = if (k & w.zmask).count_ones() % 2 == 1 { -1.0 } else { 1.0 };
+                let sign = if (k & w.zmask).count_ones() % 2 == 1 {
+                    -1.0
+                } else {
+                    1.0
+                };
                 let (fr, fi) = (T::from_f64(sign * cr), T::from_f64(sign * ci));
                 let (a, c) = (k * batch, (k ^ w.xmask) * batch);
                 for b in 0..batch {

@@ -1,1 +1,322 @@
-//! OpenQASM 2.0 export (angles bound to numbers) and import of the same subset.
+//! OpenQASM 2.0 export of a circuit with its angles bound to numbers (the path to real
+//! hardware), and import of the same subset: one `qreg`, the gates of [`Gate`] by their QASM
+//! names (`u1` is read as `p`), angle expressions with `pi`, `+ - * /` and parentheses;
+//! `creg`, `barrier` and `measure` are skipped, as are `gate` definitions (the exporter defines
+//! `ryy`, which Qiskit's qelib1.inc lacks). Numbers are written with Rust's shortest
+//! round-trip formatting, so export then import reproduces every angle bit for bit.
+
+use crate::circuit::{Angle, Circuit};
+use crate::error::CircuitError;
+use crate::gate::Gate;
+use std::fmt::Write;
+use thiserror::Error;
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum QasmError {
+    #[error("qasm line {line}: {message}")]
+    Parse { line: usize, message: String },
+    #[error("qasm: {0}")]
+    Circuit(#[from] CircuitError),
+}
+
+/// `ryy` in qelib1 gates (Qiskit's definition; exact, no global phase).
+const RYY_DEF: &str = "gate ryy(theta) a,b { rx(pi/2) a; rx(pi/2) b; cx a,b; rz(theta) b; cx a,b; rx(-pi/2) a; rx(-pi/2) b; }\n";
+
+/// Export with angles bound to `params` and one sample's `inputs`.
+pub fn export(circ: &Circuit, params: &[f64], inputs: &[f64]) -> Result<String, CircuitError> {
+    let bound = circ.bind(params, inputs)?;
+    let mut s = String::from("OPENQASM 2.0;\ninclude \"qelib1.inc\";\n");
+    if bound.ops().iter().any(|o| o.gate == Gate::Ryy) {
+        s.push_str(RYY_DEF);
+    }
+    let _ = writeln!(s, "qreg q[{}];", bound.n_qubits());
+    for op in bound.ops() {
+        s.push_str(op.gate.qasm_name());
+        if !op.angles.is_empty() {
+            let a: Vec<String> = op
+                .angles
+                .iter()
+                .map(|a| match a {
+                    Angle::Const(v) => format!("{v}"),
+                    _ => unreachable!("bound circuit"),
+                })
+                .collect();
+            let _ = write!(s, "({})", a.join(","));
+        }
+        let w: Vec<String> = op.wires.iter().map(|w| format!("q[{w}]")).collect();
+        let _ = writeln!(s, " {};", w.join(","));
+    }
+    Ok(s)
+}
+
+/// Import the subset written by [`export`] (all angles become [`Angle::Const`]).
+pub fn import(text: &str) -> Result<Circuit, QasmError> {
+    let text: String = text
+        .lines()
+        .map(|l| l.split("//").next().unwrap_or(""))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let mut circ: Option<Circuit> = None;
+    let mut reg = String::new();
+    let mut pos = 0;
+    let line_of = |p: usize| text[..p].matches('\n').count() + 1;
+    while pos < text.len() {
+        let rest = &text[pos..];
+        let trimmed = rest.trim_start();
+        if trimmed.is_empty() {
+            break;
+        }
+        let start = pos + (rest.len() - trimmed.len());
+        let line = line_of(start);
+        let err = |m: String| QasmError::Parse { line, message: m };
+        if trimmed.starts_with("gate ") || trimmed.starts_with("opaque ") {
+            let end = trimmed
+                .find('}')
+                .ok_or_else(|| err("unterminated gate definition".into()))?;
+            pos = start + end + 1;
+            continue;
+        }
+        let end = trimmed.find(';').ok_or_else(|| err("missing `;`".into()))?;
+        let stmt = trimmed[..end].trim();
+        pos = start + end + 1;
+        let head = stmt
+            .split(|c: char| c.is_whitespace() || c == '(')
+            .next()
+            .unwrap_or("");
+        match head {
+            "OPENQASM" | "include" | "creg" | "barrier" | "measure" | "reset" => continue,
+            "qreg" => {
+                if circ.is_some() {
+                    return Err(err("only one qreg is supported".into()));
+                }
+                let body = stmt["qreg".len()..].trim();
+                let (name, n) = parse_reg(body).ok_or_else(|| err(format!("bad qreg `{body}`")))?;
+                reg = name;
+                circ = Some(Circuit::new(n).map_err(|e| err(e.to_string()))?);
+                continue;
+            }
+            _ => {}
+        }
+        let c = circ
+            .as_mut()
+            .ok_or_else(|| err("gate before qreg".into()))?;
+        let gate = match head {
+            "u1" => Gate::P,
+            h => Gate::ALL
+                .into_iter()
+                .find(|g| g.qasm_name() == h)
+                .ok_or_else(|| err(format!("unsupported gate `{h}`")))?,
+        };
+        let after = stmt[head.len()..].trim_start();
+        let (angles, args) = if let Some(inner) = after.strip_prefix('(') {
+            let close =
+                matching_paren(inner).ok_or_else(|| err("unbalanced parentheses".into()))?;
+            let exprs = split_top(&inner[..close]);
+            let mut v = Vec::new();
+            for e in exprs {
+                v.push(Angle::Const(
+                    eval(&e).map_err(|m| err(format!("angle `{}`: {m}", e.trim())))?,
+                ));
+            }
+            (v, inner[close + 1..].trim())
+        } else {
+            (Vec::new(), after)
+        };
+        let mut wires = Vec::new();
+        for a in args.split(',') {
+            let (name, idx) =
+                parse_reg(a.trim()).ok_or_else(|| err(format!("bad qubit `{}`", a.trim())))?;
+            if name != reg {
+                return Err(err(format!("unknown register `{name}`")));
+            }
+            wires.push(idx);
+        }
+        c.push(gate, &wires, &angles)
+            .map_err(|e| err(e.to_string()))?;
+    }
+    circ.ok_or(QasmError::Parse {
+        line: 1,
+        message: "no qreg".into(),
+    })
+}
+
+fn parse_reg(s: &str) -> Option<(String, usize)> {
+    let (name, rest) = s.split_once('[')?;
+    let idx = rest.strip_suffix(']')?.trim().parse().ok()?;
+    Some((name.trim().to_string(), idx))
+}
+
+fn matching_paren(s: &str) -> Option<usize> {
+    let mut depth = 0;
+    for (i, ch) in s.char_indices() {
+        match ch {
+            '(' => depth += 1,
+            ')' if depth == 0 => return Some(i),
+            ')' => depth -= 1,
+            _ => {}
+        }
+    }
+    None
+}
+
+fn split_top(s: &str) -> Vec<String> {
+    let (mut out, mut cur, mut depth) = (Vec::new(), String::new(), 0);
+    for ch in s.chars() {
+        match ch {
+            '(' => depth += 1,
+            ')' => depth -= 1,
+            ',' if depth == 0 => {
+                out.push(std::mem::take(&mut cur));
+                continue;
+            }
+            _ => {}
+        }
+        cur.push(ch);
+    }
+    out.push(cur);
+    out
+}
+
+/// A tiny recursive-descent evaluator: `expr = term (('+'|'-') term)*`,
+/// `term = unary (('*'|'/') unary)*`, `unary = '-' unary | atom`, `atom = number | pi | (expr)`.
+fn eval(s: &str) -> Result<f64, String> {
+    let toks: Vec<char> = s.chars().filter(|c| !c.is_whitespace()).collect();
+    let mut p = Parser { t: &toks, i: 0 };
+    let v = p.expr()?;
+    if p.i != toks.len() {
+        return Err(format!(
+            "unexpected `{}`",
+            toks[p.i..].iter().collect::<String>()
+        ));
+    }
+    if !v.is_finite() {
+        return Err("not finite".into());
+    }
+    Ok(v)
+}
+
+struct Parser<'a> {
+    t: &'a [char],
+    i: usize,
+}
+
+impl Parser<'_> {
+    fn peek(&self) -> Option<char> {
+        self.t.get(self.i).copied()
+    }
+    fn expr(&mut self) -> Result<f64, String> {
+        let mut v = self.term()?;
+        while let Some(op @ ('+' | '-')) = self.peek() {
+            self.i += 1;
+            let r = self.term()?;
+            v = if op == '+' { v + r } else { v - r };
+        }
+        Ok(v)
+    }
+    fn term(&mut self) -> Result<f64, String> {
+        let mut v = self.unary()?;
+        while let Some(op @ ('*' | '/')) = self.peek() {
+            self.i += 1;
+            let r = self.unary()?;
+            v = if op == '*' { v * r } else { v / r };
+        }
+        Ok(v)
+    }
+    fn unary(&mut self) -> Result<f64, String> {
+        match self.peek() {
+            Some('-') => {
+                self.i += 1;
+                Ok(-self.unary()?)
+            }
+            Some('+') => {
+                self.i += 1;
+                self.unary()
+            }
+            _ => self.atom(),
+        }
+    }
+    fn atom(&mut self) -> Result<f64, String> {
+        match self.peek() {
+            Some('(') => {
+                self.i += 1;
+                let v = self.expr()?;
+                if self.peek() != Some(')') {
+                    return Err("missing `)`".into());
+                }
+                self.i += 1;
+                Ok(v)
+            }
+            Some('p') => {
+                if self.t.get(self.i + 1) == Some(&'i') {
+                    self.i += 2;
+                    Ok(std::f64::consts::PI)
+                } else {
+                    Err("expected `pi`".into())
+                }
+            }
+            Some(c) if c.is_ascii_digit() || c == '.' => {
+                let start = self.i;
+                while let Some(c) = self.peek() {
+                    let exp_sign =
+                        (c == '-' || c == '+') && matches!(self.t.get(self.i - 1), Some('e' | 'E'));
+                    if c.is_ascii_digit() || c == '.' || c == 'e' || c == 'E' || exp_sign {
+                        self.i += 1;
+                    } else {
+                        break;
+                    }
+                }
+                let s: String = self.t[start..self.i].iter().collect();
+                s.parse::<f64>().map_err(|_| format!("bad number `{s}`"))
+            }
+            other => Err(format!("unexpected {other:?}")),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernels::Parallelism;
+    use crate::simulate;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn round_trip_reproduces_ops_and_state() {
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        for n in [1usize, 2, 4] {
+            let circ = crate::tests::random_circuit(&mut rng, n, 60, 4, 2);
+            let params: Vec<f64> = (0..4).map(|_| rng.random_range(-3.0..3.0)).collect();
+            let inputs: Vec<f64> = (0..2).map(|_| rng.random_range(-3.0..3.0)).collect();
+            let text = export(&circ, &params, &inputs).unwrap();
+            let back = import(&text).unwrap();
+            let bound = circ.bind(&params, &inputs).unwrap();
+            assert_eq!(back, bound, "ops and angles survive bit for bit");
+            let s0 = simulate::forward(&circ, &params, &inputs, 1, Parallelism::Serial).unwrap();
+            let s1 = simulate::forward::<f64>(&back, &[], &[], 1, Parallelism::Serial).unwrap();
+            assert_eq!(s0, s1);
+        }
+    }
+
+    #[test]
+    fn imports_expressions_and_reports_lines() {
+        let c = import("OPENQASM 2.0;\ninclude \"qelib1.inc\";\nqreg r[2];\ncreg c[2];\nu1(-pi/2) r[0];\nrx(2*(pi-1)+1e-3) r[1];\ncx r[0],r[1];\nmeasure r[0] -> c[0];\n").unwrap();
+        assert_eq!(c.ops()[0].gate, Gate::P);
+        assert_eq!(
+            c.ops()[0].angles,
+            vec![Angle::Const(-std::f64::consts::FRAC_PI_2)]
+        );
+        assert_eq!(
+            c.ops()[1].angles,
+            vec![Angle::Const(2.0 * (std::f64::consts::PI - 1.0) + 1e-3)]
+        );
+        let e = import("OPENQASM 2.0;\nqreg q[2];\nfoo q[0];\n").unwrap_err();
+        assert_eq!(e.to_string(), "qasm line 3: unsupported gate `foo`");
+        let e = import("qreg q[2];\nh q[2];\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("qasm line 2: op 0: wire 2 out of range"),
+            "{e}"
+        );
+    }
+}

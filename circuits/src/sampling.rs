@@ -30,7 +30,12 @@ impl Shots {
 }
 
 /// `shots` basis indices drawn from `|ψ_b|^2` (inverse-CDF with binary search).
-pub fn sample_indices<T: Scalar, R: Rng + ?Sized>(s: &StateBatch<T>, b: usize, shots: usize, rng: &mut R) -> Vec<usize> {
+pub fn sample_indices<T: Scalar, R: Rng + ?Sized>(
+    s: &StateBatch<T>,
+    b: usize,
+    shots: usize,
+    rng: &mut R,
+) -> Vec<usize> {
     let mut cdf = Vec::with_capacity(s.dim());
     let mut acc = 0.0f64;
     for k in 0..s.dim() {
@@ -47,7 +52,11 @@ pub fn sample_indices<T: Scalar, R: Rng + ?Sized>(s: &StateBatch<T>, b: usize, s
 }
 
 /// Sampled `<Z_q>` for every sample and qubit (`[b * n_qubits + q]`).
-pub fn sampled_z<T: Scalar, R: Rng + ?Sized>(s: &StateBatch<T>, shots: usize, rng: &mut R) -> Vec<T> {
+pub fn sampled_z<T: Scalar, R: Rng + ?Sized>(
+    s: &StateBatch<T>,
+    shots: usize,
+    rng: &mut R,
+) -> Vec<T> {
     let n = s.n_qubits;
     let mut out = vec![T::zero(); n * s.batch];
     for b in 0..s.batch {
@@ -74,7 +83,12 @@ pub fn sampled_expectation<T: Scalar, R: Rng + ?Sized>(
     let n = s.n_qubits;
     let mut out = vec![0.0f64; s.batch];
     for t in &obs.terms {
-        let active: Vec<(Pauli, usize)> = t.paulis.iter().copied().filter(|(p, _)| *p != Pauli::I).collect();
+        let active: Vec<(Pauli, usize)> = t
+            .paulis
+            .iter()
+            .copied()
+            .filter(|(p, _)| *p != Pauli::I)
+            .collect();
         if active.is_empty() {
             out.iter_mut().for_each(|o| *o += t.coeff);
             continue;
@@ -93,7 +107,13 @@ pub fn sampled_expectation<T: Scalar, R: Rng + ?Sized>(
         for (b, o) in out.iter_mut().enumerate() {
             let sum: i64 = sample_indices(&rot, b, shots, rng)
                 .into_iter()
-                .map(|k| if (k & mask).count_ones() % 2 == 0 { 1 } else { -1 })
+                .map(|k| {
+                    if (k & mask).count_ones() % 2 == 0 {
+                        1
+                    } else {
+                        -1
+                    }
+                })
                 .sum();
             *o += t.coeff * sum as f64 / shots as f64;
         }
@@ -123,7 +143,10 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let est = sampled_expectation(&s, &obs, shots, &mut rng)[0];
         // 3 terms, each with standard error <= |coeff| / sqrt(shots); 5 sigma.
-        assert!((est - exact).abs() < 5.0 * 1.75 / (shots as f64).sqrt(), "{est} vs {exact}");
+        assert!(
+            (est - exact).abs() < 5.0 * 1.75 / (shots as f64).sqrt(),
+            "{est} vs {exact}"
+        );
         let mut rng2 = ChaCha8Rng::seed_from_u64(7);
         assert_eq!(sampled_expectation(&s, &obs, shots, &mut rng2)[0], est);
         let z = crate::observable::expect_z(&s);

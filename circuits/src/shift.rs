@@ -58,8 +58,24 @@ pub fn expectation_gradient<T: Scalar>(
                 Angle::Input(i) => (&mut d_inputs, ni, i),
             };
             for &(coef, s) in op.gate.shift_rule(slot).terms {
-                let plus = evaluate(circ, obs, params, inputs, batch, Some((j, slot, s)), &mut rng);
-                let minus = evaluate(circ, obs, params, inputs, batch, Some((j, slot, -s)), &mut rng);
+                let plus = evaluate(
+                    circ,
+                    obs,
+                    params,
+                    inputs,
+                    batch,
+                    Some((j, slot, s)),
+                    &mut rng,
+                );
+                let minus = evaluate(
+                    circ,
+                    obs,
+                    params,
+                    inputs,
+                    batch,
+                    Some((j, slot, -s)),
+                    &mut rng,
+                );
                 let c = T::from_f64(coef);
                 for b in 0..batch {
                     target[b * stride + offset] += c * (plus[b] - minus[b]);
@@ -67,5 +83,9 @@ pub fn expectation_gradient<T: Scalar>(
             }
         }
     }
-    Ok(ExpectationGradient { values, d_params, d_inputs })
+    Ok(ExpectationGradient {
+        values,
+        d_params,
+        d_inputs,
+    })
 }

@@ -39,7 +39,11 @@ pub(crate) type SlotShift = Option<(usize, usize, f64)>;
 fn shifted(mut a: GateAngles, slot: usize, delta: f64, n_angles: usize) -> GateAngles {
     match &mut a {
         GateAngles::Shared(v) => v[slot] += delta,
-        GateAngles::PerSample(v) => v.iter_mut().skip(slot).step_by(n_angles).for_each(|x| *x += delta),
+        GateAngles::PerSample(v) => v
+            .iter_mut()
+            .skip(slot)
+            .step_by(n_angles)
+            .for_each(|x| *x += delta),
     }
     a
 }
@@ -90,7 +94,11 @@ pub fn forward_from<T: Scalar>(
 ) -> Result<(), CircuitError> {
     circ.check_args(params, inputs, state.batch)?;
     if state.n_qubits != circ.n_qubits() {
-        return Err(CircuitError::WireOutOfRange { op: 0, wire: circ.n_qubits() - 1, n_qubits: state.n_qubits });
+        return Err(CircuitError::WireOutOfRange {
+            op: 0,
+            wire: circ.n_qubits() - 1,
+            n_qubits: state.n_qubits,
+        });
     }
     run_ops(circ, state, params, inputs, None, par);
     Ok(())
@@ -104,7 +112,9 @@ pub fn z_expectations<T: Scalar>(
     batch: usize,
     par: Parallelism,
 ) -> Result<Vec<T>, CircuitError> {
-    Ok(observable::expect_z(&forward(circ, params, inputs, batch, par)?))
+    Ok(observable::expect_z(&forward(
+        circ, params, inputs, batch, par,
+    )?))
 }
 
 /// `<O>` for every sample.

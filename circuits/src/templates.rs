@@ -28,7 +28,9 @@ impl Entangler {
                 2 => vec![(0, 1)],
                 _ => (0..n).map(|i| (i, (i + 1) % n)).collect(),
             },
-            Entangler::AllToAll => (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).collect(),
+            Entangler::AllToAll => (0..n)
+                .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+                .collect(),
         }
     }
 }
@@ -50,7 +52,10 @@ pub fn entangle(c: &mut Circuit, kind: Entangler, gate: Gate) {
 /// Angle embedding: `rotation(x_{first_input + q})` on wire `q` for every wire
 /// (`rotation` is `Rx`, `Ry` or `Rz`).
 pub fn angle_embedding(c: &mut Circuit, rotation: Gate, first_input: usize) {
-    assert!(matches!(rotation, Gate::Rx | Gate::Ry | Gate::Rz), "angle embedding uses rx, ry or rz");
+    assert!(
+        matches!(rotation, Gate::Rx | Gate::Ry | Gate::Rz),
+        "angle embedding uses rx, ry or rz"
+    );
     for q in 0..c.n_qubits() {
         push(c, rotation, &[q], &[Angle::Input(first_input + q)]);
     }
@@ -90,7 +95,11 @@ pub fn reuploading_with(n_qubits: usize, n_layers: usize, encode_last: bool) -> 
         if !last || encode_last {
             angle_embedding(&mut c, Gate::Rx, 0);
         }
-        let rots: &[Gate] = if last { &[Gate::Ry, Gate::Rz] } else { &[Gate::Rx, Gate::Ry, Gate::Rz] };
+        let rots: &[Gate] = if last {
+            &[Gate::Ry, Gate::Rz]
+        } else {
+            &[Gate::Rx, Gate::Ry, Gate::Rz]
+        };
         for q in 0..n_qubits {
             for &g in rots {
                 let p = c.new_param();

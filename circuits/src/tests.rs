@@ -27,7 +27,10 @@ pub(crate) fn random_state(n: usize, batch: usize, rng: &mut ChaCha8Rng) -> Stat
 }
 
 fn column(s: &StateBatch<f64>, b: usize) -> Vec<C64> {
-    s.sample(b).into_iter().map(|(r, i)| C64::new(r, i)).collect()
+    s.sample(b)
+        .into_iter()
+        .map(|(r, i)| C64::new(r, i))
+        .collect()
 }
 
 fn random_wires(g: Gate, n: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
@@ -82,8 +85,11 @@ pub(crate) fn random_observable(n: usize, rng: &mut ChaCha8Rng) -> Observable {
                 wires.push(w);
             }
         }
-        let letters: String = (0..k).map(|_| ['I', 'X', 'Y', 'Z'][rng.random_range(0..4)]).collect();
-        o.add_term(rng.random_range(-1.0..1.0), &letters, &wires).unwrap();
+        let letters: String = (0..k)
+            .map(|_| ['I', 'X', 'Y', 'Z'][rng.random_range(0..4)])
+            .collect();
+        o.add_term(rng.random_range(-1.0..1.0), &letters, &wires)
+            .unwrap();
     }
     o
 }
@@ -106,13 +112,24 @@ fn kernels_match_dense_reference_for_every_gate_and_angle_mode() {
             for _ in 0..4 {
                 let wires = random_wires(g, n, &mut rng);
                 let na = g.n_angles();
-                let per: Vec<f64> = (0..batch * na).map(|_| rng.random_range(-3.0..3.0)).collect();
-                let modes = [GateAngles::Shared(per[..na].to_vec()), GateAngles::PerSample(per.clone())];
+                let per: Vec<f64> = (0..batch * na)
+                    .map(|_| rng.random_range(-3.0..3.0))
+                    .collect();
+                let modes = [
+                    GateAngles::Shared(per[..na].to_vec()),
+                    GateAngles::PerSample(per.clone()),
+                ];
                 for (mode_i, angles) in modes.iter().enumerate() {
                     if na == 0 && mode_i == 1 {
                         continue;
                     }
-                    let ang = |b: usize| if mode_i == 0 { per[..na].to_vec() } else { per[b * na..(b + 1) * na].to_vec() };
+                    let ang = |b: usize| {
+                        if mode_i == 0 {
+                            per[..na].to_vec()
+                        } else {
+                            per[b * na..(b + 1) * na].to_vec()
+                        }
+                    };
                     let s0 = random_state(n, batch, &mut rng);
                     for inverse in [false, true] {
                         let mut s = s0.clone();
@@ -120,8 +137,20 @@ fn kernels_match_dense_reference_for_every_gate_and_angle_mode() {
                         let mut sp = s0.clone();
                         let par = Parallelism::Rayon { min_elems: 0 };
                         if inverse {
-                            kernels::apply_gate_inverse(&mut s, g, &wires, angles, Parallelism::Serial);
-                            kernels::apply_gate_inverse(&mut s32, g, &wires, angles, Parallelism::Serial);
+                            kernels::apply_gate_inverse(
+                                &mut s,
+                                g,
+                                &wires,
+                                angles,
+                                Parallelism::Serial,
+                            );
+                            kernels::apply_gate_inverse(
+                                &mut s32,
+                                g,
+                                &wires,
+                                angles,
+                                Parallelism::Serial,
+                            );
                             kernels::apply_gate_inverse(&mut sp, g, &wires, angles, par);
                         } else {
                             kernels::apply_gate(&mut s, g, &wires, angles, Parallelism::Serial);
@@ -132,12 +161,19 @@ fn kernels_match_dense_reference_for_every_gate_and_angle_mode() {
                         for b in 0..batch {
                             let m = g.matrix(&ang(b));
                             let m = if inverse { m.dagger() } else { m };
-                            let want = reference::apply(&reference::embed(n, &m, &wires), &column(&s0, b));
+                            let want =
+                                reference::apply(&reference::embed(n, &m, &wires), &column(&s0, b));
                             for (k, w) in want.iter().enumerate() {
                                 let (r, i) = s.amp(k, b);
-                                assert!((C64::new(r, i) - w).norm() < 1e-14, "{g:?} {wires:?} mode {mode_i} inv {inverse}");
+                                assert!(
+                                    (C64::new(r, i) - w).norm() < 1e-14,
+                                    "{g:?} {wires:?} mode {mode_i} inv {inverse}"
+                                );
                                 let (r, i) = s32.amp(k, b);
-                                assert!((C64::new(r as f64, i as f64) - w).norm() < 1e-6, "{g:?} f32");
+                                assert!(
+                                    (C64::new(r as f64, i as f64) - w).norm() < 1e-6,
+                                    "{g:?} f32"
+                                );
                             }
                         }
                     }
@@ -155,18 +191,41 @@ fn derivative_contraction_matches_dense_reference() {
         for k in 0..g.n_angles() {
             let wires = random_wires(g, n, &mut rng);
             let na = g.n_angles();
-            let per: Vec<f64> = (0..batch * na).map(|_| rng.random_range(-3.0..3.0)).collect();
+            let per: Vec<f64> = (0..batch * na)
+                .map(|_| rng.random_range(-3.0..3.0))
+                .collect();
             for mode in 0..2 {
-                let angles = if mode == 0 { GateAngles::Shared(per[..na].to_vec()) } else { GateAngles::PerSample(per.clone()) };
+                let angles = if mode == 0 {
+                    GateAngles::Shared(per[..na].to_vec())
+                } else {
+                    GateAngles::PerSample(per.clone())
+                };
                 let lam = random_state(n, batch, &mut rng);
                 let psi = random_state(n, batch, &mut rng);
                 let mut out = vec![0.0; batch];
                 kernels::gate_angle_derivative(&lam, &psi, g, &wires, &angles, k, &mut out);
                 for b in 0..batch {
-                    let a = if mode == 0 { per[..na].to_vec() } else { per[b * na..(b + 1) * na].to_vec() };
-                    let dpsi = reference::apply(&reference::embed(n, &g.derivative(&a, k), &wires), &column(&psi, b));
-                    let want: f64 = 2.0 * column(&lam, b).iter().zip(&dpsi).map(|(l, d)| l.conj() * d).sum::<C64>().re;
-                    assert!((out[b] - want).abs() < 1e-13, "{g:?} angle {k} mode {mode}: {} vs {want}", out[b]);
+                    let a = if mode == 0 {
+                        per[..na].to_vec()
+                    } else {
+                        per[b * na..(b + 1) * na].to_vec()
+                    };
+                    let dpsi = reference::apply(
+                        &reference::embed(n, &g.derivative(&a, k), &wires),
+                        &column(&psi, b),
+                    );
+                    let want: f64 = 2.0
+                        * column(&lam, b)
+                            .iter()
+                            .zip(&dpsi)
+                            .map(|(l, d)| l.conj() * d)
+                            .sum::<C64>()
+                            .re;
+                    assert!(
+                        (out[b] - want).abs() < 1e-13,
+                        "{g:?} angle {k} mode {mode}: {} vs {want}",
+                        out[b]
+                    );
                 }
             }
         }
@@ -195,36 +254,75 @@ fn norm_is_preserved_after_ten_thousand_random_gates() {
     let (n, batch) = (6, 2);
     let circ = random_circuit(&mut rng, n, 10_000, 8, 2);
     let params: Vec<f64> = (0..8).map(|_| rng.random_range(-3.0..3.0)).collect();
-    let inputs: Vec<f64> = (0..batch * 2).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let inputs: Vec<f64> = (0..batch * 2)
+        .map(|_| rng.random_range(-3.0..3.0))
+        .collect();
     let s = simulate::forward(&circ, &params, &inputs, batch, Parallelism::Serial).unwrap();
     for b in 0..batch {
-        assert!((s.norm_sqr(b) - 1.0).abs() < 1e-12, "norm drift {}", s.norm_sqr(b) - 1.0);
+        assert!(
+            (s.norm_sqr(b) - 1.0).abs() < 1e-12,
+            "norm drift {}",
+            s.norm_sqr(b) - 1.0
+        );
     }
 }
 
 fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
 fn adjoint_parameter_shift_and_finite_differences_agree() {
     let mut rng = ChaCha8Rng::seed_from_u64(14);
-    for (n, n_ops) in [(1usize, 12usize), (2, 20), (3, 30), (5, 40), (8, 40), (10, 30)] {
+    for (n, n_ops) in [
+        (1usize, 12usize),
+        (2, 20),
+        (3, 30),
+        (5, 40),
+        (8, 40),
+        (10, 30),
+    ] {
         let (np, ni, batch) = (6, 3, 2);
         let circ = random_circuit(&mut rng, n, n_ops, np, ni);
         let obs = random_observable(n, &mut rng);
         let params: Vec<f64> = (0..np).map(|_| rng.random_range(-3.0..3.0)).collect();
-        let inputs: Vec<f64> = (0..batch * ni).map(|_| rng.random_range(-3.0..3.0)).collect();
+        let inputs: Vec<f64> = (0..batch * ni)
+            .map(|_| rng.random_range(-3.0..3.0))
+            .collect();
         let a = adjoint::expectation_gradient(&circ, &obs, &params, &inputs, batch).unwrap();
         let s = shift::expectation_gradient(&circ, &obs, &params, &inputs, batch, None).unwrap();
-        let f = finite_diff::expectation_gradient(&circ, &obs, &params, &inputs, batch, finite_diff::DEFAULT_STEP).unwrap();
+        let f = finite_diff::expectation_gradient(
+            &circ,
+            &obs,
+            &params,
+            &inputs,
+            batch,
+            finite_diff::DEFAULT_STEP,
+        )
+        .unwrap();
         assert!(max_abs_diff(&a.values, &s.values) < 1e-12);
         let tol = 1e-8;
-        assert!(max_abs_diff(&a.d_params, &s.d_params) < 1e-10, "n={n}: adjoint vs shift params");
-        assert!(max_abs_diff(&a.d_inputs, &s.d_inputs) < 1e-10, "n={n}: adjoint vs shift inputs");
-        assert!(max_abs_diff(&a.d_params, &f.d_params) < tol, "n={n}: adjoint vs fd params {}", max_abs_diff(&a.d_params, &f.d_params));
-        assert!(max_abs_diff(&a.d_inputs, &f.d_inputs) < tol, "n={n}: adjoint vs fd inputs");
+        assert!(
+            max_abs_diff(&a.d_params, &s.d_params) < 1e-10,
+            "n={n}: adjoint vs shift params"
+        );
+        assert!(
+            max_abs_diff(&a.d_inputs, &s.d_inputs) < 1e-10,
+            "n={n}: adjoint vs shift inputs"
+        );
+        assert!(
+            max_abs_diff(&a.d_params, &f.d_params) < tol,
+            "n={n}: adjoint vs fd params {}",
+            max_abs_diff(&a.d_params, &f.d_params)
+        );
+        assert!(
+            max_abs_diff(&a.d_inputs, &f.d_inputs) < tol,
+            "n={n}: adjoint vs fd inputs"
+        );
         // The gradient is not trivially zero.
         assert!(a.d_params.iter().any(|v| v.abs() > 1e-3) || n == 1);
     }
@@ -235,14 +333,21 @@ fn vjp_equals_weighted_sum_of_z_gradients() {
     let mut rng = ChaCha8Rng::seed_from_u64(15);
     let (n, batch) = (4, 3);
     let circ = crate::templates::reuploading(n, 3);
-    let params: Vec<f64> = (0..circ.n_params()).map(|_| rng.random_range(-3.0..3.0)).collect();
-    let inputs: Vec<f64> = (0..batch * n).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let g: Vec<f64> = (0..batch * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let params: Vec<f64> = (0..circ.n_params())
+        .map(|_| rng.random_range(-3.0..3.0))
+        .collect();
+    let inputs: Vec<f64> = (0..batch * n)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let g: Vec<f64> = (0..batch * n)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
     let v = adjoint::vjp_z(&circ, &params, &inputs, batch, &g, Parallelism::Serial).unwrap();
     let mut want_p = vec![0.0; circ.n_params()];
     let mut want_x = vec![0.0; batch * n];
     for q in 0..n {
-        let e = adjoint::expectation_gradient(&circ, &Observable::z(q), &params, &inputs, batch).unwrap();
+        let e = adjoint::expectation_gradient(&circ, &Observable::z(q), &params, &inputs, batch)
+            .unwrap();
         for b in 0..batch {
             assert!((e.values[b] - v.z[b * n + q]).abs() < 1e-14);
             for k in 0..circ.n_params() {
@@ -257,7 +362,15 @@ fn vjp_equals_weighted_sum_of_z_gradients() {
     assert!(max_abs_diff(&v.d_inputs, &want_x) < 1e-12);
     // f32 VJP close to f64.
     let f = |x: &[f64]| x.iter().map(|&v| v as f32).collect::<Vec<f32>>();
-    let v32 = adjoint::vjp_z(&circ, &f(&params), &f(&inputs), batch, &f(&g), Parallelism::Serial).unwrap();
+    let v32 = adjoint::vjp_z(
+        &circ,
+        &f(&params),
+        &f(&inputs),
+        batch,
+        &f(&g),
+        Parallelism::Serial,
+    )
+    .unwrap();
     for (a, b) in v32.d_params.iter().zip(&v.d_params) {
         assert!((Scalar::to_f64(*a) - b).abs() < 1e-4);
     }
@@ -268,9 +381,14 @@ fn parameter_shift_with_shots_approaches_the_exact_gradient() {
     let mut rng = ChaCha8Rng::seed_from_u64(16);
     let circ = crate::templates::strongly_entangling_layers(3, 2);
     let obs = Observable::sum_z(3);
-    let params: Vec<f64> = (0..circ.n_params()).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let params: Vec<f64> = (0..circ.n_params())
+        .map(|_| rng.random_range(-3.0..3.0))
+        .collect();
     let exact = shift::expectation_gradient(&circ, &obs, &params, &[], 1, None).unwrap();
-    let shots = crate::sampling::Shots { shots: 20_000, seed: 3 };
+    let shots = crate::sampling::Shots {
+        shots: 20_000,
+        seed: 3,
+    };
     let est = shift::expectation_gradient(&circ, &obs, &params, &[], 1, Some(shots)).unwrap();
     let again = shift::expectation_gradient(&circ, &obs, &params, &[], 1, Some(shots)).unwrap();
     assert_eq!(est, again, "same seed, same estimate");
@@ -278,7 +396,12 @@ fn parameter_shift_with_shots_approaches_the_exact_gradient() {
     // Per parameter (one use, two-term rule): Var <= 2 * (1/2)^2 * 3 terms * 1/shots.
     let tol = 5.0 * (1.5 / shots.shots as f64).sqrt();
     assert!(exact.d_params.iter().any(|v| v.abs() > 0.1));
-    assert!(max_abs_diff(&exact.d_params, &est.d_params) < tol, "{:?} vs {:?}", exact.d_params, est.d_params);
+    assert!(
+        max_abs_diff(&exact.d_params, &est.d_params) < tol,
+        "{:?} vs {:?}",
+        exact.d_params,
+        est.d_params
+    );
 }
 
 /// Committed vectors from PennyLane's default.qubit (float64), generated by
@@ -290,7 +413,13 @@ fn pennylane_vectors_match_within_1e_10() {
     let cases = v["cases"].as_array().unwrap();
     assert!(cases.len() >= 10);
     let mut gates_seen = std::collections::HashSet::new();
-    let nums = |x: &serde_json::Value| -> Vec<f64> { x.as_array().unwrap().iter().map(|a| a.as_f64().unwrap()).collect() };
+    let nums = |x: &serde_json::Value| -> Vec<f64> {
+        x.as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_f64().unwrap())
+            .collect()
+    };
     for (ci, case) in cases.iter().enumerate() {
         let f = crate::json::parse(&case["circuit"].to_string()).unwrap();
         f.circuit.ops().iter().for_each(|o| {
@@ -301,14 +430,30 @@ fn pennylane_vectors_match_within_1e_10() {
         let (re, im) = (nums(&case["state_re"]), nums(&case["state_im"]));
         assert!(max_abs_diff(&s.re, &re) < 1e-10, "case {ci}: state re");
         assert!(max_abs_diff(&s.im, &im) < 1e-10, "case {ci}: state im");
-        assert!(max_abs_diff(&observable::expect_z(&s), &nums(&case["z"])) < 1e-10, "case {ci}: z");
+        assert!(
+            max_abs_diff(&observable::expect_z(&s), &nums(&case["z"])) < 1e-10,
+            "case {ci}: z"
+        );
         let want_e = case["expectation"].as_f64().unwrap();
         let grad = nums(&case["gradient"]);
         let a = adjoint::expectation_gradient(&f.circuit, &obs, &f.params, &[], 1).unwrap();
-        assert!((a.values[0] - want_e).abs() < 1e-10, "case {ci}: expectation");
-        assert!(max_abs_diff(&a.d_params, &grad) < 1e-10, "case {ci}: adjoint gradient");
+        assert!(
+            (a.values[0] - want_e).abs() < 1e-10,
+            "case {ci}: expectation"
+        );
+        assert!(
+            max_abs_diff(&a.d_params, &grad) < 1e-10,
+            "case {ci}: adjoint gradient"
+        );
         let p = shift::expectation_gradient(&f.circuit, &obs, &f.params, &[], 1, None).unwrap();
-        assert!(max_abs_diff(&p.d_params, &grad) < 1e-10, "case {ci}: shift gradient");
+        assert!(
+            max_abs_diff(&p.d_params, &grad) < 1e-10,
+            "case {ci}: shift gradient"
+        );
     }
-    assert_eq!(gates_seen.len(), Gate::ALL.len(), "every gate appears in the vectors");
+    assert_eq!(
+        gates_seen.len(),
+        Gate::ALL.len(),
+        "every gate appears in the vectors"
+    );
 }

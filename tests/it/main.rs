@@ -1,2 +1,4 @@
 //! The one integration-test binary: cross-crate agreement tests and CLI tests, one module per
 //! area.
+
+mod circuit_cli;

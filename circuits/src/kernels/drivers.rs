@@ -68,7 +68,10 @@ fn run(groups: usize, work_per_group: usize, par: Parallelism, f: impl Fn(usize)
         Parallelism::Rayon { min_elems } if groups * work_per_group >= min_elems && groups > 1 => {
             // At least ~4k elements per task keeps rayon overhead small.
             let min_len = (4096 / work_per_group.max(1)).max(1);
-            (0..groups).into_par_iter().with_min_len(min_len).for_each(f)
+            (0..groups)
+                .into_par_iter()
+                .with_min_len(min_len)
+                .for_each(f)
         }
         _ => (0..groups).for_each(f),
     }
@@ -105,7 +108,10 @@ pub fn quads<T: Scalar>(
     f: impl Fn([(&mut [T], &mut [T]); 4]) + Sync + Send,
 ) {
     let n = s.n_qubits;
-    assert!(w0 < n && w1 < n && w0 != w1, "bad wires ({w0}, {w1}) for {n} qubits");
+    assert!(
+        w0 < n && w1 < n && w0 != w1,
+        "bad wires ({w0}, {w1}) for {n} qubits"
+    );
     let (p0, p1) = (bit_of(n, w0), bit_of(n, w1));
     let (lo, hi) = (p0.min(p1), p0.max(p1));
     let r = rows(s);

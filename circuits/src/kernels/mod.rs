@@ -73,7 +73,12 @@ fn prepare<T: Scalar>(
             Prepared::Shared(f(a))
         }
         GateAngles::PerSample(v) => {
-            assert_eq!(v.len(), na * batch, "{}: expected batch x {na} angles", gate.name());
+            assert_eq!(
+                v.len(),
+                na * batch,
+                "{}: expected batch x {na} angles",
+                gate.name()
+            );
             let d = 1usize << gate.arity();
             let mut re = vec![T::zero(); d * d * batch];
             let mut im = vec![T::zero(); d * d * batch];
@@ -96,7 +101,11 @@ fn shared_mat<T: Scalar, const N: usize>(m: &Matrix) -> Mat<Shared<T>, N> {
     }
 }
 
-fn lane_mat<'a, T: Scalar, const N: usize>(re: &'a [T], im: &'a [T], batch: usize) -> Mat<Lane<'a, T>, N> {
+fn lane_mat<'a, T: Scalar, const N: usize>(
+    re: &'a [T],
+    im: &'a [T],
+    batch: usize,
+) -> Mat<Lane<'a, T>, N> {
     Mat {
         re: std::array::from_fn(|e| Lane(&re[e * batch..(e + 1) * batch])),
         im: std::array::from_fn(|e| Lane(&im[e * batch..(e + 1) * batch])),
@@ -170,7 +179,10 @@ pub fn gate_angle_derivative<T: Scalar>(
     let n = psi_in.n_qubits;
     fn row<T: Scalar>(s: &StateBatch<T>, i: usize) -> (&[T], &[T]) {
         let batch = s.batch;
-        (&s.re[i * batch..(i + 1) * batch], &s.im[i * batch..(i + 1) * batch])
+        (
+            &s.re[i * batch..(i + 1) * batch],
+            &s.im[i * batch..(i + 1) * batch],
+        )
     }
     let mut acc = vec![T::zero(); batch];
     match (&p, gate.arity()) {
@@ -237,13 +249,26 @@ fn apply_prepared<T: Scalar>(
     }
     let batch = s.batch;
     match (p, wires.len()) {
-        (Prepared::Shared(m), 1) => apply1(s, structure, wires[0], shared_mat::<T, 4>(m), Some(m), par),
-        (Prepared::Shared(m), 2) => {
-            apply2(s, structure, wires[0], wires[1], shared_mat::<T, 16>(m), Some(m), par)
+        (Prepared::Shared(m), 1) => {
+            apply1(s, structure, wires[0], shared_mat::<T, 4>(m), Some(m), par)
         }
-        (Prepared::PerSample { re, im }, 1) => {
-            apply1(s, structure, wires[0], lane_mat::<T, 4>(re, im, batch), None, par)
-        }
+        (Prepared::Shared(m), 2) => apply2(
+            s,
+            structure,
+            wires[0],
+            wires[1],
+            shared_mat::<T, 16>(m),
+            Some(m),
+            par,
+        ),
+        (Prepared::PerSample { re, im }, 1) => apply1(
+            s,
+            structure,
+            wires[0],
+            lane_mat::<T, 4>(re, im, batch),
+            None,
+            par,
+        ),
         (Prepared::PerSample { re, im }, 2) => apply2(
             s,
             structure,
@@ -319,7 +344,12 @@ fn apply2<T: Scalar, C: Coef<T>>(
             let anti = shared.is_some_and(|x| x.m[10].norm() == 0.0 && x.m[15].norm() == 0.0);
             drivers::quads(s, w0, w1, par, |[_, _, r2, r3]| {
                 if anti {
-                    cores::anti2((block.re[1], block.im[1]), (block.re[2], block.im[2]), r2, r3)
+                    cores::anti2(
+                        (block.re[1], block.im[1]),
+                        (block.re[2], block.im[2]),
+                        r2,
+                        r3,
+                    )
                 } else {
                     cores::dense2(block, r2, r3)
                 }

@@ -1,0 +1,183 @@
+//! `qsac circuit eval` / `qsac circuit qasm` end to end: output format, closed-form values,
+//! agreement of the three methods, and the file errors (exit status 2, field named).
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn write(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("qsac-circuit-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn qsac(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_qsac"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn eval_json(file: &PathBuf, extra: &[&str]) -> serde_json::Value {
+    let mut args = vec!["circuit", "eval", file.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let out = qsac(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn nums(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+// rx(θ0) on wire 0, ry(0.5) on wire 1, rz(θ1) on wire 1: <Z0> = cos θ0, <Z1> = cos 0.5.
+const CLOSED: &str = r#"{"qubits": 2, "params": [0.3, 1.1], "ops": [
+  {"gate": "rx", "wires": [0], "param": 0}, {"gate": "ry", "wires": [1], "angle": 0.5},
+  {"gate": "rz", "wires": [1], "param": 1}],
+  "observable": [{"coeff": 2.0, "paulis": "Z", "wires": [0]}]}"#;
+
+#[test]
+fn eval_prints_closed_form_values_for_every_method() {
+    let f = write("closed.json", CLOSED);
+    for m in ["adjoint", "parameter-shift", "finite-diff"] {
+        let v = eval_json(&f, &["--method", m]);
+        assert_eq!(v["method"], m);
+        let z = nums(&v["z"]);
+        assert!((z[0] - 0.3f64.cos()).abs() < 1e-14 && (z[1] - 0.5f64.cos()).abs() < 1e-14);
+        // E = 2 cos θ0: dE/dθ0 = -2 sin θ0, dE/dθ1 = 0.
+        assert!((v["expectation"].as_f64().unwrap() - 2.0 * 0.3f64.cos()).abs() < 1e-14);
+        let g = nums(&v["gradient"]);
+        assert!((g[0] + 2.0 * 0.3f64.sin()).abs() < 1e-9, "{m}: {g:?}");
+        assert!(g[1].abs() < 1e-9);
+    }
+    // Default method is adjoint; the keys come in the documented order.
+    let out = qsac(&["circuit", "eval", f.to_str().unwrap()]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.starts_with("{\"z\":"), "{text}");
+    let order: Vec<usize> = ["\"z\"", "\"expectation\"", "\"gradient\"", "\"method\""]
+        .iter()
+        .map(|k| text.find(k).unwrap())
+        .collect();
+    assert!(order.windows(2).all(|w| w[0] < w[1]));
+    assert!(text.contains("\"method\":\"adjoint\""));
+}
+
+#[test]
+fn without_observable_expectation_is_null_and_gradient_is_of_sum_z() {
+    let f = write(
+        "noobs.json",
+        r#"{"qubits": 2, "params": [0.3], "ops": [{"gate": "ry", "wires": [1], "param": 0}]}"#,
+    );
+    let v = eval_json(&f, &[]);
+    assert!(v["expectation"].is_null());
+    // Σ <Z> = 1 + cos θ: gradient -sin θ.
+    assert!((nums(&v["gradient"])[0] + 0.3f64.sin()).abs() < 1e-12);
+}
+
+#[test]
+fn the_issue_example_agrees_across_methods_and_with_shots() {
+    let f = write(
+        "issue.json",
+        r#"{"qubits": 3, "params": [0.1, 0.2], "ops": [{"gate": "h", "wires": [0]}, {"gate": "rx",
+   "wires": [1], "param": 0}, {"gate": "crz", "wires": [0, 2], "param": 1}, {"gate": "u3",
+   "wires": [2], "param": [0, 1, 0]}, {"gate": "rz", "wires": [2], "angle": 0.25}],
+   "observable": [{"coeff": 1.0, "paulis": "Z", "wires": [1]}, {"coeff": -0.5, "paulis": "ZX",
+   "wires": [0, 2]}]}"#,
+    );
+    let a = eval_json(&f, &["--method", "adjoint"]);
+    let p = eval_json(&f, &["--method", "parameter-shift"]);
+    let d = eval_json(&f, &["--method", "finite-diff"]);
+    for (x, y) in nums(&a["gradient"]).iter().zip(nums(&p["gradient"])) {
+        assert!((x - y).abs() < 1e-12);
+    }
+    for (x, y) in nums(&a["gradient"]).iter().zip(nums(&d["gradient"])) {
+        assert!((x - y).abs() < 1e-8);
+    }
+    let s1 = eval_json(&f, &["--shots", "4000", "--seed", "9"]);
+    let s2 = eval_json(&f, &["--shots", "4000", "--seed", "9"]);
+    assert_eq!(s1, s2, "same seed, same output");
+    assert_eq!(s1["method"], "parameter-shift");
+    // 5 sigma of a +-1 estimate over 4000 shots, 2 terms.
+    assert!(
+        (s1["expectation"].as_f64().unwrap() - a["expectation"].as_f64().unwrap()).abs()
+            < 5.0 * 1.5 / 4000f64.sqrt()
+    );
+    let out = qsac(&[
+        "circuit",
+        "eval",
+        f.to_str().unwrap(),
+        "--method",
+        "adjoint",
+        "--shots",
+        "10",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn bad_files_exit_2_and_name_the_field() {
+    let cases = [
+        (
+            r#"{"qubits": 2, "ops": [{"gate": "h", "wires": [0]}, {"gate": "hadamard", "wires": [0]}]}"#,
+            "ops[1].gate: unknown gate `hadamard`",
+        ),
+        (
+            r#"{"qubits": 2, "ops": [{"gate": "h", "wires": [3]}]}"#,
+            "ops[0].wires[0]: wire 3 out of range for 2 qubits",
+        ),
+        (
+            r#"{"qubits": 2, "ops": [{"gate": "swap", "wires": [0]}]}"#,
+            "ops[0].wires: gate swap acts on 2 wire(s), got 1",
+        ),
+        (
+            r#"{"qubits": 2, "params": [0.1], "ops": [{"gate": "ry", "wires": [0], "param": 4}]}"#,
+            "ops[0].param: parameter index 4 out of range",
+        ),
+        (
+            r#"{"qubits": 2, "params": [0.1], "ops": [{"gate": "ry", "wires": [0], "angle": 1e999}]}"#,
+            "ops[0]: angle: not a finite number",
+        ),
+        (
+            r#"{"qubits": 2, "params": [1e999], "ops": []}"#,
+            "params[0]: not a finite number",
+        ),
+        (
+            r#"{"qubits": 2, "ops": [{"gate": "h", "wires": [0]}"#,
+            "invalid circuit file",
+        ),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let f = write(&format!("bad{i}.json"), text);
+        let out = qsac(&["circuit", "eval", f.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{text}: {err}");
+        assert!(err.contains(want), "expected `{want}` in `{err}`");
+        assert!(!err.contains("panicked"));
+    }
+    let out = qsac(&["circuit", "eval", "/nonexistent/qsac.json"]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn qasm_export_prints_bound_angles() {
+    let f = write("qasm.json", CLOSED);
+    let out = qsac(&["circuit", "qasm", f.to_str().unwrap()]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.starts_with("OPENQASM 2.0;\ninclude \"qelib1.inc\";\nqreg q[2];\n"),
+        "{text}"
+    );
+    assert!(
+        text.contains("rx(0.3) q[0];\nry(0.5) q[1];\nrz(1.1) q[1];\n"),
+        "{text}"
+    );
+}
