@@ -291,12 +291,34 @@ impl Gate {
         Gate::ALL.into_iter().find(|g| g.name() == name)
     }
 
-    /// The OpenQASM 2.0 name (qelib1.inc as shipped with Qiskit; `ryy` is defined by the
-    /// exporter because qelib1.inc lacks it).
+    /// The OpenQASM 2.0 name. `p` is written `u1` (same matrix), the name in the original
+    /// qelib1.inc that Qiskit's `qasm2` loader ships.
     pub fn qasm_name(self) -> &'static str {
-        // All names coincide with the JSON names; kept as its own column so that a gate whose
-        // names differ needs one edit here.
-        self.name()
+        match self {
+            Gate::P => "u1",
+            g => g.name(),
+        }
+    }
+
+    /// A `gate` definition for the exported file's header when qelib1.inc (the original,
+    /// as shipped by Qiskit's `qasm2` loader) lacks the gate. Exact, except `sx` which is
+    /// `sdg h sdg` up to the global phase `e^{iπ/4}` (invisible to expectations).
+    pub fn qasm_definition(self) -> Option<&'static str> {
+        use Gate::*;
+        match self {
+            Sx => Some("gate sx a { sdg a; h a; sdg a; }"),
+            Swap => Some("gate swap a,b { cx a,b; cx b,a; cx a,b; }"),
+            Crx => Some(
+                "gate crx(theta) a,b { u1(pi/2) b; cx a,b; u3(-theta/2,0,0) b; cx a,b; u3(theta/2,-pi/2,0) b; }",
+            ),
+            Cry => Some("gate cry(theta) a,b { ry(theta/2) b; cx a,b; ry(-theta/2) b; cx a,b; }"),
+            Rxx => Some("gate rxx(theta) a,b { h a; h b; cx a,b; rz(theta) b; cx a,b; h a; h b; }"),
+            Ryy => Some(
+                "gate ryy(theta) a,b { rx(pi/2) a; rx(pi/2) b; cx a,b; rz(theta) b; cx a,b; rx(-pi/2) a; rx(-pi/2) b; }",
+            ),
+            Rzz => Some("gate rzz(theta) a,b { cx a,b; rz(theta) b; cx a,b; }"),
+            _ => None,
+        }
     }
 
     /// Number of wires.

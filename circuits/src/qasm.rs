@@ -1,8 +1,9 @@
 //! OpenQASM 2.0 export of a circuit with its angles bound to numbers (the path to real
 //! hardware), and import of the same subset: one `qreg`, the gates of [`Gate`] by their QASM
-//! names (`u1` is read as `p`), angle expressions with `pi`, `+ - * /` and parentheses;
-//! `creg`, `barrier` and `measure` are skipped, as are `gate` definitions (the exporter defines
-//! `ryy`, which Qiskit's qelib1.inc lacks). Numbers are written with Rust's shortest
+//! names ([`Gate::qasm_name`]; `p` is accepted for `u1`), angle expressions with `pi`,
+//! `+ - * /` and parentheses; `creg`, `barrier` and `measure` are skipped, as are `gate`
+//! definitions (the exporter writes [`Gate::qasm_definition`] for the gates the original
+//! qelib1.inc lacks, so Qiskit's `qasm2.loads` reads the file). Numbers are written with Rust's shortest
 //! round-trip formatting, so export then import reproduces every angle bit for bit.
 
 use crate::circuit::{Angle, Circuit};
@@ -19,15 +20,17 @@ pub enum QasmError {
     Circuit(#[from] CircuitError),
 }
 
-/// `ryy` in qelib1 gates (Qiskit's definition; exact, no global phase).
-const RYY_DEF: &str = "gate ryy(theta) a,b { rx(pi/2) a; rx(pi/2) b; cx a,b; rz(theta) b; cx a,b; rx(-pi/2) a; rx(-pi/2) b; }\n";
-
 /// Export with angles bound to `params` and one sample's `inputs`.
 pub fn export(circ: &Circuit, params: &[f64], inputs: &[f64]) -> Result<String, CircuitError> {
     let bound = circ.bind(params, inputs)?;
     let mut s = String::from("OPENQASM 2.0;\ninclude \"qelib1.inc\";\n");
-    if bound.ops().iter().any(|o| o.gate == Gate::Ryy) {
-        s.push_str(RYY_DEF);
+    for g in Gate::ALL {
+        if let Some(def) = g.qasm_definition()
+            && bound.ops().iter().any(|o| o.gate == g)
+        {
+            s.push_str(def);
+            s.push('\n');
+        }
     }
     let _ = writeln!(s, "qreg q[{}];", bound.n_qubits());
     for op in bound.ops() {
@@ -101,7 +104,7 @@ pub fn import(text: &str) -> Result<Circuit, QasmError> {
             .as_mut()
             .ok_or_else(|| err("gate before qreg".into()))?;
         let gate = match head {
-            "u1" => Gate::P,
+            "p" => Gate::P,
             h => Gate::ALL
                 .into_iter()
                 .find(|g| g.qasm_name() == h)
@@ -302,6 +305,10 @@ mod tests {
     fn imports_expressions_and_reports_lines() {
         let c = import("OPENQASM 2.0;\ninclude \"qelib1.inc\";\nqreg r[2];\ncreg c[2];\nu1(-pi/2) r[0];\nrx(2*(pi-1)+1e-3) r[1];\ncx r[0],r[1];\nmeasure r[0] -> c[0];\n").unwrap();
         assert_eq!(c.ops()[0].gate, Gate::P);
+        assert_eq!(
+            import("qreg q[1]; p(0.5) q[0];").unwrap().ops()[0].gate,
+            Gate::P
+        );
         assert_eq!(
             c.ops()[0].angles,
             vec![Angle::Const(-std::f64::consts::FRAC_PI_2)]
