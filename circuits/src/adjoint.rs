@@ -11,7 +11,7 @@
 
 use crate::circuit::{Angle, Circuit};
 use crate::error::CircuitError;
-use crate::kernels::{self, Parallelism};
+use crate::kernels::{self, Parallelism, PreparedGate};
 use crate::observable::{self, Observable};
 use crate::simulate::{self, ExpectationGradient};
 use qsac_autodiff::{Scalar, StateBatch};
@@ -33,7 +33,8 @@ pub fn sweep<T: Scalar>(
     let mut tmp = vec![T::zero(); batch];
     for op in circ.ops().iter().rev() {
         let a = op.resolve(params, inputs, ni, batch);
-        kernels::apply_gate_inverse(&mut psi, op.gate, &op.wires, &a, par);
+        let inv = PreparedGate::inverse(op.gate, &a, batch);
+        inv.apply(&mut psi, &op.wires, par);
         for (k, angle) in op.angles.iter().enumerate() {
             let (target, stride, offset) = match *angle {
                 Angle::Const(_) => continue,
@@ -46,7 +47,7 @@ pub fn sweep<T: Scalar>(
                 target[b * stride + offset] += v;
             }
         }
-        kernels::apply_gate_inverse(&mut lam, op.gate, &op.wires, &a, par);
+        inv.apply(&mut lam, &op.wires, par);
     }
     (d_params, d_inputs)
 }

@@ -177,9 +177,13 @@ pub fn contract<T: Scalar, C: Coef<T>, const N: usize, const D: usize>(
 ) {
     let n = acc.len();
     let m = m.fit(n);
-    for b in 0..n {
-        let mut s = T::zero();
-        for r in 0..D {
+    let acc = &mut acc[..n];
+    let lam = lam.map(|(r, i)| (&r[..n], &i[..n]));
+    let psi = psi.map(|(r, i)| (&r[..n], &i[..n]));
+    // Row by row, so that each inner loop is a plain unit-stride loop over the batch.
+    for r in 0..D {
+        let (lr, li) = lam[r];
+        for b in 0..n {
             let (mut vr, mut vi) = (T::zero(), T::zero());
             for c in 0..D {
                 let (mr, mi) = (m.re[D * r + c].at(b), m.im[D * r + c].at(b));
@@ -187,8 +191,7 @@ pub fn contract<T: Scalar, C: Coef<T>, const N: usize, const D: usize>(
                 vr += mr * pr - mi * pi;
                 vi += mr * pi + mi * pr;
             }
-            s += lam[r].0[b] * vr + lam[r].1[b] * vi;
+            acc[b] += lr[b] * vr + li[b] * vi;
         }
-        acc[b] += s;
     }
 }

@@ -112,6 +112,35 @@ fn lane_mat<'a, T: Scalar, const N: usize>(
     }
 }
 
+/// A gate's matrix evaluated once for a batch (one `f64` matrix, or one per sample), to
+/// apply to several states: the adjoint sweep uncomputes `ψ` and `λ` with one inverse.
+pub struct PreparedGate<T> {
+    structure: Structure,
+    inner: Prepared<T>,
+}
+
+impl<T: Scalar> PreparedGate<T> {
+    /// `gate(angles)` for `batch` samples.
+    pub fn new(gate: Gate, angles: &GateAngles, batch: usize) -> Self {
+        PreparedGate {
+            structure: gate.structure(),
+            inner: prepare(gate, angles, batch, |a| gate.matrix(a)),
+        }
+    }
+    /// `gate(angles)^† = gate(angles)^{-1}` for `batch` samples.
+    pub fn inverse(gate: Gate, angles: &GateAngles, batch: usize) -> Self {
+        PreparedGate {
+            structure: gate.structure(),
+            inner: prepare(gate, angles, batch, |a| gate.matrix(a).dagger()),
+        }
+    }
+    /// Apply to `wires` of `state` in place (`state.batch` must be the prepared batch for
+    /// per-sample matrices).
+    pub fn apply(&self, state: &mut StateBatch<T>, wires: &[usize], par: Parallelism) {
+        apply_prepared(state, self.structure, wires, &self.inner, par);
+    }
+}
+
 /// Apply `gate(angles)` to `wires` of every sample, in place.
 ///
 /// Panics if `wires` or `angles` do not fit the gate and the state (the circuit IR validates

@@ -1,0 +1,126 @@
+//! Circuit benchmarks: forward pass, adjoint gradient (the tape's VJP: one forward + one
+//! backward sweep) and parameter-shift gradient for the paper's circuits, the critic
+//! (8 qubits, 20 layers of data re-uploading) and the actor (6 qubits, 5 layers), at batch 1
+//! and 256, f32 and f64 (parameter shift in f64 only).
+//!
+//! Run: `cargo bench --bench circuits` (add a filter, e.g. `-- forward`). Parameter shift on
+//! the critic at batch 256 costs ~1300 forward passes per gradient; it is skipped unless
+//! `QSAC_BENCH_SLOW=1`.
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use qsac_autodiff::Scalar;
+use qsac_circuits::{Circuit, Observable, Parallelism, adjoint, shift, simulate, templates};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::hint::black_box;
+use std::time::Duration;
+
+struct Case {
+    name: &'static str,
+    circ: Circuit,
+}
+
+fn cases() -> Vec<Case> {
+    vec![
+        Case {
+            name: "critic_8q_20l",
+            circ: templates::reuploading(8, 20),
+        },
+        Case {
+            name: "actor_6q_5l",
+            circ: templates::reuploading(6, 5),
+        },
+    ]
+}
+
+fn args<T: Scalar>(c: &Circuit, batch: usize) -> (Vec<T>, Vec<T>, Vec<T>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut v = |n: usize| {
+        (0..n)
+            .map(|_| T::from_f64(rng.random_range(-1.0..1.0)))
+            .collect::<Vec<T>>()
+    };
+    (
+        v(c.n_params()),
+        v(batch * c.n_inputs()),
+        v(batch * c.n_qubits()),
+    )
+}
+
+fn bench_forward_adjoint<T: Scalar>(cr: &mut Criterion) {
+    let mut g = cr.benchmark_group(format!("circuits_{}", T::NAME));
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(500));
+    for case in cases() {
+        for batch in [1usize, 256] {
+            let (p, x, up) = args::<T>(&case.circ, batch);
+            let id = format!("{}/b{batch}", case.name);
+            g.bench_function(BenchmarkId::new("forward", &id), |b| {
+                b.iter(|| {
+                    simulate::z_expectations(
+                        black_box(&case.circ),
+                        &p,
+                        &x,
+                        batch,
+                        Parallelism::Serial,
+                    )
+                    .unwrap()
+                })
+            });
+            g.bench_function(BenchmarkId::new("adjoint", &id), |b| {
+                b.iter(|| {
+                    adjoint::vjp_z(
+                        black_box(&case.circ),
+                        &p,
+                        &x,
+                        batch,
+                        &up,
+                        Parallelism::Serial,
+                    )
+                    .unwrap()
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+fn bench_shift(cr: &mut Criterion) {
+    let slow = std::env::var("QSAC_BENCH_SLOW").is_ok_and(|v| v == "1");
+    let mut g = cr.benchmark_group("circuits_f64");
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(3))
+        .warm_up_time(Duration::from_millis(200));
+    for case in cases() {
+        let obs = Observable::sum_z(case.circ.n_qubits());
+        for batch in [1usize, 256] {
+            if batch == 256 && case.name.starts_with("critic") && !slow {
+                continue;
+            }
+            let (p, x, _) = args::<f64>(&case.circ, batch);
+            let id = format!("{}/b{batch}", case.name);
+            g.bench_function(BenchmarkId::new("parameter_shift", &id), |b| {
+                b.iter(|| {
+                    shift::expectation_gradient(black_box(&case.circ), &obs, &p, &x, batch, None)
+                        .unwrap()
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+fn all(c: &mut Criterion) {
+    bench_forward_adjoint::<f32>(c);
+    bench_forward_adjoint::<f64>(c);
+    bench_shift(c);
+}
+
+criterion_group! {
+    name = benches;
+    // Plots need system fonts (plotters); the numbers are what matter here.
+    config = Criterion::default().without_plots();
+    targets = all
+}
+criterion_main!(benches);
