@@ -17,6 +17,10 @@
 //! assert_eq!(g.d_params.len(), circ.n_params());
 //! ```
 
+// Kernels index several arrays with one batch index on purpose (it keeps loops unit-stride
+// and easy to vectorise); iterator zips of six arrays would read worse.
+#![allow(clippy::needless_range_loop)]
+
 pub mod adjoint;
 pub mod circuit;
 pub mod error;

@@ -108,7 +108,7 @@ pub fn sampled_expectation<T: Scalar, R: Rng + ?Sized>(
             let sum: i64 = sample_indices(&rot, b, shots, rng)
                 .into_iter()
                 .map(|k| {
-                    if (k & mask).count_ones() % 2 == 0 {
+                    if (k & mask).count_ones().is_multiple_of(2) {
                         1
                     } else {
                         -1

@@ -19,7 +19,7 @@ fn qsac(args: &[&str]) -> Output {
         .unwrap()
 }
 
-fn eval_json(file: &PathBuf, extra: &[&str]) -> serde_json::Value {
+fn eval_json(file: &std::path::Path, extra: &[&str]) -> serde_json::Value {
     let mut args = vec!["circuit", "eval", file.to_str().unwrap()];
     args.extend_from_slice(extra);
     let out = qsac(&args);

@@ -55,6 +55,7 @@ impl GateAngles {
 
 /// A matrix ready for the cores: one `f64` matrix, or `T` entries per sample
 /// (entry-major, batch innermost: `re[e * batch + b]`).
+#[allow(clippy::large_enum_variant)] // one per gate application, never stored in bulk
 enum Prepared<T> {
     Shared(Matrix),
     PerSample { re: Vec<T>, im: Vec<T> },
