@@ -1,3 +1,4 @@
 //! The one integration-test binary: cross-crate agreement tests and CLI tests, one module per
 //! area.
 mod env;
+mod circuit_cli;
