@@ -72,6 +72,54 @@ impl<T: Scalar> StateBatch<T> {
             .sum()
     }
 
+    /// All-zero amplitudes of the same shape (a gradient's starting value).
+    pub fn zeros_like(&self) -> Self {
+        Self::zeros(self.n_qubits, self.batch)
+    }
+
+    /// `self += other`, amplitude by amplitude, on re and im: gradient accumulation at fan-out.
+    #[track_caller]
+    pub fn add_assign(&mut self, other: &Self) {
+        assert_eq!(
+            (self.n_qubits, self.batch),
+            (other.n_qubits, other.batch),
+            "StateBatch::add_assign shape mismatch"
+        );
+        for (a, &b) in self.re.iter_mut().zip(&other.re) {
+            *a += b;
+        }
+        for (a, &b) in self.im.iter_mut().zip(&other.im) {
+            *a += b;
+        }
+    }
+
+    /// Multiply every amplitude by the real `s`.
+    pub fn scale(&mut self, s: T) {
+        for a in self.re.iter_mut().chain(self.im.iter_mut()) {
+            *a *= s;
+        }
+    }
+
+    /// Bytes held by the amplitude buffers (memory accounting on the tape).
+    pub fn nbytes(&self) -> usize {
+        (self.re.len() + self.im.len()) * std::mem::size_of::<T>()
+    }
+
+    /// Largest absolute difference over all re and im parts (tests).
+    #[track_caller]
+    pub fn max_abs_diff(&self, other: &Self) -> T {
+        assert_eq!(
+            (self.n_qubits, self.batch),
+            (other.n_qubits, other.batch),
+            "StateBatch::max_abs_diff shape mismatch"
+        );
+        self.re
+            .iter()
+            .zip(&other.re)
+            .chain(self.im.iter().zip(&other.im))
+            .fold(T::zero(), |m, (&a, &b)| m.max((a - b).abs()))
+    }
+
     /// Sample `b` as a vector of (re, im) pairs, basis index order.
     pub fn sample(&self, b: usize) -> Vec<(T, T)> {
         (0..self.dim()).map(|k| self.amp(k, b)).collect()

@@ -1,0 +1,155 @@
+//! Matrix product through faer, and the parallelism choice for it.
+
+use crate::tape::{BackwardCtx, Op, Tape, Var};
+use crate::{Scalar, Tensor};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+/// How the tape's matrix products use threads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum MatmulPar {
+    /// Single thread for small products, rayon's pool for products of at least
+    /// [`MatmulPar::AUTO_THRESHOLD`] multiply-adds.
+    #[default]
+    Auto,
+    /// Always single-threaded (deterministic timing, many small independent jobs).
+    Seq,
+    /// Always rayon with this many threads (0: the pool's size).
+    Rayon(usize),
+}
+
+impl MatmulPar {
+    /// `m * n * k` from which `Auto` goes parallel.
+    pub const AUTO_THRESHOLD: usize = 1 << 22;
+
+    fn par(self, m: usize, n: usize, k: usize) -> Par {
+        match self {
+            MatmulPar::Seq => Par::Seq,
+            MatmulPar::Rayon(t) => Par::rayon(t),
+            MatmulPar::Auto if m * n * k >= Self::AUTO_THRESHOLD => Par::rayon(0),
+            MatmulPar::Auto => Par::Seq,
+        }
+    }
+}
+
+#[inline]
+fn view<T: Scalar>(t: &Tensor<T>) -> MatRef<'_, T> {
+    MatRef::from_row_major_slice(t.data(), t.rows(), t.cols())
+}
+
+/// `dst (+)= a * b` for faer views (either may be a transposed view).
+pub(crate) fn gemm<T: Scalar>(
+    dst: &mut Tensor<T>,
+    accumulate: bool,
+    a: MatRef<'_, T>,
+    b: MatRef<'_, T>,
+    par: MatmulPar,
+) {
+    let (m, n) = dst.shape();
+    let k = a.ncols();
+    let p = par.par(m, n, k);
+    let d = MatMut::from_row_major_slice_mut(dst.data_mut(), m, n);
+    let beta = if accumulate {
+        Accum::Add
+    } else {
+        Accum::Replace
+    };
+    matmul(d, beta, a, b, T::one(), p);
+}
+
+/// Plain product of two tensors (no tape): `a (m x k) * b (k x n)`.
+#[track_caller]
+pub fn matmul_tensors<T: Scalar>(a: &Tensor<T>, b: &Tensor<T>, par: MatmulPar) -> Tensor<T> {
+    assert_eq!(
+        a.cols(),
+        b.rows(),
+        "matmul: {}x{} times {}x{}",
+        a.rows(),
+        a.cols(),
+        b.rows(),
+        b.cols()
+    );
+    let mut out = Tensor::zeros(a.rows(), b.cols());
+    gemm(&mut out, false, view(a), view(b), par);
+    out
+}
+
+impl<T: Scalar> Tape<T> {
+    /// `C = A B` for `A: m x k`, `B: k x n`. Panics on mismatched inner sizes.
+    ///
+    /// Backward: `dA = G B^T`, `dB = A^T G`, each computed only if needed.
+    #[track_caller]
+    pub fn matmul(&mut self, a: Var, b: Var) -> Var {
+        let out = matmul_tensors(self.tensor(a), self.tensor(b), self.matmul_par());
+        self.record(
+            out,
+            &[a, b],
+            MatmulOp {
+                par: self.matmul_par(),
+            },
+        )
+    }
+}
+
+struct MatmulOp {
+    par: MatmulPar,
+}
+
+impl<T: Scalar> Op<T> for MatmulOp {
+    fn name(&self) -> &'static str {
+        "matmul"
+    }
+    fn backward(&mut self, ctx: &mut BackwardCtx<'_, T>) {
+        let g = ctx.output_grad_tensor();
+        let a = ctx.input_tensor(0);
+        let b = ctx.input_tensor(1);
+        let ga = ctx.needs_grad(0).then(|| {
+            let mut ga = Tensor::zeros(a.rows(), a.cols());
+            gemm(&mut ga, false, view(g), view(b).transpose(), self.par);
+            ga
+        });
+        let gb = ctx.needs_grad(1).then(|| {
+            let mut gb = Tensor::zeros(b.rows(), b.cols());
+            gemm(&mut gb, false, view(a).transpose(), view(g), self.par);
+            gb
+        });
+        if let Some(ga) = ga {
+            ctx.accumulate(0, ga);
+        }
+        if let Some(gb) = gb {
+            ctx.accumulate(1, gb);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gradcheck::uniform_tensor;
+    use crate::ops::test_util::{check, shapes};
+
+    #[test]
+    fn matmul_matches_naive_product() {
+        let a = uniform_tensor(7, 5, -1.0, 1.0, 3);
+        let b = uniform_tensor(5, 4, -1.0, 1.0, 4);
+        let c = matmul_tensors(&a, &b, MatmulPar::Seq);
+        for i in 0..7 {
+            for j in 0..4 {
+                let naive: f64 = (0..5).map(|k| a.get(i, k) * b.get(k, j)).sum();
+                assert!((c.get(i, j) - naive).abs() < 1e-14);
+            }
+        }
+        let cp = matmul_tensors(&a, &b, MatmulPar::Rayon(2));
+        assert!(cp.max_abs_diff(&c) < 1e-14);
+    }
+
+    #[test]
+    fn gradcheck_matmul_random_shapes() {
+        for (i, (m, k)) in shapes(11, 6).into_iter().enumerate() {
+            let n = 1 + i % 4;
+            let a = uniform_tensor(m, k, -1.0, 1.0, 100 + i as u64);
+            let b = uniform_tensor(k, n, -1.0, 1.0, 200 + i as u64);
+            check(|t, v| t.matmul(v[0], v[1]), vec![a.into(), b.into()]);
+        }
+    }
+}
