@@ -136,4 +136,40 @@ mod tests {
         let y = m.forward(&mut tape, v);
         assert_eq!(tape.tensor(y), &m.infer(&x));
     }
+
+    #[test]
+    fn fits_a_smooth_1d_regression() {
+        use crate::optim::{Adam, AdamConfig};
+        // y = sin(2x) on 64 points of [-2, 2], full batch, f32 (training precision).
+        let n = 64;
+        let x = Tensor::<f32>::from_fn(n, 1, |r, _| -2.0 + 4.0 * r as f32 / (n - 1) as f32);
+        let y = x.map(|x| (2.0 * x).sin());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
+        let mut m = Mlp::<f32>::new(
+            &[1, 32, 32, 1],
+            Activation::Tanh,
+            Activation::Identity,
+            &mut rng,
+        )
+        .unwrap();
+        let cfg = AdamConfig {
+            lr: 1e-2,
+            ..AdamConfig::default()
+        };
+        let mut opt = Adam::new(m.params(), cfg);
+        let mut losses = Vec::new();
+        for _ in 0..1500 {
+            let mut tape = Tape::new();
+            let xv = tape.constant(x.clone());
+            let yv = tape.constant(y.clone());
+            let pred = m.forward(&mut tape, xv);
+            let loss = tape.mse(pred, yv);
+            losses.push(tape.tensor(loss).item());
+            let g = tape.backward(loss).unwrap();
+            opt.step(m.params_mut(), &g);
+        }
+        let (first, last) = (losses[0], *losses.last().unwrap());
+        eprintln!("mlp fit: loss {first} -> {last} ({}x)", first / last);
+        assert!(first / last >= 100.0, "loss {first} -> {last}");
+    }
 }
