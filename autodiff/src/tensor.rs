@@ -226,10 +226,20 @@ impl<T: Scalar> Tensor<T> {
 
     /// Sum `self` down to shape `(rows, cols)`, where each target dimension is either equal
     /// or 1: the one place where broadcast gradients are reduced back to their source shape.
+    /// Returns `self` unchanged (no copy) when the shapes already agree.
     #[track_caller]
     pub fn sum_to_shape(self, rows: usize, cols: usize) -> Self {
         if self.shape() == (rows, cols) {
             return self;
+        }
+        self.reduced_to(rows, cols)
+    }
+
+    /// [`Tensor::sum_to_shape`] from a borrow (copies when the shapes agree).
+    #[track_caller]
+    pub fn reduced_to(&self, rows: usize, cols: usize) -> Self {
+        if self.shape() == (rows, cols) {
+            return self.clone();
         }
         assert!(
             (rows == self.rows || rows == 1) && (cols == self.cols || cols == 1),

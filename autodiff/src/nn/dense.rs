@@ -54,8 +54,7 @@ impl Dense {
     pub fn forward<T: Scalar>(&self, tape: &mut Tape<T>, store: &ParamStore<T>, x: Var) -> Var {
         let w = tape.param(store, self.weight);
         let b = tape.param(store, self.bias);
-        let xw = tape.matmul(x, w);
-        tape.add(xw, b)
+        tape.linear(x, w, b)
     }
 
     /// Number of scalars: `in * out + out`.
@@ -88,15 +87,12 @@ mod tests {
 
     #[test]
     fn gradcheck_dense_against_weights_and_input() {
-        // The layer as a function of (x, W, b), all three checked.
+        // The layer's op (`linear`) as a function of (x, W, b), all three checked.
         let x = uniform_tensor(4, 3, -1.0, 1.0, 1);
         let w = uniform_tensor(3, 5, -1.0, 1.0, 2);
         let b = uniform_tensor(1, 5, -1.0, 1.0, 3);
         check(
-            |t, v| {
-                let xw = t.matmul(v[0], v[1]);
-                t.add(xw, v[2])
-            },
+            |t, v| t.linear(v[0], v[1], v[2]),
             vec![x.into(), w.into(), b.into()],
         );
     }

@@ -242,11 +242,7 @@ impl<T: Scalar> Op<T> for AddSub {
         let sa = ctx.input_tensor(0).shape();
         let sb = ctx.input_tensor(1).shape();
         let gb = ctx.needs_grad(1).then(|| {
-            let mut gb = if sb == ctx.output_grad_tensor().shape() {
-                ctx.output_grad_tensor().clone()
-            } else {
-                ctx.output_grad_tensor().clone().sum_to_shape(sb.0, sb.1)
-            };
+            let mut gb = ctx.output_grad_tensor().reduced_to(sb.0, sb.1);
             if self.sign < 0.0 {
                 gb.scale(-T::one());
             }

@@ -1,4 +1,5 @@
-//! Matrix product through faer, and the parallelism choice for it.
+//! Matrix products through faer (plain and the fused dense layer), and the parallelism
+//! choice for them.
 
 use crate::tape::{BackwardCtx, Op, Tape, Var};
 use crate::{Scalar, Tensor};
@@ -91,6 +92,66 @@ impl<T: Scalar> Tape<T> {
     }
 }
 
+impl<T: Scalar> Tape<T> {
+    /// Fused dense layer `Y = X W + b` for `X: m x k`, `W: k x n`, bias `b: 1 x n` (fused
+    /// because the MLP bench showed the separate bias pass and its gradient copy).
+    ///
+    /// Backward: `dX = G W^T`, `dW = X^T G`, `db = sum over rows of G`.
+    #[track_caller]
+    pub fn linear(&mut self, x: Var, w: Var, b: Var) -> Var {
+        let (tx, tw, tb) = (self.tensor(x), self.tensor(w), self.tensor(b));
+        assert!(
+            tx.cols() == tw.rows() && tb.shape() == (1, tw.cols()),
+            "linear: x {}x{}, w {}x{}, b {}x{} (need x: m x k, w: k x n, b: 1 x n)",
+            tx.rows(),
+            tx.cols(),
+            tw.rows(),
+            tw.cols(),
+            tb.rows(),
+            tb.cols()
+        );
+        let (m, n) = (tx.rows(), tw.cols());
+        let mut out = Vec::with_capacity(m * n);
+        for _ in 0..m {
+            out.extend_from_slice(tb.data());
+        }
+        let mut out = Tensor::from_vec(m, n, out).expect("m * n");
+        gemm(&mut out, true, view(tx), view(tw), self.matmul_par());
+        let par = self.matmul_par();
+        self.record(out, &[x, w, b], LinearOp { par })
+    }
+}
+
+struct LinearOp {
+    par: MatmulPar,
+}
+
+impl<T: Scalar> Op<T> for LinearOp {
+    fn name(&self) -> &'static str {
+        "linear"
+    }
+    fn backward(&mut self, ctx: &mut BackwardCtx<'_, T>) {
+        let g = ctx.output_grad_tensor();
+        let (x, w) = (ctx.input_tensor(0), ctx.input_tensor(1));
+        let gx = ctx.needs_grad(0).then(|| {
+            let mut gx = Tensor::zeros(x.rows(), x.cols());
+            gemm(&mut gx, false, view(g), view(w).transpose(), self.par);
+            gx
+        });
+        let gw = ctx.needs_grad(1).then(|| {
+            let mut gw = Tensor::zeros(w.rows(), w.cols());
+            gemm(&mut gw, false, view(x).transpose(), view(g), self.par);
+            gw
+        });
+        let gb = ctx.needs_grad(2).then(|| g.reduced_to(1, g.cols()));
+        for (i, gi) in [gx, gw, gb].into_iter().enumerate() {
+            if let Some(gi) = gi {
+                ctx.accumulate(i, gi);
+            }
+        }
+    }
+}
+
 struct MatmulOp {
     par: MatmulPar,
 }
@@ -141,6 +202,33 @@ mod tests {
         }
         let cp = matmul_tensors(&a, &b, MatmulPar::Rayon(2));
         assert!(cp.max_abs_diff(&c) < 1e-14);
+    }
+
+    #[test]
+    fn gradcheck_linear_random_shapes() {
+        for (i, (m, k)) in shapes(13, 6).into_iter().enumerate() {
+            let n = 1 + i % 4;
+            let x = uniform_tensor(m, k, -1.0, 1.0, 300 + i as u64);
+            let w = uniform_tensor(k, n, -1.0, 1.0, 400 + i as u64);
+            let b = uniform_tensor(1, n, -1.0, 1.0, 500 + i as u64);
+            check(
+                |t, v| t.linear(v[0], v[1], v[2]),
+                vec![x.into(), w.into(), b.into()],
+            );
+        }
+    }
+
+    #[test]
+    fn linear_equals_matmul_plus_bias() {
+        let x = uniform_tensor(6, 4, -1.0, 1.0, 1);
+        let w = uniform_tensor(4, 3, -1.0, 1.0, 2);
+        let b = uniform_tensor(1, 3, -1.0, 1.0, 3);
+        let mut t = Tape::<f64>::no_grad();
+        let (xv, wv, bv) = (t.constant(x), t.constant(w), t.constant(b));
+        let fused = t.linear(xv, wv, bv);
+        let mm = t.matmul(xv, wv);
+        let sep = t.add(mm, bv);
+        assert!(t.tensor(fused).max_abs_diff(t.tensor(sep)) < 1e-15);
     }
 
     #[test]
