@@ -22,6 +22,10 @@ fn step(m: &Mlp<f32>, x: &Tensor<f32>, y: &Tensor<f32>, par: MatmulPar) -> f32 {
 }
 
 fn bench_mlp(c: &mut Criterion) {
+    // As the qsac binary does at startup (see qsac_autodiff::alloc); without it glibc returns
+    // each step's buffers to the kernel and page-faults them back (about 30% here).
+    let tuned = qsac_autodiff::alloc::tune_malloc_for_tapes();
+    eprintln!("malloc tuned for tapes: {tuned}");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let m = Mlp::<f32>::new(
         &[8, 256, 256, 1],

@@ -15,6 +15,7 @@
 //! [`tensor`], [`state`], [`ops`] (built-in ops as `Tape` methods), [`gradcheck`], [`params`]
 //! (parameters outside the tape), [`nn`] (Dense, Mlp), [`optim`] (Adam, SGD, polyak).
 
+pub mod alloc;
 pub mod gradcheck;
 pub mod nn;
 pub mod ops;

@@ -279,6 +279,27 @@ mod tests {
     }
 
     #[test]
+    fn binding_copies_nothing_and_stepping_after_backward_copies_nothing() {
+        let mut s = ParamStore::<f64>::new();
+        let w = s.add("w", Tensor::full(3, 3, 0.5)).unwrap();
+        let ptr = s.get(w).data().as_ptr();
+        let mut tape = Tape::new();
+        let v = tape.param(&s, w);
+        assert!(tape.tensor(v).shares_buffer(s.get(w)));
+        let l = tape.sum(v);
+        let g = tape.backward(l).unwrap();
+        assert!(matches!(
+            tape.value(v),
+            Err(crate::TapeError::Released { .. })
+        ));
+        let mut opt = crate::optim::Sgd::new(&s, crate::optim::SgdConfig::new(0.1));
+        opt.step(&mut s, &g);
+        // Updated in place: the tape no longer holds the buffer. 0.5 - 0.1 * 1.
+        assert_eq!(s.get(w).data().as_ptr(), ptr);
+        assert!(s.get(w).data().iter().all(|&x| (x - 0.4).abs() < 1e-15));
+    }
+
+    #[test]
     fn param_bound_twice_sums_gradients_and_frozen_gets_none() {
         let mut s = ParamStore::<f64>::new();
         let w = s.add("w", Tensor::scalar(3.0)).unwrap();

@@ -54,6 +54,8 @@ pub enum TapeError {
     LossNotScalar { var: Var, what: String },
     #[error("backward was already run on this tape")]
     BackwardTwice,
+    #[error("{var} is a parameter; its tape view is released after backward (read the store)")]
+    Released { var: Var },
     #[error("this tape was made with Tape::no_grad and records no backward data")]
     NoGradTape,
 }
@@ -73,7 +75,12 @@ pub trait Op<T: Scalar>: 'static {
 
 enum Slot<T: Scalar> {
     Live(Value<T>),
-    Evicted { by: u32 },
+    Evicted {
+        by: u32,
+    },
+    /// A parameter's copy-on-write view, dropped after backward so an optimiser step on the
+    /// store does not copy the parameter.
+    Released,
 }
 
 /// Memory and size counters (for tests and depth-vs-memory measurements).
@@ -275,6 +282,7 @@ impl<T: Scalar> Tape<T> {
                     .copied()
                     .unwrap_or("pending op"),
             }),
+            Some(Slot::Released) => Err(TapeError::Released { var: x }),
         }
     }
 
@@ -333,6 +341,7 @@ impl<T: Scalar> Tape<T> {
                     s.live_state_values += v.is_state() as usize;
                 }
                 Slot::Evicted { .. } => s.evicted_values += 1,
+                Slot::Released => {}
             }
         }
         s
@@ -349,7 +358,9 @@ impl<T: Scalar> Tape<T> {
     }
 
     /// Reverse-mode sweep from the scalar `loss`: returns the gradients of every leaf that
-    /// asked for one (`leaf_with_grad`, parameters). Fan-out gradients are summed.
+    /// asked for one (`leaf_with_grad`, parameters). Fan-out gradients are summed. Afterwards
+    /// the tape's views of bound parameters are released (so stepping the store copies
+    /// nothing); other values stay readable.
     pub fn backward(&mut self, loss: Var) -> Result<Gradients<T>, TapeError> {
         if !self.grad_enabled {
             return Err(TapeError::NoGradTape);
@@ -410,6 +421,13 @@ impl<T: Scalar> Tape<T> {
             op.backward(&mut ctx);
         }
         kept.reverse();
+        for (slot, name) in self.values.iter_mut().zip(&self.names) {
+            if *name == "param" {
+                if let Slot::Live(v) = std::mem::replace(slot, Slot::Released) {
+                    self.live_bytes -= v.nbytes().min(self.live_bytes);
+                }
+            }
+        }
         Ok(Gradients {
             by_var: kept,
             params: std::mem::take(&mut self.param_cache),
@@ -459,6 +477,7 @@ impl<T: Scalar> BackwardCtx<'_, T> {
                 "backward of node {} ({}) needs Var({idx}), consumed by node {by} ({}) and not restored",
                 self.node, self.names[self.node], self.names[*by as usize]
             ),
+            Slot::Released => unreachable!("parameters are released only after backward"),
         }
     }
 

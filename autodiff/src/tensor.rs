@@ -1,11 +1,14 @@
 //! The real tensor of the tape: a dense 2-D matrix (batch x features), row-major.
 //!
 //! `data[r * cols + c]` is row `r`, column `c`. A scalar is a 1x1 tensor; a bias is 1 x n and
-//! broadcasts over rows (see `ops::elementwise`). Views into faer for matrix products live in
+//! broadcasts over rows (see `ops::elementwise`). The buffer is shared copy-on-write
+//! (`Arc`), so binding a parameter onto a tape or making a constant of an input costs no
+//! copy; a write to a shared buffer copies it first. Views into faer for matrix products live in
 //! `ops::matmul`; everything here is plain loops the compiler vectorises.
 
 use crate::Scalar;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Errors building a tensor from user data.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -26,11 +29,37 @@ pub enum TensorError {
 
 /// A dense row-major `rows x cols` matrix of `T`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(bound = "")]
+#[serde(bound = "", try_from = "TensorRepr<T>", into = "TensorRepr<T>")]
 pub struct Tensor<T: Scalar> {
     rows: usize,
     cols: usize,
+    data: Arc<Vec<T>>,
+}
+
+/// The serialised form: `{"rows": r, "cols": c, "data": [row-major]}`.
+#[derive(Serialize, Deserialize)]
+#[serde(bound = "")]
+struct TensorRepr<T: Scalar> {
+    rows: usize,
+    cols: usize,
     data: Vec<T>,
+}
+
+impl<T: Scalar> TryFrom<TensorRepr<T>> for Tensor<T> {
+    type Error = TensorError;
+    fn try_from(r: TensorRepr<T>) -> Result<Self, TensorError> {
+        Tensor::from_vec(r.rows, r.cols, r.data)
+    }
+}
+
+impl<T: Scalar> From<Tensor<T>> for TensorRepr<T> {
+    fn from(t: Tensor<T>) -> Self {
+        Self {
+            rows: t.rows,
+            cols: t.cols,
+            data: t.into_vec(),
+        }
+    }
 }
 
 impl<T: Scalar> Tensor<T> {
@@ -43,7 +72,11 @@ impl<T: Scalar> Tensor<T> {
                 len: data.len(),
             });
         }
-        Ok(Self { rows, cols, data })
+        Ok(Self {
+            rows,
+            cols,
+            data: Arc::new(data),
+        })
     }
 
     /// Build from nested rows (tests, small literals). All rows must have equal length.
@@ -63,7 +96,7 @@ impl<T: Scalar> Tensor<T> {
         Ok(Self {
             rows: rows.len(),
             cols,
-            data,
+            data: Arc::new(data),
         })
     }
 
@@ -77,7 +110,7 @@ impl<T: Scalar> Tensor<T> {
         Self {
             rows,
             cols,
-            data: vec![v; rows * cols],
+            data: Arc::new(vec![v; rows * cols]),
         }
     }
 
@@ -94,7 +127,11 @@ impl<T: Scalar> Tensor<T> {
                 data.push(f(r, c));
             }
         }
-        Self { rows, cols, data }
+        Self {
+            rows,
+            cols,
+            data: Arc::new(data),
+        }
     }
 
     #[inline]
@@ -124,11 +161,17 @@ impl<T: Scalar> Tensor<T> {
         &self.data
     }
     #[inline]
+    /// Mutable elements (copies the buffer first if it is shared).
     pub fn data_mut(&mut self) -> &mut [T] {
-        &mut self.data
+        Arc::make_mut(&mut self.data).as_mut_slice()
     }
+    /// The elements (copied only if the buffer is shared).
     pub fn into_vec(self) -> Vec<T> {
-        self.data
+        Arc::try_unwrap(self.data).unwrap_or_else(|shared| (*shared).clone())
+    }
+    /// Whether two tensors share one buffer (tests of copy-on-write).
+    pub fn shares_buffer(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.data, &other.data)
     }
     #[inline]
     pub fn get(&self, r: usize, c: usize) -> T {
@@ -136,7 +179,8 @@ impl<T: Scalar> Tensor<T> {
     }
     #[inline]
     pub fn set(&mut self, r: usize, c: usize, v: T) {
-        self.data[r * self.cols + c] = v;
+        let cols = self.cols;
+        self.data_mut()[r * cols + c] = v;
     }
     /// Row `r` as a slice.
     #[inline]
@@ -155,7 +199,7 @@ impl<T: Scalar> Tensor<T> {
         Self {
             rows: self.rows,
             cols: self.cols,
-            data: self.data.iter().map(|&x| f(x)).collect(),
+            data: Arc::new(self.data.iter().map(|&x| f(x)).collect()),
         }
     }
 
@@ -166,12 +210,13 @@ impl<T: Scalar> Tensor<T> {
         Self {
             rows: self.rows,
             cols: self.cols,
-            data: self
-                .data
-                .iter()
-                .zip(&other.data)
-                .map(|(&a, &b)| f(a, b))
-                .collect(),
+            data: Arc::new(
+                self.data
+                    .iter()
+                    .zip(other.data.iter())
+                    .map(|(&a, &b)| f(a, b))
+                    .collect(),
+            ),
         }
     }
 
@@ -179,14 +224,14 @@ impl<T: Scalar> Tensor<T> {
     #[track_caller]
     pub fn add_assign(&mut self, other: &Self) {
         assert_eq!(self.shape(), other.shape(), "add_assign shape mismatch");
-        for (a, &b) in self.data.iter_mut().zip(&other.data) {
+        for (a, &b) in self.data_mut().iter_mut().zip(other.data.iter()) {
             *a += b;
         }
     }
 
     /// `self *= s`.
     pub fn scale(&mut self, s: T) {
-        for a in &mut self.data {
+        for a in self.data_mut() {
             *a *= s;
         }
     }
@@ -207,7 +252,7 @@ impl<T: Scalar> Tensor<T> {
         assert_eq!(self.shape(), other.shape(), "max_abs_diff shape mismatch");
         self.data
             .iter()
-            .zip(&other.data)
+            .zip(other.data.iter())
             .fold(T::zero(), |m, (&a, &b)| m.max((a - b).abs()))
     }
 
@@ -216,11 +261,12 @@ impl<T: Scalar> Tensor<T> {
         Tensor {
             rows: self.rows,
             cols: self.cols,
-            data: self
-                .data
-                .iter()
-                .map(|x| U::from_f64(Scalar::to_f64(*x)))
-                .collect(),
+            data: Arc::new(
+                self.data
+                    .iter()
+                    .map(|x| U::from_f64(Scalar::to_f64(*x)))
+                    .collect(),
+            ),
         }
     }
 
@@ -247,19 +293,23 @@ impl<T: Scalar> Tensor<T> {
             self.rows,
             self.cols
         );
-        let mut out = Self::zeros(rows, cols);
+        let mut out = vec![T::zero(); rows * cols];
         for r in 0..self.rows {
             let ro = if rows == 1 { 0 } else { r };
             let src = self.row(r);
             if cols == 1 {
-                out.data[ro] += src.iter().copied().sum::<T>();
+                out[ro] += src.iter().copied().sum::<T>();
             } else {
-                for (o, &s) in out.data[ro * cols..(ro + 1) * cols].iter_mut().zip(src) {
+                for (o, &s) in out[ro * cols..(ro + 1) * cols].iter_mut().zip(src) {
                     *o += s;
                 }
             }
         }
-        out
+        Self {
+            rows,
+            cols,
+            data: Arc::new(out),
+        }
     }
 
     /// Repeat `self` (each dimension equal or 1) up to `(rows, cols)`.
@@ -297,6 +347,22 @@ mod tests {
                 cols: 3,
                 len: 5
             }
+        );
+    }
+
+    #[test]
+    fn clones_share_until_written() {
+        let a = Tensor::<f64>::full(2, 2, 1.0);
+        let mut b = a.clone();
+        assert!(a.shares_buffer(&b));
+        b.set(0, 0, 5.0);
+        assert!(!a.shares_buffer(&b));
+        assert_eq!((a.get(0, 0), b.get(0, 0)), (1.0, 5.0));
+        let json = serde_json::to_string(&b).unwrap();
+        assert_eq!(json, r#"{"rows":2,"cols":2,"data":[5.0,1.0,1.0,1.0]}"#);
+        assert_eq!(serde_json::from_str::<Tensor<f64>>(&json).unwrap(), b);
+        assert!(
+            serde_json::from_str::<Tensor<f64>>(r#"{"rows":2,"cols":2,"data":[1.0]}"#).is_err()
         );
     }
 
