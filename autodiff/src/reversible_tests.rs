@@ -84,9 +84,9 @@ impl Op<f64> for Readout {
         let s = ctx.input_value(0).state();
         let mut gs = s.zeros_like();
         for k in 0..s.dim() {
-            for b in 0..s.batch {
+            for (b, gb) in g.iter().enumerate() {
                 let i = k * s.batch + b;
-                let w = 2.0 * g[b] * (1 + k) as f64;
+                let w = 2.0 * gb * (1 + k) as f64;
                 gs.re[i] = w * s.re[i];
                 gs.im[i] = w * s.im[i];
             }

@@ -422,10 +422,10 @@ impl<T: Scalar> Tape<T> {
         }
         kept.reverse();
         for (slot, name) in self.values.iter_mut().zip(&self.names) {
-            if *name == "param" {
-                if let Slot::Live(v) = std::mem::replace(slot, Slot::Released) {
-                    self.live_bytes -= v.nbytes().min(self.live_bytes);
-                }
+            if *name == "param"
+                && let Slot::Live(v) = std::mem::replace(slot, Slot::Released)
+            {
+                self.live_bytes -= v.nbytes().min(self.live_bytes);
             }
         }
         Ok(Gradients {
@@ -598,5 +598,45 @@ impl<T: Scalar> Gradients<T> {
     pub fn take(&mut self, x: Var) -> Option<Value<T>> {
         let i = self.by_var.binary_search_by_key(&x, |(v, _)| *v).ok()?;
         Some(self.by_var.remove(i).1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backward_errors_name_the_problem() {
+        let mut t = Tape::<f64>::new();
+        let x = t.leaf_with_grad(Tensor::full(2, 3, 1.0));
+        let e = t.backward(x).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "backward needs a 1x1 tensor loss, Var(0) is a 2x3 tensor"
+        );
+        let l = t.sum(x);
+        t.backward(l).unwrap();
+        assert_eq!(t.backward(l).unwrap_err(), TapeError::BackwardTwice);
+        let mut n = Tape::<f64>::no_grad();
+        let c = n.leaf_with_grad(Tensor::scalar(1.0));
+        assert!(!n.requires_grad(c));
+        assert_eq!(n.backward(c).unwrap_err(), TapeError::NoGradTape);
+        assert!(matches!(
+            t.value(Var(99)),
+            Err(TapeError::UnknownVar { len: 2, .. })
+        ));
+    }
+
+    #[test]
+    fn untracked_ops_store_no_backward() {
+        // Constants only: no op boxes are kept, and the loss has no gradient path.
+        let mut t = Tape::<f64>::new();
+        let a = t.constant(Tensor::full(2, 2, 2.0));
+        let b = t.exp(a);
+        let l = t.sum(b);
+        assert!(t.ops.iter().all(Option::is_none));
+        assert!(!t.requires_grad(l));
+        let g = t.backward(l).unwrap();
+        assert!(g.get(a).is_none());
     }
 }

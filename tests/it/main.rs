@@ -1,2 +1,3 @@
 //! The one integration-test binary: cross-crate agreement tests and CLI tests, one module per
 //! area.
+mod autodiff;

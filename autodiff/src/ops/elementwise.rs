@@ -209,8 +209,7 @@ where
         let (a, b) = (ctx.input_tensor(0), ctx.input_tensor(1));
         let shape = g.shape();
         let partial = |d: &dyn Fn(T, T) -> T, src: &Tensor<T>| {
-            let full = zip_broadcast(a, b, shape, d);
-            let mut full = full;
+            let mut full = zip_broadcast(a, b, shape, d);
             for (x, &g) in full.data_mut().iter_mut().zip(g.data()) {
                 *x *= g;
             }

@@ -81,7 +81,7 @@ impl<T: Scalar> Adam<T> {
     pub fn step_with(&mut self, store: &mut ParamStore<T>, grads: &[Option<Tensor<T>>]) {
         assert_eq!(grads.len(), self.slots.len(), "Adam made for another store");
         let c = self.config;
-        let (b1, b2) = (T::from_f64(c.beta1), T::from_f64(c.beta2));
+        let b2 = T::from_f64(c.beta2);
         let w = T::from_f64(1.0 - c.beta1);
         let one_m_b2 = T::from_f64(1.0 - c.beta2);
         let wd = T::from_f64(c.weight_decay);
@@ -106,9 +106,8 @@ impl<T: Scalar> Adam<T> {
                 m[k] = m[k] + w * (gk - m[k]);
                 v[k] = v[k] * b2 + one_m_b2 * gk * gk;
                 let denom = v[k].sqrt() / bc2_sqrt + eps;
-                pd[k] = pd[k] + (-step_size) * m[k] / denom;
+                pd[k] += (-step_size) * m[k] / denom;
             }
-            let _ = b1;
         }
     }
 }
