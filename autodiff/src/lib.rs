@@ -13,7 +13,28 @@
 //!
 //! Layout: [`tape`] (engine, [`Op`] trait for other crates' ops), [`value`] (tensor or state),
 //! [`tensor`], [`state`], [`ops`] (built-in ops as `Tape` methods), [`gradcheck`], [`params`]
-//! (parameters outside the tape), [`nn`] (Dense, Mlp), [`optim`] (Adam, SGD, polyak).
+//! (parameters outside the tape), [`nn`] (Dense, Mlp), [`optim`] (Adam, SGD, polyak),
+//! [`alloc`] (opt-in allocator tuning for binaries).
+//!
+//! A training step: bind parameters, record, backward, step.
+//!
+//! ```
+//! use qsac_autodiff::nn::{Activation, Mlp, Module};
+//! use qsac_autodiff::optim::{Adam, AdamConfig};
+//! use qsac_autodiff::{Tape, Tensor};
+//! use rand::SeedableRng;
+//! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+//! let mut net = Mlp::<f32>::new(&[2, 16, 1], Activation::Relu, Activation::Identity, &mut rng)?;
+//! let mut adam = Adam::new(net.params(), AdamConfig::default());
+//! let (x, y) = (Tensor::full(4, 2, 0.5), Tensor::full(4, 1, 1.0));
+//! let mut tape = Tape::new();
+//! let (xv, yv) = (tape.constant(x), tape.constant(y));
+//! let pred = net.forward(&mut tape, xv);
+//! let loss = tape.mse(pred, yv);
+//! let grads = tape.backward(loss)?;
+//! adam.step(net.params_mut(), &grads);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 pub mod alloc;
 pub mod gradcheck;

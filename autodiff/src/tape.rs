@@ -146,7 +146,7 @@ impl<T: Scalar> Tape<T> {
         }
     }
 
-    /// Choose how matrix products on this tape use threads (default `MatmulPar::Auto`).
+    /// Choose how matrix products on this tape use threads (default `MatmulPar::Seq`).
     pub fn with_matmul_par(mut self, par: crate::ops::MatmulPar) -> Self {
         self.matmul_par = par;
         self
@@ -188,14 +188,11 @@ impl<T: Scalar> Tape<T> {
         name: &'static str,
         requires_grad: bool,
         keep_grad: bool,
+        consumed: bool,
     ) -> Var {
         let id = self.values.len();
         assert!(id < u32::MAX as usize, "tape overflow");
         self.add_bytes(value.nbytes());
-        let consumed = !self.pending_consumed.is_empty();
-        for v in self.pending_consumed.drain(..) {
-            debug_assert!(inputs.contains(&v), "consumed a value that is not an input");
-        }
         // Keep a consuming op even without gradients: backward must restore its input.
         let op = if self.grad_enabled && (requires_grad || consumed) {
             op
@@ -220,14 +217,14 @@ impl<T: Scalar> Tape<T> {
 
     /// A constant: no gradient flows into it.
     pub fn constant(&mut self, value: impl Into<Value<T>>) -> Var {
-        self.push_node(value.into(), &[], None, "constant", false, false)
+        self.push_node(value.into(), &[], None, "constant", false, false, false)
     }
 
     /// A leaf whose gradient `backward` returns (inputs such as actions for dQ/da, or
     /// anything to differentiate with respect to). On a `no_grad` tape it is a constant.
     pub fn leaf_with_grad(&mut self, value: impl Into<Value<T>>) -> Var {
         let g = self.grad_enabled;
-        self.push_node(value.into(), &[], None, "leaf", g, g)
+        self.push_node(value.into(), &[], None, "leaf", g, g, false)
     }
 
     /// Record an op's output. `value` is the forward result the caller computed from the
@@ -250,7 +247,26 @@ impl<T: Scalar> Tape<T> {
         }
         let rg = inputs.iter().any(|v| self.requires_grad[v.index()]);
         let name = op.name();
-        self.push_node(value, inputs, Some(op), name, rg, false)
+        let pending = std::mem::take(&mut self.pending_consumed);
+        for v in &pending {
+            assert!(
+                inputs.contains(v),
+                "{v} was taken with take_value but is not an input of the next recorded op ({name})"
+            );
+        }
+        let out = self.push_node(
+            value,
+            inputs,
+            Some(op),
+            name,
+            rg,
+            false,
+            !pending.is_empty(),
+        );
+        for v in pending {
+            self.values[v.index()] = Slot::Evicted { by: out.0 };
+        }
+        out
     }
 
     /// `x`'s value as a constant: gradients stop here.
@@ -314,8 +330,9 @@ impl<T: Scalar> Tape<T> {
     }
 
     /// Move `x`'s value out for an op that transforms it in place into its output. The slot
-    /// is evicted; the **next** recorded node is its consumer and must list `x` as an input and
-    /// restore it in backward.
+    /// is evicted; the **next** op recorded with [`Tape::record`] is its consumer: it must list
+    /// `x` as an input (checked, panics otherwise) and restore it in backward. Constants and
+    /// leaves made in between are fine.
     pub fn take_value(&mut self, x: Var) -> Result<Value<T>, TapeError> {
         self.value(x)?;
         let by = self.values.len() as u32;
@@ -354,7 +371,7 @@ impl<T: Scalar> Tape<T> {
 
     pub(crate) fn push_param_leaf(&mut self, value: Tensor<T>, with_grad: bool) -> Var {
         let g = with_grad && self.grad_enabled;
-        self.push_node(Value::Tensor(value), &[], None, "param", g, g)
+        self.push_node(Value::Tensor(value), &[], None, "param", g, g, false)
     }
 
     /// Reverse-mode sweep from the scalar `loss`: returns the gradients of every leaf that

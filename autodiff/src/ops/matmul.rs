@@ -7,14 +7,19 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
 /// How the tape's matrix products use threads.
+///
+/// The default is `Seq`: on the 2-core shared development machine, `benches/mlp.rs`
+/// (8-256-256-1, batch 256, f32) ran 0.91-1.41 ms single-threaded against 1.14-1.62 ms with
+/// `Rayon(2)` and 1.42-1.62 ms with `Auto`, over three interleaved rounds. Parallelism pays
+/// only with idle cores and larger products; choose it per tape.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum MatmulPar {
+    /// Always single-threaded (deterministic timing, many small independent jobs).
+    #[default]
+    Seq,
     /// Single thread for small products, rayon's pool for products of at least
     /// [`MatmulPar::AUTO_THRESHOLD`] multiply-adds.
-    #[default]
     Auto,
-    /// Always single-threaded (deterministic timing, many small independent jobs).
-    Seq,
     /// Always rayon with this many threads (0: the pool's size).
     Rayon(usize),
 }
