@@ -239,6 +239,15 @@ impl<T: Scalar> Gradients<T> {
         let v = *self.params.get(&(store.key(), id.0))?;
         self.tensor(v)
     }
+
+    /// All of `store`'s gradients in id order, copied out (`None` where a parameter got
+    /// none): for custom optimisers, gradient clipping and norms.
+    pub fn for_store(&self, store: &ParamStore<T>) -> Vec<Option<Tensor<T>>> {
+        store
+            .ids()
+            .map(|id| self.param(store, id).cloned())
+            .collect()
+    }
 }
 
 #[cfg(test)]

@@ -63,8 +63,9 @@ pub enum TapeError {
 /// A differentiable operation recorded on the tape: its backward (the forward is computed by
 /// the caller of [`Tape::record`], so forward and backward sit side by side in one file).
 ///
-/// Object safe: other crates implement it for their own ops (gates, measurements).
-pub trait Op<T: Scalar>: 'static {
+/// Object safe: other crates implement it for their own ops (gates, measurements). `Send`, so
+/// a whole tape can move to another thread (one tape per rayon task).
+pub trait Op<T: Scalar>: Send + 'static {
     /// Short name for error messages and stats ("matmul", "rx", ...).
     fn name(&self) -> &'static str;
 
@@ -655,5 +656,15 @@ mod tests {
         assert!(!t.requires_grad(l));
         let g = t.backward(l).unwrap();
         assert!(g.get(a).is_none());
+    }
+}
+
+#[cfg(test)]
+mod send_check {
+    fn is_send<S: Send>() {}
+    #[test]
+    fn tapes_and_gradients_are_send() {
+        is_send::<super::Tape<f32>>();
+        is_send::<super::Gradients<f64>>();
     }
 }

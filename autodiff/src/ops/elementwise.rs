@@ -12,7 +12,7 @@ struct Unary<D> {
     df: D,
 }
 
-impl<T: Scalar, D: Fn(T, T) -> T + 'static> Op<T> for Unary<D> {
+impl<T: Scalar, D: Fn(T, T) -> T + Send + 'static> Op<T> for Unary<D> {
     fn name(&self) -> &'static str {
         self.name
     }
@@ -39,7 +39,7 @@ impl<T: Scalar> Tape<T> {
         x: Var,
         name: &'static str,
         f: impl Fn(T) -> T,
-        df: impl Fn(T, T) -> T + 'static,
+        df: impl Fn(T, T) -> T + Send + 'static,
     ) -> Var {
         let y = self.tensor(x).map(f);
         self.record(y, &[x], Unary { name, df })
@@ -198,8 +198,8 @@ struct Binary<DA, DB> {
 
 impl<T: Scalar, DA, DB> Op<T> for Binary<DA, DB>
 where
-    DA: Fn(T, T) -> T + 'static,
-    DB: Fn(T, T) -> T + 'static,
+    DA: Fn(T, T) -> T + Send + 'static,
+    DB: Fn(T, T) -> T + Send + 'static,
 {
     fn name(&self) -> &'static str {
         self.name
