@@ -181,6 +181,7 @@ impl<T: Scalar> Tape<T> {
         self.values.is_empty()
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn push_node(
         &mut self,
         value: Value<T>,
