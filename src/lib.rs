@@ -2,5 +2,6 @@
 //! paper's experiments, on the `qsac-autodiff` tape and `qsac-circuits` simulator.
 
 pub mod cli;
+pub mod models;
 pub mod plot;
 pub mod rl;

@@ -24,6 +24,8 @@ enum Command {
 }
 
 fn main() {
+    // Tapes free and reallocate the same buffers every step: keep them in the process.
+    qsac_autodiff::alloc::tune_malloc_for_tapes();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Circuit(cmd) => cli::circuit::run(cmd),

@@ -1,5 +1,5 @@
 //! The one integration-test binary: cross-crate agreement tests and CLI tests, one module per
 //! area.
 mod autodiff;
-mod env;
 mod circuit_cli;
+mod env;

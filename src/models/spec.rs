@@ -1,0 +1,142 @@
+//! Declarative model descriptions: the serde form of a model, read from the `[actor]` and
+//! `[critic]` tables of a training config and written into checkpoints with the parameters.
+//!
+//! A spec is a list of layers applied in order to an input of width `input`. In TOML:
+//!
+//! ```toml
+//! [critic]
+//! input = 8                       # state (6) ++ action (2)
+//! layers = [
+//!   { dense = { units = 8 } },    # activation defaults to identity
+//!   { vqc = { qubits = 8, layers = 20 } },
+//!   { dense = { units = 8, activation = "relu" } },
+//!   { dense = { units = 1 } },
+//! ]
+//! ```
+//!
+//! An actor's mean and log-std heads are one dense layer of `2 * action_dim` units on the
+//! shared trunk (mean in the first `action_dim` columns, log-std in the rest): the same function
+//! and the same parameter count as two separate heads.
+
+use qsac_autodiff::nn::Activation;
+use serde::{Deserialize, Serialize};
+
+/// A whole model: input width and layers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    pub input: usize,
+    pub layers: Vec<LayerSpec>,
+}
+
+/// One layer of a [`ModelSpec`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum LayerSpec {
+    /// Fully connected layer with PyTorch's default initialisation.
+    Dense {
+        units: usize,
+        #[serde(default)]
+        activation: Activation,
+    },
+    /// A variational quantum circuit: one qubit per input feature, `<Z>` readout.
+    Vqc(VqcSpec),
+}
+
+/// A variational quantum circuit layer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VqcSpec {
+    pub qubits: usize,
+    pub layers: usize,
+    #[serde(default)]
+    pub template: VqcTemplate,
+    #[serde(default)]
+    pub entangler: Entangler,
+    #[serde(default)]
+    pub encoding: Encoding,
+    /// Trainable input scaling: the encoding angle is `w * x` with one trainable `w` per qubit
+    /// and per encoding layer (initialised to 1).
+    #[serde(default = "default_true")]
+    pub input_scaling: bool,
+    #[serde(default)]
+    pub readout: Readout,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// Circuit family of a [`VqcSpec`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VqcTemplate {
+    /// The paper's data re-uploading ansatz (RX encoding, RX-RY-RZ, entangler; last layer RY-RZ).
+    #[default]
+    Reuploading,
+    /// Angle embedding (RX) once, then strongly entangling layers.
+    StronglyEntangling,
+}
+
+/// Two-qubit entangling pattern between layers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Entangler {
+    #[default]
+    Ring,
+    Linear,
+    AllToAll,
+}
+
+/// Map from an input feature to its encoding angle, applied before the input scaling.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Encoding {
+    /// The feature itself, in radians.
+    #[default]
+    Identity,
+    /// `atan(x)`, which maps any real into (-pi/2, pi/2).
+    Atan,
+    /// Linear map of `[lo, hi]` onto `[-pi, pi]`.
+    Linear { lo: f64, hi: f64 },
+}
+
+/// What the circuit measures.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Readout {
+    /// `<Z_q>` on every qubit: output width = qubits.
+    #[default]
+    ZEach,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toml_form_parses_and_rejects_unknown_keys() {
+        let text = r#"
+            input = 8
+            layers = [
+              { dense = { units = 8 } },
+              { vqc = { qubits = 8, layers = 20 } },
+              { dense = { units = 8, activation = "relu" } },
+              { dense = { units = 1 } },
+            ]
+        "#;
+        let spec: ModelSpec = toml::from_str(text).expect("valid spec");
+        assert_eq!(spec.layers.len(), 4);
+        match &spec.layers[1] {
+            LayerSpec::Vqc(v) => {
+                assert_eq!((v.qubits, v.layers), (8, 20));
+                assert!(v.input_scaling);
+                assert_eq!(v.template, VqcTemplate::Reuploading);
+            }
+            other => panic!("expected a vqc layer, got {other:?}"),
+        }
+        let bad = "input = 8\nlayers = [{ dense = { units = 8, actvation = \"relu\" } }]";
+        let err = toml::from_str::<ModelSpec>(bad).expect_err("unknown key must fail");
+        assert!(err.to_string().contains("actvation"), "{err}");
+    }
+}
