@@ -1,19 +1,32 @@
 //! One episode of the deterministic benchmark policy, rendered as an animated GIF (and,
 //! optionally, PNG frames).
 //!
-//! `cargo run --release --example benchmark -- [OUT.gif] [SEED] [FRAMES_DIR]`
+//! `cargo run --release --example benchmark -- [--out OUT.gif] [--seed SEED] [--frames DIR]`
 
 use qsac::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy};
 use qsac::rl::env::render::EpisodeRecorder;
 use qsac::rl::env::{ArmConfig, ArmEnv, Env};
 
+/// Render one episode of the deterministic benchmark policy.
+#[derive(clap::Parser)]
+struct Args {
+    /// The animated GIF to write.
+    #[arg(long, default_value = "benchmark_episode.gif")]
+    out: String,
+    /// Seed of the episode (it draws the target).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also write every frame as a PNG into this folder.
+    #[arg(long, value_name = "DIR")]
+    frames: Option<String>,
+}
+
 fn main() -> anyhow::Result<()> {
-    let mut args = std::env::args().skip(1);
-    let out = args
-        .next()
-        .unwrap_or_else(|| "benchmark_episode.gif".into());
-    let seed: u64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(0);
-    let frames_dir = args.next();
+    let Args {
+        out,
+        seed,
+        frames: frames_dir,
+    } = clap::Parser::parse();
 
     let config = ArmConfig::default();
     let policy = IkPolicy::new(&config, DEFAULT_C1, DEFAULT_C2)?;
