@@ -33,6 +33,7 @@ pub mod qasm;
 pub mod sampling;
 pub mod shift;
 pub mod simulate;
+pub mod tape_ops;
 pub mod templates;
 
 #[cfg(test)]
