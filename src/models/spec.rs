@@ -16,7 +16,12 @@
 //!
 //! An actor's mean and log-std heads are one dense layer of `2 * action_dim` units on the
 //! shared trunk (mean in the first `action_dim` columns, log-std in the rest): the same function
-//! and the same parameter count as two separate heads.
+//! and the same parameter count as two separate heads. `{ heads = { units = [2, 2] } }` says so
+//! explicitly (an identity-activated dense layer of `2 + 2` units whose output
+//! `Model::forward_heads` splits into the heads).
+//!
+//! A custom circuit is a `vqc` with `template = "custom"` and a `circuit` (the serde form of
+//! `qsac_circuits::Circuit`); its `Input(i)` angles read feature `i` of the layer's input.
 
 use qsac_autodiff::nn::Activation;
 use serde::{Deserialize, Serialize};
@@ -41,6 +46,9 @@ pub enum LayerSpec {
     },
     /// A variational quantum circuit: one qubit per input feature, `<Z>` readout.
     Vqc(VqcSpec),
+    /// Output heads on one trunk (actor mean and log-std): one identity dense layer of
+    /// `sum(units)` units, split in order by `Model::forward_heads`.
+    Heads { units: Vec<usize> },
 }
 
 /// A variational quantum circuit layer.
@@ -61,6 +69,10 @@ pub struct VqcSpec {
     pub input_scaling: bool,
     #[serde(default)]
     pub readout: Readout,
+    /// The circuit of `template = "custom"`; giving one with another template is a build
+    /// error.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub circuit: Option<qsac_circuits::Circuit>,
 }
 
 fn default_true() -> bool {
@@ -76,6 +88,8 @@ pub enum VqcTemplate {
     Reuploading,
     /// Angle embedding (RX) once, then strongly entangling layers.
     StronglyEntangling,
+    /// The circuit in [`VqcSpec::circuit`].
+    Custom,
 }
 
 /// Two-qubit entangling pattern between layers.

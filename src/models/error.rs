@@ -1,0 +1,95 @@
+//! Errors of building, running, saving and loading models: each names the layer (index and
+//! kind) or the file at fault.
+
+use qsac_autodiff::ParamError;
+use qsac_circuits::CircuitError;
+use qsac_circuits::tape_ops::TapeOpError;
+
+/// The largest VQC register a model accepts (a 2^20 statevector per sample is already 16 MiB
+/// in f64; batches of them do not fit).
+pub const MAX_VQC_QUBITS: usize = 20;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("the model input width must be at least 1")]
+    ZeroInput,
+    #[error("the model has no layers")]
+    NoLayers,
+    #[error("layer {layer} ({kind}): zero units")]
+    ZeroUnits { layer: usize, kind: &'static str },
+    #[error("layer {layer} (heads): no heads given")]
+    NoHeads { layer: usize },
+    #[error(
+        "layer {layer} (vqc): {qubits} qubits fed {width} features; the template encodes one feature per qubit (put a dense layer of {qubits} units before it)"
+    )]
+    VqcWidth {
+        layer: usize,
+        qubits: usize,
+        width: usize,
+    },
+    #[error("layer {layer} (vqc): the custom circuit reads {n_inputs} features, fed {width}")]
+    CustomWidth {
+        layer: usize,
+        n_inputs: usize,
+        width: usize,
+    },
+    #[error("layer {layer} (vqc): zero qubits")]
+    ZeroQubits { layer: usize },
+    #[error("layer {layer} (vqc): zero layers")]
+    ZeroLayers { layer: usize },
+    #[error("layer {layer} (vqc): {qubits} qubits is more than the supported {max}")]
+    TooManyQubits {
+        layer: usize,
+        qubits: usize,
+        max: usize,
+    },
+    #[error("layer {layer} (vqc): template \"custom\" needs a `circuit`")]
+    MissingCircuit { layer: usize },
+    #[error("layer {layer} (vqc): a `circuit` is given with template {template}; use \"custom\"")]
+    UnexpectedCircuit {
+        layer: usize,
+        template: &'static str,
+    },
+    #[error(
+        "layer {layer} (vqc): the custom circuit has {circuit} qubits, the layer says {qubits}"
+    )]
+    CircuitQubits {
+        layer: usize,
+        circuit: usize,
+        qubits: usize,
+    },
+    #[error("layer {layer} (vqc): the custom circuit reads no input features")]
+    CustomNoInputs { layer: usize },
+    #[error("layer {layer} (vqc): linear encoding needs finite lo < hi, got [{lo}, {hi}]")]
+    BadEncoding { layer: usize, lo: f64, hi: f64 },
+    #[error("model input has {got} columns, the model expects {expected}")]
+    InputWidth { expected: usize, got: usize },
+    #[error("model input is a state; a model reads a batch x features tensor")]
+    InputNotTensor,
+    #[error("layer {layer} (vqc): {source}")]
+    Circuit { layer: usize, source: CircuitError },
+    #[error("layer {layer} (vqc): {source}")]
+    TapeOp { layer: usize, source: TapeOpError },
+    #[error(transparent)]
+    Tape(#[from] qsac_autodiff::TapeError),
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    #[error("reading or writing {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("parsing model file {path}: {source}")]
+    Json {
+        path: String,
+        source: serde_json::Error,
+    },
+    #[error(
+        "model file {path}: format {found:?} version {version}, expected \"qsac-model\" version 1"
+    )]
+    Format {
+        path: String,
+        found: String,
+        version: u32,
+    },
+}

@@ -1,0 +1,654 @@
+//! The hybrid model: a [`ModelSpec`] built into dense and quantum layers whose parameters live
+//! in one [`ParamStore`], recorded on the tape as ordinary nodes ([`Module`]). This is the only
+//! construction path ([`ModelSpec::build`]); it checks every width, so running a built model
+//! can only fail on the caller's input width.
+//!
+//! # A VQC layer on the tape
+//! For input `x` (`batch x m`): `e = enc(x)` (identity, `atan`, or the linear map of
+//! `[lo, hi]` onto `[-π, π]`); with input scaling, upload round `r` reads `a_r = e ⊙ w_r`
+//! (`w_r` a `1 x m` slice of the trainable `layer{i}.input_scaling`, initialised to 1); then
+//! the circuit's gates from `|0…0>`, one tape node each, and `<Z_q>` on every qubit.
+//! Upload round `r` is the `r`-th use of each feature by the circuit's `Input` angles: for the
+//! re-uploading template round `r` is encoding layer `r`, so there is one weight per qubit and
+//! per encoding layer. Rotation angles `layer{i}.theta` (`1 x n_params`) are drawn uniformly
+//! from `[0, 2π)`, as PennyLane's `TorchLayer` / `KerasLayer` default initialise weights.
+//!
+//! # Templates
+//! - `reuploading`: [`qsac_circuits::templates::reuploading`]'s reading of the paper (an
+//!   encoding before every rotation block, the last one included), with the chosen entangler
+//!   (ring = the template itself, pinned by a test).
+//! - `strongly_entangling`: RX angle embedding once, then PennyLane's strongly entangling
+//!   layers (their CNOT ranges are part of the template; the entangler option is unused).
+//! - `custom`: any [`Circuit`]; its `Input(i)` reads feature `i` of the layer input.
+
+use crate::models::error::{MAX_VQC_QUBITS, ModelError};
+use crate::models::spec::{
+    Encoding, Entangler, LayerSpec, ModelSpec, Readout, VqcSpec, VqcTemplate,
+};
+use qsac_autodiff::nn::{Activation, Dense, Module};
+use qsac_autodiff::{ParamId, ParamStore, Scalar, Tape, Tensor, Value, Var};
+use qsac_circuits::circuit::{Angle, Circuit};
+use qsac_circuits::tape_ops::{self, TapeAngle};
+use qsac_circuits::{Gate, Parallelism, templates};
+use rand::RngExt;
+use serde::{Deserialize, Serialize};
+
+/// A built layer.
+#[derive(Clone, Debug)]
+enum Layer {
+    Dense {
+        dense: Dense,
+        activation: Activation,
+    },
+    Vqc(VqcLayer),
+}
+
+#[derive(Clone, Debug)]
+struct VqcLayer {
+    /// With input scaling, `Input(r * m + i)` is upload round `r` of feature `i`.
+    circuit: Circuit,
+    /// Width of the layer input.
+    m: usize,
+    rounds: usize,
+    theta: Option<ParamId>,
+    scaling: Option<ParamId>,
+    encoding: Encoding,
+}
+
+/// A hybrid network built from a [`ModelSpec`]. `Clone` copies the parameters into a store of
+/// its own (a target network).
+#[derive(Clone, Debug)]
+pub struct Model<T: Scalar> {
+    spec: ModelSpec,
+    store: ParamStore<T>,
+    layers: Vec<Layer>,
+    widths: Vec<usize>,
+    par: Parallelism,
+}
+
+fn template_name(t: VqcTemplate) -> &'static str {
+    match t {
+        VqcTemplate::Reuploading => "reuploading",
+        VqcTemplate::StronglyEntangling => "strongly_entangling",
+        VqcTemplate::Custom => "custom",
+    }
+}
+
+fn circuits_entangler(e: Entangler) -> templates::Entangler {
+    match e {
+        Entangler::Ring => templates::Entangler::Ring,
+        Entangler::Linear => templates::Entangler::Linear,
+        Entangler::AllToAll => templates::Entangler::AllToAll,
+    }
+}
+
+/// The re-uploading ansatz of [`templates::reuploading`] with any entangler.
+fn reuploading_circuit(
+    n: usize,
+    layers: usize,
+    ent: Entangler,
+) -> Result<Circuit, qsac_circuits::CircuitError> {
+    let mut c = Circuit::new(n)?;
+    c.reserve_inputs(n);
+    for l in 0..layers {
+        let last = l + 1 == layers;
+        templates::angle_embedding(&mut c, Gate::Rx, 0);
+        let rots: &[Gate] = if last {
+            &[Gate::Ry, Gate::Rz]
+        } else {
+            &[Gate::Rx, Gate::Ry, Gate::Rz]
+        };
+        for q in 0..n {
+            for &g in rots {
+                let p = c.new_param();
+                c.rot(g, &[q], p)?;
+            }
+        }
+        templates::entangle(&mut c, circuits_entangler(ent), Gate::Cx);
+    }
+    Ok(c)
+}
+
+/// Give the `r`-th use of feature `i` its own input column `r * m + i`; returns the rounds.
+fn split_rounds(c: &Circuit, m: usize) -> Result<(Circuit, usize), qsac_circuits::CircuitError> {
+    let mut uses = vec![0usize; m];
+    let mut out = Circuit::new(c.n_qubits())?;
+    out.reserve_params(c.n_params());
+    for op in c.ops() {
+        let angles: Vec<Angle> = op
+            .angles
+            .iter()
+            .map(|a| match *a {
+                Angle::Input(i) => {
+                    uses[i] += 1;
+                    Angle::Input((uses[i] - 1) * m + i)
+                }
+                other => other,
+            })
+            .collect();
+        out.push(op.gate, &op.wires, &angles)?;
+    }
+    let rounds = uses.iter().copied().max().unwrap_or(0).max(1);
+    out.reserve_inputs(rounds * m);
+    Ok((out, rounds))
+}
+
+impl ModelSpec {
+    /// Check the spec and build the model, drawing initial parameters from `rng` (dense layers
+    /// like `torch.nn.Linear`, rotation angles uniform in `[0, 2π)`, input scaling 1).
+    pub fn build<T: Scalar, R: rand::Rng + ?Sized>(
+        &self,
+        rng: &mut R,
+    ) -> Result<Model<T>, ModelError> {
+        if self.input == 0 {
+            return Err(ModelError::ZeroInput);
+        }
+        if self.layers.is_empty() {
+            return Err(ModelError::NoLayers);
+        }
+        let mut store = ParamStore::new();
+        let mut layers = Vec::new();
+        let mut widths = Vec::new();
+        let mut width = self.input;
+        for (i, l) in self.layers.iter().enumerate() {
+            let name = format!("layer{i}");
+            let (layer, out) = match l {
+                LayerSpec::Dense { units, activation } => {
+                    if *units == 0 {
+                        return Err(ModelError::ZeroUnits {
+                            layer: i,
+                            kind: "dense",
+                        });
+                    }
+                    let dense = Dense::new(&mut store, &name, width, *units, rng)?;
+                    (
+                        Layer::Dense {
+                            dense,
+                            activation: *activation,
+                        },
+                        *units,
+                    )
+                }
+                LayerSpec::Heads { units } => {
+                    if units.is_empty() {
+                        return Err(ModelError::NoHeads { layer: i });
+                    }
+                    if units.contains(&0) {
+                        return Err(ModelError::ZeroUnits {
+                            layer: i,
+                            kind: "heads",
+                        });
+                    }
+                    let total = units.iter().sum();
+                    let dense = Dense::new(&mut store, &name, width, total, rng)?;
+                    (
+                        Layer::Dense {
+                            dense,
+                            activation: Activation::Identity,
+                        },
+                        total,
+                    )
+                }
+                LayerSpec::Vqc(v) => {
+                    let vl = build_vqc(v, i, width, &name, &mut store, rng)?;
+                    let out = vl.circuit.n_qubits();
+                    (Layer::Vqc(vl), out)
+                }
+            };
+            layers.push(layer);
+            widths.push(out);
+            width = out;
+        }
+        Ok(Model {
+            spec: self.clone(),
+            store,
+            layers,
+            widths,
+            par: Parallelism::AUTO,
+        })
+    }
+}
+
+fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
+    v: &VqcSpec,
+    layer: usize,
+    width: usize,
+    name: &str,
+    store: &mut ParamStore<T>,
+    rng: &mut R,
+) -> Result<VqcLayer, ModelError> {
+    let circ_err = |source| ModelError::Circuit { layer, source };
+    if let Encoding::Linear { lo, hi } = v.encoding
+        && !(lo.is_finite() && hi.is_finite() && lo < hi)
+    {
+        return Err(ModelError::BadEncoding { layer, lo, hi });
+    }
+    if v.template != VqcTemplate::Custom && v.circuit.is_some() {
+        return Err(ModelError::UnexpectedCircuit {
+            layer,
+            template: template_name(v.template),
+        });
+    }
+    let circuit = match v.template {
+        VqcTemplate::Custom => {
+            let c = v
+                .circuit
+                .clone()
+                .ok_or(ModelError::MissingCircuit { layer })?;
+            if c.n_qubits() != v.qubits {
+                return Err(ModelError::CircuitQubits {
+                    layer,
+                    circuit: c.n_qubits(),
+                    qubits: v.qubits,
+                });
+            }
+            if c.n_qubits() > MAX_VQC_QUBITS {
+                return Err(ModelError::TooManyQubits {
+                    layer,
+                    qubits: c.n_qubits(),
+                    max: MAX_VQC_QUBITS,
+                });
+            }
+            if c.n_inputs() == 0 {
+                return Err(ModelError::CustomNoInputs { layer });
+            }
+            if c.n_inputs() != width {
+                return Err(ModelError::CustomWidth {
+                    layer,
+                    n_inputs: c.n_inputs(),
+                    width,
+                });
+            }
+            c
+        }
+        template => {
+            if v.qubits == 0 {
+                return Err(ModelError::ZeroQubits { layer });
+            }
+            if v.qubits > MAX_VQC_QUBITS {
+                return Err(ModelError::TooManyQubits {
+                    layer,
+                    qubits: v.qubits,
+                    max: MAX_VQC_QUBITS,
+                });
+            }
+            if v.layers == 0 {
+                return Err(ModelError::ZeroLayers { layer });
+            }
+            if width != v.qubits {
+                return Err(ModelError::VqcWidth {
+                    layer,
+                    qubits: v.qubits,
+                    width,
+                });
+            }
+            if template == VqcTemplate::Reuploading {
+                reuploading_circuit(v.qubits, v.layers, v.entangler).map_err(circ_err)?
+            } else {
+                let mut c = Circuit::new(v.qubits).map_err(circ_err)?;
+                templates::angle_embedding(&mut c, Gate::Rx, 0);
+                c.extend(&templates::strongly_entangling_layers(v.qubits, v.layers))
+                    .map_err(circ_err)?;
+                c
+            }
+        }
+    };
+    let m = width;
+    let (circuit, rounds) = if v.input_scaling {
+        split_rounds(&circuit, m).map_err(circ_err)?
+    } else {
+        (circuit, 1)
+    };
+    let theta = if circuit.n_params() > 0 {
+        let two_pi = std::f64::consts::TAU;
+        let t = Tensor::from_fn(1, circuit.n_params(), |_, _| {
+            T::from_f64(rng.random_range(0.0..two_pi))
+        });
+        Some(store.add(format!("{name}.theta"), t)?)
+    } else {
+        None
+    };
+    let scaling = if v.input_scaling {
+        Some(store.add(
+            format!("{name}.input_scaling"),
+            Tensor::full(1, rounds * m, T::one()),
+        )?)
+    } else {
+        None
+    };
+    match v.readout {
+        Readout::ZEach => {}
+    }
+    Ok(VqcLayer {
+        circuit,
+        m,
+        rounds,
+        theta,
+        scaling,
+        encoding: v.encoding,
+    })
+}
+
+impl Encoding {
+    /// Record the encoding map on `x` (identity records nothing).
+    pub fn apply<T: Scalar>(self, tape: &mut Tape<T>, x: Var) -> Var {
+        match self {
+            Encoding::Identity => x,
+            // d atan(x)/dx = 1 / (1 + x^2).
+            Encoding::Atan => tape.unary(x, "atan", T::atan, |x, _| (T::one() + x * x).recip()),
+            Encoding::Linear { lo, hi } => {
+                // -π + 2π (x - lo) / (hi - lo) = s x + c.
+                let pi = std::f64::consts::PI;
+                let s = 2.0 * pi / (hi - lo);
+                let y = tape.mul_scalar(x, T::from_f64(s));
+                tape.add_scalar(y, T::from_f64(-pi - s * lo))
+            }
+        }
+    }
+}
+
+impl VqcLayer {
+    fn forward<T: Scalar>(
+        &self,
+        tape: &mut Tape<T>,
+        store: &ParamStore<T>,
+        x: Var,
+        layer: usize,
+        par: Parallelism,
+    ) -> Result<Var, ModelError> {
+        let op_err = |source| ModelError::TapeOp { layer, source };
+        let batch = tape.shape(x).0;
+        let e = self.encoding.apply(tape, x);
+        let m = self.m;
+        let rounds: Vec<Var> = match self.scaling {
+            Some(id) => {
+                let w = tape.param(store, id);
+                (0..self.rounds)
+                    .map(|r| {
+                        let wr = if self.rounds == 1 {
+                            w
+                        } else {
+                            tape.slice_cols(w, r * m, (r + 1) * m)
+                        };
+                        tape.mul(e, wr)
+                    })
+                    .collect()
+            }
+            None => vec![e],
+        };
+        let theta = self.theta.map(|id| tape.param(store, id));
+        let s0 = tape_ops::zero_state(tape, self.circuit.n_qubits(), batch).map_err(op_err)?;
+        let s = tape_ops::circuit_with(
+            tape,
+            &self.circuit,
+            s0,
+            |k| TapeAngle::Shared {
+                var: theta.expect("a circuit with parameters has a theta tensor"),
+                index: k,
+            },
+            |i| TapeAngle::PerSample {
+                var: rounds[i / m],
+                col: i % m,
+            },
+            par,
+        )
+        .map_err(op_err)?;
+        tape_ops::expect_z(tape, s).map_err(op_err)
+    }
+
+    fn describe(&self, v: &VqcSpec) -> String {
+        let enc = match v.encoding {
+            Encoding::Identity => String::new(),
+            Encoding::Atan => ", atan".into(),
+            Encoding::Linear { lo, hi } => format!(", linear [{lo}, {hi}]"),
+        };
+        let scale = if self.scaling.is_some() {
+            ", scaled"
+        } else {
+            ""
+        };
+        match v.template {
+            VqcTemplate::Custom => format!(
+                "vqc custom {}q, {} gates{enc}{scale}",
+                self.circuit.n_qubits(),
+                self.circuit.ops().len()
+            ),
+            t => format!(
+                "vqc {} {}q x {}L{enc}{scale}",
+                template_name(t),
+                v.qubits,
+                v.layers
+            ),
+        }
+    }
+}
+
+/// The on-disk form of [`Model::save`].
+#[derive(Serialize, Deserialize)]
+#[serde(bound = "")]
+struct ModelFile<T: Scalar> {
+    format: String,
+    version: u32,
+    scalar: String,
+    spec: ModelSpec,
+    params: ParamStore<T>,
+}
+
+impl<T: Scalar> Model<T> {
+    /// Start a [`crate::models::ModelBuilder`] for inputs of width `input_dim`.
+    pub fn builder(input_dim: usize) -> crate::models::ModelBuilder<T> {
+        crate::models::ModelBuilder::new(input_dim)
+    }
+
+    /// The spec this model was built from.
+    pub fn spec(&self) -> &ModelSpec {
+        &self.spec
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.spec.input
+    }
+
+    pub fn output_dim(&self) -> usize {
+        *self.widths.last().expect("a built model has layers")
+    }
+
+    /// How gate kernels use threads (default [`Parallelism::AUTO`]: rayon from `2^16`
+    /// amplitudes per gate, e.g. 8 qubits at batch 256; results are bit-identical).
+    pub fn with_parallelism(mut self, par: Parallelism) -> Self {
+        self.par = par;
+        self
+    }
+
+    pub fn parallelism(&self) -> Parallelism {
+        self.par
+    }
+
+    /// Head widths if the last layer is `heads`.
+    pub fn heads(&self) -> Option<&[usize]> {
+        match self.spec.layers.last() {
+            Some(LayerSpec::Heads { units }) => Some(units),
+            _ => None,
+        }
+    }
+
+    /// Record the forward pass; errors (instead of panicking) if `x` is not a
+    /// `batch x input_dim` tensor.
+    pub fn try_forward(&self, tape: &mut Tape<T>, x: Var) -> Result<Var, ModelError> {
+        match tape.value(x)? {
+            Value::Tensor(t) if t.cols() == self.spec.input => {}
+            Value::Tensor(t) => {
+                return Err(ModelError::InputWidth {
+                    expected: self.spec.input,
+                    got: t.cols(),
+                });
+            }
+            Value::State(_) => return Err(ModelError::InputNotTensor),
+        }
+        let mut h = x;
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = match layer {
+                Layer::Dense { dense, activation } => {
+                    let y = dense.forward(tape, &self.store, h);
+                    activation.apply(tape, y)
+                }
+                Layer::Vqc(v) => v.forward(tape, &self.store, h, i, self.par)?,
+            };
+        }
+        Ok(h)
+    }
+
+    /// The forward pass split into the heads of a `heads` last layer (mean, log-std, ...);
+    /// one output if the model has no heads.
+    pub fn forward_heads(&self, tape: &mut Tape<T>, x: Var) -> Result<Vec<Var>, ModelError> {
+        let y = self.try_forward(tape, x)?;
+        let Some(units) = self.heads() else {
+            return Ok(vec![y]);
+        };
+        let mut start = 0;
+        Ok(units
+            .iter()
+            .map(|&u| {
+                let v = tape.slice_cols(y, start, start + u);
+                start += u;
+                v
+            })
+            .collect())
+    }
+
+    /// Inference without recording backward data (a `no_grad` tape).
+    pub fn infer(&self, x: &Tensor<T>) -> Result<Tensor<T>, ModelError> {
+        let mut tape = Tape::no_grad();
+        let v = tape.constant(x.clone());
+        let y = self.try_forward(&mut tape, v)?;
+        Ok(tape.tensor(y).clone())
+    }
+
+    /// A Keras-like table: layer, output shape, parameters, and the total.
+    pub fn summary(&self) -> String {
+        let mut rows = vec![(
+            "input".to_string(),
+            format!("(batch, {})", self.spec.input),
+            "0".to_string(),
+        )];
+        for (i, (layer, spec)) in self.layers.iter().zip(&self.spec.layers).enumerate() {
+            let (desc, n) = match (layer, spec) {
+                (Layer::Dense { dense, .. }, LayerSpec::Heads { units }) => {
+                    (format!("heads {units:?}"), dense.num_params())
+                }
+                (Layer::Dense { dense, activation }, _) => (
+                    format!("dense {} {}", dense.out_dim, activation_name(*activation)),
+                    dense.num_params(),
+                ),
+                (Layer::Vqc(v), LayerSpec::Vqc(s)) => {
+                    let n = v.circuit.n_params() + v.scaling.map_or(0, |_| v.rounds * v.m);
+                    (v.describe(s), n)
+                }
+                (Layer::Vqc(_), _) => unreachable!("layers follow their spec"),
+            };
+            rows.push((
+                format!("{i}: {desc}"),
+                format!("(batch, {})", self.widths[i]),
+                n.to_string(),
+            ));
+        }
+        let w0 = rows.iter().map(|r| r.0.len()).max().unwrap_or(0).max(5);
+        let w1 = rows.iter().map(|r| r.1.len()).max().unwrap_or(0).max(12);
+        let w2 = rows.iter().map(|r| r.2.len()).max().unwrap_or(0).max(6);
+        let line = "-".repeat(w0 + w1 + w2 + 4);
+        let mut s = format!(
+            "{:<w0$}  {:<w1$}  {:>w2$}\n{line}\n",
+            "Layer", "Output shape", "Params"
+        );
+        for (a, b, c) in &rows {
+            s += &format!("{a:<w0$}  {b:<w1$}  {c:>w2$}\n");
+        }
+        s += &format!(
+            "{line}\nTotal params: {} ({} scalar)\n",
+            self.num_params(),
+            T::NAME
+        );
+        s
+    }
+
+    /// Write spec and parameters as JSON, atomically (temporary file, then rename).
+    pub fn save(&self, path: impl AsRef<std::path::Path>) -> Result<(), ModelError> {
+        let path = path.as_ref();
+        let file = ModelFile {
+            format: "qsac-model".into(),
+            version: 1,
+            scalar: T::NAME.into(),
+            spec: self.spec.clone(),
+            params: self.store.clone(),
+        };
+        let text = serde_json::to_string(&file).map_err(|source| ModelError::Json {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let io = |source| ModelError::Io {
+            path: path.display().to_string(),
+            source,
+        };
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        std::fs::write(&tmp, text).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+
+    /// Read a file written by [`Model::save`] (either scalar type; values are converted).
+    pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, ModelError> {
+        let path = path.as_ref();
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        let file: ModelFile<T> =
+            serde_json::from_str(&text).map_err(|source| ModelError::Json {
+                path: p.clone(),
+                source,
+            })?;
+        if file.format != "qsac-model" || file.version != 1 {
+            return Err(ModelError::Format {
+                path: p,
+                found: file.format,
+                version: file.version,
+            });
+        }
+        // The rng only fills values that are overwritten at once.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut model = file.spec.build::<T, _>(&mut rng)?;
+        model.store.copy_from(&file.params)?;
+        Ok(model)
+    }
+}
+
+use rand::SeedableRng;
+
+fn activation_name(a: Activation) -> &'static str {
+    match a {
+        Activation::Identity => "identity",
+        Activation::Relu => "relu",
+        Activation::Tanh => "tanh",
+        Activation::Sigmoid => "sigmoid",
+        Activation::Softplus => "softplus",
+    }
+}
+
+impl<T: Scalar> Module<T> for Model<T> {
+    fn params(&self) -> &ParamStore<T> {
+        &self.store
+    }
+    fn params_mut(&mut self) -> &mut ParamStore<T> {
+        &mut self.store
+    }
+    /// Panics with the [`ModelError`] message if `x` is not `batch x input_dim` (the only
+    /// failure left after `build`); use [`Model::try_forward`] to get the error instead.
+    #[track_caller]
+    fn forward(&self, tape: &mut Tape<T>, x: Var) -> Var {
+        match self.try_forward(tape, x) {
+            Ok(y) => y,
+            Err(e) => panic!("{e}"),
+        }
+    }
+}
