@@ -30,7 +30,7 @@ use qsac_autodiff::{ParamId, ParamStore, Scalar, Tape, Tensor, Value, Var};
 use qsac_circuits::circuit::{Angle, Circuit};
 use qsac_circuits::tape_ops::{self, TapeAngle};
 use qsac_circuits::{Gate, Parallelism, templates};
-use rand::RngExt;
+use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 /// A built layer.
@@ -360,39 +360,44 @@ impl VqcLayer {
         let batch = tape.shape(x).0;
         let e = self.encoding.apply(tape, x);
         let m = self.m;
-        let rounds: Vec<Var> = match self.scaling {
-            Some(id) => {
-                let w = tape.param(store, id);
-                (0..self.rounds)
-                    .map(|r| {
-                        let wr = if self.rounds == 1 {
-                            w
-                        } else {
-                            tape.slice_cols(w, r * m, (r + 1) * m)
-                        };
-                        tape.mul(e, wr)
-                    })
-                    .collect()
-            }
-            None => vec![e],
-        };
+        let w = self.scaling.map(|id| tape.param(store, id));
         let theta = self.theta.map(|id| tape.param(store, id));
-        let s0 = tape_ops::zero_state(tape, self.circuit.n_qubits(), batch).map_err(op_err)?;
-        let s = tape_ops::circuit_with(
-            tape,
-            &self.circuit,
-            s0,
-            |k| TapeAngle::Shared {
-                var: theta.expect("a circuit with parameters has a theta tensor"),
-                index: k,
-            },
-            |i| TapeAngle::PerSample {
-                var: rounds[i / m],
-                col: i % m,
-            },
-            par,
-        )
-        .map_err(op_err)?;
+        // Upload round r's angles `e ⊙ w_r` are recorded just before its first gate, so in
+        // backward their gradient is consumed right after that round's gates (not held
+        // through the whole circuit).
+        let mut rounds: Vec<Option<Var>> = vec![None; self.rounds];
+        let mut s = tape_ops::zero_state(tape, self.circuit.n_qubits(), batch).map_err(op_err)?;
+        let mut angles: Vec<TapeAngle> = Vec::with_capacity(3);
+        for op in self.circuit.ops() {
+            angles.clear();
+            for a in &op.angles {
+                angles.push(match *a {
+                    Angle::Const(v) => TapeAngle::Const(v),
+                    Angle::Param(k) => TapeAngle::Shared {
+                        var: theta.expect("a circuit with parameters has a theta tensor"),
+                        index: k,
+                    },
+                    Angle::Input(i) => {
+                        let r = i / m;
+                        let var = match (rounds[r], w) {
+                            (Some(v), _) => v,
+                            (None, None) => e,
+                            (None, Some(w)) => {
+                                let wr = if self.rounds == 1 {
+                                    w
+                                } else {
+                                    tape.slice_cols(w, r * m, (r + 1) * m)
+                                };
+                                tape.mul(e, wr)
+                            }
+                        };
+                        rounds[r] = Some(var);
+                        TapeAngle::PerSample { var, col: i % m }
+                    }
+                });
+            }
+            s = tape_ops::gate(tape, s, op.gate, &op.wires, &angles, par).map_err(op_err)?;
+        }
         tape_ops::expect_z(tape, s).map_err(op_err)
     }
 
@@ -623,8 +628,6 @@ impl<T: Scalar> Model<T> {
     }
 }
 
-use rand::SeedableRng;
-
 fn activation_name(a: Activation) -> &'static str {
     match a {
         Activation::Identity => "identity",
@@ -650,5 +653,40 @@ impl<T: Scalar> Module<T> for Model<T> {
             Ok(y) => y,
             Err(e) => panic!("{e}"),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ring_reuploading_is_the_circuits_template() {
+        for (n, l) in [(8, 20), (6, 5), (2, 1)] {
+            let c = reuploading_circuit(n, l, Entangler::Ring).unwrap();
+            assert_eq!(c, templates::reuploading(n, l));
+        }
+        let lin = reuploading_circuit(3, 2, Entangler::Linear).unwrap();
+        assert_eq!(
+            lin.ops().iter().filter(|o| o.gate == Gate::Cx).count(),
+            2 * 2
+        );
+    }
+
+    #[test]
+    fn split_rounds_gives_each_encoding_layer_its_columns() {
+        // Reuploading(3, 2): encoding layer r reads Input(q); after the split Input(3 r + q).
+        let c = templates::reuploading(3, 2);
+        let (s, rounds) = split_rounds(&c, 3).unwrap();
+        assert_eq!((rounds, s.n_inputs(), s.n_params()), (2, 6, c.n_params()));
+        let cols: Vec<usize> = s
+            .ops()
+            .iter()
+            .filter_map(|o| match o.angles.first() {
+                Some(Angle::Input(i)) => Some(*i),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(cols, vec![0, 1, 2, 3, 4, 5]);
     }
 }
