@@ -85,7 +85,7 @@ fn all(c: &mut Criterion) {
 
     let circ = templates::reuploading(8, 20);
     let params: Vec<f32> = (0..circ.n_params())
-        .map(|k| (k as f32 * 0.37) % 6.28)
+        .map(|k| (k as f32 * 0.37) % std::f32::consts::TAU)
         .collect();
     let inputs = uniform(BATCH, 8, 3);
     let up = uniform(BATCH, 8, 4);
