@@ -136,9 +136,9 @@ fn split_rounds(c: &Circuit, m: usize) -> Result<(Circuit, usize), qsac_circuits
 impl ModelSpec {
     /// Check the spec and build the model, drawing initial parameters from `rng` (dense layers
     /// like `torch.nn.Linear`, rotation angles uniform in `[0, 2π)`, input scaling 1).
-    pub fn build<T: Scalar, R: rand::Rng + ?Sized>(
+    pub fn build<T: Scalar>(
         &self,
-        rng: &mut R,
+        rng: &mut (impl rand::Rng + ?Sized),
     ) -> Result<Model<T>, ModelError> {
         if self.input == 0 {
             return Err(ModelError::ZeroInput);
@@ -622,7 +622,7 @@ impl<T: Scalar> Model<T> {
         }
         // The rng only fills values that are overwritten at once.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-        let mut model = file.spec.build::<T, _>(&mut rng)?;
+        let mut model = file.spec.build::<T>(&mut rng)?;
         model.store.copy_from(&file.params)?;
         Ok(model)
     }

@@ -301,7 +301,7 @@ fn build_errors_name_the_layer() {
         v.template = VqcTemplate::Custom;
     }
     assert!(matches!(
-        spec.build::<f32, _>(&mut rng(0)),
+        spec.build::<f32>(&mut rng(0)),
         Err(ModelError::MissingCircuit { layer: 0 })
     ));
     let e = Model::<f32>::builder(2)
@@ -402,7 +402,7 @@ fn spec_toml_with_heads_and_options_builds() {
         ]
     "#;
     let spec: ModelSpec = toml::from_str(text).unwrap();
-    let m = spec.build::<f32, _>(&mut rng(0)).unwrap();
+    let m = spec.build::<f32>(&mut rng(0)).unwrap();
     assert_eq!(m.num_params(), 206);
     assert_eq!(m.output_dim(), 4);
     match &spec.layers[0] {
