@@ -443,4 +443,7 @@ fn peak_memory_does_not_grow_with_circuit_depth() {
         (p20 as f64) < 1.6 * p2 as f64,
         "2 layers {p2}, 20 layers {p20}"
     );
+    // 18 more layers (720 more gate nodes) add less than one state's worth of bytes: no
+    // gate keeps a state; only the small per-layer angle tensors accumulate.
+    assert!(p20 - p2 < one_state, "2 layers {p2}, 20 layers {p20}");
 }
