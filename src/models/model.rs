@@ -661,6 +661,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn models_are_send_and_sync() {
+        // SAC evaluates critics from rayon tasks and moves models across threads.
+        fn check<S: Send + Sync>() {}
+        check::<Model<f32>>();
+        check::<Model<f64>>();
+    }
+
+    #[test]
     fn ring_reuploading_is_the_circuits_template() {
         for (n, l) in [(8, 20), (6, 5), (2, 1)] {
             let c = reuploading_circuit(n, l, Entangler::Ring).unwrap();
