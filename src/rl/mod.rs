@@ -1,5 +1,13 @@
-//! Reinforcement learning: the Gymnasium-style environment interface and the robotic arm
-//! (`env`), and the paper's deterministic inverse-kinematics benchmark (`benchmark`).
+//! Reinforcement learning: the Gymnasium-style environment interface, the robotic arm and a
+//! 1-D point mass for tests (`env`), the paper's deterministic inverse-kinematics benchmark
+//! (`benchmark`), the replay memory (`replay`), Soft Actor-Critic (`sac`), the training loop
+//! with logs, checkpoints and the paper's "solved" test (`train`), evaluation of a trained
+//! policy (`eval`), and the provisional dense-only model builder (`provisional_model`).
 
 pub mod benchmark;
 pub mod env;
+pub mod eval;
+pub mod provisional_model;
+pub mod replay;
+pub mod sac;
+pub mod train;

@@ -3,3 +3,4 @@
 mod autodiff;
 mod circuit_cli;
 mod env;
+mod sac;

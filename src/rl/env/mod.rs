@@ -10,9 +10,11 @@
 //! [`Env::step`] and [`Env::reset`] are the allocating Gymnasium-shaped conveniences.
 
 pub mod arm;
+pub mod point_mass;
 pub mod render;
 
 pub use arm::{ArmConfig, ArmEnv};
+pub use point_mass::PointMass;
 
 /// A box-shaped space: every component `i` lies in `[low[i], high[i]]`.
 #[derive(Clone, Debug, PartialEq)]

@@ -1,0 +1,283 @@
+//! Soft Actor-Critic (Haarnoja et al. 2018; the paper's Algorithm 1): the agent [`Sac`] (one
+//! actor, two critics, two target critics, their Adam states, the entropy temperature), its
+//! hyperparameters [`SacConfig`], the squashed Gaussian [`policy`], and the gradient step in
+//! [`update`].
+//!
+//! The agent is generic over the scalar `T` (train in `f32`, test against PyTorch in `f64`) and
+//! over the actor and critic types: anything that is a [`Module`] and `Clone` (the clone is the
+//! target network) plugs in, classical MLPs and hybrid quantum models alike; nothing here
+//! branches on what a network is made of.
+//!
+//! # Defaults and choices
+//! From the paper's tables: `gamma = 0.99`, `alpha = 0.2` fixed, Adam with `lr = 3e-4` for
+//! every network, replay memory `1e6`, polyak `rho = 0.995`. Not given by the paper, chosen
+//! here: batch 256 (the usual SAC value; the paper's reference code used 32), 1000 uniformly
+//! random warm-up steps before learning (as the reference code), one gradient step per
+//! environment step, log-std clamped to `[-20, 2]`. Automatic entropy tuning (target entropy
+//! `-|A|`) is a switch, off by default. Both target critics start as copies of their own
+//! critic (Algorithm 1's `phi_targ,2 <- phi_1` reads as a typo).
+//!
+//! # Truncation is not termination
+//! A time-limit truncation (the arm's 250 steps) is stored as non-terminal, so the target
+//! bootstraps through it: the state at step 250 is not worth zero. The paper's reference code
+//! treated it as terminal.
+
+pub mod policy;
+pub mod update;
+
+pub use policy::SquashedGaussian;
+pub use update::{UpdateNoise, UpdateStats};
+
+use qsac_autodiff::nn::Module;
+use qsac_autodiff::optim::{Adam, AdamConfig};
+use qsac_autodiff::{ParamStore, Scalar, Tape, Tensor};
+use serde::{Deserialize, Serialize};
+
+/// Hyperparameters of SAC (the `[sac]` table of a config).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SacConfig {
+    /// Discount `gamma`.
+    pub gamma: f64,
+    /// Entropy temperature `alpha` (the initial value when `auto_alpha` is on).
+    pub alpha: f64,
+    /// Adam learning rate of actor, critics (and `log alpha`).
+    pub lr: f64,
+    /// Polyak factor `rho`: `phi_targ <- rho phi_targ + (1 - rho) phi`.
+    pub rho: f64,
+    /// Replay memory capacity.
+    pub buffer_capacity: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Uniformly random actions before the first gradient step.
+    pub warmup_steps: usize,
+    /// Gradient steps per environment step.
+    pub updates_per_step: usize,
+    /// Learn `alpha` towards the target entropy.
+    pub auto_alpha: bool,
+    /// Target entropy for `auto_alpha` (`None`: `-|A|`).
+    pub target_entropy: Option<f64>,
+    pub log_std_min: f64,
+    pub log_std_max: f64,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            gamma: 0.99,
+            alpha: 0.2,
+            lr: 3e-4,
+            rho: 0.995,
+            buffer_capacity: 1_000_000,
+            batch_size: 256,
+            warmup_steps: 1000,
+            updates_per_step: 1,
+            auto_alpha: false,
+            target_entropy: None,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+        }
+    }
+}
+
+/// Errors of the agent.
+#[derive(Debug, thiserror::Error)]
+pub enum SacError {
+    #[error(
+        "the actor outputs {got} columns; a policy over {action_dim} actions needs {expected} (mean and log-std)"
+    )]
+    ActorOutputWidth {
+        got: usize,
+        expected: usize,
+        action_dim: usize,
+    },
+    #[error("critic {index} outputs {got} columns, a Q-function outputs 1")]
+    CriticOutputWidth { index: usize, got: usize },
+    #[error("invalid SAC config: {field} = {value} ({reason})")]
+    InvalidConfig {
+        field: &'static str,
+        value: String,
+        reason: &'static str,
+    },
+    #[error("non-finite {which} loss {value} at update {update}: training stopped")]
+    NonFiniteLoss {
+        which: &'static str,
+        value: f64,
+        update: u64,
+    },
+    #[error("action bounds: low has {low} components, high {high}")]
+    Bounds { low: usize, high: usize },
+    #[error(transparent)]
+    Tape(#[from] qsac_autodiff::TapeError),
+    #[error(transparent)]
+    Param(#[from] qsac_autodiff::ParamError),
+}
+
+/// The learned temperature: `log alpha` as a 1x1 parameter and its Adam state.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(bound = "")]
+pub struct EntropyTuning<T: Scalar> {
+    pub log_alpha: ParamStore<T>,
+    pub opt: Adam<T>,
+    pub target_entropy: f64,
+}
+
+/// The SAC agent: networks, targets, optimiser states and the policy's squashing.
+#[derive(Clone, Debug)]
+pub struct Sac<T: Scalar, A, C> {
+    pub config: SacConfig,
+    pub policy: SquashedGaussian<T>,
+    pub actor: A,
+    pub critics: [C; 2],
+    pub targets: [C; 2],
+    pub actor_opt: Adam<T>,
+    pub critic_opts: [Adam<T>; 2],
+    /// `Some` when `auto_alpha` is on.
+    pub entropy: Option<EntropyTuning<T>>,
+    /// Gradient steps taken.
+    pub updates: u64,
+}
+
+impl<T, A, C> Sac<T, A, C>
+where
+    T: Scalar,
+    A: Module<T> + Clone,
+    C: Module<T> + Clone,
+{
+    /// A new agent for observations of width `obs_dim` and actions in `[low, high]`. The
+    /// targets start as copies of the critics. Checks the networks' output widths.
+    pub fn new(
+        config: SacConfig,
+        actor: A,
+        critics: [C; 2],
+        obs_dim: usize,
+        low: &[f32],
+        high: &[f32],
+    ) -> Result<Self, SacError> {
+        validate(&config)?;
+        if low.len() != high.len() {
+            return Err(SacError::Bounds {
+                low: low.len(),
+                high: high.len(),
+            });
+        }
+        let act_dim = low.len();
+        let probe = |m: &dyn Fn(&mut Tape<T>, qsac_autodiff::Var) -> qsac_autodiff::Var,
+                     width: usize| {
+            let mut tape = Tape::no_grad();
+            let x = tape.constant(Tensor::zeros(1, width));
+            let y = m(&mut tape, x);
+            tape.shape(y).1
+        };
+        let got = probe(&|t, x| actor.forward(t, x), obs_dim);
+        if got != 2 * act_dim {
+            return Err(SacError::ActorOutputWidth {
+                got,
+                expected: 2 * act_dim,
+                action_dim: act_dim,
+            });
+        }
+        for (index, c) in critics.iter().enumerate() {
+            let got = probe(&|t, x| c.forward(t, x), obs_dim + act_dim);
+            if got != 1 {
+                return Err(SacError::CriticOutputWidth { index, got });
+            }
+        }
+        let adam = AdamConfig {
+            lr: config.lr,
+            ..AdamConfig::default()
+        };
+        let entropy = config.auto_alpha.then(|| {
+            let mut log_alpha = ParamStore::new();
+            log_alpha
+                .add("log_alpha", Tensor::scalar(T::from_f64(config.alpha.ln())))
+                .expect("a fresh store has no names");
+            EntropyTuning {
+                opt: Adam::new(&log_alpha, adam),
+                log_alpha,
+                target_entropy: config.target_entropy.unwrap_or(-(act_dim as f64)),
+            }
+        });
+        Ok(Self {
+            policy: SquashedGaussian::new(low, high, config.log_std_min, config.log_std_max),
+            actor_opt: Adam::new(actor.params(), adam),
+            critic_opts: [
+                Adam::new(critics[0].params(), adam),
+                Adam::new(critics[1].params(), adam),
+            ],
+            targets: critics.clone(),
+            actor,
+            critics,
+            entropy,
+            updates: 0,
+            config,
+        })
+    }
+
+    /// The current temperature `alpha`.
+    pub fn alpha(&self) -> T {
+        match &self.entropy {
+            Some(e) => e.log_alpha.get(qsac_autodiff::ParamId(0)).item().exp(),
+            None => T::from_f64(self.config.alpha),
+        }
+    }
+
+    /// Actions for a batch of observations (`rows x obs_dim`): sampled with `noise` (a
+    /// `rows x A` standard-normal tensor) or, with `None`, the deterministic mean action.
+    pub fn act(&self, obs: &Tensor<T>, noise: Option<&Tensor<T>>) -> Tensor<T> {
+        let mut tape = Tape::no_grad();
+        let s = tape.constant(obs.clone());
+        let a = match noise {
+            Some(e) => self.policy.sample(&mut tape, &self.actor, s, e).0,
+            None => self.policy.mean_action(&mut tape, &self.actor, s),
+        };
+        tape.tensor(a).clone()
+    }
+
+    /// Total trainable scalars of actor, both critics and both targets (the paper's count).
+    pub fn num_params(&self) -> usize {
+        self.actor.num_params()
+            + self.critics.iter().map(Module::num_params).sum::<usize>()
+            + self.targets.iter().map(Module::num_params).sum::<usize>()
+    }
+}
+
+fn validate(c: &SacConfig) -> Result<(), SacError> {
+    let bad = |field, value: String, reason| {
+        Err(SacError::InvalidConfig {
+            field,
+            value,
+            reason,
+        })
+    };
+    if !(c.gamma >= 0.0 && c.gamma <= 1.0) {
+        return bad("gamma", c.gamma.to_string(), "must lie in [0, 1]");
+    }
+    if !(c.alpha > 0.0 && c.alpha.is_finite()) {
+        return bad("alpha", c.alpha.to_string(), "must be positive");
+    }
+    if !(c.lr > 0.0 && c.lr.is_finite()) {
+        return bad("lr", c.lr.to_string(), "must be positive");
+    }
+    if !(c.rho >= 0.0 && c.rho <= 1.0) {
+        return bad("rho", c.rho.to_string(), "must lie in [0, 1]");
+    }
+    if c.batch_size == 0 {
+        return bad("batch_size", "0".into(), "must be at least 1");
+    }
+    if c.buffer_capacity < c.batch_size {
+        return bad(
+            "buffer_capacity",
+            c.buffer_capacity.to_string(),
+            "must hold at least one batch",
+        );
+    }
+    if !(c.log_std_min < c.log_std_max) {
+        return bad(
+            "log_std_min",
+            c.log_std_min.to_string(),
+            "must be below log_std_max",
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,186 @@
+//! One SAC gradient step, in the order of Algorithm 1 (and CleanRL's
+//! `sac_continuous_action.py`):
+//!
+//! ```text
+//! (a) y = r + gamma (1 - terminated) (min_i Q_targ_i(s', a') - alpha log pi(a'|s')),  a' ~ pi(.|s')
+//! (b) phi_i  <- Adam( mean_B (Q_phi_i(s, a) - y)^2 ),                                i = 1, 2
+//! (c) theta  <- Adam( mean_B [alpha log pi(a~|s) - min_i Q_phi_i(s, a~)] ),     a~ ~ pi(.|s)
+//! (d) log alpha <- Adam( -log alpha mean_B [log pi(a~|s) + target_entropy] )  (auto_alpha only)
+//! (e) phi_targ_i <- rho phi_targ_i + (1 - rho) phi_i
+//! ```
+//!
+//! (c) uses the critics updated in (b); the gradient of (c) flows through the critics into the
+//! action, with the critics' parameters frozen on that tape. `alpha` is the value at the start
+//! of the step throughout (as Stable-Baselines3). Losses are checked before any optimiser
+//! step: a non-finite loss leaves the agent unchanged and returns an error.
+
+use qsac_autodiff::nn::Module;
+use qsac_autodiff::optim::polyak_update;
+use qsac_autodiff::{ParamId, Scalar, Tape, Tensor, Var};
+use rand::RngExt;
+use rand_distr::StandardNormal;
+
+use super::{Sac, SacError};
+use crate::rl::replay::Batch;
+
+/// The standard-normal noise one update consumes (`batch x A` each).
+#[derive(Clone, Debug)]
+pub struct UpdateNoise<T: Scalar> {
+    /// For `a' ~ pi(.|s')` in the target.
+    pub next: Tensor<T>,
+    /// For `a~ ~ pi(.|s)` in the actor loss.
+    pub current: Tensor<T>,
+}
+
+impl<T: Scalar> UpdateNoise<T> {
+    /// Fresh noise from `rng` (`next` first, row-major).
+    pub fn draw<R: rand::Rng + ?Sized>(rows: usize, act_dim: usize, rng: &mut R) -> Self {
+        let mut normal = || T::from_f64(rng.sample::<f64, _>(StandardNormal));
+        let next = Tensor::from_fn(rows, act_dim, |_, _| normal());
+        let current = Tensor::from_fn(rows, act_dim, |_, _| normal());
+        Self { next, current }
+    }
+}
+
+/// What one update measured (losses before the step).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateStats {
+    /// Mean of the two critics' MSE losses.
+    pub critic_loss: f64,
+    pub actor_loss: f64,
+    pub alpha: f64,
+    /// Mean `log pi(a~|s)` over the batch.
+    pub log_pi: f64,
+}
+
+impl<T, A, C> Sac<T, A, C>
+where
+    T: Scalar,
+    A: Module<T> + Clone,
+    C: Module<T> + Clone,
+{
+    /// `min(Q_1(s, a), Q_2(s, a))` for the pair `qs`, recorded on `tape`.
+    fn min_q(tape: &mut Tape<T>, qs: &[C; 2], s: Var, a: Var) -> Var {
+        let sa = tape.concat_cols(&[s, a]);
+        let q1 = qs[0].forward(tape, sa);
+        let q2 = qs[1].forward(tape, sa);
+        tape.minimum(q1, q2)
+    }
+
+    /// One gradient step on `batch` with the given noise (Algorithm 1's update).
+    pub fn update_with_noise(
+        &mut self,
+        batch: &Batch<T>,
+        noise: &UpdateNoise<T>,
+    ) -> Result<UpdateStats, SacError> {
+        let alpha = self.alpha();
+        let gamma = T::from_f64(self.config.gamma);
+        let update = self.updates;
+        let finite = |which, v: T| {
+            if v.is_finite() {
+                Ok(Scalar::to_f64(v))
+            } else {
+                Err(SacError::NonFiniteLoss {
+                    which,
+                    value: Scalar::to_f64(v),
+                    update,
+                })
+            }
+        };
+
+        // (a) Target values, recorded on a tape that keeps no backward data.
+        let y = {
+            let mut tape = Tape::no_grad();
+            let s2 = tape.constant(batch.next_obs.clone());
+            let (a2, logp2) = self.policy.sample(&mut tape, &self.actor, s2, &noise.next);
+            let q_targ = Self::min_q(&mut tape, &self.targets, s2, a2);
+            let ent = tape.mul_scalar(logp2, alpha);
+            let soft_v = tape.sub(q_targ, ent);
+            let v = tape.tensor(soft_v);
+            Tensor::from_fn(batch.len(), 1, |b, _| {
+                let not_done = T::one() - batch.terminated.get(b, 0);
+                batch.rew.get(b, 0) + gamma * not_done * v.get(b, 0)
+            })
+        };
+
+        // (b) Critic regression onto y; both critics on one tape (disjoint parameters).
+        let critic_loss = {
+            let mut tape = Tape::new();
+            let s = tape.constant(batch.obs.clone());
+            let a = tape.constant(batch.act.clone());
+            let y = tape.constant(y);
+            let sa = tape.concat_cols(&[s, a]);
+            let q1 = self.critics[0].forward(&mut tape, sa);
+            let q2 = self.critics[1].forward(&mut tape, sa);
+            let l1 = tape.mse(q1, y);
+            let l2 = tape.mse(q2, y);
+            let loss = tape.add(l1, l2);
+            let value = finite("critic", tape.tensor(loss).item())? / 2.0;
+            let g = tape.backward(loss)?;
+            for (critic, opt) in self.critics.iter_mut().zip(&mut self.critic_opts) {
+                opt.step(critic.params_mut(), &g);
+            }
+            value
+        };
+
+        // (c) Actor: maximise min_i Q_i(s, a~) - alpha log pi(a~|s) through the frozen critics.
+        let (actor_loss, log_pi) = {
+            let mut tape = Tape::new();
+            for c in &self.critics {
+                tape.freeze(c.params());
+            }
+            let s = tape.constant(batch.obs.clone());
+            let (a, logp) = self
+                .policy
+                .sample(&mut tape, &self.actor, s, &noise.current);
+            let q = Self::min_q(&mut tape, &self.critics, s, a);
+            let ent = tape.mul_scalar(logp, alpha);
+            let diff = tape.sub(ent, q);
+            let loss = tape.mean(diff);
+            let value = finite("actor", tape.tensor(loss).item())?;
+            let log_pi = tape
+                .tensor(logp)
+                .data()
+                .iter()
+                .map(|v| Scalar::to_f64(*v))
+                .sum::<f64>()
+                / batch.len() as f64;
+            let g = tape.backward(loss)?;
+            self.actor_opt.step(self.actor.params_mut(), &g);
+            (value, log_pi)
+        };
+
+        // (d) Temperature: dL/d(log alpha) = -mean(log pi + target_entropy).
+        if let Some(e) = &mut self.entropy {
+            let mut tape = Tape::new();
+            let la = tape.param(&e.log_alpha, ParamId(0));
+            let c = tape.constant(Tensor::scalar(T::from_f64(-(log_pi + e.target_entropy))));
+            let loss = tape.mul(la, c);
+            finite("alpha", tape.tensor(loss).item())?;
+            let g = tape.backward(loss)?;
+            e.opt.step(&mut e.log_alpha, &g);
+        }
+
+        // (e) Polyak averaging of the target critics.
+        for (t, c) in self.targets.iter_mut().zip(&self.critics) {
+            polyak_update(t.params_mut(), c.params(), 1.0 - self.config.rho)?;
+        }
+        self.updates += 1;
+        Ok(UpdateStats {
+            critic_loss,
+            actor_loss,
+            alpha: Scalar::to_f64(alpha),
+            log_pi,
+        })
+    }
+
+    /// One gradient step on `batch`, drawing the policy noise from `rng`.
+    pub fn update<R: rand::Rng + ?Sized>(
+        &mut self,
+        batch: &Batch<T>,
+        rng: &mut R,
+    ) -> Result<UpdateStats, SacError> {
+        let noise = UpdateNoise::draw(batch.len(), self.policy.action_dim, rng);
+        self.update_with_noise(batch, &noise)
+    }
+}

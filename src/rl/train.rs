@@ -1,0 +1,636 @@
+//! The training loop: a run's config ([`RunConfig`], the TOML file), the [`Trainer`] that
+//! plays episodes and does one SAC update per environment step, the per-episode log
+//! ([`EpisodeLog`], written as CSV), checkpoints (atomic, bit-exact resume) and the paper's
+//! "solved" test ([`SolvedCriterion`]).
+//!
+//! # Determinism
+//! A run is a function of its config and seed. Episode `i` resets the environment with
+//! [`episode_seed`]`(seed, i)`; three ChaCha8 streams of the seed serve network initialisation
+//! (stream 0), acting (warm-up actions and exploration noise, stream 1) and learning (replay
+//! sampling and update noise, stream 2). Checkpoints are taken between episodes and hold
+//! everything else (networks, targets, Adam states, temperature, replay contents, the two
+//! generators' positions, the log), so a resumed run continues bit-identically.
+//!
+//! # Checkpoint file
+//! `QSACCKPT`, a little-endian `u32` format version, a `u64` length and that many bytes of JSON
+//! (everything but the replay rows; floats round-trip exactly), then the replay rows as
+//! little-endian `f32`. Written to a temporary file and renamed.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use qsac_autodiff::nn::Module;
+use qsac_autodiff::optim::Adam;
+use qsac_autodiff::{ParamStore, Tensor};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::models::ModelSpec;
+use crate::rl::benchmark::episode_seed;
+use crate::rl::env::{ArmConfig, Env, EnvError};
+use crate::rl::provisional_model::FromSpec;
+use crate::rl::replay::{Batch, ReplayBuffer, ReplayError};
+use crate::rl::sac::{EntropyTuning, Sac, SacConfig, SacError, UpdateNoise};
+
+/// Length and bookkeeping of a run (the `[train]` table).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    pub episodes: usize,
+    /// Checkpoint every this many episodes (and at the end); 0: only at the end.
+    pub checkpoint_every: usize,
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            episodes: 5000,
+            checkpoint_every: 250,
+            seed: 0,
+        }
+    }
+}
+
+/// A whole experiment config: one TOML file of `configs/`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Short name (the default run directory is `runs/<name>`).
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    #[serde(default)]
+    pub sac: SacConfig,
+    #[serde(default)]
+    pub train: TrainConfig,
+    #[serde(default)]
+    pub env: ArmConfig,
+    pub actor: ModelSpec,
+    pub critic: ModelSpec,
+}
+
+/// One line of the training log.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeLog {
+    /// 1-based episode number.
+    pub episode: usize,
+    pub steps: usize,
+    #[serde(rename = "return")]
+    pub ret: f64,
+    /// Terminated (target reached) rather than truncated.
+    pub reached: bool,
+    /// Wall seconds since the run started (resumed runs include the time before).
+    pub wall_s: f64,
+    /// Mean critic loss over this episode's updates (`None` before learning starts).
+    pub critic_loss: Option<f64>,
+    pub actor_loss: Option<f64>,
+}
+
+impl EpisodeLog {
+    pub const CSV_HEADER: &'static str =
+        "episode,steps,return,reached,wall_s,critic_loss,actor_loss";
+
+    pub fn csv_row(&self) -> String {
+        let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+        format!(
+            "{},{},{},{},{:.3},{},{}",
+            self.episode,
+            self.steps,
+            self.ret,
+            self.reached as u8,
+            self.wall_s,
+            opt(self.critic_loss),
+            opt(self.actor_loss)
+        )
+    }
+
+    /// The log without its wall-clock column (what determinism tests compare).
+    pub fn without_time(&self) -> Self {
+        Self {
+            wall_s: 0.0,
+            ..self.clone()
+        }
+    }
+}
+
+/// The paper's "solved" test: over the last `window` episodes, mean return at least
+/// `mu - sigma` of the deterministic benchmark and at most `max_failed_fraction` failed
+/// episodes, both by episode `deadline`.
+///
+/// The paper asks for the mean "within `[mu - sigma, mu]`"; a mean above `mu` (better than the
+/// benchmark) is counted as solved here, since rejecting it would call a better policy a
+/// failure. [`SolvedCriterion::above_benchmark`] reports that case.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolvedCriterion {
+    pub mu: f64,
+    pub sigma: f64,
+    pub window: usize,
+    pub max_failed_fraction: f64,
+    pub deadline: usize,
+}
+
+impl SolvedCriterion {
+    /// The paper's window (1000), failure budget (1%) and deadline (5000) around `(mu, sigma)`.
+    pub fn paper(mu: f64, sigma: f64) -> Self {
+        Self {
+            mu,
+            sigma,
+            window: 1000,
+            max_failed_fraction: 0.01,
+            deadline: 5000,
+        }
+    }
+
+    /// `(mean return, failed)` of the last `window` episodes of `log`, if there are that many.
+    pub fn window_stats(&self, log: &[EpisodeLog]) -> Option<(f64, usize)> {
+        if log.len() < self.window || self.window == 0 {
+            return None;
+        }
+        let w = &log[log.len() - self.window..];
+        let mean = w.iter().map(|e| e.ret).sum::<f64>() / self.window as f64;
+        Some((mean, w.iter().filter(|e| !e.reached).count()))
+    }
+
+    /// Whether both criteria hold at the end of `log` (ignoring the deadline).
+    pub fn holds(&self, log: &[EpisodeLog]) -> bool {
+        self.window_stats(log).is_some_and(|(mean, failed)| {
+            mean >= self.mu - self.sigma
+                && failed as f64 <= self.max_failed_fraction * self.window as f64
+        })
+    }
+
+    /// Whether the windowed mean at the end of `log` exceeds `mu`.
+    pub fn above_benchmark(&self, log: &[EpisodeLog]) -> bool {
+        self.window_stats(log).is_some_and(|(m, _)| m > self.mu)
+    }
+
+    /// The first episode (1-based) at which both criteria held, if any by the deadline.
+    pub fn first_solved(&self, log: &[EpisodeLog]) -> Option<usize> {
+        (self.window..=log.len().min(self.deadline)).find(|&n| self.holds(&log[..n]))
+    }
+}
+
+/// Errors of training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(
+        "config {what}: the {net} takes {got} inputs, the environment needs {expected} \
+         ({why})"
+    )]
+    InputWidth {
+        what: &'static str,
+        net: &'static str,
+        got: usize,
+        expected: usize,
+        why: &'static str,
+    },
+    #[error("building the {net}: {source}")]
+    Build {
+        net: &'static str,
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    #[error(transparent)]
+    Sac(#[from] SacError),
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    #[error(transparent)]
+    Param(#[from] qsac_autodiff::ParamError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path} is not a qsac checkpoint: {reason}")]
+    BadCheckpoint { path: PathBuf, reason: String },
+}
+
+/// A ChaCha8 generator's position, for checkpoints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RngState {
+    pub seed: [u8; 32],
+    pub stream: u64,
+    pub word_pos_hi: u64,
+    pub word_pos_lo: u64,
+}
+
+impl RngState {
+    pub fn of(rng: &ChaCha8Rng) -> Self {
+        let w = rng.get_word_pos();
+        Self {
+            seed: rng.get_seed(),
+            stream: rng.get_stream(),
+            word_pos_hi: (w >> 64) as u64,
+            word_pos_lo: w as u64,
+        }
+    }
+
+    pub fn rng(&self) -> ChaCha8Rng {
+        let mut r = ChaCha8Rng::from_seed(self.seed);
+        r.set_stream(self.stream);
+        r.set_word_pos(((self.word_pos_hi as u128) << 64) | self.word_pos_lo as u128);
+        r
+    }
+}
+
+/// Everything of a run but the replay rows (the JSON part of a checkpoint).
+#[derive(Serialize, Deserialize)]
+struct CheckpointState {
+    config: RunConfig,
+    total_steps: u64,
+    elapsed_s: f64,
+    log: Vec<EpisodeLog>,
+    solved: Option<SolvedCriterion>,
+    actor: ParamStore<f32>,
+    critics: [ParamStore<f32>; 2],
+    targets: [ParamStore<f32>; 2],
+    actor_opt: Adam<f32>,
+    critic_opts: [Adam<f32>; 2],
+    entropy: Option<EntropyTuning<f32>>,
+    updates: u64,
+    act_rng: RngState,
+    learn_rng: RngState,
+    replay_len: usize,
+    replay_head: usize,
+}
+
+const MAGIC: &[u8; 8] = b"QSACCKPT";
+const FORMAT: u32 = 1;
+
+/// A SAC training run on an environment `E` with networks of type `M`.
+pub struct Trainer<E: Env, M> {
+    pub config: RunConfig,
+    pub env: E,
+    pub sac: Sac<f32, M, M>,
+    pub replay: ReplayBuffer,
+    pub total_steps: u64,
+    pub log: Vec<EpisodeLog>,
+    pub solved: Option<SolvedCriterion>,
+    act_rng: ChaCha8Rng,
+    learn_rng: ChaCha8Rng,
+    elapsed_before: f64,
+    started: Instant,
+    batch: Batch<f32>,
+}
+
+fn stream(seed: u64, s: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(s);
+    r
+}
+
+impl<E, M> Trainer<E, M>
+where
+    E: Env,
+    M: Module<f32> + Clone + FromSpec,
+{
+    /// A fresh run: networks initialised from the config's seed, empty replay memory.
+    pub fn new(config: RunConfig, env: E) -> Result<Self, TrainError> {
+        let obs_dim = env.observation_space().dim();
+        let act = env.action_space().clone();
+        let checks = [
+            (
+                "actor.input",
+                "actor",
+                config.actor.input,
+                obs_dim,
+                "the observation",
+            ),
+            (
+                "critic.input",
+                "critic",
+                config.critic.input,
+                obs_dim + act.dim(),
+                "observation and action",
+            ),
+        ];
+        for (what, net, got, expected, why) in checks {
+            if got != expected {
+                return Err(TrainError::InputWidth {
+                    what,
+                    net,
+                    got,
+                    expected,
+                    why,
+                });
+            }
+        }
+        let mut init = stream(config.train.seed, 0);
+        let build = |net: &'static str, spec: &ModelSpec, rng: &mut ChaCha8Rng| {
+            M::from_spec(spec, rng).map_err(|e| TrainError::Build {
+                net,
+                source: Box::new(e),
+            })
+        };
+        let actor = build("actor", &config.actor, &mut init)?;
+        let c1 = build("critic", &config.critic, &mut init)?;
+        let c2 = build("critic", &config.critic, &mut init)?;
+        let sac = Sac::new(
+            config.sac.clone(),
+            actor,
+            [c1, c2],
+            obs_dim,
+            &act.low,
+            &act.high,
+        )?;
+        let replay = ReplayBuffer::new(config.sac.buffer_capacity, obs_dim, act.dim())?;
+        Ok(Self {
+            batch: Batch::zeros(config.sac.batch_size, obs_dim, act.dim()),
+            act_rng: stream(config.train.seed, 1),
+            learn_rng: stream(config.train.seed, 2),
+            config,
+            env,
+            sac,
+            replay,
+            total_steps: 0,
+            log: Vec::new(),
+            solved: None,
+            elapsed_before: 0.0,
+            started: Instant::now(),
+        })
+    }
+
+    /// Episodes finished so far.
+    pub fn episodes_done(&self) -> usize {
+        self.log.len()
+    }
+
+    /// Wall seconds of this run (including the time before a resume).
+    pub fn elapsed_s(&self) -> f64 {
+        self.elapsed_before + self.started.elapsed().as_secs_f64()
+    }
+
+    /// The first episode at which the solved test held (if a criterion is set).
+    pub fn solved_at(&self) -> Option<usize> {
+        self.solved.and_then(|c| c.first_solved(&self.log))
+    }
+
+    /// Plays one episode, learning after every step once the warm-up is over.
+    pub fn run_episode(&mut self) -> Result<&EpisodeLog, TrainError> {
+        let obs_dim = self.env.observation_space().dim();
+        let space = self.env.action_space().clone();
+        let act_dim = space.dim();
+        let index = self.log.len() as u64;
+        let mut obs = vec![0.0f32; obs_dim];
+        let mut next = vec![0.0f32; obs_dim];
+        let mut action = vec![0.0f32; act_dim];
+        self.env
+            .reset_into(Some(episode_seed(self.config.train.seed, index)), &mut obs)?;
+        let (mut steps, mut ret) = (0usize, 0.0f64);
+        let (mut closs, mut aloss, mut n_updates) = (0.0f64, 0.0f64, 0usize);
+        let warmup = self.config.sac.warmup_steps as u64;
+        let reached = loop {
+            if self.total_steps < warmup {
+                for (j, a) in action.iter_mut().enumerate() {
+                    *a = self.act_rng.random_range(space.low[j]..=space.high[j]);
+                }
+            } else {
+                let s = Tensor::from_vec(1, obs_dim, obs.clone()).expect("1 x obs_dim");
+                let noise = UpdateNoise::<f32>::draw(1, act_dim, &mut self.act_rng).next;
+                let a = self.sac.act(&s, Some(&noise));
+                action.copy_from_slice(a.data());
+            }
+            let t = self.env.step_into(&action, &mut next)?;
+            // Truncation is not terminal: only `terminated` stops the bootstrap.
+            self.replay
+                .push(&obs, &action, t.reward, &next, t.terminated)?;
+            self.total_steps += 1;
+            steps += 1;
+            ret += t.reward as f64;
+            if self.total_steps >= warmup && self.replay.len() >= self.config.sac.batch_size {
+                for _ in 0..self.config.sac.updates_per_step {
+                    self.replay
+                        .sample_into(&mut self.batch, &mut self.learn_rng)?;
+                    let s = self.sac.update(&self.batch, &mut self.learn_rng)?;
+                    closs += s.critic_loss;
+                    aloss += s.actor_loss;
+                    n_updates += 1;
+                }
+            }
+            if t.done() {
+                break t.terminated;
+            }
+            std::mem::swap(&mut obs, &mut next);
+        };
+        let mean = |x: f64| (n_updates > 0).then(|| x / n_updates as f64);
+        self.log.push(EpisodeLog {
+            episode: self.log.len() + 1,
+            steps,
+            ret,
+            reached,
+            wall_s: self.elapsed_s(),
+            critic_loss: mean(closs),
+            actor_loss: mean(aloss),
+        });
+        Ok(self.log.last().expect("just pushed"))
+    }
+
+    /// The checkpoint as bytes (see the module docs for the format).
+    pub fn checkpoint_bytes(&self) -> Vec<u8> {
+        let (replay_len, replay_head, rows) = self.replay.to_bytes();
+        let state = CheckpointState {
+            config: self.config.clone(),
+            total_steps: self.total_steps,
+            elapsed_s: self.elapsed_s(),
+            log: self.log.clone(),
+            solved: self.solved,
+            actor: self.sac.actor.params().clone(),
+            critics: [
+                self.sac.critics[0].params().clone(),
+                self.sac.critics[1].params().clone(),
+            ],
+            targets: [
+                self.sac.targets[0].params().clone(),
+                self.sac.targets[1].params().clone(),
+            ],
+            actor_opt: self.sac.actor_opt.clone(),
+            critic_opts: self.sac.critic_opts.clone(),
+            entropy: self.sac.entropy.clone(),
+            updates: self.sac.updates,
+            act_rng: RngState::of(&self.act_rng),
+            learn_rng: RngState::of(&self.learn_rng),
+            replay_len,
+            replay_head,
+        };
+        let json = serde_json::to_vec(&state).expect("checkpoint state serialises");
+        let mut out = Vec::with_capacity(20 + json.len() + rows.len());
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&FORMAT.to_le_bytes());
+        out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        out.extend_from_slice(&json);
+        out.extend_from_slice(&rows);
+        out
+    }
+
+    /// Writes the checkpoint atomically (temporary file, then rename).
+    pub fn save_checkpoint(&self, path: &Path) -> Result<(), TrainError> {
+        write_atomic(path, &self.checkpoint_bytes())
+    }
+
+    /// Continues the run saved at `path` on `env` (a fresh environment of the same kind).
+    pub fn resume(path: &Path, env: E) -> Result<Self, TrainError> {
+        let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let (state, rows) = parse_checkpoint(path, &bytes)?;
+        let mut t = Self::new(state.config.clone(), env)?;
+        t.sac.actor.params_mut().copy_from(&state.actor)?;
+        for i in 0..2 {
+            t.sac.critics[i].params_mut().copy_from(&state.critics[i])?;
+            t.sac.targets[i].params_mut().copy_from(&state.targets[i])?;
+        }
+        t.sac.actor_opt = state.actor_opt;
+        t.sac.critic_opts = state.critic_opts;
+        t.sac.entropy = state.entropy;
+        t.sac.updates = state.updates;
+        t.replay
+            .restore(state.replay_len, state.replay_head, rows)?;
+        t.act_rng = state.act_rng.rng();
+        t.learn_rng = state.learn_rng.rng();
+        t.total_steps = state.total_steps;
+        t.log = state.log;
+        t.solved = state.solved;
+        t.elapsed_before = state.elapsed_s;
+        t.started = Instant::now();
+        Ok(t)
+    }
+}
+
+fn parse_checkpoint<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+) -> Result<(CheckpointState, &'a [u8]), TrainError> {
+    let bad = |reason: String| TrainError::BadCheckpoint {
+        path: path.to_path_buf(),
+        reason,
+    };
+    if bytes.len() < 20 || &bytes[..8] != MAGIC {
+        return Err(bad("missing the QSACCKPT header".into()));
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != FORMAT {
+        return Err(bad(format!(
+            "format version {version}, this build reads {FORMAT}"
+        )));
+    }
+    let n = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
+    if bytes.len() < 20 + n {
+        return Err(bad(format!(
+            "truncated: {} bytes, header says {}",
+            bytes.len(),
+            20 + n
+        )));
+    }
+    let state: CheckpointState =
+        serde_json::from_slice(&bytes[20..20 + n]).map_err(|e| bad(e.to_string()))?;
+    Ok((state, &bytes[20 + n..]))
+}
+
+/// The run config stored in a checkpoint, and the actor's parameters (for evaluation).
+pub fn read_checkpoint_policy(
+    path: &Path,
+) -> Result<(RunConfig, ParamStore<f32>, Vec<EpisodeLog>), TrainError> {
+    let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let (state, _) = parse_checkpoint(path, &bytes)?;
+    Ok((state.config, state.actor, state.log))
+}
+
+/// Writes `bytes` to a temporary file next to `path`, then renames it into place.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    let io = |source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!(".tmp-{}", std::process::id()));
+    let tmp = PathBuf::from(tmp);
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        f.write_all(bytes).map_err(io)?;
+        f.sync_all().map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// The whole log as CSV text (header and one row per episode).
+pub fn log_csv(log: &[EpisodeLog]) -> String {
+    let mut s = String::from(EpisodeLog::CSV_HEADER);
+    s.push('\n');
+    for e in log {
+        s += &e.csv_row();
+        s.push('\n');
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ep(ret: f64, reached: bool) -> EpisodeLog {
+        EpisodeLog {
+            episode: 0,
+            steps: 1,
+            ret,
+            reached,
+            wall_s: 0.0,
+            critic_loss: None,
+            actor_loss: None,
+        }
+    }
+
+    #[test]
+    fn solved_test_window_and_failures() {
+        let c = SolvedCriterion {
+            mu: -10.0,
+            sigma: 2.0,
+            window: 4,
+            max_failed_fraction: 0.25,
+            deadline: 100,
+        };
+        // Windows of 4: means -20, then -12 (one failure), -11 (two failures), -11 (one).
+        let log: Vec<_> = [
+            (-20.0, true),
+            (-20.0, true),
+            (-20.0, true),
+            (-20.0, true),
+            (-8.0, false),
+            (-8.0, false),
+            (-8.0, true),
+            (-20.0, true),
+        ]
+        .iter()
+        .map(|&(r, ok)| ep(r, ok))
+        .collect();
+        // After 7 episodes: (-20 - 8 - 8 - 8)/4 = -11 >= -12, but 2 failures > 1.
+        assert!(!c.holds(&log[..7]));
+        // After 8: (-8 - 8 - 8 - 20)/4 = -11, 2 failures: still no.
+        assert_eq!(c.first_solved(&log), None);
+        let mut log2 = log.clone();
+        log2.push(ep(-8.0, true));
+        // After 9: (-8 - 8 - 20 - 8)/4 = -11, failures 1 <= 1.
+        assert_eq!(c.first_solved(&log2), Some(9));
+        let late = SolvedCriterion { deadline: 8, ..c };
+        assert_eq!(late.first_solved(&log2), None);
+    }
+
+    #[test]
+    fn rng_state_round_trip() {
+        let mut r = stream(5, 2);
+        for _ in 0..37 {
+            let _: u32 = r.random();
+        }
+        let mut back = RngState::of(&r).rng();
+        for _ in 0..10 {
+            assert_eq!(r.random::<u64>(), back.random::<u64>());
+        }
+    }
+}

@@ -1,0 +1,308 @@
+//! SAC against PyTorch and on a task it must learn: two consecutive updates equal
+//! `scripts/sac_torch_reference.py`'s float64 results within 1e-10 (fixed and learned alpha);
+//! the 1-D point mass is learned in seconds; same seed, same log; resume equals uninterrupted;
+//! config errors name the key and file.
+
+use qsac::models::{LayerSpec, ModelSpec};
+use qsac::rl::env::{Env, PointMass};
+use qsac::rl::provisional_model::DenseModel;
+use qsac::rl::replay::Batch;
+use qsac::rl::sac::{Sac, SacConfig, UpdateNoise};
+use qsac::rl::train::{RunConfig, TrainConfig, Trainer};
+use qsac_autodiff::nn::{Activation, Module};
+use qsac_autodiff::{ParamId, Tensor};
+use rand::SeedableRng;
+use serde::Deserialize;
+
+#[derive(Deserialize)]
+struct Layer {
+    w: Vec<Vec<f64>>,
+    b: Vec<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+struct Nets {
+    actor: Vec<Layer>,
+    critics: Vec<Vec<Layer>>,
+    targets: Vec<Vec<Layer>>,
+}
+
+#[derive(Deserialize)]
+struct Step {
+    noise_next: Vec<Vec<f64>>,
+    noise_current: Vec<Vec<f64>>,
+    critic_loss: f64,
+    actor_loss: f64,
+    actor: Vec<Layer>,
+    critics: Vec<Vec<Layer>>,
+    targets: Vec<Vec<Layer>>,
+    log_alpha: f64,
+}
+
+#[derive(Deserialize)]
+struct Cfg {
+    gamma: f64,
+    alpha: f64,
+    lr: f64,
+    rho: f64,
+}
+
+#[derive(Deserialize)]
+struct BatchJson {
+    obs: Vec<Vec<f64>>,
+    act: Vec<Vec<f64>>,
+    rew: Vec<Vec<f64>>,
+    next_obs: Vec<Vec<f64>>,
+    terminated: Vec<Vec<f64>>,
+}
+
+#[derive(Deserialize)]
+struct Case {
+    name: String,
+    auto_alpha: bool,
+    config: Cfg,
+    low: Vec<f32>,
+    high: Vec<f32>,
+    actor_activations: Vec<Activation>,
+    critic_activations: Vec<Activation>,
+    initial: Nets,
+    batch: BatchJson,
+    steps: Vec<Step>,
+}
+
+#[derive(Deserialize)]
+struct File {
+    cases: Vec<Case>,
+}
+
+fn t(rows: &[Vec<f64>]) -> Tensor<f64> {
+    Tensor::from_rows(rows).expect("rectangular")
+}
+
+fn spec(layers: &[Layer], acts: &[Activation]) -> ModelSpec {
+    ModelSpec {
+        input: layers[0].w.len(),
+        layers: layers
+            .iter()
+            .zip(acts)
+            .map(|(l, &activation)| LayerSpec::Dense {
+                units: l.w[0].len(),
+                activation,
+            })
+            .collect(),
+    }
+}
+
+fn set(model: &mut DenseModel<f64>, layers: &[Layer]) {
+    for (i, l) in layers.iter().enumerate() {
+        let p = model.params_mut();
+        let w = p.id(&format!("layer{i}.weight")).expect("weight");
+        let b = p.id(&format!("layer{i}.bias")).expect("bias");
+        *p.get_mut(w) = t(&l.w);
+        *p.get_mut(b) = t(&l.b);
+    }
+}
+
+fn max_dev(model: &DenseModel<f64>, layers: &[Layer]) -> f64 {
+    let mut worst = 0.0f64;
+    for (i, l) in layers.iter().enumerate() {
+        let p = model.params();
+        let w = p.get(p.id(&format!("layer{i}.weight")).unwrap());
+        let b = p.get(p.id(&format!("layer{i}.bias")).unwrap());
+        worst = worst.max(w.max_abs_diff(&t(&l.w)));
+        worst = worst.max(b.max_abs_diff(&t(&l.b)));
+    }
+    worst
+}
+
+#[test]
+fn two_updates_equal_torch_float64_within_1e_10() {
+    let file: File =
+        serde_json::from_str(include_str!("../../testdata/sac_update_torch.json")).unwrap();
+    assert_eq!(file.cases.len(), 2);
+    for case in &file.cases {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let build = |layers: &[Layer], acts: &[Activation], rng: &mut rand_chacha::ChaCha8Rng| {
+            let mut m = DenseModel::<f64>::build(&spec(layers, acts), rng).unwrap();
+            set(&mut m, layers);
+            m
+        };
+        let init = &case.initial;
+        let actor = build(&init.actor, &case.actor_activations, &mut rng);
+        let critics = [0, 1].map(|i| build(&init.critics[i], &case.critic_activations, &mut rng));
+        let config = SacConfig {
+            gamma: case.config.gamma,
+            alpha: case.config.alpha,
+            lr: case.config.lr,
+            rho: case.config.rho,
+            batch_size: 5,
+            buffer_capacity: 5,
+            auto_alpha: case.auto_alpha,
+            ..SacConfig::default()
+        };
+        let obs_dim = init.actor[0].w.len();
+        let mut sac = Sac::new(config, actor, critics, obs_dim, &case.low, &case.high).unwrap();
+        for i in 0..2 {
+            set(&mut sac.targets[i], &init.targets[i]);
+        }
+        let b = &case.batch;
+        let batch = Batch {
+            obs: t(&b.obs),
+            act: t(&b.act),
+            rew: t(&b.rew),
+            next_obs: t(&b.next_obs),
+            terminated: t(&b.terminated),
+        };
+        for (k, step) in case.steps.iter().enumerate() {
+            let noise = UpdateNoise {
+                next: t(&step.noise_next),
+                current: t(&step.noise_current),
+            };
+            let stats = sac.update_with_noise(&batch, &noise).unwrap();
+            let mut worst = max_dev(&sac.actor, &step.actor);
+            for i in 0..2 {
+                worst = worst.max(max_dev(&sac.critics[i], &step.critics[i]));
+                worst = worst.max(max_dev(&sac.targets[i], &step.targets[i]));
+            }
+            let la = sac.alpha().ln();
+            eprintln!(
+                "{} step {k}: max parameter deviation from torch {worst:e}, losses {} {}",
+                case.name, stats.critic_loss, stats.actor_loss
+            );
+            assert!(worst < 1e-10, "{} step {k}: deviation {worst:e}", case.name);
+            assert!((stats.critic_loss - step.critic_loss).abs() < 1e-10);
+            assert!((stats.actor_loss - step.actor_loss).abs() < 1e-10);
+            assert!(
+                (la - step.log_alpha).abs() < 1e-12,
+                "{la} vs {}",
+                step.log_alpha
+            );
+            if !case.auto_alpha {
+                assert_eq!(la, case.config.alpha.ln());
+            }
+        }
+        // The clamp was active: the first log-std head's bias sits at 2.5 > 2 (no gradient
+        // reaches it through the clamp on rows where it stays clamped).
+        let p = sac.actor.params();
+        let b1 = p.get(p.id("layer1.bias").unwrap());
+        assert!(b1.get(0, 2) > 2.0);
+        let _ = ParamId(0);
+    }
+}
+
+fn point_mass_config(seed: u64, episodes: usize) -> RunConfig {
+    let dense = |units, activation| LayerSpec::Dense { units, activation };
+    RunConfig {
+        name: "point_mass".into(),
+        description: String::new(),
+        sac: SacConfig {
+            batch_size: 64,
+            warmup_steps: 300,
+            buffer_capacity: 20_000,
+            lr: 1e-3,
+            ..SacConfig::default()
+        },
+        train: TrainConfig {
+            episodes,
+            checkpoint_every: 0,
+            seed,
+        },
+        env: Default::default(),
+        actor: ModelSpec {
+            input: 2,
+            layers: vec![
+                dense(32, Activation::Relu),
+                dense(32, Activation::Relu),
+                dense(2, Activation::Identity),
+            ],
+        },
+        critic: ModelSpec {
+            input: 3,
+            layers: vec![
+                dense(32, Activation::Relu),
+                dense(32, Activation::Relu),
+                dense(1, Activation::Identity),
+            ],
+        },
+    }
+}
+
+type PmTrainer = Trainer<PointMass, DenseModel<f32>>;
+
+fn train(seed: u64, episodes: usize) -> PmTrainer {
+    let mut tr = PmTrainer::new(point_mass_config(seed, episodes), PointMass::new(seed)).unwrap();
+    for _ in 0..episodes {
+        tr.run_episode().unwrap();
+    }
+    tr
+}
+
+/// Mean return and success rate of the deterministic policy on 100 fresh episodes.
+fn greedy_eval(tr: &PmTrainer) -> (f64, f64) {
+    let mut env = PointMass::new(999);
+    let (mut total, mut reached) = (0.0, 0);
+    for i in 0..100 {
+        let mut obs = [0.0f32; 2];
+        env.reset_into(Some(10_000 + i), &mut obs).unwrap();
+        loop {
+            let a = tr
+                .sac
+                .act(&Tensor::from_vec(1, 2, obs.to_vec()).unwrap(), None);
+            let s = env.step_into(a.data(), &mut obs).unwrap();
+            total += s.reward as f64;
+            if s.done() {
+                reached += s.terminated as usize;
+                break;
+            }
+        }
+    }
+    (total / 100.0, reached as f64 / 100.0)
+}
+
+#[test]
+fn point_mass_is_learned_and_runs_are_deterministic() {
+    let a = train(3, 60);
+    let (ret, success) = greedy_eval(&a);
+    // Straight to the target: mean distance to go ~0.67, about 3 steps of mean -0.4, then +1:
+    // an optimal policy scores near 0; a random walk almost never reaches within 30 steps
+    // (mean return about -15).
+    eprintln!("point mass after 60 episodes: greedy return {ret:.3}, success {success}");
+    assert!(success >= 0.95, "success rate {success}");
+    assert!(ret > -1.5, "greedy mean return {ret}");
+    let b = train(3, 60);
+    let strip = |t: &PmTrainer| t.log.iter().map(|e| e.without_time()).collect::<Vec<_>>();
+    assert_eq!(strip(&a), strip(&b));
+}
+
+#[test]
+fn resume_equals_uninterrupted() {
+    let full = train(5, 30);
+    let dir = std::env::temp_dir().join(format!("qsac-sac-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("ckpt.qsac");
+    let mut first = PmTrainer::new(point_mass_config(5, 30), PointMass::new(5)).unwrap();
+    for _ in 0..17 {
+        first.run_episode().unwrap();
+    }
+    first.save_checkpoint(&path).unwrap();
+    drop(first);
+    let mut resumed = PmTrainer::resume(&path, PointMass::new(12345)).unwrap();
+    assert_eq!(resumed.episodes_done(), 17);
+    for _ in 17..30 {
+        resumed.run_episode().unwrap();
+    }
+    let strip = |t: &PmTrainer| t.log.iter().map(|e| e.without_time()).collect::<Vec<_>>();
+    assert_eq!(strip(&full), strip(&resumed));
+    assert_eq!(
+        full.sac.actor.params().to_json(),
+        resumed.sac.actor.params().to_json()
+    );
+    assert_eq!(
+        full.sac.targets[1].params().to_json(),
+        resumed.sac.targets[1].params().to_json()
+    );
+    std::fs::write(&path, b"not a checkpoint").unwrap();
+    let err = PmTrainer::resume(&path, PointMass::new(0)).err().unwrap();
+    assert!(err.to_string().contains("not a qsac checkpoint"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
