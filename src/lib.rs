@@ -2,6 +2,7 @@
 //! paper's experiments, on the `qsac-autodiff` tape and `qsac-circuits` simulator.
 
 pub mod cli;
+pub mod experiments;
 pub mod models;
 pub mod plot;
 pub mod rl;

@@ -21,6 +21,12 @@ enum Command {
     Circuit(cli::circuit::CircuitCommand),
     /// Run the deterministic inverse-kinematics benchmark on the arm.
     Benchmark(cli::benchmark::BenchmarkArgs),
+    /// Train SAC / QSAC on the arm from a config (default: configs/full_qsac.toml).
+    Train(cli::train::TrainArgs),
+    /// Evaluate a checkpoint's deterministic policy (statistics table and histogram).
+    Eval(cli::eval::EvalArgs),
+    /// Independent runs in parallel, learning curve, return distribution and summary.
+    Reproduce(cli::reproduce::ReproduceArgs),
 }
 
 fn main() {
@@ -30,6 +36,9 @@ fn main() {
     let result = match cli.command {
         Command::Circuit(cmd) => cli::circuit::run(cmd),
         Command::Benchmark(args) => cli::benchmark::run(args),
+        Command::Train(args) => cli::train::run(args),
+        Command::Eval(args) => cli::eval::run(args),
+        Command::Reproduce(args) => cli::reproduce::run(args),
     };
     if let Err(err) = result {
         // Bad input (files, flags, configs) is the common failure: exit 2, never a panic.

@@ -3,3 +3,6 @@
 
 pub mod benchmark;
 pub mod circuit;
+pub mod eval;
+pub mod reproduce;
+pub mod train;

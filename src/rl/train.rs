@@ -187,9 +187,10 @@ pub enum TrainError {
         expected: usize,
         why: &'static str,
     },
-    #[error("building the {net}: {source}")]
+    #[error("building the {net} from its spec")]
     Build {
         net: &'static str,
+        #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
     #[error(transparent)]

@@ -272,7 +272,7 @@ fn validate(c: &SacConfig) -> Result<(), SacError> {
             "must hold at least one batch",
         );
     }
-    if !(c.log_std_min < c.log_std_max) {
+    if c.log_std_min.is_nan() || c.log_std_max.is_nan() || c.log_std_min >= c.log_std_max {
         return bad(
             "log_std_min",
             c.log_std_min.to_string(),

@@ -1,0 +1,65 @@
+//! `qsac eval`: the deterministic (mean) policy of a checkpoint on the benchmark's episodes:
+//! the statistics table of the deterministic benchmark and a return histogram.
+
+use std::path::PathBuf;
+
+use anyhow::bail;
+use clap::Args;
+
+use crate::experiments::run::evaluate_checkpoint;
+use crate::plot::{Labels, histogram};
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Checkpoint file (runs/NAME/checkpoint.qsac).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    #[arg(long, default_value_t = 1000)]
+    pub episodes: usize,
+    /// Seed of the episode targets (0: the benchmark's episodes).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Return histogram PNG (default: eval_returns.png next to the checkpoint).
+    #[arg(long)]
+    pub histogram: Option<PathBuf>,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let report = evaluate_checkpoint(&args.checkpoint, args.episodes, args.seed)?;
+    let hist = args.histogram.clone().unwrap_or_else(|| {
+        args.checkpoint
+            .parent()
+            .unwrap_or(std::path::Path::new("."))
+            .join("eval_returns.png")
+    });
+    let returns: Vec<f64> = report.episodes.iter().map(|e| e.ret).collect();
+    histogram(
+        &hist,
+        &Labels {
+            title: "Deterministic policy: return distribution",
+            x: "return",
+            y: "episodes",
+        },
+        &returns,
+        40,
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "deterministic policy of {}: {} episodes, seed {}",
+            args.checkpoint.display(),
+            args.episodes,
+            args.seed
+        );
+        print!("{}", report.table());
+        println!("histogram: {}", hist.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,146 @@
+//! `qsac train`: one SAC run on the arm from a config file, with a progress bar, the CSV log,
+//! checkpoints and the paper's solved test; `--resume` continues a run bit-identically.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::experiments::load_config;
+use crate::experiments::reference::{REFERENCE_EPISODES, benchmark_reference};
+use crate::experiments::run::{ArmTrainer, CHECKPOINT, train_to_dir};
+use crate::rl::train::read_checkpoint_policy;
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Experiment config (TOML).
+    #[arg(long, default_value = "configs/full_qsac.toml")]
+    pub config: PathBuf,
+    /// Episodes to train (default: the config's `train.episodes`).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// Seed (default: the config's `train.seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run directory (default: runs/<config name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this directory from its checkpoint.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "seed"])]
+    pub resume: Option<PathBuf>,
+    /// Checkpoint every this many episodes (default: the config's `train.checkpoint_every`).
+    #[arg(long)]
+    pub checkpoint_every: Option<usize>,
+    /// Episodes of the deterministic benchmark behind the solved test.
+    #[arg(long, default_value_t = REFERENCE_EPISODES)]
+    pub benchmark_episodes: usize,
+    /// No progress bar (logs still written).
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+fn bar_message(tr: &ArmTrainer, rate: f64) -> String {
+    let n = tr.log.len();
+    let last = &tr.log[n.saturating_sub(20)..];
+    let mean20 = last.iter().map(|e| e.ret).sum::<f64>() / last.len().max(1) as f64;
+    let last100 = &tr.log[n.saturating_sub(100)..];
+    let fail = last100.iter().filter(|e| !e.reached).count() as f64 / last100.len().max(1) as f64;
+    format!(
+        "return(20) {mean20:8.2} | failed(100) {:5.1}% | {rate:7.0} steps/s",
+        100.0 * fail
+    )
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let (mut config, out, resume) = match &args.resume {
+        Some(dir) => {
+            let ckpt = dir.join(CHECKPOINT);
+            let (c, _, _) = read_checkpoint_policy(&ckpt)
+                .with_context(|| format!("resuming from {}", ckpt.display()))?;
+            (c, dir.clone(), true)
+        }
+        None => {
+            let mut c = load_config(&args.config)?;
+            if let Some(s) = args.seed {
+                c.train.seed = s;
+            }
+            let out = args
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("runs").join(&c.name));
+            (c, out, false)
+        }
+    };
+    if let Some(e) = args.episodes {
+        config.train.episodes = e;
+    }
+    if let Some(e) = args.checkpoint_every {
+        config.train.checkpoint_every = e;
+    }
+    let episodes = config.train.episodes;
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let reference = benchmark_reference(&config.env, args.benchmark_episodes)?;
+    eprintln!(
+        "{}: {} episodes, seed {}, into {}\nsolved test: deterministic benchmark over {} \
+         episodes (run_benchmark, c1 = {}, c2 = {}): return mu = {:.3}, sigma = {:.3}",
+        config.name,
+        episodes,
+        config.train.seed,
+        out.display(),
+        reference.episodes,
+        reference.c1,
+        reference.c2,
+        reference.mu,
+        reference.sigma
+    );
+    let pb = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(episodes as u64)
+    };
+    pb.set_style(
+        ProgressStyle::with_template("episode {pos}/{len} [{bar:30}] {msg} ({eta})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    let start = std::time::Instant::now();
+    let mut steps0 = None;
+    let outcome = train_to_dir(
+        config,
+        &out,
+        resume,
+        episodes,
+        Some(&reference),
+        &mut |tr| {
+            let s0 = *steps0.get_or_insert(tr.total_steps);
+            let rate = (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
+            pb.set_position(tr.episodes_done() as u64);
+            pb.set_message(bar_message(tr, rate));
+        },
+    )?;
+    pb.finish_and_clear();
+    println!(
+        "{}: {} episodes, {} env steps in {:.1} s ({:.0} steps/s), {} parameters",
+        outcome.name,
+        outcome.episodes,
+        outcome.env_steps,
+        outcome.wall_s,
+        outcome.env_steps_per_s,
+        outcome.num_params
+    );
+    println!(
+        "last {} episodes: mean return {:.3}, {} failed; solved: {}",
+        outcome.episodes.min(1000),
+        outcome.last_window_mean_return,
+        outcome.last_window_failed,
+        match outcome.solved_at {
+            Some(e) => format!("at episode {e}"),
+            None => "not (yet)".into(),
+        }
+    );
+    println!("log, checkpoint and summary in {}", out.display());
+    Ok(())
+}

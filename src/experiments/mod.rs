@@ -1,0 +1,12 @@
+//! The paper's experiments on top of `rl`: config files ([`config`]), the arm's deterministic
+//! benchmark reference for the solved test ([`reference`]), independent runs in parallel and
+//! their figures and summary ([`reproduce`]), and the learning-curve and return-distribution
+//! plots ([`plots`]).
+
+pub mod config;
+pub mod plots;
+pub mod reference;
+pub mod reproduce;
+pub mod run;
+
+pub use config::{ConfigError, load_config, parse_config};

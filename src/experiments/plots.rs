@@ -1,0 +1,283 @@
+//! The paper's figures for trained runs: the learning curve of `fig:hybridplot` (mean over runs
+//! of the 20-episode average return, a one-standard-deviation band, the deterministic
+//! benchmark's mean as a line) as PNG and SVG, and the return distribution of
+//! `fig:qsac_distr` (overlaid histograms).
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::plot::{FONT_FAMILY, PlotError, ensure_fonts, tmp_path, write_png_atomic};
+
+/// Trailing mean over the last `window` values (fewer at the start).
+pub fn moving_average(values: &[f64], window: usize) -> Vec<f64> {
+    let w = window.max(1);
+    let mut out = Vec::with_capacity(values.len());
+    let mut sum = 0.0;
+    for (i, v) in values.iter().enumerate() {
+        sum += v;
+        if i >= w {
+            sum -= values[i - w];
+        }
+        out.push(sum / (i + 1).min(w) as f64);
+    }
+    out
+}
+
+/// A mean curve over runs with its band.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Curve {
+    pub label: String,
+    /// Episode numbers (1-based).
+    pub x: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+/// Mean and population standard deviation over runs of each run's `window`-episode moving
+/// average, up to the shortest run.
+pub fn curve_over_runs(label: &str, returns: &[Vec<f64>], window: usize) -> Curve {
+    let n = returns.iter().map(Vec::len).min().unwrap_or(0);
+    let avgs: Vec<Vec<f64>> = returns
+        .iter()
+        .map(|r| moving_average(&r[..n], window))
+        .collect();
+    let k = avgs.len().max(1) as f64;
+    let mut c = Curve {
+        label: label.to_string(),
+        x: (1..=n).map(|e| e as f64).collect(),
+        mean: Vec::with_capacity(n),
+        lo: Vec::with_capacity(n),
+        hi: Vec::with_capacity(n),
+    };
+    for i in 0..n {
+        let m = avgs.iter().map(|a| a[i]).sum::<f64>() / k;
+        let var = avgs.iter().map(|a| (a[i] - m).powi(2)).sum::<f64>() / k;
+        c.mean.push(m);
+        c.lo.push(m - var.sqrt());
+        c.hi.push(m + var.sqrt());
+    }
+    c
+}
+
+const COLORS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+];
+const BENCH: RGBColor = RGBColor(214, 39, 40);
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+fn draw_curves<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    curves: &[Curve],
+    benchmark_mu: f64,
+) -> Result<(), String> {
+    root.fill(&WHITE).map_err(err)?;
+    let x1 = curves
+        .iter()
+        .flat_map(|c| c.x.last())
+        .fold(1.0f64, |a, &b| a.max(b));
+    let ys = curves
+        .iter()
+        .flat_map(|c| c.lo.iter().chain(&c.hi))
+        .chain(std::iter::once(&benchmark_mu))
+        .filter(|v| v.is_finite());
+    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+        (a.min(v), b.max(v))
+    });
+    let pad = ((y1 - y0) * 0.05).max(1.0);
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, (FONT_FAMILY, 24))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0..x1, (y0 - pad)..(y1 + pad))
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("episode")
+        .y_desc("return (20-episode average)")
+        .draw()
+        .map_err(err)?;
+    for (i, c) in curves.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let poly: Vec<(f64, f64)> =
+            c.x.iter()
+                .copied()
+                .zip(c.hi.iter().copied())
+                .chain(c.x.iter().rev().copied().zip(c.lo.iter().rev().copied()))
+                .collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2))))
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                c.x.iter().copied().zip(c.mean.iter().copied()),
+                color.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label(c.label.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .draw_series(LineSeries::new(
+            [(0.0, benchmark_mu), (x1, benchmark_mu)],
+            BENCH.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label("deterministic benchmark")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BENCH.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((FONT_FAMILY, 16))
+        .draw()
+        .map_err(err)
+}
+
+/// Writes the learning curve as `<stem>.png` and `<stem>.svg` (both atomically).
+pub fn learning_curve(
+    stem: &Path,
+    title: &str,
+    curves: &[Curve],
+    benchmark_mu: f64,
+) -> Result<(), PlotError> {
+    if curves.iter().all(|c| c.x.is_empty()) {
+        return Err(PlotError::BadData {
+            what: "learning curve",
+            reason: "no episodes".into(),
+        });
+    }
+    let png = stem.with_extension("png");
+    write_png_atomic(&png, (1000, 600), |root| {
+        draw_curves(root, title, curves, benchmark_mu)
+    })?;
+    ensure_fonts();
+    let svg = stem.with_extension("svg");
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, (1000, 600)).into_drawing_area();
+        draw_curves(&root, title, curves, benchmark_mu)
+            .and_then(|_| root.present().map_err(err))
+            .map_err(|message| PlotError::Draw {
+                path: svg.clone(),
+                message,
+            })?;
+    }
+    let tmp = tmp_path(&svg, "svg");
+    let io = |source| PlotError::Io {
+        path: svg.clone(),
+        source,
+    };
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, &svg).map_err(io)
+}
+
+/// Overlaid return histograms (`(label, returns)` each), PNG.
+pub fn return_distribution(
+    path: &Path,
+    title: &str,
+    sets: &[(&str, &[f64])],
+    bins: usize,
+) -> Result<(), PlotError> {
+    let all = sets
+        .iter()
+        .flat_map(|(_, v)| v.iter())
+        .filter(|v| v.is_finite());
+    let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+        (a.min(v), b.max(v))
+    });
+    if lo > hi {
+        return Err(PlotError::BadData {
+            what: "return distribution",
+            reason: "no finite returns".into(),
+        });
+    }
+    let (lo, hi) = if hi > lo {
+        (lo, hi)
+    } else {
+        (lo - 1.0, hi + 1.0)
+    };
+    let bins = bins.max(1);
+    let width = (hi - lo) / bins as f64;
+    let counts: Vec<Vec<f64>> = sets
+        .iter()
+        .map(|(_, v)| {
+            let mut c = vec![0.0; bins];
+            let n = v.iter().filter(|x| x.is_finite()).count().max(1) as f64;
+            for x in v.iter().filter(|x| x.is_finite()) {
+                c[(((x - lo) / width) as usize).min(bins - 1)] += 1.0 / n;
+            }
+            c
+        })
+        .collect();
+    let top = counts.iter().flatten().fold(0.0f64, |a, &b| a.max(b)) * 1.1 + 1e-9;
+    write_png_atomic(path, (900, 600), |root| {
+        root.fill(&WHITE).map_err(err)?;
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FONT_FAMILY, 24))
+            .margin(12)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d(lo..hi, 0.0..top)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("return")
+            .y_desc("fraction of episodes")
+            .draw()
+            .map_err(err)?;
+        for (k, ((label, _), c)) in sets.iter().zip(&counts).enumerate() {
+            let color = if k == 0 {
+                BENCH
+            } else {
+                COLORS[(k - 1) % COLORS.len()]
+            };
+            chart
+                .draw_series(c.iter().enumerate().map(|(i, &h)| {
+                    let a = lo + width * i as f64;
+                    Rectangle::new([(a, 0.0), (a + width, h)], color.mix(0.45).filled())
+                }))
+                .map_err(err)?
+                .label(*label)
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 15, y + 5)], color.filled())
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font((FONT_FAMILY, 16))
+            .draw()
+            .map_err(err)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn moving_average_and_band() {
+        // Window 2 over 1, 3, 5: 1, (1+3)/2, (3+5)/2.
+        assert_eq!(moving_average(&[1.0, 3.0, 5.0], 2), vec![1.0, 2.0, 4.0]);
+        let c = curve_over_runs("x", &[vec![0.0, 0.0], vec![2.0, 4.0, 9.0]], 1);
+        // Two runs, cut to 2 episodes: means 1 and 2, population std 1 and 2.
+        assert_eq!(c.mean, vec![1.0, 2.0]);
+        assert_eq!(c.lo, vec![0.0, 0.0]);
+        assert_eq!(c.hi, vec![2.0, 4.0]);
+    }
+}

@@ -1,0 +1,147 @@
+//! `qsac reproduce`: independent runs of one config (seeds `seed, seed + 1, ...`) in parallel,
+//! one run per core and each run single-threaded, then the paper's figures and a summary:
+//!
+//! - `learning_curve.png` / `.svg`: mean over runs of the 20-episode average return, one
+//!   standard deviation band, the deterministic benchmark's mean as a line (`fig:hybridplot`);
+//! - `return_distribution.png`: returns of the trained deterministic policies against the
+//!   benchmark's on the same episodes (`fig:qsac_distr`);
+//! - `summary.json`: each run's outcome (solved episode or `null`), the benchmark reference.
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::experiments::plots::{curve_over_runs, learning_curve, return_distribution};
+use crate::experiments::reference::{BenchmarkReference, REFERENCE_EPISODES, benchmark_reference};
+use crate::experiments::run::{
+    CHECKPOINT, RunError, RunOutcome, evaluate_checkpoint, train_to_dir,
+};
+use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
+use crate::rl::train::{RunConfig, write_atomic};
+
+/// What `reproduce` runs.
+#[derive(Clone, Debug)]
+pub struct ReproduceOptions {
+    pub runs: usize,
+    pub episodes: usize,
+    pub seed: u64,
+    /// Deterministic-policy episodes per trained run for the return distribution.
+    pub eval_episodes: usize,
+    /// Episodes of the benchmark reference (the paper: 8000).
+    pub reference_episodes: usize,
+    /// Worker threads (0: all cores).
+    pub threads: usize,
+}
+
+impl Default for ReproduceOptions {
+    fn default() -> Self {
+        Self {
+            runs: 10,
+            episodes: 5000,
+            seed: 0,
+            eval_episodes: 1000,
+            reference_episodes: REFERENCE_EPISODES,
+            threads: 0,
+        }
+    }
+}
+
+/// The summary written to `summary.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct ReproduceSummary {
+    pub config: String,
+    pub runs: Vec<RunOutcome>,
+    pub solved_runs: usize,
+    pub reference: BenchmarkReference,
+    pub eval_return_mean: f64,
+    pub eval_failed: usize,
+    pub eval_episodes: usize,
+}
+
+/// Runs everything into `out` (`out/run_<k>` per run). `progress` is called with the number of
+/// episodes finished over all runs.
+pub fn reproduce(
+    config: &RunConfig,
+    opts: &ReproduceOptions,
+    out: &Path,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<ReproduceSummary, RunError> {
+    std::fs::create_dir_all(out).map_err(|source| RunError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let reference = benchmark_reference(&config.env, opts.reference_episodes)?;
+    let threads = if opts.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        opts.threads
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.min(opts.runs.max(1)))
+        .build()
+        .expect("a thread pool");
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let dirs: Vec<PathBuf> = (0..opts.runs)
+        .map(|k| out.join(format!("run_{k}")))
+        .collect();
+    let outcomes: Vec<RunOutcome> = pool.install(|| {
+        dirs.par_iter()
+            .enumerate()
+            .map(|(k, dir)| {
+                let mut c = config.clone();
+                c.train.seed = opts.seed + k as u64;
+                c.train.episodes = opts.episodes;
+                train_to_dir(c, dir, false, opts.episodes, Some(&reference), &mut |_| {
+                    progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1)
+                })
+            })
+            .collect::<Result<_, _>>()
+    })?;
+
+    let returns: Vec<Vec<f64>> = dirs
+        .iter()
+        .map(|d| {
+            let (_, _, log) = crate::rl::train::read_checkpoint_policy(&d.join(CHECKPOINT))?;
+            Ok(log.iter().map(|e| e.ret).collect())
+        })
+        .collect::<Result<_, RunError>>()?;
+    let curve = curve_over_runs(&config.name, &returns, 20);
+    let title = format!("{} ({} runs)", config.name, opts.runs);
+    learning_curve(&out.join("learning_curve"), &title, &[curve], reference.mu)?;
+
+    let mut trained = Vec::new();
+    let mut failed = 0;
+    for d in &dirs {
+        let r = pool.install(|| evaluate_checkpoint(&d.join(CHECKPOINT), opts.eval_episodes, 0))?;
+        failed += r.failed;
+        trained.extend(r.episodes.iter().map(|e| e.ret));
+    }
+    let policy = IkPolicy::new(&config.env, DEFAULT_C1, DEFAULT_C2)?;
+    let bench = run_benchmark(&config.env, &policy, opts.eval_episodes, 0, &|_| {})?;
+    let bench_returns: Vec<f64> = bench.episodes.iter().map(|e| e.ret).collect();
+    return_distribution(
+        &out.join("return_distribution.png"),
+        &format!(
+            "Return distribution: {} vs deterministic benchmark",
+            config.name
+        ),
+        &[
+            ("deterministic benchmark", &bench_returns),
+            (&config.name, &trained),
+        ],
+        40,
+    )?;
+    let summary = ReproduceSummary {
+        config: config.name.clone(),
+        solved_runs: outcomes.iter().filter(|o| o.solved_at.is_some()).count(),
+        runs: outcomes,
+        reference,
+        eval_return_mean: trained.iter().sum::<f64>() / trained.len().max(1) as f64,
+        eval_failed: failed,
+        eval_episodes: trained.len(),
+    };
+    let text = serde_json::to_string_pretty(&summary).expect("serialisable");
+    write_atomic(&out.join("summary.json"), text.as_bytes())?;
+    Ok(summary)
+}

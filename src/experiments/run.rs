@@ -1,0 +1,207 @@
+//! One training run on the arm into a directory: `log.csv` (one row per episode, appended as
+//! the run goes), `checkpoint.qsac` (every `checkpoint_every` episodes and at the end, atomic),
+//! `run.json` (config, seed, the benchmark reference of the solved test) and `summary.json`
+//! (the outcome). A non-finite loss stops the run with an error that names the last good
+//! checkpoint, which is left untouched.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use qsac_autodiff::nn::Module;
+use serde::Serialize;
+
+use crate::experiments::reference::BenchmarkReference;
+use crate::plot::PlotError;
+use crate::rl::env::{ArmEnv, EnvError};
+use crate::rl::eval::evaluate_arm;
+use crate::rl::provisional_model::{DefaultModel, FromSpec};
+use crate::rl::sac::SquashedGaussian;
+use crate::rl::train::{
+    RunConfig, TrainError, Trainer, log_csv, read_checkpoint_policy, write_atomic,
+};
+
+/// The arm trainer with the networks the CLI uses.
+pub type ArmTrainer = Trainer<ArmEnv, DefaultModel>;
+
+/// Errors of a run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("{source} (the last good checkpoint is {checkpoint}{})",
+        .episode.map(|e| format!(", episode {e}")).unwrap_or_else(|| ", none written yet".into()))]
+    Stopped {
+        source: TrainError,
+        checkpoint: PathBuf,
+        episode: Option<usize>,
+    },
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// What a finished run reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunOutcome {
+    pub name: String,
+    pub seed: u64,
+    pub episodes: usize,
+    pub env_steps: u64,
+    pub wall_s: f64,
+    pub env_steps_per_s: f64,
+    /// First episode at which the paper's solved test held (by episode 5000).
+    pub solved_at: Option<usize>,
+    /// Mean return and failures of the last 1000 (or all, if fewer) episodes.
+    pub last_window_mean_return: f64,
+    pub last_window_failed: usize,
+    pub num_params: usize,
+    pub reference: Option<BenchmarkReference>,
+}
+
+impl RunOutcome {
+    fn of(tr: &ArmTrainer, reference: Option<&BenchmarkReference>) -> Self {
+        let w = tr.log.len().min(1000);
+        let tail = &tr.log[tr.log.len() - w..];
+        let wall = tr.elapsed_s();
+        Self {
+            name: tr.config.name.clone(),
+            seed: tr.config.train.seed,
+            episodes: tr.log.len(),
+            env_steps: tr.total_steps,
+            wall_s: wall,
+            env_steps_per_s: tr.total_steps as f64 / wall.max(1e-9),
+            solved_at: tr.solved_at(),
+            last_window_mean_return: tail.iter().map(|e| e.ret).sum::<f64>() / w.max(1) as f64,
+            last_window_failed: tail.iter().filter(|e| !e.reached).count(),
+            num_params: tr.sac.num_params(),
+            reference: reference.cloned(),
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct RunInfo<'a> {
+    config: &'a RunConfig,
+    reference: Option<&'a BenchmarkReference>,
+    solved_test: &'static str,
+    truncation: &'static str,
+}
+
+pub const CHECKPOINT: &str = "checkpoint.qsac";
+pub const LOG: &str = "log.csv";
+
+/// Trains `config` (fresh) or continues the run in `out` (`resume`) up to `episodes`
+/// episodes. `on_episode` sees the trainer after every episode (progress bars).
+pub fn train_to_dir(
+    config: RunConfig,
+    out: &Path,
+    resume: bool,
+    episodes: usize,
+    reference: Option<&BenchmarkReference>,
+    on_episode: &mut dyn FnMut(&ArmTrainer),
+) -> Result<RunOutcome, RunError> {
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let ckpt = out.join(CHECKPOINT);
+    let csv = out.join(LOG);
+    let mut tr = if resume {
+        let env_cfg = read_checkpoint_policy(&ckpt)?.0.env;
+        let tr = ArmTrainer::resume(&ckpt, ArmEnv::new(env_cfg, 0)?)?;
+        // Rows after the checkpoint belong to the interrupted continuation: drop them.
+        write_atomic(&csv, log_csv(&tr.log).as_bytes())?;
+        tr
+    } else {
+        let seed = config.train.seed;
+        let tr = ArmTrainer::new(config.clone(), ArmEnv::new(config.env.clone(), seed)?)?;
+        write_atomic(&csv, log_csv(&[]).as_bytes())?;
+        tr
+    };
+    tr.solved = reference.map(BenchmarkReference::criterion);
+    let info = RunInfo {
+        config: &tr.config,
+        reference,
+        solved_test: "mean return of the last 1000 episodes >= mu - sigma of the deterministic \
+                      benchmark (computed with run_benchmark, see reference) and at most 1% \
+                      failed among them, by episode 5000",
+        truncation: "time-limit truncation is not terminal: targets bootstrap through it",
+    };
+    let info = serde_json::to_string_pretty(&info).expect("serialisable");
+    write_atomic(&out.join("run.json"), info.as_bytes())?;
+
+    let mut file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&csv)
+        .map_err(io(&csv))?;
+    let every = tr.config.train.checkpoint_every;
+    let mut last_good = resume.then(|| tr.episodes_done());
+    while tr.episodes_done() < episodes {
+        if let Err(source) = tr.run_episode() {
+            return Err(RunError::Stopped {
+                source,
+                checkpoint: ckpt,
+                episode: last_good,
+            });
+        }
+        let row = tr.log.last().expect("an episode was logged").csv_row();
+        writeln!(file, "{row}").map_err(io(&csv))?;
+        on_episode(&tr);
+        if every > 0 && tr.episodes_done() % every == 0 {
+            tr.save_checkpoint(&ckpt)?;
+            last_good = Some(tr.episodes_done());
+        }
+    }
+    file.flush().map_err(io(&csv))?;
+    tr.save_checkpoint(&ckpt)?;
+    let outcome = RunOutcome::of(&tr, reference);
+    let text = serde_json::to_string_pretty(&outcome).expect("serialisable");
+    write_atomic(&out.join("summary.json"), text.as_bytes())?;
+    Ok(outcome)
+}
+
+/// The actor and policy of a checkpoint, for evaluation.
+pub fn load_policy(
+    ckpt: &Path,
+) -> Result<(RunConfig, DefaultModel, SquashedGaussian<f32>), RunError> {
+    let (config, params, _) = read_checkpoint_policy(ckpt)?;
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let mut actor =
+        DefaultModel::from_spec(&config.actor, &mut rng).map_err(|e| TrainError::Build {
+            net: "actor",
+            source: Box::new(e),
+        })?;
+    actor
+        .params_mut()
+        .copy_from(&params)
+        .map_err(TrainError::from)?;
+    let env = ArmEnv::new(config.env.clone(), 0)?;
+    let space = crate::rl::env::Env::action_space(&env);
+    let policy = SquashedGaussian::new(
+        &space.low,
+        &space.high,
+        config.sac.log_std_min,
+        config.sac.log_std_max,
+    );
+    Ok((config, actor, policy))
+}
+
+/// Deterministic-policy returns of a checkpoint over `episodes` benchmark episodes.
+pub fn evaluate_checkpoint(
+    ckpt: &Path,
+    episodes: usize,
+    seed: u64,
+) -> Result<crate::rl::benchmark::BenchmarkReport, RunError> {
+    let (config, actor, policy) = load_policy(ckpt)?;
+    Ok(evaluate_arm(&config.env, &actor, &policy, episodes, seed)?)
+}
