@@ -8,5 +8,6 @@ pub mod plots;
 pub mod reference;
 pub mod reproduce;
 pub mod run;
+pub mod tables;
 
 pub use config::{ConfigError, load_config, parse_config};

@@ -306,3 +306,51 @@ fn resume_equals_uninterrupted() {
     assert!(err.to_string().contains("not a qsac checkpoint"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn table_examples_quick_mode_runs_the_classical_columns() {
+    use qsac::experiments::tables::{Size, TABLE1, TABLE2, run_comparison};
+    let dir = std::env::temp_dir().join(format!("qsac-tables-{}", std::process::id()));
+    let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+    // The classical columns of both tables (the quantum ones need the hybrid builder).
+    let names: Vec<&str> = TABLE1
+        .iter()
+        .chain(&TABLE2)
+        .copied()
+        .filter(|n| n.starts_with("sac"))
+        .collect();
+    assert_eq!(names, ["sac", "sac_3k", "sac_270k"]);
+    let rows = run_comparison(&names, &configs, &dir, Size::Quick);
+    for r in &rows {
+        assert!(r.error.is_none(), "{}: {:?}", r.config, r.error);
+        assert_eq!(r.runs, 2);
+        assert!(dir.join(&r.config).join("learning_curve.svg").exists());
+    }
+    // Parameters with biases, actor + 4 critics: 149 + 4 (8*64+64 + 64*64+64 + 64+1).
+    assert_eq!(rows[0].num_params, 149 + 4 * (576 + 4160 + 65));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn train_cli_rejects_unknown_config_keys_naming_key_and_file() {
+    let dir = std::env::temp_dir().join(format!("qsac-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/sac.toml"),
+    )
+    .unwrap();
+    let bad = dir.join("typo.toml");
+    std::fs::write(&bad, text.replace("batch_size = 256", "bach_size = 256")).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_qsac"))
+        .args(["train", "--quiet", "--config"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("bach_size") && err.contains("typo.toml"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
