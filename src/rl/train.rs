@@ -32,7 +32,8 @@ use crate::rl::benchmark::episode_seed;
 use crate::rl::env::{ArmConfig, Env, EnvError};
 use crate::rl::provisional_model::FromSpec;
 use crate::rl::replay::{Batch, ReplayBuffer, ReplayError};
-use crate::rl::sac::{EntropyTuning, Sac, SacConfig, SacError, UpdateNoise};
+use crate::rl::sac::update::standard_normal;
+use crate::rl::sac::{EntropyTuning, Sac, SacConfig, SacError};
 
 /// Length and bookkeeping of a run (the `[train]` table).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -391,7 +392,7 @@ where
                 }
             } else {
                 let s = Tensor::from_vec(1, obs_dim, obs.clone()).expect("1 x obs_dim");
-                let noise = UpdateNoise::<f32>::draw(1, act_dim, &mut self.act_rng).next;
+                let noise = standard_normal::<f32, _>(1, act_dim, &mut self.act_rng);
                 let a = self.sac.act(&s, Some(&noise));
                 action.copy_from_slice(a.data());
             }

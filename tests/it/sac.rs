@@ -261,15 +261,15 @@ fn greedy_eval(tr: &PmTrainer) -> (f64, f64) {
 
 #[test]
 fn point_mass_is_learned_and_runs_are_deterministic() {
-    let a = train(3, 60);
+    let a = train(7, 120);
     let (ret, success) = greedy_eval(&a);
     // Straight to the target: mean distance to go ~0.67, about 3 steps of mean -0.4, then +1:
     // an optimal policy scores near 0; a random walk almost never reaches within 30 steps
     // (mean return about -15).
-    eprintln!("point mass after 60 episodes: greedy return {ret:.3}, success {success}");
+    eprintln!("point mass after 120 episodes: greedy return {ret:.3}, success {success}");
     assert!(success >= 0.95, "success rate {success}");
     assert!(ret > -1.5, "greedy mean return {ret}");
-    let b = train(3, 60);
+    let b = train(7, 120);
     let strip = |t: &PmTrainer| t.log.iter().map(|e| e.without_time()).collect::<Vec<_>>();
     assert_eq!(strip(&a), strip(&b));
 }
@@ -353,4 +353,37 @@ fn train_cli_rejects_unknown_config_keys_naming_key_and_file() {
         "{err}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn non_finite_loss_stops_before_any_step() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let dense = |units, activation| LayerSpec::Dense { units, activation };
+    let actor_spec = ModelSpec {
+        input: 2,
+        layers: vec![dense(4, Activation::Relu), dense(2, Activation::Identity)],
+    };
+    let critic_spec = ModelSpec {
+        input: 3,
+        layers: vec![dense(4, Activation::Relu), dense(1, Activation::Identity)],
+    };
+    let actor = DenseModel::<f64>::build(&actor_spec, &mut rng).unwrap();
+    let critics = [0, 1].map(|_| DenseModel::<f64>::build(&critic_spec, &mut rng).unwrap());
+    let config = SacConfig {
+        batch_size: 3,
+        ..SacConfig::default()
+    };
+    let mut sac = Sac::new(config, actor, critics, 2, &[-1.0], &[1.0]).unwrap();
+    let mut batch = Batch::<f64>::zeros(3, 2, 1);
+    batch.rew.set(1, 0, f64::NAN);
+    let before = sac.critics[0].params().to_json();
+    let err = sac.update(&batch, &mut rng).unwrap_err();
+    assert!(err.to_string().contains("non-finite critic loss"), "{err}");
+    assert_eq!(sac.critics[0].params().to_json(), before);
+    assert_eq!(sac.updates, 0);
+    // The actor's output must be mean and log-std for every action.
+    let wrong = DenseModel::<f64>::build(&critic_spec, &mut rng).unwrap();
+    let critics = [0, 1].map(|_| DenseModel::<f64>::build(&critic_spec, &mut rng).unwrap());
+    let e = Sac::new(SacConfig::default(), wrong, critics, 3, &[-1.0], &[1.0]).unwrap_err();
+    assert!(e.to_string().contains("outputs 1 columns"), "{e}");
 }

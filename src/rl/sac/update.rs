@@ -32,12 +32,22 @@ pub struct UpdateNoise<T: Scalar> {
     pub current: Tensor<T>,
 }
 
+/// A `rows x cols` tensor of standard-normal draws (row-major, drawn in `f64`).
+pub fn standard_normal<T: Scalar, R: rand::Rng + ?Sized>(
+    rows: usize,
+    cols: usize,
+    rng: &mut R,
+) -> Tensor<T> {
+    Tensor::from_fn(rows, cols, |_, _| {
+        T::from_f64(rng.sample::<f64, _>(StandardNormal))
+    })
+}
+
 impl<T: Scalar> UpdateNoise<T> {
-    /// Fresh noise from `rng` (`next` first, row-major).
+    /// Fresh noise from `rng` (`next` first).
     pub fn draw<R: rand::Rng + ?Sized>(rows: usize, act_dim: usize, rng: &mut R) -> Self {
-        let mut normal = || T::from_f64(rng.sample::<f64, _>(StandardNormal));
-        let next = Tensor::from_fn(rows, act_dim, |_, _| normal());
-        let current = Tensor::from_fn(rows, act_dim, |_, _| normal());
+        let next = standard_normal(rows, act_dim, rng);
+        let current = standard_normal(rows, act_dim, rng);
         Self { next, current }
     }
 }
