@@ -261,7 +261,11 @@ mod tests {
             assert_eq!(batch.next_obs.get(b, 0), x + 0.5);
             assert_eq!(
                 batch.terminated.get(b, 0),
-                if x as usize % 2 == 0 { 1.0 } else { 0.0 }
+                if (x as usize).is_multiple_of(2) {
+                    1.0
+                } else {
+                    0.0
+                }
             );
             seen[x as usize] = true;
         }
