@@ -387,3 +387,56 @@ fn non_finite_loss_stops_before_any_step() {
     let e = Sac::new(SacConfig::default(), wrong, critics, 3, &[-1.0], &[1.0]).unwrap_err();
     assert!(e.to_string().contains("outputs 1 columns"), "{e}");
 }
+
+#[test]
+fn train_then_eval_cli_writes_log_checkpoint_table_and_histogram() {
+    let dir = std::env::temp_dir().join(format!("qsac-train-eval-{}", std::process::id()));
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_qsac"))
+            .args(args)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "{text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        text
+    };
+    let config = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/sac.toml");
+    let d = dir.to_str().unwrap();
+    run(&[
+        "train",
+        "--quiet",
+        "--config",
+        config.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--benchmark-episodes",
+        "16",
+        "--out",
+        d,
+    ]);
+    let log = std::fs::read_to_string(dir.join("log.csv")).unwrap();
+    let lines: Vec<&str> = log.lines().collect();
+    assert_eq!(
+        lines[0],
+        "episode,steps,return,reached,wall_s,critic_loss,actor_loss"
+    );
+    assert_eq!(lines.len(), 3);
+    let ckpt = dir.join("checkpoint.qsac");
+    let table = run(&[
+        "eval",
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+        "--episodes",
+        "4",
+    ]);
+    assert!(
+        table.contains("count") && table.contains("failed"),
+        "{table}"
+    );
+    assert!(dir.join("eval_returns.png").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
