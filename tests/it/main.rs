@@ -4,3 +4,4 @@ mod autodiff;
 mod circuit_cli;
 mod env;
 mod hybrid;
+mod sac;
