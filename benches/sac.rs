@@ -9,7 +9,6 @@ use std::path::Path;
 use criterion::{Criterion, criterion_group, criterion_main};
 use qsac::experiments::load_config;
 use qsac::rl::env::{ArmEnv, Env};
-use qsac::rl::provisional_model::DefaultModel;
 use qsac::rl::replay::{Batch, ReplayBuffer};
 use qsac::rl::train::Trainer;
 use rand::{RngExt, SeedableRng};
@@ -26,7 +25,7 @@ fn bench_update(c: &mut Criterion) {
     for name in ["sac", "sac_270k"] {
         let cfg = config(name);
         let env = ArmEnv::new(cfg.env.clone(), 0).expect("arm");
-        let mut tr = Trainer::<ArmEnv, DefaultModel>::new(cfg, env).expect("trainer");
+        let mut tr = Trainer::<ArmEnv>::new(cfg, env).expect("trainer");
         // A replay memory of random transitions in the observation box.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let mut rb = ReplayBuffer::new(10_000, 6, 2).unwrap();
@@ -53,7 +52,7 @@ fn bench_training_steps(c: &mut Criterion) {
     // Past the warm-up: each element is one env step plus one update at batch 256.
     let cfg = config("sac");
     let env = ArmEnv::new(cfg.env.clone(), 0).expect("arm");
-    let mut tr = Trainer::<ArmEnv, DefaultModel>::new(cfg, env).expect("trainer");
+    let mut tr = Trainer::<ArmEnv>::new(cfg, env).expect("trainer");
     while tr.total_steps < 1000 {
         tr.run_episode().unwrap();
     }

@@ -11,17 +11,17 @@ use qsac_autodiff::nn::Module;
 use serde::Serialize;
 
 use crate::experiments::reference::BenchmarkReference;
+use crate::models::Model;
 use crate::plot::PlotError;
 use crate::rl::env::{ArmEnv, EnvError};
 use crate::rl::eval::evaluate_arm;
-use crate::rl::provisional_model::{DefaultModel, FromSpec};
 use crate::rl::sac::SquashedGaussian;
 use crate::rl::train::{
     RunConfig, TrainError, Trainer, log_csv, read_checkpoint_policy, write_atomic,
 };
 
 /// The arm trainer with the networks the CLI uses.
-pub type ArmTrainer = Trainer<ArmEnv, DefaultModel>;
+pub type ArmTrainer = Trainer<ArmEnv>;
 
 /// Errors of a run.
 #[derive(Debug, thiserror::Error)]
@@ -173,11 +173,13 @@ pub fn train_to_dir(
 /// The actor and policy of a checkpoint, for evaluation.
 pub fn load_policy(
     ckpt: &Path,
-) -> Result<(RunConfig, DefaultModel, SquashedGaussian<f32>), RunError> {
+) -> Result<(RunConfig, Model<f32>, SquashedGaussian<f32>), RunError> {
     let (config, params, _) = read_checkpoint_policy(ckpt)?;
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
-    let mut actor =
-        DefaultModel::from_spec(&config.actor, &mut rng).map_err(|e| TrainError::Build {
+    let mut actor = config
+        .actor
+        .build::<f32>(&mut rng)
+        .map_err(|e| TrainError::Build {
             net: "actor",
             source: Box::new(e),
         })?;

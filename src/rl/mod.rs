@@ -2,12 +2,11 @@
 //! 1-D point mass for tests (`env`), the paper's deterministic inverse-kinematics benchmark
 //! (`benchmark`), the replay memory (`replay`), Soft Actor-Critic (`sac`), the training loop
 //! with logs, checkpoints and the paper's "solved" test (`train`), evaluation of a trained
-//! policy (`eval`), and the provisional dense-only model builder (`provisional_model`).
+//! policy (`eval`).
 
 pub mod benchmark;
 pub mod env;
 pub mod eval;
-pub mod provisional_model;
 pub mod replay;
 pub mod sac;
 pub mod train;

@@ -27,10 +27,9 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::models::ModelSpec;
+use crate::models::{Model, ModelSpec};
 use crate::rl::benchmark::episode_seed;
 use crate::rl::env::{ArmConfig, Env, EnvError};
-use crate::rl::provisional_model::FromSpec;
 use crate::rl::replay::{Batch, ReplayBuffer, ReplayError};
 use crate::rl::sac::update::standard_normal;
 use crate::rl::sac::{EntropyTuning, Sac, SacConfig, SacError};
@@ -263,11 +262,11 @@ struct CheckpointState {
 const MAGIC: &[u8; 8] = b"QSACCKPT";
 const FORMAT: u32 = 1;
 
-/// A SAC training run on an environment `E` with networks of type `M`.
-pub struct Trainer<E: Env, M> {
+/// A SAC training run on an environment `E` with hybrid (or classical) [`Model`]s.
+pub struct Trainer<E: Env> {
     pub config: RunConfig,
     pub env: E,
-    pub sac: Sac<f32, M, M>,
+    pub sac: Sac<f32, Model<f32>, Model<f32>>,
     pub replay: ReplayBuffer,
     pub total_steps: u64,
     pub log: Vec<EpisodeLog>,
@@ -285,11 +284,7 @@ fn stream(seed: u64, s: u64) -> ChaCha8Rng {
     r
 }
 
-impl<E, M> Trainer<E, M>
-where
-    E: Env,
-    M: Module<f32> + Clone + FromSpec,
-{
+impl<E: Env> Trainer<E> {
     /// A fresh run: networks initialised from the config's seed, empty replay memory.
     pub fn new(config: RunConfig, env: E) -> Result<Self, TrainError> {
         let obs_dim = env.observation_space().dim();
@@ -323,7 +318,7 @@ where
         }
         let mut init = stream(config.train.seed, 0);
         let build = |net: &'static str, spec: &ModelSpec, rng: &mut ChaCha8Rng| {
-            M::from_spec(spec, rng).map_err(|e| TrainError::Build {
+            spec.build::<f32>(rng).map_err(|e| TrainError::Build {
                 net,
                 source: Box::new(e),
             })

@@ -3,9 +3,9 @@
 //! the 1-D point mass is learned in seconds; same seed, same log; resume equals uninterrupted;
 //! config errors name the key and file.
 
+use qsac::models::Model;
 use qsac::models::{LayerSpec, ModelSpec};
 use qsac::rl::env::{Env, PointMass};
-use qsac::rl::provisional_model::DenseModel;
 use qsac::rl::replay::Batch;
 use qsac::rl::sac::{Sac, SacConfig, UpdateNoise};
 use qsac::rl::train::{RunConfig, TrainConfig, Trainer};
@@ -93,7 +93,7 @@ fn spec(layers: &[Layer], acts: &[Activation]) -> ModelSpec {
     }
 }
 
-fn set(model: &mut DenseModel<f64>, layers: &[Layer]) {
+fn set(model: &mut Model<f64>, layers: &[Layer]) {
     for (i, l) in layers.iter().enumerate() {
         let p = model.params_mut();
         let w = p.id(&format!("layer{i}.weight")).expect("weight");
@@ -103,7 +103,7 @@ fn set(model: &mut DenseModel<f64>, layers: &[Layer]) {
     }
 }
 
-fn max_dev(model: &DenseModel<f64>, layers: &[Layer]) -> f64 {
+fn max_dev(model: &Model<f64>, layers: &[Layer]) -> f64 {
     let mut worst = 0.0f64;
     for (i, l) in layers.iter().enumerate() {
         let p = model.params();
@@ -123,7 +123,7 @@ fn two_updates_equal_torch_float64_within_1e_10() {
     for case in &file.cases {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let build = |layers: &[Layer], acts: &[Activation], rng: &mut rand_chacha::ChaCha8Rng| {
-            let mut m = DenseModel::<f64>::build(&spec(layers, acts), rng).unwrap();
+            let mut m = spec(layers, acts).build::<f64>(rng).unwrap();
             set(&mut m, layers);
             m
         };
@@ -227,7 +227,7 @@ fn point_mass_config(seed: u64, episodes: usize) -> RunConfig {
     }
 }
 
-type PmTrainer = Trainer<PointMass, DenseModel<f32>>;
+type PmTrainer = Trainer<PointMass>;
 
 fn train(seed: u64, episodes: usize) -> PmTrainer {
     let mut tr = PmTrainer::new(point_mass_config(seed, episodes), PointMass::new(seed)).unwrap();
@@ -367,8 +367,8 @@ fn non_finite_loss_stops_before_any_step() {
         input: 3,
         layers: vec![dense(4, Activation::Relu), dense(1, Activation::Identity)],
     };
-    let actor = DenseModel::<f64>::build(&actor_spec, &mut rng).unwrap();
-    let critics = [0, 1].map(|_| DenseModel::<f64>::build(&critic_spec, &mut rng).unwrap());
+    let actor = actor_spec.build::<f64>(&mut rng).unwrap();
+    let critics = [0, 1].map(|_| critic_spec.build::<f64>(&mut rng).unwrap());
     let config = SacConfig {
         batch_size: 3,
         ..SacConfig::default()
@@ -382,8 +382,8 @@ fn non_finite_loss_stops_before_any_step() {
     assert_eq!(sac.critics[0].params().to_json(), before);
     assert_eq!(sac.updates, 0);
     // The actor's output must be mean and log-std for every action.
-    let wrong = DenseModel::<f64>::build(&critic_spec, &mut rng).unwrap();
-    let critics = [0, 1].map(|_| DenseModel::<f64>::build(&critic_spec, &mut rng).unwrap());
+    let wrong = critic_spec.build::<f64>(&mut rng).unwrap();
+    let critics = [0, 1].map(|_| critic_spec.build::<f64>(&mut rng).unwrap());
     let e = Sac::new(SacConfig::default(), wrong, critics, 3, &[-1.0], &[1.0]).unwrap_err();
     assert!(e.to_string().contains("outputs 1 columns"), "{e}");
 }
