@@ -27,6 +27,8 @@ enum Command {
     Eval(cli::eval::EvalArgs),
     /// Independent runs in parallel, learning curve, return distribution and summary.
     Reproduce(cli::reproduce::ReproduceArgs),
+    /// The paper's two configuration tables: our parameter counts next to the paper's.
+    Models(cli::models::ModelsArgs),
 }
 
 fn main() {
@@ -39,6 +41,7 @@ fn main() {
         Command::Train(args) => cli::train::run(args),
         Command::Eval(args) => cli::eval::run(args),
         Command::Reproduce(args) => cli::reproduce::run(args),
+        Command::Models(args) => cli::models::run(args),
     };
     if let Err(err) = result {
         // Bad input (files, flags, configs) is the common failure: exit 2, never a panic.

@@ -4,5 +4,6 @@
 pub mod benchmark;
 pub mod circuit;
 pub mod eval;
+pub mod models;
 pub mod reproduce;
 pub mod train;

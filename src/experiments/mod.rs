@@ -4,6 +4,7 @@
 //! plots ([`plots`]).
 
 pub mod config;
+pub mod param_counts;
 pub mod plots;
 pub mod reference;
 pub mod reproduce;
