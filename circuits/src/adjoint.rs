@@ -96,8 +96,22 @@ pub struct ZVjp<T> {
 }
 
 /// One forward and one adjoint sweep for the gradient of `Σ_b Σ_q g[b, q] <Z_q>_b`,
-/// `g` sample-major `batch x n_qubits`.
+/// `g` sample-major `batch x n_qubits`. Runs the fused, chunked fast path
+/// ([`crate::fused::FusedCircuit::vjp_z`]: one pass per fused block, every constituent
+/// angle's gradient from it); [`vjp_z_unfused`] is the per-gate reference.
 pub fn vjp_z<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    g: &[T],
+    par: Parallelism,
+) -> Result<ZVjp<T>, CircuitError> {
+    crate::fused::FusedCircuit::new(circ).vjp_z(params, inputs, batch, g, par)
+}
+
+/// [`vjp_z`] through the per-gate sweep ([`sweep`]): the reference path.
+pub fn vjp_z_unfused<T: Scalar>(
     circ: &Circuit,
     params: &[T],
     inputs: &[T],
@@ -112,7 +126,7 @@ pub fn vjp_z<T: Scalar>(
             got: g.len(),
         });
     }
-    let psi = simulate::forward(circ, params, inputs, batch, par)?;
+    let psi = simulate::forward_unfused(circ, params, inputs, batch, par)?;
     let z = observable::expect_z(&psi);
     let lam = observable::apply_weighted_z(&psi, g);
     let (per_sample, d_inputs) = sweep(circ, params, inputs, psi, lam, par);

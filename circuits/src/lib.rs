@@ -25,6 +25,7 @@ pub mod adjoint;
 pub mod circuit;
 pub mod error;
 pub mod finite_diff;
+pub mod fused;
 pub mod gate;
 pub mod json;
 pub mod kernels;

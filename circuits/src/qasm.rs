@@ -295,9 +295,16 @@ mod tests {
             let back = import(&text).unwrap();
             let bound = circ.bind(&params, &inputs).unwrap();
             assert_eq!(back, bound, "ops and angles survive bit for bit");
+            // Bit for bit on the per-gate path (same angles, same arithmetic). The fused path
+            // groups shared and per-sample factors differently once inputs are bound, so
+            // there the two agree to rounding.
+            let run = |c: &Circuit, p: &[f64], x: &[f64]| {
+                simulate::forward_unfused(c, p, x, 1, Parallelism::Serial).unwrap()
+            };
+            assert_eq!(run(&circ, &params, &inputs), run(&back, &[], &[]));
             let s0 = simulate::forward(&circ, &params, &inputs, 1, Parallelism::Serial).unwrap();
             let s1 = simulate::forward::<f64>(&back, &[], &[], 1, Parallelism::Serial).unwrap();
-            assert_eq!(s0, s1);
+            assert!(s0.max_abs_diff(&s1) < 1e-13);
         }
     }
 

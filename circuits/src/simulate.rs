@@ -4,6 +4,7 @@
 
 use crate::circuit::Circuit;
 use crate::error::CircuitError;
+use crate::fused::FusedCircuit;
 use crate::kernels::{self, GateAngles, Parallelism};
 use crate::observable::{self, Observable};
 use qsac_autodiff::{Scalar, StateBatch};
@@ -70,8 +71,20 @@ pub(crate) fn run_ops<T: Scalar>(
 }
 
 /// Run `circ` from `|0...0>` for a batch: `params` (length `n_params`), `inputs` sample-major
-/// (`batch x n_inputs`).
+/// (`batch x n_inputs`). Runs the fused, chunked fast path ([`crate::fused::FusedCircuit`]);
+/// [`forward_unfused`] is the one-op-per-gate reference it is tested against.
 pub fn forward<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    par: Parallelism,
+) -> Result<StateBatch<T>, CircuitError> {
+    FusedCircuit::new(circ).forward(params, inputs, batch, par)
+}
+
+/// [`forward`] gate by gate through [`kernels::apply_gate`] (the reference path).
+pub fn forward_unfused<T: Scalar>(
     circ: &Circuit,
     params: &[T],
     inputs: &[T],
@@ -112,9 +125,7 @@ pub fn z_expectations<T: Scalar>(
     batch: usize,
     par: Parallelism,
 ) -> Result<Vec<T>, CircuitError> {
-    Ok(observable::expect_z(&forward(
-        circ, params, inputs, batch, par,
-    )?))
+    FusedCircuit::new(circ).z_expectations(params, inputs, batch, par)
 }
 
 /// `<O>` for every sample.

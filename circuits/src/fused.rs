@@ -1,0 +1,1133 @@
+//! Gate fusion and the cache-resident fast path of the simulator and the adjoint VJP.
+//!
+//! **Fusion.** Every run of consecutive one-qubit ops on a wire (in the paper's ansatz: the
+//! encoding `RX(x)` then `RX RY RZ`) becomes one [`FusedBlock`]: one 2x2 matrix per layer
+//! (one per sample when an input angle is involved), applied in one pass over the state.
+//! CNOTs are row swaps (no arithmetic); other two-qubit gates go through [`crate::kernels`].
+//!
+//! **Gradients from a block.** With `M = U_k ⋯ U_1`, `ψ`/`λ` the state and the adjoint at the
+//! block's output and `R = Σ_rest ψ λ^†` (a 2x2 per sample, accumulated in the same pass that
+//! uncomputes `ψ ← M^†ψ`, `λ ← M^†λ`), every constituent angle's derivative is
+//!
+//! `∂E/∂θ_{j,s} = 2 Re <λ| U_k⋯U_{j+1} ∂U_j/∂θ_s U_{j-1}⋯U_1 |M^†ψ> = 2 c Im Tr(G R_j)`,
+//!
+//! with `dU_j/dθ_s = -i c G U_j` ([`Gate::generator`]), `R_k = R` and
+//! `R_{j-1} = U_j^† R_j U_j`. So a block costs one pass over memory in the backward sweep
+//! however many angles it holds; the per-angle work is 2x2 algebra per sample.
+//!
+//! **Chunks.** [`FusedCircuit`] runs the batch in chunks of `C` samples (a multiple of the
+//! SIMD width) that stay in L1/L2 through the whole circuit, inside `pulp` runtime dispatch
+//! (AVX2+FMA where present). Chunks are independent, so they run on rayon threads above a size
+//! threshold; per-chunk partial sums are combined in chunk order, so results do not depend on
+//! the thread count. Padding lanes of the last chunk carry zero inputs and zero upstream
+//! weights and are dropped.
+//!
+//! The plain one-op-per-gate path ([`crate::simulate::forward_unfused`],
+//! [`crate::adjoint::sweep`]) stays as the reference the tests compare this module to.
+
+use crate::adjoint::ZVjp;
+use crate::circuit::{Angle, Circuit};
+use crate::error::CircuitError;
+use crate::gate::{Gate, Matrix};
+use crate::kernels::cores::{Coef, Lane, Shared};
+use crate::kernels::{self, Parallelism, PreparedGate};
+use crate::observable;
+use qsac_autodiff::{Scalar, StateBatch};
+use rayon::prelude::*;
+
+// ---------------------------------------------------------------------------------------------
+// Lane algebra: 2x2 complex matrices with one value per sample ("lanes").
+// A lane matrix is 8 entries `[m00r, m00i, m01r, m01i, m10r, m10i, m11r, m11i]`, entry-major:
+// entry `e` of sample `b` at `[e * n + b]`.
+
+#[inline(always)]
+fn fma<T: Scalar>(a: T, b: T, c: T) -> T {
+    // Inside pulp-dispatched code this is one FMA instruction; see NOTES-crates.
+    a.mul_add(b, c)
+}
+
+/// `[re, im]` pairs of a 2x2 from an `f64` [`Matrix`], rounded to `T`.
+fn entries<T: Scalar>(m: &Matrix) -> [T; 8] {
+    std::array::from_fn(|e| {
+        let z = m.m[e / 2];
+        T::from_f64(if e % 2 == 0 { z.re } else { z.im })
+    })
+}
+
+fn broadcast<T: Scalar>(m: &[T; 8], n: usize, out: &mut [T]) {
+    for e in 0..8 {
+        out[e * n..(e + 1) * n].fill(m[e]);
+    }
+}
+
+/// `out = a · b` lane-wise.
+#[inline(always)]
+fn lm_mul<T: Scalar>(a: &[T], b: &[T], out: &mut [T], n: usize) {
+    let a: [&[T]; 8] = std::array::from_fn(|e| &a[e * n..(e + 1) * n]);
+    let b: [&[T]; 8] = std::array::from_fn(|e| &b[e * n..(e + 1) * n]);
+    let (o0, rest) = out.split_at_mut(2 * n);
+    let (o1, rest) = rest.split_at_mut(2 * n);
+    let (o2, o3) = rest.split_at_mut(2 * n);
+    let outs = [o0, o1, o2, o3];
+    for (idx, o) in outs.into_iter().enumerate() {
+        let (r, c) = (idx / 2, idx % 2);
+        // (a_r0 b_0c + a_r1 b_1c)
+        let (xr, xi, yr, yi) = (a[4 * r], a[4 * r + 1], a[4 * r + 2], a[4 * r + 3]);
+        let (ur, ui, vr, vi) = (b[2 * c], b[2 * c + 1], b[4 + 2 * c], b[4 + 2 * c + 1]);
+        let (or, oi) = o.split_at_mut(n);
+        for j in 0..n {
+            or[j] = fma(xr[j], ur[j], fma(-xi[j], ui[j], fma(yr[j], vr[j], -yi[j] * vi[j])));
+            oi[j] = fma(xr[j], ui[j], fma(xi[j], ur[j], fma(yr[j], vi[j], yi[j] * vr[j])));
+        }
+    }
+}
+
+/// `out = u^† r u` lane-wise (`tmp`: scratch of `8 n`).
+#[inline(always)]
+fn lm_conj_by<T: Scalar>(r: &[T], u: &[T], tmp: &mut [T], out: &mut [T], n: usize) {
+    lm_mul(r, u, tmp, n);
+    let mut ud = vec![T::zero(); 0];
+    ud.resize(8 * n, T::zero());
+    lm_dagger(u, &mut ud, n);
+    lm_mul(&ud, tmp, out, n);
+}
+
+/// `out = a^†` lane-wise.
+#[inline(always)]
+fn lm_dagger<T: Scalar>(a: &[T], out: &mut [T], n: usize) {
+    // (a^†)_{rc} = conj(a_{cr})
+    for (dst, src) in [(0usize, 0usize), (1, 2), (2, 1), (3, 3)] {
+        for j in 0..n {
+            out[2 * dst * n + j] = a[2 * src * n + j];
+            out[(2 * dst + 1) * n + j] = -a[(2 * src + 1) * n + j];
+        }
+    }
+}
+
+/// `acc[b] += c · 2 Im Tr(G_b R_b)` (`Tr(G R) = Σ_ab G_ba R_ab`).
+#[inline(always)]
+fn lm_add_grad<T: Scalar>(g: &[T], r: &[T], acc: &mut [T], n: usize) {
+    let g: [&[T]; 8] = std::array::from_fn(|e| &g[e * n..(e + 1) * n]);
+    let r: [&[T]; 8] = std::array::from_fn(|e| &r[e * n..(e + 1) * n]);
+    let two = T::from_f64(2.0);
+    let acc = &mut acc[..n];
+    for j in 0..n {
+        let mut im = T::zero();
+        for a in 0..2 {
+            for b in 0..2 {
+                let (gr, gi) = (g[2 * (2 * b + a)][j], g[2 * (2 * b + a) + 1][j]);
+                let (rr, ri) = (r[2 * (2 * a + b)][j], r[2 * (2 * a + b) + 1][j]);
+                im = fma(gr, ri, fma(gi, rr, im));
+            }
+        }
+        acc[j] = fma(two, im, acc[j]);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Cores over amplitude rows (one row = the samples of one basis index).
+
+/// `(a, c) ← M (a, c)` for a 2x2 `M` given as 8 coefficients: 28 flops per sample.
+#[inline(always)]
+fn rot2<T: Scalar, Co: Coef<T>>(m: [Co; 8], ar: &mut [T], ai: &mut [T], cr: &mut [T], ci: &mut [T]) {
+    let n = ar.len();
+    let (ai, cr, ci) = (&mut ai[..n], &mut cr[..n], &mut ci[..n]);
+    let m = m.map(|c| c.fit(n));
+    for b in 0..n {
+        let (xr, xi, yr, yi) = (ar[b], ai[b], cr[b], ci[b]);
+        let [m0r, m0i, m1r, m1i, m2r, m2i, m3r, m3i] = m.map(|c| c.at(b));
+        ar[b] = fma(m0r, xr, fma(-m0i, xi, fma(m1r, yr, -(m1i * yi))));
+        ai[b] = fma(m0r, xi, fma(m0i, xr, fma(m1r, yi, m1i * yr)));
+        cr[b] = fma(m2r, xr, fma(-m2i, xi, fma(m3r, yr, -(m3i * yi))));
+        ci[b] = fma(m2r, xi, fma(m2i, xr, fma(m3r, yi, m3i * yr)));
+    }
+}
+
+/// `R += ψ λ^†` on one amplitude pair (4 complex multiply-adds: 32 flops per sample);
+/// `racc` holds the 2x2 lanes `[R00, R01, R10, R11]` (re, im each).
+#[inline(always)]
+fn acc_r<T: Scalar>(psi: [&[T]; 4], lam: [&[T]; 4], racc: &mut [T]) {
+    let n = psi[0].len();
+    let ps = [(&psi[0][..n], &psi[1][..n]), (&psi[2][..n], &psi[3][..n])];
+    let ls = [(&lam[0][..n], &lam[1][..n]), (&lam[2][..n], &lam[3][..n])];
+    for (idx, r) in racc.chunks_exact_mut(2 * n).enumerate() {
+        let (a, b) = (idx / 2, idx % 2);
+        let (rr, ri) = r.split_at_mut(n);
+        let ((xr, xi), (yr, yi)) = (ps[a], ls[b]);
+        // ψ_a conj(λ_b) = (xr yr + xi yi) + i (xi yr - xr yi)
+        for j in 0..n {
+            rr[j] = fma(xr[j], yr[j], fma(xi[j], yi[j], rr[j]));
+            ri[j] = fma(xi[j], yr[j], fma(-xr[j], yi[j], ri[j]));
+        }
+    }
+}
+
+/// The fused backward step on one amplitude pair: `R += ψ λ^†`, then `ψ ← D ψ`, `λ ← D λ`
+/// with `D = M^†`: 32 + 2 x 28 = 88 flops per sample.
+#[inline(always)]
+fn back2<T: Scalar, Co: Coef<T>>(d: [Co; 8], psi: [&mut [T]; 4], lam: [&mut [T]; 4], racc: &mut [T]) {
+    let [pr0, pi0, pr1, pi1] = psi;
+    let [lr0, li0, lr1, li1] = lam;
+    acc_r([&*pr0, &*pi0, &*pr1, &*pi1], [&*lr0, &*li0, &*lr1, &*li1], racc);
+    rot2(d, pr0, pi0, pr1, pi1);
+    rot2(d, lr0, li0, lr1, li1);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fused blocks: the public primitive.
+
+/// Where one angle of a fused block's constituent comes from, and where its gradient goes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BlockSlot {
+    /// Index of the constituent gate in the block (application order).
+    pub gate: usize,
+    /// Angle index within that gate.
+    pub k: usize,
+    pub angle: Angle,
+}
+
+/// Consecutive one-qubit gates on one wire, applied as one 2x2 (per sample when an input
+/// angle is involved). Constituents are in application order: the block is
+/// `M = U_{last} ⋯ U_0`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FusedBlock {
+    wire: usize,
+    gates: Vec<(Gate, Vec<Angle>)>,
+}
+
+/// A factor of a block's matrix: a product of consecutive shared constituents, or one
+/// per-sample constituent.
+enum Factor {
+    Shared([f64; 8]),
+    Sample(usize),
+}
+
+impl FusedBlock {
+    /// A block on `wire` of the given one-qubit gates (application order). Errors name the
+    /// offending constituent like circuit ops do.
+    pub fn new(wire: usize, gates: Vec<(Gate, Vec<Angle>)>) -> Result<Self, CircuitError> {
+        for (op, (g, a)) in gates.iter().enumerate() {
+            if g.arity() != 1 {
+                return Err(CircuitError::WrongWireCount {
+                    op,
+                    gate: g.name(),
+                    expected: g.arity(),
+                    got: 1,
+                });
+            }
+            if a.len() != g.n_angles() {
+                return Err(CircuitError::WrongAngleCount {
+                    op,
+                    gate: g.name(),
+                    expected: g.n_angles(),
+                    got: a.len(),
+                });
+            }
+        }
+        Ok(FusedBlock { wire, gates })
+    }
+    pub fn wire(&self) -> usize {
+        self.wire
+    }
+    pub fn gates(&self) -> &[(Gate, Vec<Angle>)] {
+        &self.gates
+    }
+    /// Whether some constituent reads an input feature (then `M` is one matrix per sample).
+    pub fn is_per_sample(&self) -> bool {
+        self.gates
+            .iter()
+            .any(|(_, a)| a.iter().any(|x| matches!(x, Angle::Input(_))))
+    }
+    /// The non-constant angles, in the order [`FusedBlock::angle_gradients`] returns them.
+    pub fn slots(&self) -> Vec<BlockSlot> {
+        let mut v = Vec::new();
+        for (gate, (_, a)) in self.gates.iter().enumerate() {
+            for (k, &angle) in a.iter().enumerate() {
+                if !matches!(angle, Angle::Const(_)) {
+                    v.push(BlockSlot { gate, k, angle });
+                }
+            }
+        }
+        v
+    }
+
+    fn angles_of<T: Scalar>(a: &[Angle], params: &[T], inputs: &[T], ni: usize, b: usize) -> Vec<f64> {
+        a.iter()
+            .map(|x| match *x {
+                Angle::Const(v) => v,
+                Angle::Param(p) => params[p].to_f64(),
+                Angle::Input(i) => inputs[b * ni + i].to_f64(),
+            })
+            .collect()
+    }
+
+    fn factors<T: Scalar>(&self, params: &[T]) -> Vec<Factor> {
+        let mut f: Vec<Factor> = Vec::new();
+        let mut run: Option<Matrix> = None;
+        for (j, (g, a)) in self.gates.iter().enumerate() {
+            if a.iter().any(|x| matches!(x, Angle::Input(_))) {
+                if let Some(m) = run.take() {
+                    f.push(Factor::Shared(entries(&m)));
+                }
+                f.push(Factor::Sample(j));
+            } else {
+                let m = g.matrix(&Self::angles_of(a, params, &[] as &[T], 0, 0));
+                run = Some(match run {
+                    Some(r) => m.mul(&r),
+                    None => m,
+                });
+            }
+        }
+        if let Some(m) = run {
+            f.push(Factor::Shared(entries(&m)));
+        }
+        f
+    }
+
+    /// Lane matrices (`8 n` each) of every constituent's `U` and of each slot's `c G`, for
+    /// samples `b0 .. b0 + n` (samples past `batch` are padding: angle 0).
+    fn lanes<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        ni: usize,
+        b0: usize,
+        n: usize,
+        batch: usize,
+    ) -> (Vec<Vec<T>>, Vec<Vec<T>>) {
+        let mut us = Vec::with_capacity(self.gates.len());
+        let mut gs = Vec::new();
+        for (g, a) in &self.gates {
+            let mut u = vec![T::zero(); 8 * n];
+            let per = a.iter().any(|x| matches!(x, Angle::Input(_)));
+            let mut gens: Vec<Vec<T>> = a
+                .iter()
+                .filter(|x| !matches!(x, Angle::Const(_)))
+                .map(|_| vec![T::zero(); 8 * n])
+                .collect();
+            let fill = |b: usize, j: usize, u: &mut [T], gens: &mut [Vec<T>]| {
+                let ang = if b < batch || !per {
+                    Self::angles_of(a, params, inputs, ni, if per { b } else { 0 })
+                } else {
+                    vec![0.0; a.len()]
+                };
+                let m = entries::<T>(&g.matrix(&ang));
+                for e in 0..8 {
+                    u[e * n + j] = m[e];
+                }
+                let mut s = 0;
+                for (k, x) in a.iter().enumerate() {
+                    if matches!(x, Angle::Const(_)) {
+                        continue;
+                    }
+                    let (c, gm) = g.generator(&ang, k);
+                    let ge = entries::<T>(&gm.scale(num_complex::Complex64::new(c, 0.0)));
+                    for e in 0..8 {
+                        gens[s][e * n + j] = ge[e];
+                    }
+                    s += 1;
+                }
+            };
+            if per {
+                for j in 0..n {
+                    fill(b0 + j, j, &mut u, &mut gens);
+                }
+            } else {
+                fill(0, 0, &mut u, &mut gens);
+                for e in 0..8 {
+                    let v = u[e * n];
+                    u[e * n..(e + 1) * n].fill(v);
+                    for gg in gens.iter_mut() {
+                        let v = gg[e * n];
+                        gg[e * n..(e + 1) * n].fill(v);
+                    }
+                }
+            }
+            us.push(u);
+            gs.extend(gens);
+        }
+        (us, gs)
+    }
+
+    /// The block's matrix as lanes for samples `b0..b0+n` (shared blocks: broadcast).
+    fn matrix_lanes<T: Scalar>(
+        &self,
+        factors: &[Factor],
+        sample_lanes: &dyn Fn(usize) -> Vec<T>,
+        n: usize,
+    ) -> Vec<T> {
+        let mut m = vec![T::zero(); 8 * n];
+        let mut tmp = vec![T::zero(); 8 * n];
+        let mut first = true;
+        for f in factors {
+            let fl = match f {
+                Factor::Shared(e) => {
+                    let e: [T; 8] = e.map(T::from_f64);
+                    let mut v = vec![T::zero(); 8 * n];
+                    broadcast(&e, n, &mut v);
+                    v
+                }
+                Factor::Sample(j) => sample_lanes(*j),
+            };
+            if first {
+                m = fl;
+                first = false;
+            } else {
+                lm_mul(&fl, &m, &mut tmp, n);
+                std::mem::swap(&mut m, &mut tmp);
+            }
+        }
+        if first {
+            broadcast(&entries::<T>(&Matrix::identity(2)), n, &mut m);
+        }
+        m
+    }
+
+    /// Apply the block (or its inverse) to `state` in place; `inputs` sample-major
+    /// `state.batch x n_inputs`.
+    pub fn apply<T: Scalar>(
+        &self,
+        state: &mut StateBatch<T>,
+        params: &[T],
+        inputs: &[T],
+        n_inputs: usize,
+        inverse: bool,
+        par: Parallelism,
+    ) {
+        let batch = state.batch;
+        let factors = self.factors(params);
+        if !self.is_per_sample() {
+            let mut m = Matrix::identity(2);
+            for f in &factors {
+                if let Factor::Shared(e) = f {
+                    m = m_from(e).mul(&m);
+                }
+            }
+            if inverse {
+                m = m.dagger();
+            }
+            kernels::apply_matrix(state, &m, crate::gate::Structure::Dense, &[self.wire], par);
+            return;
+        }
+        let (us, _) = self.lanes(params, inputs, n_inputs, 0, batch, batch);
+        let mut m = self.matrix_lanes(&factors, &|j| us[j].clone(), batch);
+        if inverse {
+            let mut d = vec![T::zero(); 8 * batch];
+            lm_dagger(&m, &mut d, batch);
+            m = d;
+        }
+        let coefs: [&[T]; 8] = std::array::from_fn(|e| &m[e * batch..(e + 1) * batch]);
+        kernels::drivers::pairs(state, self.wire, par, |(ar, ai), (cr, ci)| {
+            pulp::Arch::new().dispatch(|| rot2(coefs.map(Lane), ar, ai, cr, ci))
+        });
+    }
+
+    /// Every slot's gradient contribution, `out[s * batch + b] = 2 Re <λ_b| ∂M/∂θ_s |ψ_in,b>`
+    /// for [`FusedBlock::slots`]`()[s]`, from the state `psi_out` **after** the block and the
+    /// adjoint `lambda_out` at the block's output. Serial (the sums keep one order).
+    pub fn angle_gradients<T: Scalar>(
+        &self,
+        psi_out: &StateBatch<T>,
+        lambda_out: &StateBatch<T>,
+        params: &[T],
+        inputs: &[T],
+        n_inputs: usize,
+    ) -> Vec<T> {
+        let (n, batch) = (psi_out.n_qubits, psi_out.batch);
+        assert!(lambda_out.batch == batch && lambda_out.n_qubits == n);
+        let mut r = vec![T::zero(); 8 * batch];
+        kernels::drivers::pairs_ro(n, self.wire, |i0, i1| {
+            fn row<T: Scalar>(s: &StateBatch<T>, i: usize) -> (&[T], &[T]) {
+                let b = s.batch;
+                (&s.re[i * b..(i + 1) * b], &s.im[i * b..(i + 1) * b])
+            }
+            let ((a, b), (c, d)) = (row(psi_out, i0), row(psi_out, i1));
+            let ((e, f), (g, h)) = (row(lambda_out, i0), row(lambda_out, i1));
+            pulp::Arch::new().dispatch(|| acc_r([a, b, c, d], [e, f, g, h], &mut r));
+        });
+        let (us, gs) = self.lanes(params, inputs, n_inputs, 0, batch, batch);
+        let mut out = vec![T::zero(); self.slots().len() * batch];
+        walk_gradients(self, &us, &gs, r, batch, |s, vals| {
+            out[s * batch..(s + 1) * batch]
+                .iter_mut()
+                .zip(vals)
+                .for_each(|(o, v)| *o += *v)
+        });
+        out
+    }
+}
+
+fn m_from(e: &[f64; 8]) -> Matrix {
+    use num_complex::Complex64 as C;
+    Matrix::from_rows([
+        [C::new(e[0], e[1]), C::new(e[2], e[3])],
+        [C::new(e[4], e[5]), C::new(e[6], e[7])],
+    ])
+}
+
+/// From `R = Σ ψ_out λ_out^†` (lanes), hand every slot's per-sample gradient to `sink(slot,
+/// values)`, walking the constituents from the last one back (`R ← U_j^† R U_j`).
+fn walk_gradients<T: Scalar>(
+    block: &FusedBlock,
+    us: &[Vec<T>],
+    gs: &[Vec<T>],
+    mut r: Vec<T>,
+    n: usize,
+    mut sink: impl FnMut(usize, &[T]),
+) {
+    let n_slots_of: Vec<usize> = block
+        .gates
+        .iter()
+        .map(|(_, a)| a.iter().filter(|x| !matches!(x, Angle::Const(_))).count())
+        .collect();
+    let mut slot_end: usize = n_slots_of.iter().sum();
+    let mut acc = vec![T::zero(); n];
+    let mut tmp = vec![T::zero(); 8 * n];
+    let mut r2 = vec![T::zero(); 8 * n];
+    for j in (0..block.gates.len()).rev() {
+        let s0 = slot_end - n_slots_of[j];
+        for s in s0..slot_end {
+            acc.fill(T::zero());
+            pulp::Arch::new().dispatch(|| lm_add_grad(&gs[s], &r, &mut acc, n));
+            sink(s, &acc);
+        }
+        slot_end = s0;
+        if j > 0 && s0 > 0 {
+            pulp::Arch::new().dispatch(|| lm_conj_by(&r, &us[j], &mut tmp, &mut r2, n));
+            std::mem::swap(&mut r, &mut r2);
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fused circuits.
+
+enum Step {
+    Block(FusedBlock),
+    Cx { control: usize, target: usize },
+    /// Any other op, by index into the circuit, through the plain kernels.
+    Op(usize),
+}
+
+/// A [`Circuit`] compiled into fused blocks, CNOT swaps and plain ops, run in cache-resident
+/// batch chunks. Built once per circuit ([`FusedCircuit::new`]), reused for any
+/// parameters and batch.
+pub struct FusedCircuit {
+    circ: Circuit,
+    steps: Vec<Step>,
+}
+
+/// Samples per chunk for `n_qubits` and `T`: about 64 KiB per state so that `ψ` and `λ`
+/// stay in L2 (L1 where the register is small), a multiple of the SIMD width.
+fn chunk_size<T: Scalar>(n_qubits: usize, batch: usize) -> usize {
+    if let Some(c) = std::env::var("QSAC_CHUNK").ok().and_then(|v| v.parse::<usize>().ok()) {
+        return c.max(1);
+    }
+    let bytes = (1usize << n_qubits) * 2 * std::mem::size_of::<T>();
+    let c = (64 * 1024 / bytes).clamp(8, 64);
+    let c = 1 << c.ilog2();
+    c.min(batch.next_power_of_two().max(8))
+}
+
+impl FusedCircuit {
+    /// Fuse every maximal run of one-qubit ops on each wire (ops on other wires may sit in
+    /// between: they commute with it).
+    pub fn new(circ: &Circuit) -> Self {
+        let n = circ.n_qubits();
+        let mut pending: Vec<Vec<(Gate, Vec<Angle>)>> = vec![Vec::new(); n];
+        let mut steps = Vec::new();
+        let flush = |w: usize, pending: &mut Vec<Vec<(Gate, Vec<Angle>)>>, steps: &mut Vec<Step>| {
+            if !pending[w].is_empty() {
+                let g = std::mem::take(&mut pending[w]);
+                steps.push(Step::Block(FusedBlock { wire: w, gates: g }));
+            }
+        };
+        for (i, op) in circ.ops().iter().enumerate() {
+            if op.gate.arity() == 1 {
+                if op.gate == Gate::Id {
+                    continue;
+                }
+                pending[op.wires[0]].push((op.gate, op.angles.clone()));
+                continue;
+            }
+            for &w in &op.wires {
+                flush(w, &mut pending, &mut steps);
+            }
+            if op.gate == Gate::Cx {
+                steps.push(Step::Cx {
+                    control: op.wires[0],
+                    target: op.wires[1],
+                });
+            } else {
+                steps.push(Step::Op(i));
+            }
+        }
+        for w in 0..n {
+            flush(w, &mut pending, &mut steps);
+        }
+        FusedCircuit {
+            circ: circ.clone(),
+            steps,
+        }
+    }
+
+    pub fn circuit(&self) -> &Circuit {
+        &self.circ
+    }
+
+    /// The fused blocks in application order (for inspection and for tape nodes).
+    pub fn blocks(&self) -> impl Iterator<Item = &FusedBlock> {
+        self.steps.iter().filter_map(|s| match s {
+            Step::Block(b) => Some(b),
+            _ => None,
+        })
+    }
+
+    /// Real flops of one forward pass over `batch` samples (state work only), counted as:
+    /// a dense 2x2 on one amplitude pair of one sample = 28 (4 complex multiplies of 6 and 2
+    /// complex adds of 2); CNOT swaps = 0; other ops by their kernels' dense count
+    /// (1q: 28 per pair, 2q: 4x4 dense = 4 x (4 x 6 + 3 x 2) = 120 per group of 4).
+    pub fn forward_flops(&self, batch: usize) -> f64 {
+        let dim = (1u64 << self.circ.n_qubits()) as f64;
+        let b = batch as f64;
+        self.steps
+            .iter()
+            .map(|s| match s {
+                Step::Block(_) => 28.0 * dim / 2.0 * b,
+                Step::Cx { .. } => 0.0,
+                Step::Op(i) => match self.circ.ops()[*i].gate.arity() {
+                    1 => 28.0 * dim / 2.0 * b,
+                    _ => 120.0 * dim / 4.0 * b,
+                },
+            })
+            .sum()
+    }
+
+    /// Real flops of one backward sweep: per block and pair 28 x 2 (uncompute ψ and λ) + 32
+    /// (accumulate `R = ψ λ^†`: 4 complex multiply-adds of 8); other ops: two uncomputes and
+    /// one contraction per angle (same count as their apply), ignoring the `O(samples)` 2x2
+    /// algebra per slot.
+    pub fn backward_flops(&self, batch: usize) -> f64 {
+        let dim = (1u64 << self.circ.n_qubits()) as f64;
+        let b = batch as f64;
+        self.steps
+            .iter()
+            .map(|s| match s {
+                Step::Block(_) => 88.0 * dim / 2.0 * b,
+                Step::Cx { .. } => 0.0,
+                Step::Op(i) => {
+                    let op = &self.circ.ops()[*i];
+                    let one = match op.gate.arity() {
+                        1 => 28.0 * dim / 2.0 * b,
+                        _ => 120.0 * dim / 4.0 * b,
+                    };
+                    one * (2 + op.gate.n_angles()) as f64
+                }
+            })
+            .sum()
+    }
+
+    fn chunks<T: Scalar>(&self, batch: usize) -> (usize, usize) {
+        let c = chunk_size::<T>(self.circ.n_qubits(), batch);
+        (c, batch.div_ceil(c))
+    }
+
+    /// Run the chunk `b0..b0+c` forward from `|0..0>`.
+    fn forward_chunk<T: Scalar>(&self, params: &[T], cin: &[T], s: &mut StateBatch<T>) {
+        let c = s.batch;
+        s.re.fill(T::zero());
+        s.im.fill(T::zero());
+        s.re[..c].fill(T::one());
+        let ni = self.circ.n_inputs();
+        for step in &self.steps {
+            match step {
+                Step::Block(blk) => {
+                    let factors = blk.factors(params);
+                    if !blk.is_per_sample() {
+                        let m = shared_matrix(&factors);
+                        let e: [T; 8] = entries(&m);
+                        rows_apply(s, blk.wire, |ar, ai, cr, ci| {
+                            rot2(e.map(Shared), ar, ai, cr, ci)
+                        });
+                    } else {
+                        let (us, _) = blk.lanes(params, cin, ni, 0, c, c);
+                        let m = blk.matrix_lanes(&factors, &|j| us[j].clone(), c);
+                        let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
+                        rows_apply(s, blk.wire, |ar, ai, cr, ci| {
+                            rot2(co.map(Lane), ar, ai, cr, ci)
+                        });
+                    }
+                }
+                Step::Cx { control, target } => cx_swap(s, *control, *target),
+                Step::Op(i) => {
+                    let op = &self.circ.ops()[*i];
+                    let a = op.resolve(params, cin, ni, c);
+                    kernels::apply_gate(s, op.gate, &op.wires, &a, Parallelism::Serial);
+                }
+            }
+        }
+    }
+
+    /// Chunk-local sample-major inputs (padding lanes: 0).
+    fn chunk_inputs<T: Scalar>(&self, inputs: &[T], batch: usize, b0: usize, c: usize) -> Vec<T> {
+        let ni = self.circ.n_inputs();
+        let mut v = vec![T::zero(); c * ni];
+        let valid = c.min(batch - b0);
+        v[..valid * ni].copy_from_slice(&inputs[b0 * ni..(b0 + valid) * ni]);
+        v
+    }
+
+    /// The final states (same values as [`crate::simulate::forward_unfused`] up to rounding).
+    pub fn forward<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        par: Parallelism,
+    ) -> Result<StateBatch<T>, CircuitError> {
+        self.circ.check_args(params, inputs, batch)?;
+        let n = self.circ.n_qubits();
+        let (c, nc) = self.chunks::<T>(batch);
+        let run = |ci: usize| {
+            let b0 = ci * c;
+            let mut s = StateBatch::zeros(n, c);
+            let cin = self.chunk_inputs(inputs, batch, b0, c);
+            pulp::Arch::new()
+                .dispatch(|| self.forward_chunk(params, &cin, &mut s));
+            s
+        };
+        let parts = map_chunks(nc, par, batch << n, run);
+        let mut out = StateBatch::zeros(n, batch);
+        for (ci, s) in parts.into_iter().enumerate() {
+            let b0 = ci * c;
+            let valid = c.min(batch - b0);
+            for k in 0..out.dim() {
+                out.re[k * batch + b0..k * batch + b0 + valid]
+                    .copy_from_slice(&s.re[k * c..k * c + valid]);
+                out.im[k * batch + b0..k * batch + b0 + valid]
+                    .copy_from_slice(&s.im[k * c..k * c + valid]);
+            }
+        }
+        Ok(out)
+    }
+
+    /// `<Z_q>` per sample and qubit (`[b * n_qubits + q]`), without materialising the batch.
+    pub fn z_expectations<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        par: Parallelism,
+    ) -> Result<Vec<T>, CircuitError> {
+        self.circ.check_args(params, inputs, batch)?;
+        let n = self.circ.n_qubits();
+        let (c, nc) = self.chunks::<T>(batch);
+        let run = |ci: usize| {
+            let mut s = StateBatch::zeros(n, c);
+            let cin = self.chunk_inputs(inputs, batch, ci * c, c);
+            pulp::Arch::new()
+                .dispatch(|| self.forward_chunk(params, &cin, &mut s));
+            observable::expect_z(&s)
+        };
+        let parts = map_chunks(nc, par, batch << n, run);
+        let mut z = Vec::with_capacity(batch * n);
+        for (ci, p) in parts.into_iter().enumerate() {
+            let valid = c.min(batch - ci * c);
+            z.extend_from_slice(&p[..valid * n]);
+        }
+        Ok(z)
+    }
+
+    /// The tape's VJP of the `<Z_q>` readout (see [`crate::adjoint::vjp_z`]): one chunked
+    /// forward and one fused backward sweep.
+    pub fn vjp_z<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        g: &[T],
+        par: Parallelism,
+    ) -> Result<ZVjp<T>, CircuitError> {
+        let n = self.circ.n_qubits();
+        if g.len() != batch * n {
+            return Err(CircuitError::UpstreamShape {
+                expected: batch * n,
+                got: g.len(),
+            });
+        }
+        self.circ.check_args(params, inputs, batch)?;
+        let (np, ni) = (self.circ.n_params(), self.circ.n_inputs());
+        let (c, nc) = self.chunks::<T>(batch);
+        let run = |ci: usize| {
+            let b0 = ci * c;
+            let valid = c.min(batch - b0);
+            let cin = self.chunk_inputs(inputs, batch, b0, c);
+            let mut cg = vec![T::zero(); c * n];
+            cg[..valid * n].copy_from_slice(&g[b0 * n..(b0 + valid) * n]);
+            let mut psi = StateBatch::zeros(n, c);
+            let mut dp = vec![T::zero(); np];
+            let mut di = vec![T::zero(); c * ni];
+            let z = pulp::Arch::new().dispatch(|| {
+                self.forward_chunk(params, &cin, &mut psi);
+                let z = observable::expect_z(&psi);
+                let lam = observable::apply_weighted_z(&psi, &cg);
+                self.backward_chunk(params, &cin, c, psi, lam, &mut dp, &mut di);
+                z
+            });
+            (z, dp, di)
+        };
+        let parts = map_chunks(nc, par, batch << n, run);
+        let mut z = Vec::with_capacity(batch * n);
+        let mut d_params = vec![T::zero(); np];
+        let mut d_inputs = Vec::with_capacity(batch * ni);
+        for (ci, (pz, pdp, pdi)) in parts.into_iter().enumerate() {
+            let valid = c.min(batch - ci * c);
+            z.extend_from_slice(&pz[..valid * n]);
+            d_inputs.extend_from_slice(&pdi[..valid * ni]);
+            for (a, v) in d_params.iter_mut().zip(pdp) {
+                *a += v;
+            }
+        }
+        Ok(ZVjp {
+            z,
+            d_params,
+            d_inputs,
+        })
+    }
+
+    /// The fused backward sweep over one chunk (`psi` final state, `lam` adjoint at the
+    /// output). Adds `Σ_lanes ∂/∂params` to `dp` and per-lane input gradients to `di`.
+    #[allow(clippy::too_many_arguments)]
+    fn backward_chunk<T: Scalar>(
+        &self,
+        params: &[T],
+        cin: &[T],
+        c: usize,
+        mut psi: StateBatch<T>,
+        mut lam: StateBatch<T>,
+        dp: &mut [T],
+        di: &mut [T],
+    ) {
+        let ni = self.circ.n_inputs();
+        let np = self.circ.n_params();
+        let mut r = vec![T::zero(); 8 * c];
+        for step in self.steps.iter().rev() {
+            match step {
+                Step::Block(blk) => {
+                    let factors = blk.factors(params);
+                    let (us, gs) = blk.lanes(params, cin, ni, 0, c, c);
+                    r.fill(T::zero());
+                    if !blk.is_per_sample() {
+                        let d: [T; 8] = entries(&shared_matrix(&factors).dagger());
+                        rows_back(&mut psi, &mut lam, blk.wire, &mut r, |p, l, r| {
+                            back2(d.map(Shared), p, l, r)
+                        });
+                    } else {
+                        let m = blk.matrix_lanes(&factors, &|j| us[j].clone(), c);
+                        let mut d = vec![T::zero(); 8 * c];
+                        lm_dagger(&m, &mut d, c);
+                        let co: [&[T]; 8] = std::array::from_fn(|e| &d[e * c..(e + 1) * c]);
+                        rows_back(&mut psi, &mut lam, blk.wire, &mut r, |p, l, r| {
+                            back2(co.map(Lane), p, l, r)
+                        });
+                    }
+                    let slots = blk.slots();
+                    walk_gradients(blk, &us, &gs, r.clone(), c, |s, vals| match slots[s].angle {
+                        Angle::Param(p) => {
+                            let mut t = T::zero();
+                            for &v in vals {
+                                t += v;
+                            }
+                            dp[p] += t;
+                        }
+                        Angle::Input(i) => {
+                            for (b, &v) in vals.iter().enumerate() {
+                                di[b * ni + i] += v;
+                            }
+                        }
+                        Angle::Const(_) => {}
+                    });
+                }
+                Step::Cx { control, target } => {
+                    cx_swap(&mut psi, *control, *target);
+                    cx_swap(&mut lam, *control, *target);
+                }
+                Step::Op(i) => {
+                    let op = &self.circ.ops()[*i];
+                    let a = op.resolve(params, cin, ni, c);
+                    let inv = PreparedGate::<T>::inverse(op.gate, &a, c);
+                    inv.apply(&mut psi, &op.wires, Parallelism::Serial);
+                    let mut tmp = vec![T::zero(); c];
+                    for (k, angle) in op.angles.iter().enumerate() {
+                        if matches!(angle, Angle::Const(_)) {
+                            continue;
+                        }
+                        tmp.fill(T::zero());
+                        kernels::gate_angle_derivative(
+                            &lam, &psi, op.gate, &op.wires, &a, k, &mut tmp,
+                        );
+                        match *angle {
+                            Angle::Param(p) => {
+                                let _ = np;
+                                for &v in &tmp {
+                                    dp[p] += v;
+                                }
+                            }
+                            Angle::Input(ii) => {
+                                for (b, &v) in tmp.iter().enumerate() {
+                                    di[b * ni + ii] += v;
+                                }
+                            }
+                            Angle::Const(_) => {}
+                        }
+                    }
+                    inv.apply(&mut lam, &op.wires, Parallelism::Serial);
+                }
+            }
+        }
+    }
+}
+
+fn shared_matrix(factors: &[Factor]) -> Matrix {
+    let mut m = Matrix::identity(2);
+    for f in factors {
+        if let Factor::Shared(e) = f {
+            m = m_from(e).mul(&m);
+        }
+    }
+    m
+}
+
+/// Run `f(chunk)` for every chunk, on rayon threads when `par` allows and the work
+/// (`elems` amplitudes) is above its threshold; results in chunk order.
+fn map_chunks<R: Send>(
+    nc: usize,
+    par: Parallelism,
+    elems: usize,
+    f: impl Fn(usize) -> R + Sync + Send,
+) -> Vec<R> {
+    match par {
+        Parallelism::Rayon { min_elems } if nc > 1 && elems >= min_elems => {
+            (0..nc).into_par_iter().map(f).collect()
+        }
+        _ => (0..nc).map(f).collect(),
+    }
+}
+
+/// For every amplitude pair of `wire` in a chunk state, call `f(re0, im0, re1, im1)`.
+#[inline(always)]
+fn rows_apply<T: Scalar>(
+    s: &mut StateBatch<T>,
+    wire: usize,
+    mut f: impl FnMut(&mut [T], &mut [T], &mut [T], &mut [T]),
+) {
+    let (n, c) = (s.n_qubits, s.batch);
+    let p = kernels::drivers::bit_of(n, wire);
+    let stride = c << p;
+    // Blocks of 2^(p+1) rows: the first half has the bit clear, the second set.
+    for (re, im) in s.re.chunks_exact_mut(2 * stride).zip(s.im.chunks_exact_mut(2 * stride)) {
+        let (r0, r1) = re.split_at_mut(stride);
+        let (i0, i1) = im.split_at_mut(stride);
+        for (((a, b), cc), d) in r0
+            .chunks_exact_mut(c)
+            .zip(i0.chunks_exact_mut(c))
+            .zip(r1.chunks_exact_mut(c))
+            .zip(i1.chunks_exact_mut(c))
+        {
+            f(a, b, cc, d);
+        }
+    }
+}
+
+/// [`rows_apply`] over two chunk states at once, with the `R` accumulator.
+#[inline(always)]
+fn rows_back<T: Scalar>(
+    psi: &mut StateBatch<T>,
+    lam: &mut StateBatch<T>,
+    wire: usize,
+    r: &mut [T],
+    mut f: impl FnMut([&mut [T]; 4], [&mut [T]; 4], &mut [T]),
+) {
+    let (n, c) = (psi.n_qubits, psi.batch);
+    let p = kernels::drivers::bit_of(n, wire);
+    let stride = c << p;
+    let it = psi
+        .re
+        .chunks_exact_mut(2 * stride)
+        .zip(psi.im.chunks_exact_mut(2 * stride))
+        .zip(lam.re.chunks_exact_mut(2 * stride))
+        .zip(lam.im.chunks_exact_mut(2 * stride));
+    for (((pr, pi), lr), li) in it {
+        let (pr0, pr1) = pr.split_at_mut(stride);
+        let (pi0, pi1) = pi.split_at_mut(stride);
+        let (lr0, lr1) = lr.split_at_mut(stride);
+        let (li0, li1) = li.split_at_mut(stride);
+        for j in 0..(stride / c) {
+            let rg = j * c..(j + 1) * c;
+            f(
+                [
+                    &mut pr0[rg.clone()],
+                    &mut pi0[rg.clone()],
+                    &mut pr1[rg.clone()],
+                    &mut pi1[rg.clone()],
+                ],
+                [
+                    &mut lr0[rg.clone()],
+                    &mut li0[rg.clone()],
+                    &mut lr1[rg.clone()],
+                    &mut li1[rg.clone()],
+                ],
+                r,
+            );
+        }
+    }
+}
+
+/// CNOT on a chunk state: swap the rows with control = 1, target = 0 and target = 1.
+fn cx_swap<T: Scalar>(s: &mut StateBatch<T>, control: usize, target: usize) {
+    let (n, c) = (s.n_qubits, s.batch);
+    let (pc, pt) = (
+        kernels::drivers::bit_of(n, control),
+        kernels::drivers::bit_of(n, target),
+    );
+    let (lo, hi) = (pc.min(pt), pc.max(pt));
+    for k in 0..(1usize << n) / 4 {
+        let base = kernels::drivers::insert_zero_bit(kernels::drivers::insert_zero_bit(k, lo), hi)
+            | 1 << pc;
+        let (i, j) = (base, base | 1 << pt);
+        for v in [&mut s.re, &mut s.im] {
+            let (a, b) = v.split_at_mut(j * c);
+            a[i * c..(i + 1) * c].swap_with_slice(&mut b[..c]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The fused path against the per-gate reference path, on seeded random circuits over every
+    //! gate (constants, reused parameters and input angles), batch sizes that cross chunk
+    //! boundaries, serial and threaded.
+    use super::*;
+    use crate::tests::random_circuit;
+    use crate::{adjoint, simulate};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn vals(rng: &mut ChaCha8Rng, n: usize) -> Vec<f64> {
+        (0..n).map(|_| rng.random_range(-2.0..2.0)).collect()
+    }
+
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        assert_eq!(a.len(), b.len());
+        a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn fused_forward_and_vjp_match_the_per_gate_path() {
+        let mut rng = ChaCha8Rng::seed_from_u64(71);
+        for (n, n_ops, batch) in [(1, 12, 1), (2, 20, 3), (3, 40, 9), (4, 60, 70), (5, 50, 33)] {
+            let circ = random_circuit(&mut rng, n, n_ops, 4, 3);
+            let params = vals(&mut rng, 4);
+            let inputs = vals(&mut rng, batch * 3);
+            let g = vals(&mut rng, batch * n);
+            let want = simulate::forward_unfused(&circ, &params, &inputs, batch, Parallelism::Serial)
+                .unwrap();
+            let fc = FusedCircuit::new(&circ);
+            let got = fc.forward(&params, &inputs, batch, Parallelism::Serial).unwrap();
+            // Same unitary, different rounding order: |Δ| ~ depth * ε.
+            assert!(got.max_abs_diff(&want) < 1e-12, "n={n}");
+            let v0 = adjoint::vjp_z_unfused(&circ, &params, &inputs, batch, &g, Parallelism::Serial)
+                .unwrap();
+            let v1 = fc.vjp_z(&params, &inputs, batch, &g, Parallelism::Serial).unwrap();
+            assert!(max_diff(&v1.z, &v0.z) < 1e-12);
+            assert!(max_diff(&v1.d_params, &v0.d_params) < 1e-10, "n={n}");
+            assert!(max_diff(&v1.d_inputs, &v0.d_inputs) < 1e-10, "n={n}");
+            assert!(v0.d_params.iter().any(|x| x.abs() > 1e-3));
+            // Threads over chunks change nothing, bit for bit.
+            let v2 = fc
+                .vjp_z(&params, &inputs, batch, &g, Parallelism::Rayon { min_elems: 0 })
+                .unwrap();
+            assert_eq!(v1, v2);
+        }
+    }
+
+    #[test]
+    fn fused_paper_circuits_f32_close_to_f64_reference() {
+        let mut rng = ChaCha8Rng::seed_from_u64(72);
+        let (n, batch) = (6, 40);
+        let circ = crate::templates::reuploading(n, 5);
+        let params = vals(&mut rng, circ.n_params());
+        let inputs = vals(&mut rng, batch * n);
+        let g = vals(&mut rng, batch * n);
+        let f = |x: &[f64]| x.iter().map(|&v| v as f32).collect::<Vec<f32>>();
+        let v0 = adjoint::vjp_z_unfused(&circ, &params, &inputs, batch, &g, Parallelism::Serial)
+            .unwrap();
+        let v1 = FusedCircuit::new(&circ)
+            .vjp_z(&f(&params), &f(&inputs), batch, &f(&g), Parallelism::Serial)
+            .unwrap();
+        let up = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
+        // f32 rounding over ~100 gates and sums over 40 samples: a few 1e-5.
+        assert!(max_diff(&up(&v1.d_params), &v0.d_params) < 1e-3);
+        assert!(max_diff(&up(&v1.d_inputs), &v0.d_inputs) < 1e-4);
+        assert!(max_diff(&up(&v1.z), &v0.z) < 1e-5);
+    }
+
+    #[test]
+    fn fused_block_primitive_matches_its_constituents() {
+        let mut rng = ChaCha8Rng::seed_from_u64(73);
+        let (n, batch, ni) = (3, 5, 2);
+        let one_q: Vec<Gate> = Gate::ALL.into_iter().filter(|g| g.arity() == 1).collect();
+        for trial in 0..6 {
+            let wire = trial % n;
+            let gates: Vec<(Gate, Vec<Angle>)> = (0..2 + trial)
+                .map(|_| {
+                    let g = one_q[rng.random_range(0..one_q.len())];
+                    let a = (0..g.n_angles())
+                        .map(|_| match rng.random_range(0..3) {
+                            0 => Angle::Const(rng.random_range(-3.0..3.0)),
+                            1 => Angle::Param(rng.random_range(0..3)),
+                            _ => Angle::Input(rng.random_range(0..ni)),
+                        })
+                        .collect();
+                    (g, a)
+                })
+                .collect();
+            let blk = FusedBlock::new(wire, gates.clone()).unwrap();
+            let params = vals(&mut rng, 3);
+            let inputs = vals(&mut rng, batch * ni);
+            let psi_in = crate::tests::random_state(n, batch, &mut rng);
+            // Reference: the constituents one by one.
+            let mut circ = Circuit::new(n).unwrap();
+            circ.reserve_params(3);
+            circ.reserve_inputs(ni);
+            for (g, a) in &gates {
+                circ.push(*g, &[wire], a).unwrap();
+            }
+            let mut want = psi_in.clone();
+            crate::simulate::forward_from(&circ, &mut want, &params, &inputs, Parallelism::Serial)
+                .unwrap();
+            let mut got = psi_in.clone();
+            blk.apply(&mut got, &params, &inputs, ni, false, Parallelism::Serial);
+            assert!(got.max_abs_diff(&want) < 1e-13);
+            let mut back = got.clone();
+            blk.apply(&mut back, &params, &inputs, ni, true, Parallelism::Serial);
+            assert!(back.max_abs_diff(&psi_in) < 1e-13);
+            // Gradients: λ at the output is any state; the per-gate sweep gives each slot.
+            let lam = crate::tests::random_state(n, batch, &mut rng);
+            let grads = blk.angle_gradients(&got, &lam, &params, &inputs, ni);
+            let mut psi = got.clone();
+            let mut l = lam.clone();
+            let slots = blk.slots();
+            for (j, op) in circ.ops().iter().enumerate().rev() {
+                let a = op.resolve(&params, &inputs, ni, batch);
+                kernels::apply_gate_inverse(&mut psi, op.gate, &op.wires, &a, Parallelism::Serial);
+                for (s, slot) in slots.iter().enumerate().filter(|(_, s)| s.gate == j) {
+                    let mut tmp = vec![0.0; batch];
+                    kernels::gate_angle_derivative(&l, &psi, op.gate, &op.wires, &a, slot.k, &mut tmp);
+                    assert!(max_diff(&grads[s * batch..(s + 1) * batch], &tmp) < 1e-12);
+                }
+                kernels::apply_gate_inverse(&mut l, op.gate, &op.wires, &a, Parallelism::Serial);
+            }
+        }
+    }
+}
