@@ -40,10 +40,18 @@ use rayon::prelude::*;
 // A lane matrix is 8 entries `[m00r, m00i, m01r, m01i, m10r, m10i, m11r, m11i]`, entry-major:
 // entry `e` of sample `b` at `[e * n + b]`.
 
+/// Fused multiply-add, for the state passes only: they run inside `pulp` dispatch where
+/// this is one instruction (outside a target-feature function `f32::mul_add` is a slow
+/// library call, see NOTES-crates).
 #[inline(always)]
 fn fma<T: Scalar>(a: T, b: T, c: T) -> T {
-    // Inside pulp-dispatched code this is one FMA instruction; see NOTES-crates.
     a.mul_add(b, c)
+}
+
+/// Plain multiply-add for the per-sample 2x2 algebra (runs outside dispatch).
+#[inline(always)]
+fn mad<T: Scalar>(a: T, b: T, c: T) -> T {
+    a * b + c
 }
 
 /// `[re, im]` pairs of a 2x2 from an `f64` [`Matrix`], rounded to `T`.
@@ -76,8 +84,16 @@ fn lm_mul<T: Scalar>(a: &[T], b: &[T], out: &mut [T], n: usize) {
         let (ur, ui, vr, vi) = (b[2 * c], b[2 * c + 1], b[4 + 2 * c], b[4 + 2 * c + 1]);
         let (or, oi) = o.split_at_mut(n);
         for j in 0..n {
-            or[j] = fma(xr[j], ur[j], fma(-xi[j], ui[j], fma(yr[j], vr[j], -yi[j] * vi[j])));
-            oi[j] = fma(xr[j], ui[j], fma(xi[j], ur[j], fma(yr[j], vi[j], yi[j] * vr[j])));
+            or[j] = mad(
+                xr[j],
+                ur[j],
+                mad(-xi[j], ui[j], mad(yr[j], vr[j], -yi[j] * vi[j])),
+            );
+            oi[j] = mad(
+                xr[j],
+                ui[j],
+                mad(xi[j], ur[j], mad(yr[j], vi[j], yi[j] * vr[j])),
+            );
         }
     }
 }
@@ -86,9 +102,8 @@ fn lm_mul<T: Scalar>(a: &[T], b: &[T], out: &mut [T], n: usize) {
 #[inline(always)]
 fn lm_conj_by<T: Scalar>(r: &[T], u: &[T], tmp: &mut [T], out: &mut [T], n: usize) {
     lm_mul(r, u, tmp, n);
-    let mut ud = vec![T::zero(); 0];
-    ud.resize(8 * n, T::zero());
-    lm_dagger(u, &mut ud, n);
+    lm_dagger(u, out, n);
+    let ud = out.to_vec();
     lm_mul(&ud, tmp, out, n);
 }
 
@@ -117,10 +132,10 @@ fn lm_add_grad<T: Scalar>(g: &[T], r: &[T], acc: &mut [T], n: usize) {
             for b in 0..2 {
                 let (gr, gi) = (g[2 * (2 * b + a)][j], g[2 * (2 * b + a) + 1][j]);
                 let (rr, ri) = (r[2 * (2 * a + b)][j], r[2 * (2 * a + b) + 1][j]);
-                im = fma(gr, ri, fma(gi, rr, im));
+                im = mad(gr, ri, mad(gi, rr, im));
             }
         }
-        acc[j] = fma(two, im, acc[j]);
+        acc[j] = mad(two, im, acc[j]);
     }
 }
 
@@ -129,7 +144,13 @@ fn lm_add_grad<T: Scalar>(g: &[T], r: &[T], acc: &mut [T], n: usize) {
 
 /// `(a, c) ← M (a, c)` for a 2x2 `M` given as 8 coefficients: 28 flops per sample.
 #[inline(always)]
-fn rot2<T: Scalar, Co: Coef<T>>(m: [Co; 8], ar: &mut [T], ai: &mut [T], cr: &mut [T], ci: &mut [T]) {
+fn rot2<T: Scalar, Co: Coef<T>>(
+    m: [Co; 8],
+    ar: &mut [T],
+    ai: &mut [T],
+    cr: &mut [T],
+    ci: &mut [T],
+) {
     let n = ar.len();
     let (ai, cr, ci) = (&mut ai[..n], &mut cr[..n], &mut ci[..n]);
     let m = m.map(|c| c.fit(n));
@@ -165,10 +186,19 @@ fn acc_r<T: Scalar>(psi: [&[T]; 4], lam: [&[T]; 4], racc: &mut [T]) {
 /// The fused backward step on one amplitude pair: `R += ψ λ^†`, then `ψ ← D ψ`, `λ ← D λ`
 /// with `D = M^†`: 32 + 2 x 28 = 88 flops per sample.
 #[inline(always)]
-fn back2<T: Scalar, Co: Coef<T>>(d: [Co; 8], psi: [&mut [T]; 4], lam: [&mut [T]; 4], racc: &mut [T]) {
+fn back2<T: Scalar, Co: Coef<T>>(
+    d: [Co; 8],
+    psi: [&mut [T]; 4],
+    lam: [&mut [T]; 4],
+    racc: &mut [T],
+) {
     let [pr0, pi0, pr1, pi1] = psi;
     let [lr0, li0, lr1, li1] = lam;
-    acc_r([&*pr0, &*pi0, &*pr1, &*pi1], [&*lr0, &*li0, &*lr1, &*li1], racc);
+    acc_r(
+        [&*pr0, &*pi0, &*pr1, &*pi1],
+        [&*lr0, &*li0, &*lr1, &*li1],
+        racc,
+    );
     rot2(d, pr0, pi0, pr1, pi1);
     rot2(d, lr0, li0, lr1, li1);
 }
@@ -251,7 +281,13 @@ impl FusedBlock {
         v
     }
 
-    fn angles_of<T: Scalar>(a: &[Angle], params: &[T], inputs: &[T], ni: usize, b: usize) -> Vec<f64> {
+    fn angles_of<T: Scalar>(
+        a: &[Angle],
+        params: &[T],
+        inputs: &[T],
+        ni: usize,
+        b: usize,
+    ) -> Vec<f64> {
         a.iter()
             .map(|x| match *x {
                 Angle::Const(v) => v,
@@ -418,7 +454,10 @@ impl FusedBlock {
         }
         let coefs: [&[T]; 8] = std::array::from_fn(|e| &m[e * batch..(e + 1) * batch]);
         kernels::drivers::pairs(state, self.wire, par, |(ar, ai), (cr, ci)| {
-            pulp::Arch::new().dispatch(|| rot2(coefs.map(Lane), ar, ai, cr, ci))
+            pulp::Arch::new().dispatch(PairPass {
+                m: coefs,
+                rows: [ar, ai, cr, ci],
+            })
         });
     }
 
@@ -443,7 +482,11 @@ impl FusedBlock {
             }
             let ((a, b), (c, d)) = (row(psi_out, i0), row(psi_out, i1));
             let ((e, f), (g, h)) = (row(lambda_out, i0), row(lambda_out, i1));
-            pulp::Arch::new().dispatch(|| acc_r([a, b, c, d], [e, f, g, h], &mut r));
+            pulp::Arch::new().dispatch(AccPass {
+                psi: [a, b, c, d],
+                lam: [e, f, g, h],
+                r: &mut r,
+            });
         });
         let (us, gs) = self.lanes(params, inputs, n_inputs, 0, batch, batch);
         let mut out = vec![T::zero(); self.slots().len() * batch];
@@ -488,12 +531,12 @@ fn walk_gradients<T: Scalar>(
         let s0 = slot_end - n_slots_of[j];
         for s in s0..slot_end {
             acc.fill(T::zero());
-            pulp::Arch::new().dispatch(|| lm_add_grad(&gs[s], &r, &mut acc, n));
+            lm_add_grad(&gs[s], &r, &mut acc, n);
             sink(s, &acc);
         }
         slot_end = s0;
         if j > 0 && s0 > 0 {
-            pulp::Arch::new().dispatch(|| lm_conj_by(&r, &us[j], &mut tmp, &mut r2, n));
+            lm_conj_by(&r, &us[j], &mut tmp, &mut r2, n);
             std::mem::swap(&mut r, &mut r2);
         }
     }
@@ -504,7 +547,10 @@ fn walk_gradients<T: Scalar>(
 
 enum Step {
     Block(FusedBlock),
-    Cx { control: usize, target: usize },
+    Cx {
+        control: usize,
+        target: usize,
+    },
     /// Any other op, by index into the circuit, through the plain kernels.
     Op(usize),
 }
@@ -517,14 +563,19 @@ pub struct FusedCircuit {
     steps: Vec<Step>,
 }
 
-/// Samples per chunk for `n_qubits` and `T`: about 64 KiB per state so that `ψ` and `λ`
-/// stay in L2 (L1 where the register is small), a multiple of the SIMD width.
+/// Samples per chunk for `n_qubits` and `T`: about 256 KiB per state, so that `ψ` and `λ`
+/// stay in L2 (2 MiB) through the whole circuit while rows stay long enough (up to 256
+/// samples) to amortise the per-row loop overhead (measured: 8-16 sample rows ran 5x
+/// slower). `QSAC_CHUNK` overrides it for tuning.
 fn chunk_size<T: Scalar>(n_qubits: usize, batch: usize) -> usize {
-    if let Some(c) = std::env::var("QSAC_CHUNK").ok().and_then(|v| v.parse::<usize>().ok()) {
+    if let Some(c) = std::env::var("QSAC_CHUNK")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
         return c.max(1);
     }
     let bytes = (1usize << n_qubits) * 2 * std::mem::size_of::<T>();
-    let c = (64 * 1024 / bytes).clamp(8, 64);
+    let c = (256 * 1024 / bytes).clamp(8, 256);
     let c = 1 << c.ilog2();
     c.min(batch.next_power_of_two().max(8))
 }
@@ -536,12 +587,13 @@ impl FusedCircuit {
         let n = circ.n_qubits();
         let mut pending: Vec<Vec<(Gate, Vec<Angle>)>> = vec![Vec::new(); n];
         let mut steps = Vec::new();
-        let flush = |w: usize, pending: &mut Vec<Vec<(Gate, Vec<Angle>)>>, steps: &mut Vec<Step>| {
-            if !pending[w].is_empty() {
-                let g = std::mem::take(&mut pending[w]);
-                steps.push(Step::Block(FusedBlock { wire: w, gates: g }));
-            }
-        };
+        let flush =
+            |w: usize, pending: &mut Vec<Vec<(Gate, Vec<Angle>)>>, steps: &mut Vec<Step>| {
+                if !pending[w].is_empty() {
+                    let g = std::mem::take(&mut pending[w]);
+                    steps.push(Step::Block(FusedBlock { wire: w, gates: g }));
+                }
+            };
         for (i, op) in circ.ops().iter().enumerate() {
             if op.gate.arity() == 1 {
                 if op.gate == Gate::Id {
@@ -632,36 +684,36 @@ impl FusedCircuit {
         (c, batch.div_ceil(c))
     }
 
-    /// Run the chunk `b0..b0+c` forward from `|0..0>`.
-    fn forward_chunk<T: Scalar>(&self, params: &[T], cin: &[T], s: &mut StateBatch<T>) {
+    /// Run one chunk forward from `|0..0>` (`s.batch` = chunk size, `cin` chunk inputs).
+    fn forward_chunk<T: Scalar>(&self, plan: &Plan<T>, cache: &KeyCache<T>, s: &mut StateBatch<T>) {
         let c = s.batch;
         s.re.fill(T::zero());
         s.im.fill(T::zero());
         s.re[..c].fill(T::one());
-        let ni = self.circ.n_inputs();
-        for step in &self.steps {
+        let mut m = vec![T::zero(); 8 * c];
+        let mut tmp = vec![T::zero(); 8 * c];
+        for step in &plan.steps {
             match step {
-                Step::Block(blk) => {
-                    let factors = blk.factors(params);
-                    if !blk.is_per_sample() {
-                        let m = shared_matrix(&factors);
-                        let e: [T; 8] = entries(&m);
-                        rows_apply(s, blk.wire, |ar, ai, cr, ci| {
-                            rot2(e.map(Shared), ar, ai, cr, ci)
-                        });
-                    } else {
-                        let (us, _) = blk.lanes(params, cin, ni, 0, c, c);
-                        let m = blk.matrix_lanes(&factors, &|j| us[j].clone(), c);
+                PStep::Block(bp) => match bp.shared {
+                    Some(e) => pulp::Arch::new().dispatch(ApplyPass {
+                        s,
+                        wire: bp.wire,
+                        m: e.map(Shared),
+                    }),
+                    None => {
+                        bp.matrix_lanes(cache, &mut m, &mut tmp, c);
                         let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
-                        rows_apply(s, blk.wire, |ar, ai, cr, ci| {
-                            rot2(co.map(Lane), ar, ai, cr, ci)
+                        pulp::Arch::new().dispatch(ApplyPass {
+                            s,
+                            wire: bp.wire,
+                            m: co.map(Lane),
                         });
                     }
-                }
-                Step::Cx { control, target } => cx_swap(s, *control, *target),
-                Step::Op(i) => {
+                },
+                PStep::Cx { control, target } => cx_swap(s, *control, *target),
+                PStep::Op(i) => {
                     let op = &self.circ.ops()[*i];
-                    let a = op.resolve(params, cin, ni, c);
+                    let a = op.resolve(&plan.params, &cache.cin, self.circ.n_inputs(), c);
                     kernels::apply_gate(s, op.gate, &op.wires, &a, Parallelism::Serial);
                 }
             }
@@ -688,12 +740,12 @@ impl FusedCircuit {
         self.circ.check_args(params, inputs, batch)?;
         let n = self.circ.n_qubits();
         let (c, nc) = self.chunks::<T>(batch);
+        let plan = Plan::new(self, params);
+        let ni = self.circ.n_inputs();
         let run = |ci: usize| {
-            let b0 = ci * c;
             let mut s = StateBatch::zeros(n, c);
-            let cin = self.chunk_inputs(inputs, batch, b0, c);
-            pulp::Arch::new()
-                .dispatch(|| self.forward_chunk(params, &cin, &mut s));
+            let cache = KeyCache::new(&plan, self.chunk_inputs(inputs, batch, ci * c, c), ni, c);
+            self.forward_chunk(&plan, &cache, &mut s);
             s
         };
         let parts = map_chunks(nc, par, batch << n, run);
@@ -722,11 +774,12 @@ impl FusedCircuit {
         self.circ.check_args(params, inputs, batch)?;
         let n = self.circ.n_qubits();
         let (c, nc) = self.chunks::<T>(batch);
+        let plan = Plan::new(self, params);
+        let ni = self.circ.n_inputs();
         let run = |ci: usize| {
             let mut s = StateBatch::zeros(n, c);
-            let cin = self.chunk_inputs(inputs, batch, ci * c, c);
-            pulp::Arch::new()
-                .dispatch(|| self.forward_chunk(params, &cin, &mut s));
+            let cache = KeyCache::new(&plan, self.chunk_inputs(inputs, batch, ci * c, c), ni, c);
+            self.forward_chunk(&plan, &cache, &mut s);
             observable::expect_z(&s)
         };
         let parts = map_chunks(nc, par, batch << n, run);
@@ -758,22 +811,20 @@ impl FusedCircuit {
         self.circ.check_args(params, inputs, batch)?;
         let (np, ni) = (self.circ.n_params(), self.circ.n_inputs());
         let (c, nc) = self.chunks::<T>(batch);
+        let plan = Plan::new(self, params);
         let run = |ci: usize| {
             let b0 = ci * c;
             let valid = c.min(batch - b0);
-            let cin = self.chunk_inputs(inputs, batch, b0, c);
+            let cache = KeyCache::new(&plan, self.chunk_inputs(inputs, batch, b0, c), ni, c);
             let mut cg = vec![T::zero(); c * n];
             cg[..valid * n].copy_from_slice(&g[b0 * n..(b0 + valid) * n]);
             let mut psi = StateBatch::zeros(n, c);
             let mut dp = vec![T::zero(); np];
             let mut di = vec![T::zero(); c * ni];
-            let z = pulp::Arch::new().dispatch(|| {
-                self.forward_chunk(params, &cin, &mut psi);
-                let z = observable::expect_z(&psi);
-                let lam = observable::apply_weighted_z(&psi, &cg);
-                self.backward_chunk(params, &cin, c, psi, lam, &mut dp, &mut di);
-                z
-            });
+            self.forward_chunk(&plan, &cache, &mut psi);
+            let z = observable::expect_z(&psi);
+            let lam = observable::apply_weighted_z(&psi, &cg);
+            self.backward_chunk(&plan, &cache, psi, lam, &mut dp, &mut di);
             (z, dp, di)
         };
         let parts = map_chunks(nc, par, batch << n, run);
@@ -797,84 +848,109 @@ impl FusedCircuit {
 
     /// The fused backward sweep over one chunk (`psi` final state, `lam` adjoint at the
     /// output). Adds `Σ_lanes ∂/∂params` to `dp` and per-lane input gradients to `di`.
-    #[allow(clippy::too_many_arguments)]
     fn backward_chunk<T: Scalar>(
         &self,
-        params: &[T],
-        cin: &[T],
-        c: usize,
+        plan: &Plan<T>,
+        cache: &KeyCache<T>,
         mut psi: StateBatch<T>,
         mut lam: StateBatch<T>,
         dp: &mut [T],
         di: &mut [T],
     ) {
+        let c = psi.batch;
         let ni = self.circ.n_inputs();
-        let np = self.circ.n_params();
         let mut r = vec![T::zero(); 8 * c];
-        for step in self.steps.iter().rev() {
+        let mut m = vec![T::zero(); 8 * c];
+        let mut d = vec![T::zero(); 8 * c];
+        let mut tmp = vec![T::zero(); 8 * c];
+        let mut acc = vec![T::zero(); c];
+        for step in plan.steps.iter().rev() {
             match step {
-                Step::Block(blk) => {
-                    let factors = blk.factors(params);
-                    let (us, gs) = blk.lanes(params, cin, ni, 0, c, c);
+                PStep::Block(bp) => {
                     r.fill(T::zero());
-                    if !blk.is_per_sample() {
-                        let d: [T; 8] = entries(&shared_matrix(&factors).dagger());
-                        rows_back(&mut psi, &mut lam, blk.wire, &mut r, |p, l, r| {
-                            back2(d.map(Shared), p, l, r)
-                        });
-                    } else {
-                        let m = blk.matrix_lanes(&factors, &|j| us[j].clone(), c);
-                        let mut d = vec![T::zero(); 8 * c];
-                        lm_dagger(&m, &mut d, c);
-                        let co: [&[T]; 8] = std::array::from_fn(|e| &d[e * c..(e + 1) * c]);
-                        rows_back(&mut psi, &mut lam, blk.wire, &mut r, |p, l, r| {
-                            back2(co.map(Lane), p, l, r)
-                        });
+                    match bp.shared {
+                        Some(e) => {
+                            let dg = dagger8(e);
+                            pulp::Arch::new().dispatch(BackPass {
+                                psi: &mut psi,
+                                lam: &mut lam,
+                                wire: bp.wire,
+                                d: dg.map(Shared),
+                                r: &mut r,
+                            });
+                        }
+                        None => {
+                            bp.matrix_lanes(cache, &mut m, &mut tmp, c);
+                            lm_dagger(&m, &mut d, c);
+                            let co: [&[T]; 8] = std::array::from_fn(|e| &d[e * c..(e + 1) * c]);
+                            pulp::Arch::new().dispatch(BackPass {
+                                psi: &mut psi,
+                                lam: &mut lam,
+                                wire: bp.wire,
+                                d: co.map(Lane),
+                                r: &mut r,
+                            });
+                        }
                     }
-                    let slots = blk.slots();
-                    walk_gradients(blk, &us, &gs, r.clone(), c, |s, vals| match slots[s].angle {
-                        Angle::Param(p) => {
-                            let mut t = T::zero();
-                            for &v in vals {
-                                t += v;
-                            }
-                            dp[p] += t;
+                    // Walk the constituents back: slots of gate j read R_j, then
+                    // R_{j-1} = U_j^† R_j U_j.
+                    let mut s_end = bp.slots.len();
+                    for j in (0..bp.us.len()).rev() {
+                        let mut s0 = s_end;
+                        while s0 > 0 && bp.slots[s0 - 1].0 == j {
+                            s0 -= 1;
                         }
-                        Angle::Input(i) => {
-                            for (b, &v) in vals.iter().enumerate() {
-                                di[b * ni + i] += v;
+                        for (_, gsrc, angle) in &bp.slots[s0..s_end] {
+                            acc.fill(T::zero());
+                            lm_add_grad_src(cache.get(gsrc), &r, &mut acc, c);
+                            match *angle {
+                                Angle::Param(p) => {
+                                    let mut t = T::zero();
+                                    for &v in &acc {
+                                        t += v;
+                                    }
+                                    dp[p] += t;
+                                }
+                                Angle::Input(i) => {
+                                    for (b, &v) in acc.iter().enumerate() {
+                                        di[b * ni + i] += v;
+                                    }
+                                }
+                                Angle::Const(_) => {}
                             }
                         }
-                        Angle::Const(_) => {}
-                    });
+                        s_end = s0;
+                        if s0 == 0 {
+                            break;
+                        }
+                        lm_conj_src(&mut r, cache.get(&bp.us[j]), &mut tmp, c);
+                    }
                 }
-                Step::Cx { control, target } => {
+                PStep::Cx { control, target } => {
                     cx_swap(&mut psi, *control, *target);
                     cx_swap(&mut lam, *control, *target);
                 }
-                Step::Op(i) => {
+                PStep::Op(i) => {
                     let op = &self.circ.ops()[*i];
-                    let a = op.resolve(params, cin, ni, c);
+                    let a = op.resolve(&plan.params, &cache.cin, ni, c);
                     let inv = PreparedGate::<T>::inverse(op.gate, &a, c);
                     inv.apply(&mut psi, &op.wires, Parallelism::Serial);
-                    let mut tmp = vec![T::zero(); c];
                     for (k, angle) in op.angles.iter().enumerate() {
                         if matches!(angle, Angle::Const(_)) {
                             continue;
                         }
-                        tmp.fill(T::zero());
+                        acc.fill(T::zero());
                         kernels::gate_angle_derivative(
-                            &lam, &psi, op.gate, &op.wires, &a, k, &mut tmp,
+                            &lam, &psi, op.gate, &op.wires, &a, k, &mut acc,
                         );
                         match *angle {
                             Angle::Param(p) => {
-                                let _ = np;
-                                for &v in &tmp {
+                                for &v in &acc {
                                     dp[p] += v;
                                 }
                             }
                             Angle::Input(ii) => {
-                                for (b, &v) in tmp.iter().enumerate() {
+                                for (b, &v) in acc.iter().enumerate() {
                                     di[b * ni + ii] += v;
                                 }
                             }
@@ -888,14 +964,319 @@ impl FusedCircuit {
     }
 }
 
-fn shared_matrix(factors: &[Factor]) -> Matrix {
-    let mut m = Matrix::identity(2);
-    for f in factors {
-        if let Factor::Shared(e) = f {
-            m = m_from(e).mul(&m);
+/// Where a lane matrix comes from in a [`Plan`]: one value for the batch, the chunk's lanes
+/// of per-sample key `id` (its `U`), or of key `id`'s generator `k` (`c G`, for gates whose
+/// generator depends on the angles).
+#[derive(Clone, Copy)]
+enum Src<T> {
+    Shared([T; 8]),
+    Key(usize),
+    KeyGen(usize, usize),
+}
+
+/// A fused block with its shared matrices evaluated for one parameter vector.
+struct BlockPlan<T> {
+    wire: usize,
+    /// The whole block when no constituent reads an input.
+    shared: Option<[T; 8]>,
+    /// Factors in application order (consecutive shared constituents pre-multiplied).
+    factors: Vec<Src<T>>,
+    /// Each constituent's `U`.
+    us: Vec<Src<T>>,
+    /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
+    slots: Vec<(usize, Src<T>, Angle)>,
+}
+
+enum PStep<T> {
+    Block(BlockPlan<T>),
+    Cx { control: usize, target: usize },
+    Op(usize),
+}
+
+/// A [`FusedCircuit`] evaluated for one parameter vector: every shared matrix computed once
+/// per call, per-sample constituents deduplicated into keys (the re-uploading ansatz has one
+/// key per qubit, `RX(x_q)`, reused by every layer).
+struct Plan<T> {
+    params: Vec<T>,
+    steps: Vec<PStep<T>>,
+    keys: Vec<(Gate, Vec<Angle>)>,
+}
+
+impl<T: Scalar> Plan<T> {
+    fn new(fc: &FusedCircuit, params: &[T]) -> Self {
+        let mut keys: Vec<(Gate, Vec<Angle>)> = Vec::new();
+        let val = |a: &[Angle]| -> Vec<f64> {
+            a.iter()
+                .map(|x| match *x {
+                    Angle::Const(v) => v,
+                    Angle::Param(p) => params[p].to_f64(),
+                    Angle::Input(_) => 0.0,
+                })
+                .collect()
+        };
+        let mut steps = Vec::with_capacity(fc.steps.len());
+        for st in &fc.steps {
+            steps.push(match st {
+                Step::Cx { control, target } => PStep::Cx {
+                    control: *control,
+                    target: *target,
+                },
+                Step::Op(i) => PStep::Op(*i),
+                Step::Block(b) => {
+                    let mut factors = Vec::new();
+                    let mut us = Vec::new();
+                    let mut slots = Vec::new();
+                    let mut run: Option<Matrix> = None;
+                    for (j, (g, a)) in b.gates.iter().enumerate() {
+                        let per = a.iter().any(|x| matches!(x, Angle::Input(_)));
+                        let ang = val(a);
+                        let key = if per {
+                            let id = match keys.iter().position(|k| k.0 == *g && k.1 == *a) {
+                                Some(id) => id,
+                                None => {
+                                    keys.push((*g, a.clone()));
+                                    keys.len() - 1
+                                }
+                            };
+                            if let Some(m) = run.take() {
+                                factors.push(Src::Shared(entries(&m)));
+                            }
+                            factors.push(Src::Key(id));
+                            us.push(Src::Key(id));
+                            Some(id)
+                        } else {
+                            let m = g.matrix(&ang);
+                            us.push(Src::Shared(entries(&m)));
+                            run = Some(match run {
+                                Some(r) => m.mul(&r),
+                                None => m,
+                            });
+                            None
+                        };
+                        for (k, x) in a.iter().enumerate() {
+                            if matches!(x, Angle::Const(_)) {
+                                continue;
+                            }
+                            let src = match key {
+                                Some(id) if *g == Gate::U3 => Src::KeyGen(id, k),
+                                // Single-angle generators do not depend on the angle.
+                                _ => {
+                                    let (c, gm) = g.generator(&ang, k);
+                                    Src::Shared(entries(
+                                        &gm.scale(num_complex::Complex64::new(c, 0.0)),
+                                    ))
+                                }
+                            };
+                            slots.push((j, src, *x));
+                        }
+                    }
+                    let all_shared = factors.is_empty();
+                    if let Some(m) = run {
+                        factors.push(Src::Shared(entries(&m)));
+                    }
+                    let shared = if all_shared {
+                        Some(match factors.first() {
+                            Some(Src::Shared(e)) => *e,
+                            _ => entries(&Matrix::identity(2)),
+                        })
+                    } else {
+                        None
+                    };
+                    PStep::Block(BlockPlan {
+                        wire: b.wire,
+                        shared,
+                        factors,
+                        us,
+                        slots,
+                    })
+                }
+            });
+        }
+        Plan {
+            params: params.to_vec(),
+            steps,
+            keys,
         }
     }
-    m
+}
+
+/// Per-chunk lanes of every key (and of its generators where they depend on the angle).
+struct KeyCache<T> {
+    cin: Vec<T>,
+    u: Vec<Vec<T>>,
+    g: Vec<Vec<Vec<T>>>,
+}
+
+/// A lane matrix operand: shared entries or `8 n` lanes.
+#[derive(Clone, Copy)]
+enum LMRef<'a, T> {
+    S([T; 8]),
+    L(&'a [T]),
+}
+
+impl<T: Scalar> LMRef<'_, T> {
+    #[inline(always)]
+    fn at(&self, e: usize, j: usize, n: usize) -> T {
+        match self {
+            LMRef::S(a) => a[e],
+            LMRef::L(v) => v[e * n + j],
+        }
+    }
+}
+
+impl<T: Scalar> KeyCache<T> {
+    fn new(plan: &Plan<T>, cin: Vec<T>, ni: usize, c: usize) -> Self {
+        let mut u = Vec::with_capacity(plan.keys.len());
+        let mut g = Vec::with_capacity(plan.keys.len());
+        for (gate, a) in &plan.keys {
+            let mut lu = vec![T::zero(); 8 * c];
+            let mut lg: Vec<Vec<T>> = if *gate == Gate::U3 {
+                vec![vec![T::zero(); 8 * c]; a.len()]
+            } else {
+                Vec::new()
+            };
+            for b in 0..c {
+                let ang: Vec<f64> = a
+                    .iter()
+                    .map(|x| match *x {
+                        Angle::Const(v) => v,
+                        Angle::Param(p) => plan.params[p].to_f64(),
+                        Angle::Input(i) => cin[b * ni + i].to_f64(),
+                    })
+                    .collect();
+                let m: [T; 8] = entries(&gate.matrix(&ang));
+                for e in 0..8 {
+                    lu[e * c + b] = m[e];
+                }
+                for (k, lane) in lg.iter_mut().enumerate() {
+                    let (cc, gm) = gate.generator(&ang, k);
+                    let ge: [T; 8] = entries(&gm.scale(num_complex::Complex64::new(cc, 0.0)));
+                    for e in 0..8 {
+                        lane[e * c + b] = ge[e];
+                    }
+                }
+            }
+            u.push(lu);
+            g.push(lg);
+        }
+        KeyCache { cin, u, g }
+    }
+
+    fn get(&self, s: &Src<T>) -> LMRef<'_, T> {
+        match *s {
+            Src::Shared(e) => LMRef::S(e),
+            Src::Key(id) => LMRef::L(&self.u[id]),
+            Src::KeyGen(id, k) => LMRef::L(&self.g[id][k]),
+        }
+    }
+}
+
+impl<T: Scalar> BlockPlan<T> {
+    /// The block's matrix for the chunk's lanes into `m` (`tmp`: scratch).
+    fn matrix_lanes(&self, cache: &KeyCache<T>, m: &mut Vec<T>, tmp: &mut Vec<T>, n: usize) {
+        for (idx, f) in self.factors.iter().enumerate() {
+            let f = cache.get(f);
+            if idx == 0 {
+                for e in 0..8 {
+                    for j in 0..n {
+                        m[e * n + j] = f.at(e, j, n);
+                    }
+                }
+            } else {
+                lm_mul_src(f, m, tmp, n);
+                std::mem::swap(m, tmp);
+            }
+        }
+    }
+}
+
+fn dagger8<T: Scalar>(e: [T; 8]) -> [T; 8] {
+    [e[0], -e[1], e[4], -e[5], e[2], -e[3], e[6], -e[7]]
+}
+
+/// `out = a · b` lane-wise, `a` shared or lanes.
+#[inline(always)]
+fn lm_mul_src<T: Scalar>(a: LMRef<'_, T>, b: &[T], out: &mut [T], n: usize) {
+    for r in 0..2 {
+        for c in 0..2 {
+            let (o, oi) = ((2 * r + c) * 2, (2 * r + c) * 2 + 1);
+            for j in 0..n {
+                let (xr, xi) = (a.at(4 * r, j, n), a.at(4 * r + 1, j, n));
+                let (yr, yi) = (a.at(4 * r + 2, j, n), a.at(4 * r + 3, j, n));
+                let (ur, ui) = (b[(2 * c) * n + j], b[(2 * c + 1) * n + j]);
+                let (vr, vi) = (b[(4 + 2 * c) * n + j], b[(5 + 2 * c) * n + j]);
+                out[o * n + j] = xr * ur - xi * ui + yr * vr - yi * vi;
+                out[oi * n + j] = xr * ui + xi * ur + yr * vi + yi * vr;
+            }
+        }
+    }
+}
+
+/// `r ← u^† r u` lane-wise.
+#[inline(always)]
+fn lm_conj_src<T: Scalar>(r: &mut [T], u: LMRef<'_, T>, tmp: &mut [T], n: usize) {
+    // tmp = r u
+    for a in 0..2 {
+        for c in 0..2 {
+            let (o, oi) = ((2 * a + c) * 2, (2 * a + c) * 2 + 1);
+            for j in 0..n {
+                let mut sr = T::zero();
+                let mut si = T::zero();
+                for k in 0..2 {
+                    let (xr, xi) = (
+                        r[(2 * (2 * a + k)) * n + j],
+                        r[(2 * (2 * a + k) + 1) * n + j],
+                    );
+                    let (yr, yi) = (u.at(2 * (2 * k + c), j, n), u.at(2 * (2 * k + c) + 1, j, n));
+                    sr = sr + xr * yr - xi * yi;
+                    si = si + xr * yi + xi * yr;
+                }
+                tmp[o * n + j] = sr;
+                tmp[oi * n + j] = si;
+            }
+        }
+    }
+    // r = u^† tmp, (u^†)_{ak} = conj(u_{ka})
+    for a in 0..2 {
+        for c in 0..2 {
+            let (o, oi) = ((2 * a + c) * 2, (2 * a + c) * 2 + 1);
+            for j in 0..n {
+                let mut sr = T::zero();
+                let mut si = T::zero();
+                for k in 0..2 {
+                    let (xr, xi) = (
+                        u.at(2 * (2 * k + a), j, n),
+                        -u.at(2 * (2 * k + a) + 1, j, n),
+                    );
+                    let (yr, yi) = (
+                        tmp[(2 * (2 * k + c)) * n + j],
+                        tmp[(2 * (2 * k + c) + 1) * n + j],
+                    );
+                    sr = sr + xr * yr - xi * yi;
+                    si = si + xr * yi + xi * yr;
+                }
+                r[o * n + j] = sr;
+                r[oi * n + j] = si;
+            }
+        }
+    }
+}
+
+/// `acc[b] += 2 Im Tr(G_b R_b)` with `G` (= `c G`) shared or lanes.
+#[inline(always)]
+fn lm_add_grad_src<T: Scalar>(g: LMRef<'_, T>, r: &[T], acc: &mut [T], n: usize) {
+    let two = T::from_f64(2.0);
+    for j in 0..n {
+        let mut im = T::zero();
+        for a in 0..2 {
+            for b in 0..2 {
+                let (gr, gi) = (g.at(2 * (2 * b + a), j, n), g.at(2 * (2 * b + a) + 1, j, n));
+                let (rr, ri) = (r[2 * (2 * a + b) * n + j], r[(2 * (2 * a + b) + 1) * n + j]);
+                im = im + gr * ri + gi * rr;
+            }
+        }
+        acc[j] = acc[j] + two * im;
+    }
 }
 
 /// Run `f(chunk)` for every chunk, on rayon threads when `par` allows and the work
@@ -914,72 +1295,123 @@ fn map_chunks<R: Send>(
     }
 }
 
-/// For every amplitude pair of `wire` in a chunk state, call `f(re0, im0, re1, im1)`.
-#[inline(always)]
-fn rows_apply<T: Scalar>(
-    s: &mut StateBatch<T>,
+/// `M` on `wire` of a chunk state, run inside `pulp` dispatch. A struct with an
+/// `#[inline(always)]` `with_simd` (not a closure) so that the whole pass, FMAs included, is
+/// compiled with the dispatched target features.
+struct ApplyPass<'a, T: Scalar, Co> {
+    s: &'a mut StateBatch<T>,
     wire: usize,
-    mut f: impl FnMut(&mut [T], &mut [T], &mut [T], &mut [T]),
-) {
-    let (n, c) = (s.n_qubits, s.batch);
-    let p = kernels::drivers::bit_of(n, wire);
-    let stride = c << p;
-    // Blocks of 2^(p+1) rows: the first half has the bit clear, the second set.
-    for (re, im) in s.re.chunks_exact_mut(2 * stride).zip(s.im.chunks_exact_mut(2 * stride)) {
-        let (r0, r1) = re.split_at_mut(stride);
-        let (i0, i1) = im.split_at_mut(stride);
-        for (((a, b), cc), d) in r0
-            .chunks_exact_mut(c)
-            .zip(i0.chunks_exact_mut(c))
-            .zip(r1.chunks_exact_mut(c))
-            .zip(i1.chunks_exact_mut(c))
-        {
-            f(a, b, cc, d);
+    m: [Co; 8],
+}
+
+impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for ApplyPass<'_, T, Co> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let (n, c) = (self.s.n_qubits, self.s.batch);
+        let p = kernels::drivers::bit_of(n, self.wire);
+        let stride = c << p;
+        // Blocks of 2^(p+1) rows: the first half has the bit clear, the second set.
+        let it = self
+            .s
+            .re
+            .chunks_exact_mut(2 * stride)
+            .zip(self.s.im.chunks_exact_mut(2 * stride));
+        for (re, im) in it {
+            let (r0, r1) = re.split_at_mut(stride);
+            let (i0, i1) = im.split_at_mut(stride);
+            for j in 0..(stride / c) {
+                let rg = j * c..(j + 1) * c;
+                rot2(
+                    self.m,
+                    &mut r0[rg.clone()],
+                    &mut i0[rg.clone()],
+                    &mut r1[rg.clone()],
+                    &mut i1[rg],
+                );
+            }
         }
     }
 }
 
-/// [`rows_apply`] over two chunk states at once, with the `R` accumulator.
-#[inline(always)]
-fn rows_back<T: Scalar>(
-    psi: &mut StateBatch<T>,
-    lam: &mut StateBatch<T>,
+/// The fused backward pass of one block over two chunk states (see [`back2`]).
+struct BackPass<'a, T: Scalar, Co> {
+    psi: &'a mut StateBatch<T>,
+    lam: &'a mut StateBatch<T>,
     wire: usize,
-    r: &mut [T],
-    mut f: impl FnMut([&mut [T]; 4], [&mut [T]; 4], &mut [T]),
-) {
-    let (n, c) = (psi.n_qubits, psi.batch);
-    let p = kernels::drivers::bit_of(n, wire);
-    let stride = c << p;
-    let it = psi
-        .re
-        .chunks_exact_mut(2 * stride)
-        .zip(psi.im.chunks_exact_mut(2 * stride))
-        .zip(lam.re.chunks_exact_mut(2 * stride))
-        .zip(lam.im.chunks_exact_mut(2 * stride));
-    for (((pr, pi), lr), li) in it {
-        let (pr0, pr1) = pr.split_at_mut(stride);
-        let (pi0, pi1) = pi.split_at_mut(stride);
-        let (lr0, lr1) = lr.split_at_mut(stride);
-        let (li0, li1) = li.split_at_mut(stride);
-        for j in 0..(stride / c) {
-            let rg = j * c..(j + 1) * c;
-            f(
-                [
-                    &mut pr0[rg.clone()],
-                    &mut pi0[rg.clone()],
-                    &mut pr1[rg.clone()],
-                    &mut pi1[rg.clone()],
-                ],
-                [
-                    &mut lr0[rg.clone()],
-                    &mut li0[rg.clone()],
-                    &mut lr1[rg.clone()],
-                    &mut li1[rg.clone()],
-                ],
-                r,
-            );
+    d: [Co; 8],
+    r: &'a mut [T],
+}
+
+impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let (n, c) = (self.psi.n_qubits, self.psi.batch);
+        let p = kernels::drivers::bit_of(n, self.wire);
+        let stride = c << p;
+        let it = self
+            .psi
+            .re
+            .chunks_exact_mut(2 * stride)
+            .zip(self.psi.im.chunks_exact_mut(2 * stride))
+            .zip(self.lam.re.chunks_exact_mut(2 * stride))
+            .zip(self.lam.im.chunks_exact_mut(2 * stride));
+        for (((pr, pi), lr), li) in it {
+            let (pr0, pr1) = pr.split_at_mut(stride);
+            let (pi0, pi1) = pi.split_at_mut(stride);
+            let (lr0, lr1) = lr.split_at_mut(stride);
+            let (li0, li1) = li.split_at_mut(stride);
+            for j in 0..(stride / c) {
+                let rg = j * c..(j + 1) * c;
+                back2(
+                    self.d,
+                    [
+                        &mut pr0[rg.clone()],
+                        &mut pi0[rg.clone()],
+                        &mut pr1[rg.clone()],
+                        &mut pi1[rg.clone()],
+                    ],
+                    [
+                        &mut lr0[rg.clone()],
+                        &mut li0[rg.clone()],
+                        &mut lr1[rg.clone()],
+                        &mut li1[rg],
+                    ],
+                    self.r,
+                );
+            }
         }
+    }
+}
+
+/// One amplitude pair of a full batch (the public block primitive's apply).
+struct PairPass<'a, T: Scalar> {
+    m: [&'a [T]; 8],
+    rows: [&'a mut [T]; 4],
+}
+
+impl<T: Scalar> pulp::WithSimd for PairPass<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let [a, b, c, d] = self.rows;
+        rot2(self.m.map(Lane), a, b, c, d);
+    }
+}
+
+/// `R += ψ λ^†` on one pair of a full batch (the public block primitive's gradients).
+struct AccPass<'a, T: Scalar> {
+    psi: [&'a [T]; 4],
+    lam: [&'a [T]; 4],
+    r: &'a mut [T],
+}
+
+impl<T: Scalar> pulp::WithSimd for AccPass<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        acc_r(self.psi, self.lam, self.r);
     }
 }
 
@@ -1019,7 +1451,10 @@ mod tests {
 
     fn max_diff(a: &[f64], b: &[f64]) -> f64 {
         assert_eq!(a.len(), b.len());
-        a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
     }
 
     #[test]
@@ -1030,22 +1465,34 @@ mod tests {
             let params = vals(&mut rng, 4);
             let inputs = vals(&mut rng, batch * 3);
             let g = vals(&mut rng, batch * n);
-            let want = simulate::forward_unfused(&circ, &params, &inputs, batch, Parallelism::Serial)
-                .unwrap();
+            let want =
+                simulate::forward_unfused(&circ, &params, &inputs, batch, Parallelism::Serial)
+                    .unwrap();
             let fc = FusedCircuit::new(&circ);
-            let got = fc.forward(&params, &inputs, batch, Parallelism::Serial).unwrap();
+            let got = fc
+                .forward(&params, &inputs, batch, Parallelism::Serial)
+                .unwrap();
             // Same unitary, different rounding order: |Δ| ~ depth * ε.
             assert!(got.max_abs_diff(&want) < 1e-12, "n={n}");
-            let v0 = adjoint::vjp_z_unfused(&circ, &params, &inputs, batch, &g, Parallelism::Serial)
+            let v0 =
+                adjoint::vjp_z_unfused(&circ, &params, &inputs, batch, &g, Parallelism::Serial)
+                    .unwrap();
+            let v1 = fc
+                .vjp_z(&params, &inputs, batch, &g, Parallelism::Serial)
                 .unwrap();
-            let v1 = fc.vjp_z(&params, &inputs, batch, &g, Parallelism::Serial).unwrap();
             assert!(max_diff(&v1.z, &v0.z) < 1e-12);
             assert!(max_diff(&v1.d_params, &v0.d_params) < 1e-10, "n={n}");
             assert!(max_diff(&v1.d_inputs, &v0.d_inputs) < 1e-10, "n={n}");
             assert!(v0.d_params.iter().any(|x| x.abs() > 1e-3));
             // Threads over chunks change nothing, bit for bit.
             let v2 = fc
-                .vjp_z(&params, &inputs, batch, &g, Parallelism::Rayon { min_elems: 0 })
+                .vjp_z(
+                    &params,
+                    &inputs,
+                    batch,
+                    &g,
+                    Parallelism::Rayon { min_elems: 0 },
+                )
                 .unwrap();
             assert_eq!(v1, v2);
         }
@@ -1123,7 +1570,9 @@ mod tests {
                 kernels::apply_gate_inverse(&mut psi, op.gate, &op.wires, &a, Parallelism::Serial);
                 for (s, slot) in slots.iter().enumerate().filter(|(_, s)| s.gate == j) {
                     let mut tmp = vec![0.0; batch];
-                    kernels::gate_angle_derivative(&l, &psi, op.gate, &op.wires, &a, slot.k, &mut tmp);
+                    kernels::gate_angle_derivative(
+                        &l, &psi, op.gate, &op.wires, &a, slot.k, &mut tmp,
+                    );
                     assert!(max_diff(&grads[s * batch..(s + 1) * batch], &tmp) < 1e-12);
                 }
                 kernels::apply_gate_inverse(&mut l, op.gate, &op.wires, &a, Parallelism::Serial);

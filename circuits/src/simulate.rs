@@ -6,7 +6,7 @@ use crate::circuit::Circuit;
 use crate::error::CircuitError;
 use crate::fused::FusedCircuit;
 use crate::kernels::{self, GateAngles, Parallelism};
-use crate::observable::{self, Observable};
+use crate::observable::Observable;
 use qsac_autodiff::{Scalar, StateBatch};
 
 /// Expectation values and their gradients for a batch (every method returns this).

@@ -1,0 +1,93 @@
+//! Quick before/after timing of the paper's circuits in one run: the per-gate reference path
+//! (`forward_unfused`, `vjp_z_unfused`) against the fused path (`forward` via
+//! `z_expectations`, `vjp_z`), f32 and f64, batch 256, with GFLOP/s of the fused kernels
+//! (flops counted by `FusedCircuit::{forward,backward}_flops`).
+//!
+//! Run: `cargo run --release -p qsac-circuits --example perf [-- --threads]`.
+//! Medians of repeated runs; criterion benches (`cargo bench --bench circuits`) are the
+//! committed measurement.
+
+use qsac_autodiff::Scalar;
+use qsac_circuits::fused::FusedCircuit;
+use qsac_circuits::{Parallelism, adjoint, observable, simulate, templates};
+use std::time::Instant;
+
+fn median_ms(mut f: impl FnMut(), reps: usize) -> f64 {
+    f();
+    let mut v: Vec<f64> = (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn run<T: Scalar>(name: &str, n: usize, l: usize, batch: usize, par: Parallelism) {
+    let circ = templates::reuploading(n, l);
+    let p: Vec<T> = (0..circ.n_params())
+        .map(|i| T::from_f64((i as f64 * 0.37).sin()))
+        .collect();
+    let x: Vec<T> = (0..batch * n)
+        .map(|i| T::from_f64((i as f64 * 0.11).cos()))
+        .collect();
+    let g: Vec<T> = (0..batch * n)
+        .map(|i| T::from_f64(((i % 7) as f64 - 3.0) * 0.1))
+        .collect();
+    let reps = if n >= 8 { 9 } else { 31 };
+    let f0 = median_ms(
+        || {
+            let s = simulate::forward_unfused(&circ, &p, &x, batch, par).unwrap();
+            std::hint::black_box(observable::expect_z(&s));
+        },
+        reps,
+    );
+    let a0 = median_ms(
+        || {
+            std::hint::black_box(adjoint::vjp_z_unfused(&circ, &p, &x, batch, &g, par).unwrap());
+        },
+        reps,
+    );
+    let fc = FusedCircuit::new(&circ);
+    let f1 = median_ms(
+        || {
+            std::hint::black_box(fc.z_expectations(&p, &x, batch, par).unwrap());
+        },
+        reps,
+    );
+    let a1 = median_ms(
+        || {
+            std::hint::black_box(fc.vjp_z(&p, &x, batch, &g, par).unwrap());
+        },
+        reps,
+    );
+    let ff = fc.forward_flops(batch);
+    let bf = fc.backward_flops(batch);
+    println!(
+        "{name:6} {:3} b{batch:3}  before fwd {f0:8.3} ms vjp {a0:8.3} ms | after fwd {f1:7.3} ms vjp {a1:7.3} ms | speedup fwd {:5.1}x vjp {:5.1}x | vjp/fwd {:.2} bwd/fwd {:.2} | fwd {:5.1} GFLOP/s, vjp {:5.1} GFLOP/s",
+        T::NAME,
+        f0 / f1,
+        a0 / a1,
+        a1 / f1,
+        (a1 - f1) / f1,
+        ff / f1 / 1e6,
+        (ff + bf) / a1 / 1e6,
+    );
+}
+
+fn main() {
+    let threads = std::env::args().any(|a| a == "--threads");
+    let par = if threads {
+        Parallelism::AUTO
+    } else {
+        Parallelism::Serial
+    };
+    for batch in [256usize, 1] {
+        run::<f32>("critic", 8, 20, batch, par);
+        run::<f64>("critic", 8, 20, batch, par);
+        run::<f32>("actor", 6, 5, batch, par);
+        run::<f64>("actor", 6, 5, batch, par);
+    }
+}
