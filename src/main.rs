@@ -19,6 +19,9 @@ enum Command {
     /// Evaluate circuits from JSON files (expectations and gradients).
     #[command(subcommand)]
     Circuit(cli::circuit::CircuitCommand),
+    /// Time the simulator's forward pass and gradients (`qsac bench gradients`).
+    #[command(subcommand)]
+    Bench(cli::bench::BenchCommand),
     /// Run the deterministic inverse-kinematics benchmark on the arm.
     Benchmark(cli::benchmark::BenchmarkArgs),
 }
@@ -29,6 +32,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Circuit(cmd) => cli::circuit::run(cmd),
+        Command::Bench(cmd) => cli::bench::run(cmd),
         Command::Benchmark(args) => cli::benchmark::run(args),
     };
     if let Err(err) = result {

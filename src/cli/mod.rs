@@ -1,5 +1,6 @@
 //! The command-line subcommands: argument structs (clap) and `run` functions. `anyhow` lives
 //! here, at the edge; the library modules return `thiserror` errors.
 
+pub mod bench;
 pub mod benchmark;
 pub mod circuit;

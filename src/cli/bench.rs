@@ -1,0 +1,221 @@
+//! `qsac bench gradients`: the built-in benchmark a user runs to see forward and gradient
+//! timings for their own circuit size, on the paper's data re-uploading ansatz
+//! (`qsac_circuits::templates::reuploading`), readout `<Z_q>` on every qubit.
+//!
+//! `forward_ms` is the median time of one batched forward pass to the `<Z_q>` outputs;
+//! `gradient_ms` the median time of one call that returns the outputs **and** the gradient of
+//! `Σ_b Σ_q g[b,q] <Z_q>_b` with respect to every trainable angle and every input (forward
+//! included, as the Python tools in `benches/compare/` are timed).
+
+use anyhow::{Context, bail};
+use clap::{Args, Subcommand, ValueEnum};
+use qsac_autodiff::Scalar;
+use qsac_circuits::{
+    Circuit, Observable, Parallelism, adjoint, finite_diff, shift, simulate, templates,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::time::Instant;
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Time forward and gradient of the re-uploading ansatz (prints a line, or JSON).
+    Gradients(GradientsArgs),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Method {
+    /// Gradient through the autodiff tape (needs the tape gate ops).
+    Tape,
+    /// One forward and one fused adjoint sweep (the tape's VJP).
+    Adjoint,
+    /// Exact parameter-shift rules (2 forward passes per angle slot).
+    ParameterShift,
+    /// Central finite differences.
+    FiniteDiff,
+}
+
+impl Method {
+    fn name(self) -> &'static str {
+        match self {
+            Method::Tape => "tape",
+            Method::Adjoint => "adjoint",
+            Method::ParameterShift => "parameter-shift",
+            Method::FiniteDiff => "finite-diff",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Precision {
+    F32,
+    F64,
+}
+
+#[derive(Args, Debug)]
+pub struct GradientsArgs {
+    /// Number of qubits (1..=20).
+    #[arg(long, default_value_t = 8)]
+    pub qubits: usize,
+    /// Number of re-uploading layers (>= 1).
+    #[arg(long, default_value_t = 20)]
+    pub layers: usize,
+    /// Batch size (number of input samples, >= 1).
+    #[arg(long, default_value_t = 256)]
+    pub batch: usize,
+    #[arg(long, value_enum, default_value_t = Method::Adjoint)]
+    pub method: Method,
+    #[arg(long, value_enum, default_value_t = Precision::F32)]
+    pub precision: Precision,
+    /// Timed repetitions of each measurement (the median is reported), after one warm-up.
+    #[arg(long, default_value_t = 7)]
+    pub repeats: usize,
+    /// Use rayon threads across batch chunks (default: one thread).
+    #[arg(long)]
+    pub threads: bool,
+    /// Print one JSON object instead of a line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(serde::Serialize)]
+struct Report {
+    method: &'static str,
+    precision: &'static str,
+    qubits: usize,
+    layers: usize,
+    batch: usize,
+    params: usize,
+    inputs: usize,
+    threads: bool,
+    repeats: usize,
+    forward_ms: f64,
+    gradient_ms: f64,
+}
+
+fn median_ms(repeats: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyhow::Result<f64> {
+    f()?;
+    let mut v = Vec::with_capacity(repeats);
+    for _ in 0..repeats {
+        let t = Instant::now();
+        f()?;
+        v.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    v.sort_by(f64::total_cmp);
+    Ok(v[v.len() / 2])
+}
+
+fn measure<T: Scalar>(a: &GradientsArgs, circ: &Circuit) -> anyhow::Result<(f64, f64)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut v = |n: usize| -> Vec<T> {
+        (0..n)
+            .map(|_| T::from_f64(rng.random_range(-1.0..1.0)))
+            .collect()
+    };
+    let (p, x, g) = (
+        v(circ.n_params()),
+        v(a.batch * circ.n_inputs()),
+        v(a.batch * circ.n_qubits()),
+    );
+    let par = if a.threads {
+        Parallelism::AUTO
+    } else {
+        Parallelism::Serial
+    };
+    let obs = Observable::sum_z(circ.n_qubits());
+    let forward = median_ms(a.repeats, || {
+        std::hint::black_box(simulate::z_expectations(circ, &p, &x, a.batch, par)?);
+        Ok(())
+    })?;
+    let gradient = median_ms(a.repeats, || {
+        match a.method {
+            Method::Tape => bail!(
+                "--method tape is not available yet: the tape's gate ops (qsac's hybrid \
+                 layers) are not in this build; use --method adjoint (the same VJP the tape \
+                 node will call)"
+            ),
+            Method::Adjoint => {
+                std::hint::black_box(adjoint::vjp_z(circ, &p, &x, a.batch, &g, par)?);
+            }
+            Method::ParameterShift => {
+                std::hint::black_box(shift::expectation_gradient(
+                    circ, &obs, &p, &x, a.batch, None,
+                )?);
+            }
+            Method::FiniteDiff => {
+                let h = if T::NAME == "f32" {
+                    1e-3
+                } else {
+                    finite_diff::DEFAULT_STEP
+                };
+                std::hint::black_box(finite_diff::expectation_gradient(
+                    circ, &obs, &p, &x, a.batch, h,
+                )?);
+            }
+        }
+        Ok(())
+    })?;
+    Ok((forward, gradient))
+}
+
+pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
+    let BenchCommand::Gradients(a) = cmd;
+    if !(1..=20).contains(&a.qubits) {
+        bail!("--qubits must be in 1..=20, got {}", a.qubits);
+    }
+    if a.layers == 0 {
+        bail!("--layers must be at least 1");
+    }
+    if a.batch == 0 {
+        bail!("--batch must be at least 1");
+    }
+    if a.repeats == 0 {
+        bail!("--repeats must be at least 1");
+    }
+    if a.method == Method::Tape {
+        bail!(
+            "--method tape is not available yet: the tape's gate ops (qsac's hybrid layers) \
+             are not in this build; use --method adjoint (the same VJP the tape node will call)"
+        );
+    }
+    let circ = templates::reuploading(a.qubits, a.layers);
+    let (forward_ms, gradient_ms) = match a.precision {
+        Precision::F32 => measure::<f32>(&a, &circ),
+        Precision::F64 => measure::<f64>(&a, &circ),
+    }
+    .with_context(|| format!("benchmarking {} qubits x {} layers", a.qubits, a.layers))?;
+    let r = Report {
+        method: a.method.name(),
+        precision: match a.precision {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        },
+        qubits: a.qubits,
+        layers: a.layers,
+        batch: a.batch,
+        params: circ.n_params(),
+        inputs: circ.n_inputs(),
+        threads: a.threads,
+        repeats: a.repeats,
+        forward_ms,
+        gradient_ms,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!(
+            "{} {} qubits x {} layers, batch {} ({} params): forward {:.3} ms, forward+gradient \
+             ({}) {:.3} ms, ratio {:.2}",
+            r.precision,
+            r.qubits,
+            r.layers,
+            r.batch,
+            r.params,
+            r.forward_ms,
+            r.method,
+            r.gradient_ms,
+            r.gradient_ms / r.forward_ms
+        );
+    }
+    Ok(())
+}
