@@ -3,9 +3,14 @@
 //! (8 qubits, 20 layers of data re-uploading) and the actor (6 qubits, 5 layers), at batch 1
 //! and 256, f32 and f64 (parameter shift in f64 only).
 //!
-//! Run: `cargo bench --bench circuits` (add a filter, e.g. `-- forward`). Parameter shift on
-//! the critic at batch 256 costs ~1300 forward passes per gradient; it is skipped unless
-//! `QSAC_BENCH_SLOW=1`.
+//! The `grid` group covers the re-uploading ansatz over qubits 2-12, layers 1-20, batch 1 and
+//! 256: forward, adjoint (fused VJP) and parameter shift (where one gradient stays under about
+//! a second), for the scaling plot written by
+//! `cargo run --release --example plot_gradient_scaling` from `target/criterion/grid/`.
+//!
+//! Run: `cargo bench --bench circuits` (add a filter, e.g. `-- forward` or `-- grid`).
+//! Parameter shift on the critic at batch 256 costs ~1300 forward passes per gradient; it is
+//! skipped unless `QSAC_BENCH_SLOW=1`.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use qsac_autodiff::Scalar;
@@ -111,10 +116,59 @@ fn bench_shift(cr: &mut Criterion) {
     g.finish();
 }
 
+/// Qubits x layers x batch grid (f64, one thread). Parameter shift costs `2 x slots` forward
+/// passes: it is run where `slots x 2^n x layers x batch` stays small.
+fn bench_grid(cr: &mut Criterion) {
+    let mut g = cr.benchmark_group("grid");
+    g.sample_size(10)
+        .measurement_time(Duration::from_millis(800))
+        .warm_up_time(Duration::from_millis(100));
+    for n in [2usize, 4, 6, 8, 10, 12] {
+        for l in [1usize, 2, 5, 10, 20] {
+            for batch in [1usize, 256] {
+                let circ = templates::reuploading(n, l);
+                let (p, x, up) = args::<f64>(&circ, batch);
+                let id = format!("q{n}_l{l}_b{batch}");
+                g.bench_function(BenchmarkId::new("forward", &id), |b| {
+                    b.iter(|| {
+                        simulate::z_expectations(
+                            black_box(&circ),
+                            &p,
+                            &x,
+                            batch,
+                            Parallelism::Serial,
+                        )
+                        .unwrap()
+                    })
+                });
+                g.bench_function(BenchmarkId::new("adjoint", &id), |b| {
+                    b.iter(|| {
+                        adjoint::vjp_z(black_box(&circ), &p, &x, batch, &up, Parallelism::Serial)
+                            .unwrap()
+                    })
+                });
+                let slots = circ.n_params() + l * n;
+                let work = slots * (1usize << n) * l * n * batch;
+                if work <= 40_000_000 {
+                    let obs = Observable::sum_z(n);
+                    g.bench_function(BenchmarkId::new("parameter_shift", &id), |b| {
+                        b.iter(|| {
+                            shift::expectation_gradient(black_box(&circ), &obs, &p, &x, batch, None)
+                                .unwrap()
+                        })
+                    });
+                }
+            }
+        }
+    }
+    g.finish();
+}
+
 fn all(c: &mut Criterion) {
     bench_forward_adjoint::<f32>(c);
     bench_forward_adjoint::<f64>(c);
     bench_shift(c);
+    bench_grid(c);
 }
 
 criterion_group! {

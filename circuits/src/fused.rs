@@ -892,39 +892,16 @@ impl FusedCircuit {
                             });
                         }
                     }
-                    // Walk the constituents back: slots of gate j read R_j, then
-                    // R_{j-1} = U_j^† R_j U_j.
-                    let mut s_end = bp.slots.len();
-                    for j in (0..bp.us.len()).rev() {
-                        let mut s0 = s_end;
-                        while s0 > 0 && bp.slots[s0 - 1].0 == j {
-                            s0 -= 1;
-                        }
-                        for (_, gsrc, angle) in &bp.slots[s0..s_end] {
-                            acc.fill(T::zero());
-                            lm_add_grad_src(cache.get(gsrc), &r, &mut acc, c);
-                            match *angle {
-                                Angle::Param(p) => {
-                                    let mut t = T::zero();
-                                    for &v in &acc {
-                                        t += v;
-                                    }
-                                    dp[p] += t;
-                                }
-                                Angle::Input(i) => {
-                                    for (b, &v) in acc.iter().enumerate() {
-                                        di[b * ni + i] += v;
-                                    }
-                                }
-                                Angle::Const(_) => {}
-                            }
-                        }
-                        s_end = s0;
-                        if s0 == 0 {
-                            break;
-                        }
-                        lm_conj_src(&mut r, cache.get(&bp.us[j]), &mut tmp, c);
-                    }
+                    pulp::Arch::new().dispatch(WalkPass {
+                        bp,
+                        cache,
+                        r: &mut r,
+                        tmp: &mut tmp,
+                        acc: &mut acc,
+                        dp,
+                        di,
+                        ni,
+                    });
                 }
                 PStep::Cx { control, target } => {
                     cx_swap(&mut psi, *control, *target);
@@ -1194,15 +1171,32 @@ fn dagger8<T: Scalar>(e: [T; 8]) -> [T; 8] {
     [e[0], -e[1], e[4], -e[5], e[2], -e[3], e[6], -e[7]]
 }
 
-/// `out = a · b` lane-wise, `a` shared or lanes.
+/// Run `$body` with `$co` bound to the entries of a [`LMRef`] as `[Shared; 8]` or
+/// `[Lane; 8]` coefficients, so the lane loops are monomorphised per operand kind.
+macro_rules! with_coefs {
+    ($r:expr, $n:expr, |$co:ident| $body:expr) => {
+        match $r {
+            LMRef::S(e) => {
+                let $co = e.map(Shared);
+                $body
+            }
+            LMRef::L(v) => {
+                let $co: [Lane<'_, T>; 8] = std::array::from_fn(|e| Lane(&v[e * $n..(e + 1) * $n]));
+                $body
+            }
+        }
+    };
+}
+
+/// `out = a · b` lane-wise.
 #[inline(always)]
-fn lm_mul_src<T: Scalar>(a: LMRef<'_, T>, b: &[T], out: &mut [T], n: usize) {
+fn lm_mul_c<T: Scalar, C: Coef<T>>(a: [C; 8], b: &[T], out: &mut [T], n: usize) {
     for r in 0..2 {
         for c in 0..2 {
             let (o, oi) = ((2 * r + c) * 2, (2 * r + c) * 2 + 1);
             for j in 0..n {
-                let (xr, xi) = (a.at(4 * r, j, n), a.at(4 * r + 1, j, n));
-                let (yr, yi) = (a.at(4 * r + 2, j, n), a.at(4 * r + 3, j, n));
+                let (xr, xi) = (a[4 * r].at(j), a[4 * r + 1].at(j));
+                let (yr, yi) = (a[4 * r + 2].at(j), a[4 * r + 3].at(j));
                 let (ur, ui) = (b[(2 * c) * n + j], b[(2 * c + 1) * n + j]);
                 let (vr, vi) = (b[(4 + 2 * c) * n + j], b[(5 + 2 * c) * n + j]);
                 out[o * n + j] = xr * ur - xi * ui + yr * vr - yi * vi;
@@ -1212,9 +1206,14 @@ fn lm_mul_src<T: Scalar>(a: LMRef<'_, T>, b: &[T], out: &mut [T], n: usize) {
     }
 }
 
+#[inline(always)]
+fn lm_mul_src<T: Scalar>(a: LMRef<'_, T>, b: &[T], out: &mut [T], n: usize) {
+    with_coefs!(a, n, |co| lm_mul_c(co, b, out, n))
+}
+
 /// `r ← u^† r u` lane-wise.
 #[inline(always)]
-fn lm_conj_src<T: Scalar>(r: &mut [T], u: LMRef<'_, T>, tmp: &mut [T], n: usize) {
+fn lm_conj_c<T: Scalar, C: Coef<T>>(r: &mut [T], u: [C; 8], tmp: &mut [T], n: usize) {
     // tmp = r u
     for a in 0..2 {
         for c in 0..2 {
@@ -1227,7 +1226,7 @@ fn lm_conj_src<T: Scalar>(r: &mut [T], u: LMRef<'_, T>, tmp: &mut [T], n: usize)
                         r[(2 * (2 * a + k)) * n + j],
                         r[(2 * (2 * a + k) + 1) * n + j],
                     );
-                    let (yr, yi) = (u.at(2 * (2 * k + c), j, n), u.at(2 * (2 * k + c) + 1, j, n));
+                    let (yr, yi) = (u[2 * (2 * k + c)].at(j), u[2 * (2 * k + c) + 1].at(j));
                     sr = sr + xr * yr - xi * yi;
                     si = si + xr * yi + xi * yr;
                 }
@@ -1244,10 +1243,7 @@ fn lm_conj_src<T: Scalar>(r: &mut [T], u: LMRef<'_, T>, tmp: &mut [T], n: usize)
                 let mut sr = T::zero();
                 let mut si = T::zero();
                 for k in 0..2 {
-                    let (xr, xi) = (
-                        u.at(2 * (2 * k + a), j, n),
-                        -u.at(2 * (2 * k + a) + 1, j, n),
-                    );
+                    let (xr, xi) = (u[2 * (2 * k + a)].at(j), -u[2 * (2 * k + a) + 1].at(j));
                     let (yr, yi) = (
                         tmp[(2 * (2 * k + c)) * n + j],
                         tmp[(2 * (2 * k + c) + 1) * n + j],
@@ -1262,20 +1258,81 @@ fn lm_conj_src<T: Scalar>(r: &mut [T], u: LMRef<'_, T>, tmp: &mut [T], n: usize)
     }
 }
 
-/// `acc[b] += 2 Im Tr(G_b R_b)` with `G` (= `c G`) shared or lanes.
+/// `acc[b] = 2 Im Tr(G_b R_b)` with `G` (= `c G`).
 #[inline(always)]
-fn lm_add_grad_src<T: Scalar>(g: LMRef<'_, T>, r: &[T], acc: &mut [T], n: usize) {
+fn lm_grad_c<T: Scalar, C: Coef<T>>(g: [C; 8], r: &[T], acc: &mut [T], n: usize) {
     let two = T::from_f64(2.0);
     for j in 0..n {
         let mut im = T::zero();
         for a in 0..2 {
             for b in 0..2 {
-                let (gr, gi) = (g.at(2 * (2 * b + a), j, n), g.at(2 * (2 * b + a) + 1, j, n));
+                let (gr, gi) = (g[2 * (2 * b + a)].at(j), g[2 * (2 * b + a) + 1].at(j));
                 let (rr, ri) = (r[2 * (2 * a + b) * n + j], r[(2 * (2 * a + b) + 1) * n + j]);
                 im = im + gr * ri + gi * rr;
             }
         }
-        acc[j] = acc[j] + two * im;
+        acc[j] = two * im;
+    }
+}
+
+/// The per-slot part of a block's backward step, inside `pulp` dispatch: from `R` (lanes),
+/// every slot's gradient, walking the constituents back (`R_{j-1} = U_j^† R_j U_j`).
+struct WalkPass<'a, T: Scalar> {
+    bp: &'a BlockPlan<T>,
+    cache: &'a KeyCache<T>,
+    r: &'a mut [T],
+    tmp: &'a mut [T],
+    acc: &'a mut [T],
+    dp: &'a mut [T],
+    di: &'a mut [T],
+    ni: usize,
+}
+
+impl<T: Scalar> pulp::WithSimd for WalkPass<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let WalkPass {
+            bp,
+            cache,
+            r,
+            tmp,
+            acc,
+            dp,
+            di,
+            ni,
+        } = self;
+        let n = acc.len();
+        let mut s_end = bp.slots.len();
+        for j in (0..bp.us.len()).rev() {
+            let mut s0 = s_end;
+            while s0 > 0 && bp.slots[s0 - 1].0 == j {
+                s0 -= 1;
+            }
+            for (_, gsrc, angle) in &bp.slots[s0..s_end] {
+                with_coefs!(cache.get(gsrc), n, |co| lm_grad_c(co, r, acc, n));
+                match *angle {
+                    Angle::Param(p) => {
+                        let mut t = T::zero();
+                        for &v in acc.iter() {
+                            t += v;
+                        }
+                        dp[p] += t;
+                    }
+                    Angle::Input(i) => {
+                        for (b, &v) in acc.iter().enumerate() {
+                            di[b * ni + i] += v;
+                        }
+                    }
+                    Angle::Const(_) => {}
+                }
+            }
+            s_end = s0;
+            if s0 == 0 {
+                break;
+            }
+            with_coefs!(cache.get(&bp.us[j]), n, |co| lm_conj_c(r, co, tmp, n));
+        }
     }
 }
 
