@@ -577,7 +577,7 @@ fn chunk_size<T: Scalar>(n_qubits: usize, batch: usize) -> usize {
     let bytes = (1usize << n_qubits) * 2 * std::mem::size_of::<T>();
     let c = (256 * 1024 / bytes).clamp(8, 256);
     let c = 1 << c.ilog2();
-    c.min(batch.next_power_of_two().max(8))
+    c.min(batch.next_power_of_two())
 }
 
 impl FusedCircuit {
