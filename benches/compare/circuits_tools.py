@@ -253,18 +253,31 @@ TOOLS = {
 }
 
 
-def run_isolated(tool, config, batch, dtype, repeats):
+def run_isolated(tool, config, batch, dtype, repeats, timeout=None):
     """Each JAX config in its own process: x64 mode and dtypes are process-global."""
     code = (
         "import json,sys; sys.path.insert(0, %r); import circuits_tools as m; "
         "f,g = m.TOOLS[%r][1](*m.CONFIGS[%r], %d, %r, %d); print(json.dumps([f,g]))"
         % (os.path.dirname(os.path.abspath(__file__)), tool, config, batch, dtype, repeats)
     )
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       env=os.environ.copy())
+    try:
+        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           env=os.environ.copy(), timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise RuntimeError(f"no result within {timeout} s (jit compile included)")
     if p.returncode != 0:
         raise RuntimeError(p.stderr.strip().splitlines()[-1] if p.stderr else "failed")
     return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def add_ratios(rows):
+    """Ratio to qsac, like with like (complex64 vs f32, complex128 vs f64)."""
+    q = {(r["config"], r["batch"], r["dtype"]): r for r in rows if r["tool"] == "qsac"}
+    for r in rows:
+        ref = q.get((r["config"], r["batch"], r["dtype"]))
+        if ref and r["tool"] != "qsac":
+            r["gradient_ratio_to_qsac"] = r["gradient_ms"] / ref["gradient_ms"]
+            r["forward_ratio_to_qsac"] = r["forward_ms"] / ref["forward_ms"]
 
 
 def main():
@@ -276,9 +289,20 @@ def main():
     ap.add_argument("--qsac", default="target/release/qsac")
     ap.add_argument("--skip-slow", action="store_true",
                     help="skip lightning at batch 256 (seconds per call)")
+    ap.add_argument("--timeout", type=float, default=600,
+                    help="seconds per tool and config (XLA compiles of the critic are slow)")
     ap.add_argument("--out", default="benches/compare/circuits_results.json")
     a = ap.parse_args()
     rows = []
+    meta = dict(machine=os.uname().nodename, cpus=os.cpu_count(), argv=sys.argv[1:],
+                note="one thread where settable; medians; gradient_ms includes the forward")
+
+    def save():
+        add_ratios(rows)
+        d = os.path.dirname(os.path.abspath(a.out))
+        with tempfile.NamedTemporaryFile("w", delete=False, dir=d) as t:
+            json.dump(dict(meta=meta, results=rows), t, indent=1)
+        os.replace(t.name, a.out)  # atomic: readers never see half a file
     for config in a.configs.split(","):
         n, layers = CONFIGS[config]
         for batch in [int(b) for b in a.batches.split(",")]:
@@ -293,27 +317,18 @@ def main():
                             f, g = bench_qsac(n, layers, batch, dtype, a.repeats, a.qsac)
                         else:
                             name = TOOLS[tool][0]
-                            f, g = run_isolated(tool, config, batch, dtype, a.repeats)
+                            f, g = run_isolated(tool, config, batch, dtype, a.repeats,
+                                                a.timeout)
                     except Exception as e:  # a missing tool is reported, not fatal
                         print(f"skip {tool} {config} b{batch} {dtype}: {e}", file=sys.stderr)
                         continue
                     row = dict(tool=tool, name=name, config=config, qubits=n, layers=layers,
                                batch=batch, dtype=dtype, forward_ms=f, gradient_ms=g)
                     rows.append(row)
+                    save()
                     print(f"{config:6} b{batch:<3} {dtype:10} {name:48} fwd {f:10.3f} ms  "
                           f"fwd+grad {g:10.3f} ms", flush=True)
-    # Ratio to qsac, like with like (complex64 vs f32, complex128 vs f64).
-    q = {(r["config"], r["batch"], r["dtype"]): r for r in rows if r["tool"] == "qsac"}
-    for r in rows:
-        ref = q.get((r["config"], r["batch"], r["dtype"]))
-        if ref and r["tool"] != "qsac":
-            r["gradient_ratio_to_qsac"] = r["gradient_ms"] / ref["gradient_ms"]
-            r["forward_ratio_to_qsac"] = r["forward_ms"] / ref["forward_ms"]
-    meta = dict(machine=os.uname().nodename, cpus=os.cpu_count(),
-                note="one thread where settable; medians; gradient_ms includes the forward")
-    with tempfile.NamedTemporaryFile("w", delete=False, dir=os.path.dirname(os.path.abspath(a.out)) or ".") as t:
-        json.dump(dict(meta=meta, results=rows), t, indent=1)
-    os.replace(t.name, a.out)  # atomic
+    save()
     print("\nratio (tool fwd+grad / qsac fwd+grad, same precision):")
     for r in rows:
         if "gradient_ratio_to_qsac" in r:
