@@ -1,6 +1,7 @@
 //! The one integration-test binary: cross-crate agreement tests and CLI tests, one module per
 //! area.
 mod autodiff;
+mod bench_cli;
 mod circuit_cli;
 mod env;
 mod hybrid;
