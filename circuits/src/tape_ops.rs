@@ -22,6 +22,7 @@
 
 use crate::circuit::{Angle, Circuit, MAX_QUBITS};
 use crate::error::CircuitError;
+use crate::fused::FusedCircuit;
 use crate::gate::Gate;
 use crate::kernels::{self, GateAngles, Parallelism, PreparedGate};
 use crate::observable::{self, Observable};
@@ -44,6 +45,14 @@ pub enum TapeAngle {
 pub enum TapeOpError {
     #[error(transparent)]
     Tape(#[from] TapeError),
+    #[error("fused circuit: {var} is {rows}x{cols}, expected {expected_rows}x{expected_cols}")]
+    FusedShape {
+        var: Var,
+        rows: usize,
+        cols: usize,
+        expected_rows: usize,
+        expected_cols: usize,
+    },
     #[error(transparent)]
     Circuit(#[from] CircuitError),
     #[error("{var} is a {found}, expected a {expected}")]
@@ -595,6 +604,65 @@ mod tests {
     }
 
     #[test]
+    fn fused_node_matches_the_per_gate_tape_path() {
+        // Same loss sum g ⊙ <Z> through one fused node and through one node per gate.
+        let mut rng = ChaCha8Rng::seed_from_u64(47);
+        for trial in 0..8 {
+            let n = 2 + trial % 4;
+            let batch = 1 + 2 * trial;
+            let circ = random_circuit(&mut rng, n, 40, 5, 3);
+            let params: Vec<f64> = (0..5).map(|_| rng.random_range(-3.0..3.0)).collect();
+            let inputs: Vec<f64> = (0..batch * 3)
+                .map(|_| rng.random_range(-2.0..2.0))
+                .collect();
+            let g: Vec<f64> = (0..batch * n)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let (z_ref, dp_ref, dx_ref) = tape_vjp_z(&circ, &params, &inputs, batch, &g);
+
+            let mut tape = Tape::<f64>::new();
+            let p = tape.leaf_with_grad(Tensor::from_vec(1, 5, params.clone()).unwrap());
+            let x = tape.leaf_with_grad(Tensor::from_vec(batch, 3, inputs.clone()).unwrap());
+            let fused = std::sync::Arc::new(FusedCircuit::new(&circ));
+            let z = fused_expect_z(&mut tape, &fused, Some(p), Some(x), batch, PAR).unwrap();
+            let w = tape.constant(Tensor::from_vec(batch, n, g.clone()).unwrap());
+            let zw = tape.mul(z, w);
+            let loss = tape.sum(zw);
+            let zv = tape.tensor(z).data().to_vec();
+            let grads = tape.backward(loss).unwrap();
+            assert!(max_diff(&zv, &z_ref) < 1e-12, "trial {trial} values");
+            assert!(
+                max_diff(grads.tensor(p).unwrap().data(), &dp_ref) < 1e-10,
+                "trial {trial} params"
+            );
+            assert!(
+                max_diff(grads.tensor(x).unwrap().data(), &dx_ref) < 1e-10,
+                "trial {trial} inputs"
+            );
+        }
+    }
+
+    #[test]
+    fn fused_node_rejects_misshapen_angles() {
+        let circ = crate::templates::reuploading(3, 2);
+        let fused = std::sync::Arc::new(FusedCircuit::new(&circ));
+        let mut tape = Tape::<f64>::new();
+        let p = tape.constant(Tensor::zeros(circ.n_params(), 1));
+        let x = tape.constant(Tensor::zeros(4, circ.n_inputs()));
+        let err = fused_expect_z(&mut tape, &fused, Some(p), Some(x), 4, PAR).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                TapeOpError::FusedShape {
+                    expected_rows: 1,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+    }
+
+    #[test]
     fn tape_matches_parameter_shift_for_pauli_sum_observables() {
         let mut rng = ChaCha8Rng::seed_from_u64(43);
         for trial in 0..6 {
@@ -783,6 +851,91 @@ mod tests {
         let dp = grads.tensor(p).unwrap().data();
         for (a, b) in dp.iter().zip(&r.d_params) {
             assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+}
+
+/// A whole circuit's `<Z_q>` as ONE tape node on the fused fast path ([`FusedCircuit`]): a
+/// `batch x n_qubits` tensor from a `1 x n_params` row of trainable angles and a
+/// `batch x n_inputs` tensor of per-sample angles (`Input(i)` reads column `i`).
+///
+/// Backward runs one fused adjoint sweep ([`FusedCircuit::vjp_z`], which recomputes the
+/// forward inside its cache-resident chunks): the node stores no state, so memory does not
+/// grow with depth. It returns `Σ_{b,q} g_{b,q} ∂<Z_q>_b/∂θ_k` to the angle row and
+/// `Σ_q g_{b,q} ∂<Z_q>_b/∂x_{b,i}` to the inputs. The one-node-per-gate path ([`circuit`] then
+/// [`expect_z`]) is the reference it is tested against.
+pub fn fused_expect_z<T: Scalar>(
+    tape: &mut Tape<T>,
+    fused: &std::sync::Arc<FusedCircuit>,
+    params: Option<Var>,
+    inputs: Option<Var>,
+    batch: usize,
+    par: Parallelism,
+) -> Result<Var, TapeOpError> {
+    let circ = fused.circuit();
+    // Shapes are checked here; lengths, finiteness and the batch by `check_args` below.
+    let row = |tape: &Tape<T>, v: Option<Var>, rows: usize, cols: usize| {
+        let Some(v) = v else { return Ok(Vec::new()) };
+        let t = tensor_of(tape, v)?;
+        if (t.rows(), t.cols()) != (rows, cols) {
+            return Err(TapeOpError::FusedShape {
+                var: v,
+                rows: t.rows(),
+                cols: t.cols(),
+                expected_rows: rows,
+                expected_cols: cols,
+            });
+        }
+        Ok(t.data().to_vec())
+    };
+    let p = row(tape, params, 1, circ.n_params())?;
+    let x = row(tape, inputs, batch, circ.n_inputs())?;
+    let z = fused.z_expectations(&p, &x, batch, par)?;
+    let y = Tensor::from_vec(batch, circ.n_qubits(), z).expect("batch x n values");
+    let vars: Vec<Var> = params.into_iter().chain(inputs).collect();
+    let op = FusedExpectZ {
+        fused: fused.clone(),
+        params: p,
+        inputs: x,
+        batch,
+        par,
+        has_params: params.is_some(),
+    };
+    Ok(tape.record(y, &vars, op))
+}
+
+struct FusedExpectZ<T> {
+    fused: std::sync::Arc<FusedCircuit>,
+    params: Vec<T>,
+    inputs: Vec<T>,
+    batch: usize,
+    par: Parallelism,
+    has_params: bool,
+}
+
+impl<T: Scalar> Op<T> for FusedExpectZ<T> {
+    fn name(&self) -> &'static str {
+        "fused_expect_z"
+    }
+    fn backward(&mut self, ctx: &mut BackwardCtx<'_, T>) {
+        let g = ctx.output_grad_tensor().data().to_vec();
+        let vjp = self
+            .fused
+            .vjp_z(&self.params, &self.inputs, self.batch, &g, self.par)
+            .expect("arguments were checked at forward");
+        let circ = self.fused.circuit();
+        let mut slot = 0;
+        if self.has_params {
+            if ctx.needs_grad(slot) {
+                let d = Tensor::from_vec(1, circ.n_params(), vjp.d_params).expect("1 x n_params");
+                ctx.accumulate(slot, d);
+            }
+            slot += 1;
+        }
+        if slot < ctx.num_inputs() && ctx.needs_grad(slot) {
+            let d = Tensor::from_vec(self.batch, circ.n_inputs(), vjp.d_inputs)
+                .expect("batch x n_inputs");
+            ctx.accumulate(slot, d);
         }
     }
 }

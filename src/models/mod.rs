@@ -9,5 +9,5 @@ pub mod spec;
 
 pub use builder::{ModelBuilder, Vqc};
 pub use error::{MAX_VQC_QUBITS, ModelError};
-pub use model::Model;
+pub use model::{GatePath, Model};
 pub use spec::{Encoding, Entangler, LayerSpec, ModelSpec, Readout, VqcSpec, VqcTemplate};

@@ -28,10 +28,12 @@ use crate::models::spec::{
 use qsac_autodiff::nn::{Activation, Dense, Module};
 use qsac_autodiff::{ParamId, ParamStore, Scalar, Tape, Tensor, Value, Var};
 use qsac_circuits::circuit::{Angle, Circuit};
+use qsac_circuits::fused::FusedCircuit;
 use qsac_circuits::tape_ops::{self, TapeAngle};
 use qsac_circuits::{Gate, Parallelism, templates};
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// A built layer.
 #[derive(Clone, Debug)]
@@ -43,10 +45,21 @@ enum Layer {
     Vqc(VqcLayer),
 }
 
+/// The circuit compiled for the fused fast path (shared by clones: it holds no parameters).
+#[derive(Clone)]
+struct Compiled(Arc<FusedCircuit>);
+
+impl std::fmt::Debug for Compiled {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("FusedCircuit")
+    }
+}
+
 #[derive(Clone, Debug)]
 struct VqcLayer {
     /// With input scaling, `Input(r * m + i)` is upload round `r` of feature `i`.
     circuit: Circuit,
+    fused: Compiled,
     /// Width of the layer input.
     m: usize,
     rounds: usize,
@@ -64,6 +77,19 @@ pub struct Model<T: Scalar> {
     layers: Vec<Layer>,
     widths: Vec<usize>,
     par: Parallelism,
+    gates: GatePath,
+}
+
+/// How a VQC layer is recorded on the tape. Both give the same values and gradients (tested to
+/// 1e-10 in f64); [`GatePath::PerGate`] is the reference, [`GatePath::Fused`] the fast path.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum GatePath {
+    /// The whole circuit as one node ([`tape_ops::fused_expect_z`]): fused one-qubit blocks,
+    /// cache-resident batch chunks, one fused adjoint sweep in backward.
+    #[default]
+    Fused,
+    /// One reversible node per gate ([`tape_ops::gate`]), then [`tape_ops::expect_z`].
+    PerGate,
 }
 
 fn template_name(t: VqcTemplate) -> &'static str {
@@ -205,6 +231,7 @@ impl ModelSpec {
             layers,
             widths,
             par: Parallelism::AUTO,
+            gates: GatePath::default(),
         })
     }
 }
@@ -320,6 +347,7 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
         Readout::ZEach => {}
     }
     Ok(VqcLayer {
+        fused: Compiled(Arc::new(FusedCircuit::new(&circuit))),
         circuit,
         m,
         rounds,
@@ -348,6 +376,42 @@ impl Encoding {
 }
 
 impl VqcLayer {
+    /// The fast path: the encoded, scaled angles of every upload round as one
+    /// `batch x (rounds * m)` tensor (`Input(r * m + i)` is column `r * m + i`), then the whole
+    /// circuit as one fused node.
+    fn forward_fused<T: Scalar>(
+        &self,
+        tape: &mut Tape<T>,
+        store: &ParamStore<T>,
+        x: Var,
+        layer: usize,
+        par: Parallelism,
+    ) -> Result<Var, ModelError> {
+        let op_err = |source| ModelError::TapeOp { layer, source };
+        let batch = tape.shape(x).0;
+        let theta = self.theta.map(|id| tape.param(store, id));
+        let n_inputs = self.circuit.n_inputs();
+        let inputs = if n_inputs == 0 {
+            None
+        } else {
+            let e = self.encoding.apply(tape, x);
+            Some(match self.scaling {
+                Some(id) => {
+                    let w = tape.param(store, id);
+                    let tiled = if self.rounds == 1 {
+                        e
+                    } else {
+                        tape.concat_cols(&vec![e; self.rounds])
+                    };
+                    tape.mul(tiled, w)
+                }
+                None if n_inputs == self.m => e,
+                None => tape.slice_cols(e, 0, n_inputs),
+            })
+        };
+        tape_ops::fused_expect_z(tape, &self.fused.0, theta, inputs, batch, par).map_err(op_err)
+    }
+
     fn forward<T: Scalar>(
         &self,
         tape: &mut Tape<T>,
@@ -469,6 +533,16 @@ impl<T: Scalar> Model<T> {
         self.par
     }
 
+    /// Record VQC layers as one fused node (default) or one node per gate (the reference).
+    pub fn with_gate_path(mut self, gates: GatePath) -> Self {
+        self.gates = gates;
+        self
+    }
+
+    pub fn gate_path(&self) -> GatePath {
+        self.gates
+    }
+
     /// Head widths if the last layer is `heads`.
     pub fn heads(&self) -> Option<&[usize]> {
         match self.spec.layers.last() {
@@ -497,7 +571,10 @@ impl<T: Scalar> Model<T> {
                     let y = dense.forward(tape, &self.store, h);
                     activation.apply(tape, y)
                 }
-                Layer::Vqc(v) => v.forward(tape, &self.store, h, i, self.par)?,
+                Layer::Vqc(v) => match self.gates {
+                    GatePath::Fused => v.forward_fused(tape, &self.store, h, i, self.par)?,
+                    GatePath::PerGate => v.forward(tape, &self.store, h, i, self.par)?,
+                },
             };
         }
         Ok(h)

@@ -4,7 +4,8 @@
 //! and the depth-independence of peak memory.
 
 use qsac::models::{
-    Encoding, Entangler, LayerSpec, Model, ModelError, ModelSpec, Readout, Vqc, VqcTemplate,
+    Encoding, Entangler, GatePath, LayerSpec, Model, ModelError, ModelSpec, Readout, Vqc,
+    VqcTemplate,
 };
 use qsac_autodiff::gradcheck::uniform_tensor;
 use qsac_autodiff::nn::{Activation, Module};
@@ -148,6 +149,48 @@ fn finite_differences_of_the_whole_hybrid_model_including_its_input() {
     }
     // 3x3+3 + (3*3 + 2*3 rotations + 2*3 scalings) + 3x2+2, and 12 inputs.
     assert_eq!(checked, 12 + 21 + 8 + 12);
+}
+
+#[test]
+fn fused_and_per_gate_paths_give_the_same_values_and_gradients() {
+    // Re-uploading with scaling (several upload rounds), without scaling, and the strongly
+    // entangling template; parameters and the model input.
+    let specs = [
+        Vqc::reuploading(3, 3)
+            .encoding(Encoding::Atan)
+            .input_scaling(true),
+        Vqc::reuploading(3, 2).input_scaling(false),
+        Vqc::strongly_entangling(3, 2),
+    ];
+    for (k, vqc) in specs.into_iter().enumerate() {
+        let fused = Model::<f64>::builder(4)
+            .dense(3, Activation::Tanh)
+            .vqc(vqc)
+            .dense(2, Activation::Identity)
+            .build(&mut rng(11 + k as u64))
+            .unwrap();
+        assert_eq!(
+            fused.gate_path(),
+            GatePath::Fused,
+            "the fused path is the default"
+        );
+        let per_gate = fused.clone().with_gate_path(GatePath::PerGate);
+        let x = uniform_tensor(5, 4, -1.0, 1.0, 3);
+        let w = uniform_tensor(5, 2, -1.0, 1.0, 4);
+        let (l1, g1, dx1) = loss_and_grads(&fused, &x, &w);
+        let (l2, g2, dx2) = loss_and_grads(&per_gate, &x, &w);
+        assert!((l1 - l2).abs() < 1e-12, "spec {k}: {l1} vs {l2}");
+        for (a, b) in g1.iter().zip(&g2) {
+            assert!(
+                a.max_abs_diff(b) < 1e-10,
+                "spec {k}: parameter gradients differ"
+            );
+        }
+        assert!(
+            dx1.max_abs_diff(&dx2) < 1e-10,
+            "spec {k}: input gradients differ"
+        );
+    }
 }
 
 #[test]
@@ -411,7 +454,9 @@ fn spec_toml_with_heads_and_options_builds() {
     }
 }
 
-/// Forward + backward of an 8-qubit critic VQC; returns the tape's peak bytes.
+/// Forward + backward of an 8-qubit critic VQC on the per-gate path (where every state lives
+/// on the tape, so the tape's counter sees them); returns the tape's peak bytes. The fused
+/// path keeps its two working states inside its node, outside this counter.
 fn critic_peak(layers: usize, batch: usize) -> usize {
     let m = Model::<f32>::builder(8)
         .dense(8, Activation::Identity)
@@ -420,7 +465,8 @@ fn critic_peak(layers: usize, batch: usize) -> usize {
         .dense(1, Activation::Identity)
         .build(&mut rng(4))
         .unwrap()
-        .with_parallelism(qsac_circuits::Parallelism::Serial);
+        .with_parallelism(qsac_circuits::Parallelism::Serial)
+        .with_gate_path(GatePath::PerGate);
     let mut tape = Tape::new();
     let x = tape.leaf_with_grad(uniform_tensor(batch, 8, -1.0, 1.0, 3).cast::<f32>());
     let q = m.forward(&mut tape, x);
