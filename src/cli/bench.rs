@@ -9,9 +9,9 @@
 
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand, ValueEnum};
-use qsac_autodiff::Scalar;
+use qsac_autodiff::{Scalar, Tape, Tensor};
 use qsac_circuits::{
-    Circuit, Observable, Parallelism, adjoint, finite_diff, shift, simulate, templates,
+    Circuit, Observable, Parallelism, adjoint, finite_diff, shift, simulate, tape_ops, templates,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -25,7 +25,7 @@ pub enum BenchCommand {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Method {
-    /// Gradient through the autodiff tape (needs the tape gate ops).
+    /// Gradient through the autodiff tape: the circuit as one fused node, as in hybrid layers.
     Tape,
     /// One forward and one fused adjoint sweep (the tape's VJP).
     Adjoint,
@@ -123,17 +123,27 @@ fn measure<T: Scalar>(a: &GradientsArgs, circ: &Circuit) -> anyhow::Result<(f64,
         Parallelism::Serial
     };
     let obs = Observable::sum_z(circ.n_qubits());
+    let fused = std::sync::Arc::new(qsac_circuits::fused::FusedCircuit::new(circ));
     let forward = median_ms(a.repeats, || {
         std::hint::black_box(simulate::z_expectations(circ, &p, &x, a.batch, par)?);
         Ok(())
     })?;
     let gradient = median_ms(a.repeats, || {
         match a.method {
-            Method::Tape => bail!(
-                "--method tape is not available yet: the tape's gate ops (qsac's hybrid \
-                 layers) are not in this build; use --method adjoint (the same VJP the tape \
-                 node will call)"
-            ),
+            Method::Tape => {
+                // The hybrid layers' path: the circuit as one fused node on the tape, the
+                // loss sum(g ⊙ <Z>), backward to the angles and the inputs.
+                let mut tape = Tape::<T>::new();
+                let pv = tape.leaf_with_grad(Tensor::from_vec(1, p.len(), p.clone())?);
+                let xv =
+                    tape.leaf_with_grad(Tensor::from_vec(a.batch, circ.n_inputs(), x.clone())?);
+                let z =
+                    tape_ops::fused_expect_z(&mut tape, &fused, Some(pv), Some(xv), a.batch, par)?;
+                let gv = tape.constant(Tensor::from_vec(a.batch, circ.n_qubits(), g.clone())?);
+                let zg = tape.mul(z, gv);
+                let loss = tape.sum(zg);
+                std::hint::black_box(tape.backward(loss)?);
+            }
             Method::Adjoint => {
                 std::hint::black_box(adjoint::vjp_z(circ, &p, &x, a.batch, &g, par)?);
             }
@@ -171,12 +181,6 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     }
     if a.repeats == 0 {
         bail!("--repeats must be at least 1");
-    }
-    if a.method == Method::Tape {
-        bail!(
-            "--method tape is not available yet: the tape's gate ops (qsac's hybrid layers) \
-             are not in this build; use --method adjoint (the same VJP the tape node will call)"
-        );
     }
     let circ = templates::reuploading(a.qubits, a.layers);
     let (forward_ms, gradient_ms) = match a.precision {

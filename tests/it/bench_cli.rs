@@ -1,5 +1,6 @@
 //! `qsac bench gradients` end to end: the JSON keys and their meaning, every method that is
-//! available, and the clear errors (tape not available yet, bad sizes: exit status 2).
+//! (tape, adjoint, parameter-shift, finite-diff), and the clear errors (bad sizes: exit
+//! status 2).
 
 use std::process::{Command, Output};
 
@@ -12,7 +13,7 @@ fn qsac(args: &[&str]) -> Output {
 
 #[test]
 fn bench_gradients_json_has_the_documented_keys() {
-    for method in ["adjoint", "parameter-shift", "finite-diff"] {
+    for method in ["tape", "adjoint", "parameter-shift", "finite-diff"] {
         for precision in ["f32", "f64"] {
             let out = qsac(&[
                 "bench",
@@ -51,9 +52,6 @@ fn bench_gradients_json_has_the_documented_keys() {
 
 #[test]
 fn bench_gradients_errors_are_clear() {
-    let out = qsac(&["bench", "gradients", "--method", "tape", "--qubits", "2"]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not available yet"));
     let out = qsac(&["bench", "gradients", "--qubits", "0"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--qubits"));
