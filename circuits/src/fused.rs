@@ -729,6 +729,22 @@ impl FusedCircuit {
         v
     }
 
+    /// The final states of chunk `ci` (samples `ci * c ..`, padded to `c`).
+    fn simulate_chunk<T: Scalar>(
+        &self,
+        plan: &Plan<T>,
+        inputs: &[T],
+        batch: usize,
+        ci: usize,
+        c: usize,
+    ) -> StateBatch<T> {
+        let mut s = StateBatch::zeros(self.circ.n_qubits(), c);
+        let chunk = self.chunk_inputs(inputs, batch, ci * c, c);
+        let cache = KeyCache::new(plan, chunk, self.circ.n_inputs(), c);
+        self.forward_chunk(plan, &cache, &mut s);
+        s
+    }
+
     /// The final states (same values as [`crate::simulate::forward_unfused`] up to rounding).
     pub fn forward<T: Scalar>(
         &self,
@@ -741,13 +757,7 @@ impl FusedCircuit {
         let n = self.circ.n_qubits();
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(self, params);
-        let ni = self.circ.n_inputs();
-        let run = |ci: usize| {
-            let mut s = StateBatch::zeros(n, c);
-            let cache = KeyCache::new(&plan, self.chunk_inputs(inputs, batch, ci * c, c), ni, c);
-            self.forward_chunk(&plan, &cache, &mut s);
-            s
-        };
+        let run = |ci: usize| self.simulate_chunk(&plan, inputs, batch, ci, c);
         let parts = map_chunks(nc, par, batch << n, run);
         let mut out = StateBatch::zeros(n, batch);
         for (ci, s) in parts.into_iter().enumerate() {
@@ -775,13 +785,8 @@ impl FusedCircuit {
         let n = self.circ.n_qubits();
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(self, params);
-        let ni = self.circ.n_inputs();
-        let run = |ci: usize| {
-            let mut s = StateBatch::zeros(n, c);
-            let cache = KeyCache::new(&plan, self.chunk_inputs(inputs, batch, ci * c, c), ni, c);
-            self.forward_chunk(&plan, &cache, &mut s);
-            observable::expect_z(&s)
-        };
+        let run =
+            |ci: usize| observable::expect_z(&self.simulate_chunk(&plan, inputs, batch, ci, c));
         let parts = map_chunks(nc, par, batch << n, run);
         let mut z = Vec::with_capacity(batch * n);
         for (ci, p) in parts.into_iter().enumerate() {
