@@ -7,7 +7,7 @@ observable's expectation and its gradient w.r.t. `params` (autograd backprop).
 
 Needs: pip install pennylane numpy   (tested with pennylane 0.45)
 Run from the repository root:
-    /work/pyenv/bin/python scripts/gen_pennylane_vectors.py > circuits/tests/data/pennylane_vectors.json
+    python3 scripts/gen_pennylane_vectors.py > circuits/tests/data/pennylane_vectors.json
 """
 
 import json

@@ -4,7 +4,7 @@ Writes autodiff/testdata/optim_torch.json, read by the tests in autodiff/src/opt
 Rust tests never need Python). Needs: torch, numpy (pip install torch numpy).
 
 Run from the repository root:
-    /work/pyenv/bin/python scripts/optim_torch_vectors.py
+    python3 scripts/optim_torch_vectors.py
 
 Two kinds of case:
   * "fixed": the gradient of every step is given (seeded normal noise); tests the update rule.

@@ -9,7 +9,7 @@ statevector is printed), so <Z_q> compares directly.
 
 Needs: pip install qiskit numpy   (tested with qiskit 2.6)
 Run from the repository root after `cargo build`:
-    /work/pyenv/bin/python scripts/qiskit_check.py [path/to/qsac]
+    python3 scripts/qiskit_check.py [path/to/qsac]
 Prints one line per circuit and exits non-zero on a mismatch above 1e-10.
 """
 

@@ -4,7 +4,7 @@ Two consecutive SAC updates (Algorithm 1 of the paper, in CleanRL / Stable-Basel
 a tiny problem with given initial weights, batch and noise, for fixed alpha and for automatic
 entropy tuning; writes the parameters after each update to testdata/sac_update_torch.json.
 
-Needs: torch (CPU), numpy.   Run: /work/pyenv/bin/python scripts/sac_torch_reference.py
+Needs: torch (CPU), numpy.   Run: python3 scripts/sac_torch_reference.py
 
 Conventions mirrored from qsac (the things a reimplementation must agree on, not its code):
 - Dense weights are stored `in x out` (y = x W + b) in the JSON.

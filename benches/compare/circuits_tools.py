@@ -13,11 +13,11 @@ Configs: actor (6 qubits x 5 layers) and critic (8 x 20), batch 256 and 1; compl
 complex128 where the tool allows. qsac is run through its CLI
 (``qsac bench gradients --json``), f32 against complex64, f64 against complex128.
 
-Needs (pip, into a virtualenv such as /work/pyenv): numpy, jax, tensorcircuit-ng,
+Needs (pip, into a virtualenv): numpy, jax, tensorcircuit-ng,
 pennylane, pennylane-lightning, qulacs. Missing tools are skipped.
 
 Run:  cargo build --release --bin qsac
-      /work/pyenv/bin/python benches/compare/circuits_tools.py --out benches/compare/circuits_results.json
+      python3 benches/compare/circuits_tools.py --out benches/compare/circuits_results.json
 Options: --tools tc,pl_jax,lightning,qulacs,qsac  --configs actor,critic  --batches 256,1
          --repeats 5  --qsac target/release/qsac
 """

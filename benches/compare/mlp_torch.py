@@ -2,7 +2,7 @@
 batch 256, float32, MSE loss, with 1 and 2 intra-op threads.
 
 Needs: torch (pip install torch). Run from the repository root:
-    /work/pyenv/bin/python benches/compare/mlp_torch.py
+    python3 benches/compare/mlp_torch.py
 Prints the median and quartiles of per-iteration time for each thread count.
 """
 
