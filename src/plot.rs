@@ -123,6 +123,48 @@ const PALETTE: [RGBColor; 6] = [
 
 /// Line chart of several series (with optional bands) and a legend, as PNG.
 pub fn line_chart(path: &Path, labels: &Labels, series: &[Series]) -> Result<(), PlotError> {
+    let ranges = line_chart_ranges(series)?;
+    write_png_atomic(path, (900, 600), |root| {
+        draw_line_chart(root, labels, series, ranges)
+    })
+}
+
+/// The same chart as [`line_chart`], written as `<stem>.png` and `<stem>.svg` (both atomically).
+pub fn line_chart_png_svg(
+    stem: &Path,
+    labels: &Labels,
+    series: &[Series],
+) -> Result<(), PlotError> {
+    let ranges = line_chart_ranges(series)?;
+    let size = (1000, 600);
+    write_png_atomic(&stem.with_extension("png"), size, |root| {
+        draw_line_chart(root, labels, series, ranges)
+    })?;
+    ensure_fonts();
+    let svg = stem.with_extension("svg");
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+        draw_line_chart(&root, labels, series, ranges)
+            .and_then(|_| root.present().map_err(err))
+            .map_err(|message| PlotError::Draw {
+                path: svg.clone(),
+                message,
+            })?;
+    }
+    let tmp = tmp_path(&svg, "svg");
+    let io = |source| PlotError::Io {
+        path: svg.clone(),
+        source,
+    };
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, &svg).map_err(io)
+}
+
+type Ranges = ((f64, f64), (f64, f64));
+
+/// Checks the series' lengths and returns the padded x and y ranges (bands included).
+fn line_chart_ranges(series: &[Series]) -> Result<Ranges, PlotError> {
     for s in series {
         if s.x.len() != s.y.len()
             || s.band
@@ -142,59 +184,67 @@ pub fn line_chart(path: &Path, labels: &Labels, series: &[Series]) -> Result<(),
                 .flat_map(|(l, u)| l.iter().chain(u).copied()),
         )
     });
-    let (Some((x0, x1)), Some((y0, y1))) = (padded_range(xs), padded_range(ys)) else {
-        return Err(PlotError::BadData {
+    match (padded_range(xs), padded_range(ys)) {
+        (Some(x), Some(y)) => Ok((x, y)),
+        _ => Err(PlotError::BadData {
             what: "line_chart",
             reason: "no finite points".into(),
-        });
-    };
-    write_png_atomic(path, (900, 600), |root| {
-        root.fill(&WHITE).map_err(err)?;
-        let mut chart = ChartBuilder::on(root)
-            .caption(labels.title, (FONT_FAMILY, 24))
-            .margin(12)
-            .x_label_area_size(44)
-            .y_label_area_size(64)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc(labels.x)
-            .y_desc(labels.y)
-            .draw()
-            .map_err(err)?;
-        for (i, s) in series.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
-            if let Some((lo, hi)) = s.band {
-                let poly: Vec<(f64, f64)> =
-                    s.x.iter()
-                        .copied()
-                        .zip(hi.iter().copied())
-                        .chain(s.x.iter().rev().copied().zip(lo.iter().rev().copied()))
-                        .collect();
-                chart
-                    .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2))))
-                    .map_err(err)?;
-            }
+        }),
+    }
+}
+
+fn draw_line_chart<DB: DrawingBackend>(
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    labels: &Labels,
+    series: &[Series],
+    ((x0, x1), (y0, y1)): Ranges,
+) -> Result<(), String> {
+    root.fill(&WHITE).map_err(err)?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(labels.title, (FONT_FAMILY, 24))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(labels.x)
+        .y_desc(labels.y)
+        .draw()
+        .map_err(err)?;
+    for (i, s) in series.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        if let Some((lo, hi)) = s.band {
+            let poly: Vec<(f64, f64)> =
+                s.x.iter()
+                    .copied()
+                    .zip(hi.iter().copied())
+                    .chain(s.x.iter().rev().copied().zip(lo.iter().rev().copied()))
+                    .collect();
             chart
-                .draw_series(LineSeries::new(
-                    s.x.iter().copied().zip(s.y.iter().copied()),
-                    color.stroke_width(2),
-                ))
-                .map_err(err)?
-                .label(s.label)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2))))
+                .map_err(err)?;
         }
         chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font((FONT_FAMILY, 16))
-            .draw()
-            .map_err(err)
-    })
+            .draw_series(LineSeries::new(
+                s.x.iter().copied().zip(s.y.iter().copied()),
+                color.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label(s.label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((FONT_FAMILY, 16))
+        .draw()
+        .map_err(err)
 }
 
 /// A colour for `t` in `[0, 1]` on a viridis-like ramp (dark blue, teal, green, yellow).

@@ -5,10 +5,9 @@
 
 use std::path::Path;
 
-use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::plot::{FONT_FAMILY, PlotError, ensure_fonts, tmp_path, write_png_atomic};
+use crate::plot::{FONT_FAMILY, Labels, PlotError, Series, line_chart_png_svg, write_png_atomic};
 
 /// Trailing mean over the last `window` values (fewer at the start).
 pub fn moving_average(values: &[f64], window: usize) -> Vec<f64> {
@@ -62,92 +61,8 @@ pub fn curve_over_runs(label: &str, returns: &[Vec<f64>], window: usize) -> Curv
     c
 }
 
-const COLORS: [RGBColor; 4] = [
-    RGBColor(31, 119, 180),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-];
-const BENCH: RGBColor = RGBColor(214, 39, 40);
-
-fn err<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
-}
-
-fn draw_curves<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    title: &str,
-    curves: &[Curve],
-    benchmark_mu: f64,
-) -> Result<(), String> {
-    root.fill(&WHITE).map_err(err)?;
-    let x1 = curves
-        .iter()
-        .flat_map(|c| c.x.last())
-        .fold(1.0f64, |a, &b| a.max(b));
-    let ys = curves
-        .iter()
-        .flat_map(|c| c.lo.iter().chain(&c.hi))
-        .chain(std::iter::once(&benchmark_mu))
-        .filter(|v| v.is_finite());
-    let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
-        (a.min(v), b.max(v))
-    });
-    let pad = ((y1 - y0) * 0.05).max(1.0);
-    let mut chart = ChartBuilder::on(root)
-        .caption(title, (FONT_FAMILY, 24))
-        .margin(12)
-        .x_label_area_size(44)
-        .y_label_area_size(64)
-        .build_cartesian_2d(0.0..x1, (y0 - pad)..(y1 + pad))
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("episode")
-        .y_desc("return (20-episode average)")
-        .draw()
-        .map_err(err)?;
-    for (i, c) in curves.iter().enumerate() {
-        let color = COLORS[i % COLORS.len()];
-        let poly: Vec<(f64, f64)> =
-            c.x.iter()
-                .copied()
-                .zip(c.hi.iter().copied())
-                .chain(c.x.iter().rev().copied().zip(c.lo.iter().rev().copied()))
-                .collect();
-        chart
-            .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2))))
-            .map_err(err)?;
-        chart
-            .draw_series(LineSeries::new(
-                c.x.iter().copied().zip(c.mean.iter().copied()),
-                color.stroke_width(2),
-            ))
-            .map_err(err)?
-            .label(c.label.as_str())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
-    }
-    chart
-        .draw_series(LineSeries::new(
-            [(0.0, benchmark_mu), (x1, benchmark_mu)],
-            BENCH.stroke_width(2),
-        ))
-        .map_err(err)?
-        .label("deterministic benchmark")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BENCH.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font((FONT_FAMILY, 16))
-        .draw()
-        .map_err(err)
-}
-
-/// Writes the learning curve as `<stem>.png` and `<stem>.svg` (both atomically).
+/// Writes the learning curve as `<stem>.png` and `<stem>.svg` (both atomically): each curve
+/// with its band, and the deterministic benchmark's mean as a line.
 pub fn learning_curve(
     stem: &Path,
     title: &str,
@@ -160,29 +75,45 @@ pub fn learning_curve(
             reason: "no episodes".into(),
         });
     }
-    let png = stem.with_extension("png");
-    write_png_atomic(&png, (1000, 600), |root| {
-        draw_curves(root, title, curves, benchmark_mu)
-    })?;
-    ensure_fonts();
-    let svg = stem.with_extension("svg");
-    let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, (1000, 600)).into_drawing_area();
-        draw_curves(&root, title, curves, benchmark_mu)
-            .and_then(|_| root.present().map_err(err))
-            .map_err(|message| PlotError::Draw {
-                path: svg.clone(),
-                message,
-            })?;
-    }
-    let tmp = tmp_path(&svg, "svg");
-    let io = |source| PlotError::Io {
-        path: svg.clone(),
-        source,
+    let x1 = curves
+        .iter()
+        .flat_map(|c| c.x.last())
+        .fold(1.0f64, |a, &b| a.max(b));
+    let bench_x = [0.0, x1];
+    let bench_y = [benchmark_mu; 2];
+    let mut series: Vec<Series> = curves
+        .iter()
+        .map(|c| Series {
+            label: &c.label,
+            x: &c.x,
+            y: &c.mean,
+            band: Some((&c.lo, &c.hi)),
+        })
+        .collect();
+    series.push(Series {
+        label: "deterministic benchmark",
+        x: &bench_x,
+        y: &bench_y,
+        band: None,
+    });
+    let labels = Labels {
+        title,
+        x: "episode",
+        y: "return (20-episode average)",
     };
-    std::fs::write(&tmp, text).map_err(io)?;
-    std::fs::rename(&tmp, &svg).map_err(io)
+    line_chart_png_svg(stem, &labels, &series)
+}
+
+const COLORS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+];
+const BENCH: RGBColor = RGBColor(214, 39, 40);
+
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
 }
 
 /// Overlaid return histograms (`(label, returns)` each), PNG.
