@@ -555,6 +555,23 @@ enum Step {
     Op(usize),
 }
 
+/// The final states of a batch, as the chunks [`FusedCircuit`] simulated them (padding lanes
+/// included), kept by [`FusedCircuit::z_expectations_keep`] for [`FusedCircuit::vjp_z_from`].
+pub struct FinalStates<T: Scalar> {
+    batch: usize,
+    chunks: Vec<StateBatch<T>>,
+}
+
+impl<T: Scalar> FinalStates<T> {
+    /// Bytes held (amplitudes of every chunk, padding included).
+    pub fn bytes(&self) -> usize {
+        self.chunks
+            .iter()
+            .map(|s| (s.re.len() + s.im.len()) * std::mem::size_of::<T>())
+            .sum()
+    }
+}
+
 /// A [`Circuit`] compiled into fused blocks, CNOT swaps and plain ops, run in cache-resident
 /// batch chunks. Built once per circuit ([`FusedCircuit::new`]), reused for any
 /// parameters and batch.
@@ -781,19 +798,50 @@ impl FusedCircuit {
         batch: usize,
         par: Parallelism,
     ) -> Result<Vec<T>, CircuitError> {
+        self.z_expectations_inner(params, inputs, batch, par, false)
+            .map(|(z, _)| z)
+    }
+
+    /// [`FusedCircuit::z_expectations`] that also keeps the final states, chunk by chunk, so
+    /// that [`FusedCircuit::vjp_z_from`] can start the backward sweep without simulating the
+    /// circuit again (one state of memory, whatever the depth).
+    pub fn z_expectations_keep<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        par: Parallelism,
+    ) -> Result<(Vec<T>, FinalStates<T>), CircuitError> {
+        self.z_expectations_inner(params, inputs, batch, par, true)
+            .map(|(z, s)| (z, FinalStates { batch, chunks: s }))
+    }
+
+    fn z_expectations_inner<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        par: Parallelism,
+        keep: bool,
+    ) -> Result<(Vec<T>, Vec<StateBatch<T>>), CircuitError> {
         self.circ.check_args(params, inputs, batch)?;
         let n = self.circ.n_qubits();
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(self, params);
-        let run =
-            |ci: usize| observable::expect_z(&self.simulate_chunk(&plan, inputs, batch, ci, c));
+        let run = |ci: usize| {
+            let s = self.simulate_chunk(&plan, inputs, batch, ci, c);
+            let z = observable::expect_z(&s);
+            (z, keep.then_some(s))
+        };
         let parts = map_chunks(nc, par, batch << n, run);
         let mut z = Vec::with_capacity(batch * n);
-        for (ci, p) in parts.into_iter().enumerate() {
+        let mut states = Vec::with_capacity(if keep { nc } else { 0 });
+        for (ci, (p, s)) in parts.into_iter().enumerate() {
             let valid = c.min(batch - ci * c);
             z.extend_from_slice(&p[..valid * n]);
+            states.extend(s);
         }
-        Ok(z)
+        Ok((z, states))
     }
 
     /// The tape's VJP of the `<Z_q>` readout (see [`crate::adjoint::vjp_z`]): one chunked
@@ -806,6 +854,44 @@ impl FusedCircuit {
         g: &[T],
         par: Parallelism,
     ) -> Result<ZVjp<T>, CircuitError> {
+        self.vjp_z_inner(params, inputs, batch, g, par, None)
+    }
+
+    /// [`FusedCircuit::vjp_z`] from the final states of [`FusedCircuit::z_expectations_keep`]
+    /// with the same `params`, `inputs` and `batch`: the backward sweep only.
+    pub fn vjp_z_from<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        g: &[T],
+        states: FinalStates<T>,
+        par: Parallelism,
+    ) -> Result<ZVjp<T>, CircuitError> {
+        let batch = states.batch;
+        let (c, nc) = self.chunks::<T>(batch);
+        let fits = states.chunks.len() == nc
+            && states
+                .chunks
+                .iter()
+                .all(|s| s.batch == c && s.n_qubits == self.circ.n_qubits());
+        if !fits {
+            return Err(CircuitError::UpstreamShape {
+                expected: nc * c,
+                got: states.chunks.iter().map(|s| s.batch).sum(),
+            });
+        }
+        self.vjp_z_inner(params, inputs, batch, g, par, Some(states.chunks))
+    }
+
+    fn vjp_z_inner<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        g: &[T],
+        par: Parallelism,
+        states: Option<Vec<StateBatch<T>>>,
+    ) -> Result<ZVjp<T>, CircuitError> {
         let n = self.circ.n_qubits();
         if g.len() != batch * n {
             return Err(CircuitError::UpstreamShape {
@@ -817,22 +903,29 @@ impl FusedCircuit {
         let (np, ni) = (self.circ.n_params(), self.circ.n_inputs());
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(self, params);
-        let run = |ci: usize| {
+        let run = |ci: usize, kept: Option<StateBatch<T>>| {
             let b0 = ci * c;
             let valid = c.min(batch - b0);
             let cache = KeyCache::new(&plan, self.chunk_inputs(inputs, batch, b0, c), ni, c);
             let mut cg = vec![T::zero(); c * n];
             cg[..valid * n].copy_from_slice(&g[b0 * n..(b0 + valid) * n]);
-            let mut psi = StateBatch::zeros(n, c);
+            let psi = kept.unwrap_or_else(|| {
+                let mut psi = StateBatch::zeros(n, c);
+                self.forward_chunk(&plan, &cache, &mut psi);
+                psi
+            });
             let mut dp = vec![T::zero(); np];
             let mut di = vec![T::zero(); c * ni];
-            self.forward_chunk(&plan, &cache, &mut psi);
             let z = observable::expect_z(&psi);
             let lam = observable::apply_weighted_z(&psi, &cg);
             self.backward_chunk(&plan, &cache, psi, lam, &mut dp, &mut di);
             (z, dp, di)
         };
-        let parts = map_chunks(nc, par, batch << n, run);
+        let items: Vec<Option<StateBatch<T>>> = match states {
+            Some(v) => v.into_iter().map(Some).collect(),
+            None => (0..nc).map(|_| None).collect(),
+        };
+        let parts = map_items(items, par, batch << n, run);
         let mut z = Vec::with_capacity(batch * n);
         let mut d_params = vec![T::zero(); np];
         let mut d_inputs = Vec::with_capacity(batch * ni);
@@ -982,6 +1075,45 @@ struct Plan<T> {
     params: Vec<T>,
     steps: Vec<PStep<T>>,
     keys: Vec<(Gate, Vec<Angle>)>,
+    /// Per key: `(c, G)` when the gate is `exp(-i c θ G)` with `G² = I` (rx, ry, rz), so its
+    /// lanes are `cos(cθ) I - i sin(cθ) G`, evaluated in `T` without building matrices.
+    rotations: Vec<Option<(T, [T; 8])>>,
+}
+
+/// `(sin x, cos x)` of every lane: `wide`'s SIMD polynomials in `f32` (the training
+/// precision; a libm call per lane cost a third of a full-QSAC update), libm in `f64`.
+#[allow(clippy::ptr_arg)] // a `Vec` so that `Any` can tell f32 lanes apart
+fn sin_cos_lanes<T: Scalar>(x: &Vec<T>) -> (Vec<T>, Vec<T>) {
+    use std::any::Any;
+    if let Some(x32) = (x as &dyn Any).downcast_ref::<Vec<f32>>() {
+        let (mut s, mut c) = (Vec::with_capacity(x.len()), Vec::with_capacity(x.len()));
+        for part in x32.chunks(8) {
+            let mut lane = [0.0f32; 8];
+            lane[..part.len()].copy_from_slice(part);
+            let (vs, vc) = wide::f32x8::from(lane).sin_cos();
+            s.extend_from_slice(&vs.to_array()[..part.len()]);
+            c.extend_from_slice(&vc.to_array()[..part.len()]);
+        }
+        let back = |v: Vec<f32>| -> Vec<T> {
+            *(Box::new(v) as Box<dyn Any>)
+                .downcast::<Vec<T>>()
+                .expect("T is f32 here")
+        };
+        return (back(s), back(c));
+    }
+    x.iter().map(|v| v.sin_cos()).unzip()
+}
+
+/// `(c, G)` of a one-qubit, one-angle gate whose generator squares to the identity.
+fn pauli_rotation<T: Scalar>(gate: Gate) -> Option<(T, [T; 8])> {
+    if gate.arity() != 1 || gate.n_angles() != 1 {
+        return None;
+    }
+    let (c, g) = gate.generator(&[0.0], 0);
+    let gg = g.mul(&g);
+    let id = Matrix::identity(2);
+    let involutory = gg.m.iter().zip(&id.m).all(|(a, b)| (a - b).norm() < 1e-14);
+    involutory.then(|| (T::from_f64(c), entries(&g)))
 }
 
 impl<T: Scalar> Plan<T> {
@@ -1074,10 +1206,12 @@ impl<T: Scalar> Plan<T> {
                 }
             });
         }
+        let rotations = keys.iter().map(|(g, _)| pauli_rotation(*g)).collect();
         Plan {
             params: params.to_vec(),
             steps,
             keys,
+            rotations,
         }
     }
 }
@@ -1110,8 +1244,28 @@ impl<T: Scalar> KeyCache<T> {
     fn new(plan: &Plan<T>, cin: Vec<T>, ni: usize, c: usize) -> Self {
         let mut u = Vec::with_capacity(plan.keys.len());
         let mut g = Vec::with_capacity(plan.keys.len());
-        for (gate, a) in &plan.keys {
+        for (id, (gate, a)) in plan.keys.iter().enumerate() {
             let mut lu = vec![T::zero(); 8 * c];
+            if let (Some((cc, gm)), [Angle::Input(i)]) = (plan.rotations[id], a.as_slice()) {
+                // U = cos(cθ) I - i sin(cθ) G, entry by entry (re, im interleaved).
+                let th: Vec<T> = (0..c).map(|b| cc * cin[b * ni + i]).collect();
+                let (sn, cs) = sin_cos_lanes(&th);
+                for e in 0..4 {
+                    let diag = if e == 0 || e == 3 {
+                        T::one()
+                    } else {
+                        T::zero()
+                    };
+                    let (re, im) = (&mut lu[2 * e * c..(2 * e + 2) * c]).split_at_mut(c);
+                    for b in 0..c {
+                        re[b] = diag * cs[b] + sn[b] * gm[2 * e + 1];
+                        im[b] = -sn[b] * gm[2 * e];
+                    }
+                }
+                u.push(lu);
+                g.push(Vec::new());
+                continue;
+            }
             let mut lg: Vec<Vec<T>> = if *gate == Gate::U3 {
                 vec![vec![T::zero(); 8 * c]; a.len()]
             } else {
@@ -1341,6 +1495,28 @@ impl<T: Scalar> pulp::WithSimd for WalkPass<'_, T> {
     }
 }
 
+/// Run `f(index, item)` for every item (one per chunk), on rayon threads when `par` allows
+/// and the work (`elems` amplitudes) is above its threshold; results in item order.
+fn map_items<I: Send, R: Send>(
+    items: Vec<I>,
+    par: Parallelism,
+    elems: usize,
+    f: impl Fn(usize, I) -> R + Sync + Send,
+) -> Vec<R> {
+    match par {
+        Parallelism::Rayon { min_elems } if items.len() > 1 && elems >= min_elems => items
+            .into_par_iter()
+            .enumerate()
+            .map(|(i, x)| f(i, x))
+            .collect(),
+        _ => items
+            .into_iter()
+            .enumerate()
+            .map(|(i, x)| f(i, x))
+            .collect(),
+    }
+}
+
 /// Run `f(chunk)` for every chunk, on rayon threads when `par` allows and the work
 /// (`elems` amplitudes) is above its threshold; results in chunk order.
 fn map_chunks<R: Send>(
@@ -1557,6 +1733,15 @@ mod tests {
                 )
                 .unwrap();
             assert_eq!(v1, v2);
+            // Starting backward from the kept final states changes nothing either.
+            let (z, kept) = fc
+                .z_expectations_keep(&params, &inputs, batch, Parallelism::Serial)
+                .unwrap();
+            assert_eq!(z, v1.z);
+            let v3 = fc
+                .vjp_z_from(&params, &inputs, &g, kept, Parallelism::Serial)
+                .unwrap();
+            assert_eq!(v1, v3);
         }
     }
 
@@ -1579,6 +1764,39 @@ mod tests {
         assert!(max_diff(&up(&v1.d_params), &v0.d_params) < 1e-3);
         assert!(max_diff(&up(&v1.d_inputs), &v0.d_inputs) < 1e-4);
         assert!(max_diff(&up(&v1.z), &v0.z) < 1e-5);
+    }
+
+    #[test]
+    fn simd_sin_cos_lanes_match_libm() {
+        let x: Vec<f32> = (0..1001).map(|i| -60.0 + 0.12 * i as f32).collect();
+        let (s, c) = sin_cos_lanes(&x);
+        for ((v, s), c) in x.iter().zip(&s).zip(&c) {
+            let (ws, wc) = (*v as f64).sin_cos();
+            assert!((*s as f64 - ws).abs() < 2e-6, "sin({v})");
+            assert!((*c as f64 - wc).abs() < 2e-6, "cos({v})");
+        }
+        let x64: Vec<f64> = x.iter().map(|v| *v as f64).collect();
+        let (s64, _) = sin_cos_lanes(&x64);
+        assert_eq!(s64[7], x64[7].sin());
+    }
+
+    #[test]
+    fn rotation_lanes_match_the_gate_table() {
+        // The cos/sin form of rx, ry, rz that KeyCache evaluates equals Gate::matrix.
+        for g in [Gate::Rx, Gate::Ry, Gate::Rz] {
+            let (c, gm) = pauli_rotation::<f64>(g).expect("a Pauli rotation");
+            for th in [-2.3, 0.0, 0.7, 5.9] {
+                let (sn, cs) = (c * th).sin_cos();
+                let want: [f64; 8] = entries(&g.matrix(&[th]));
+                for e in 0..4 {
+                    let diag = if e == 0 || e == 3 { cs } else { 0.0 };
+                    assert!((diag + sn * gm[2 * e + 1] - want[2 * e]).abs() < 1e-15);
+                    assert!((-sn * gm[2 * e] - want[2 * e + 1]).abs() < 1e-15);
+                }
+            }
+        }
+        assert!(pauli_rotation::<f64>(Gate::P).is_none());
+        assert!(pauli_rotation::<f64>(Gate::U3).is_none());
     }
 
     #[test]

@@ -22,7 +22,7 @@
 
 use crate::circuit::{Angle, Circuit, MAX_QUBITS};
 use crate::error::CircuitError;
-use crate::fused::FusedCircuit;
+use crate::fused::{FinalStates, FusedCircuit};
 use crate::gate::Gate;
 use crate::kernels::{self, GateAngles, Parallelism, PreparedGate};
 use crate::observable::{self, Observable};
@@ -859,9 +859,9 @@ mod tests {
 /// `batch x n_qubits` tensor from a `1 x n_params` row of trainable angles and a
 /// `batch x n_inputs` tensor of per-sample angles (`Input(i)` reads column `i`).
 ///
-/// Backward runs one fused adjoint sweep ([`FusedCircuit::vjp_z`], which recomputes the
-/// forward inside its cache-resident chunks): the node stores no state, so memory does not
-/// grow with depth. It returns `Σ_{b,q} g_{b,q} ∂<Z_q>_b/∂θ_k` to the angle row and
+/// When a gradient will flow, the node keeps the final states of its forward pass (one state,
+/// whatever the depth) and backward runs one fused adjoint sweep from them
+/// ([`FusedCircuit::vjp_z_from`]); otherwise it keeps nothing. It returns `Σ_{b,q} g_{b,q} ∂<Z_q>_b/∂θ_k` to the angle row and
 /// `Σ_q g_{b,q} ∂<Z_q>_b/∂x_{b,i}` to the inputs. The one-node-per-gate path ([`circuit`] then
 /// [`expect_z`]) is the reference it is tested against.
 pub fn fused_expect_z<T: Scalar>(
@@ -890,9 +890,15 @@ pub fn fused_expect_z<T: Scalar>(
     };
     let p = row(tape, params, 1, circ.n_params())?;
     let x = row(tape, inputs, batch, circ.n_inputs())?;
-    let z = fused.z_expectations(&p, &x, batch, par)?;
-    let y = Tensor::from_vec(batch, circ.n_qubits(), z).expect("batch x n values");
     let vars: Vec<Var> = params.into_iter().chain(inputs).collect();
+    let tracked = tape.grad_enabled() && vars.iter().any(|&v| tape.requires_grad(v));
+    let (z, states) = if tracked {
+        let (z, s) = fused.z_expectations_keep(&p, &x, batch, par)?;
+        (z, Some(s))
+    } else {
+        (fused.z_expectations(&p, &x, batch, par)?, None)
+    };
+    let y = Tensor::from_vec(batch, circ.n_qubits(), z).expect("batch x n values");
     let op = FusedExpectZ {
         fused: fused.clone(),
         params: p,
@@ -900,17 +906,20 @@ pub fn fused_expect_z<T: Scalar>(
         batch,
         par,
         has_params: params.is_some(),
+        states,
     };
     Ok(tape.record(y, &vars, op))
 }
 
-struct FusedExpectZ<T> {
+struct FusedExpectZ<T: Scalar> {
     fused: std::sync::Arc<FusedCircuit>,
     params: Vec<T>,
     inputs: Vec<T>,
     batch: usize,
     par: Parallelism,
     has_params: bool,
+    /// The forward pass's final states (taken by backward).
+    states: Option<FinalStates<T>>,
 }
 
 impl<T: Scalar> Op<T> for FusedExpectZ<T> {
@@ -919,10 +928,15 @@ impl<T: Scalar> Op<T> for FusedExpectZ<T> {
     }
     fn backward(&mut self, ctx: &mut BackwardCtx<'_, T>) {
         let g = ctx.output_grad_tensor().data().to_vec();
-        let vjp = self
-            .fused
-            .vjp_z(&self.params, &self.inputs, self.batch, &g, self.par)
-            .expect("arguments were checked at forward");
+        let vjp = match self.states.take() {
+            Some(states) => self
+                .fused
+                .vjp_z_from(&self.params, &self.inputs, &g, states, self.par),
+            None => self
+                .fused
+                .vjp_z(&self.params, &self.inputs, self.batch, &g, self.par),
+        }
+        .expect("arguments were checked at forward");
         let circ = self.fused.circuit();
         let mut slot = 0;
         if self.has_params {

@@ -1,6 +1,8 @@
 //! `qsac bench gradients`: the built-in benchmark a user runs to see forward and gradient
 //! timings for their own circuit size, on the paper's data re-uploading ansatz
 //! (`qsac_circuits::templates::reuploading`), readout `<Z_q>` on every qubit.
+//! `qsac bench update`: the median time of one SAC update (Algorithm 1's target, both
+//! critics, actor, polyak) for a config's models at a chosen batch size.
 //!
 //! `forward_ms` is the median time of one batched forward pass to the `<Z_q>` outputs;
 //! `gradient_ms` the median time of one call that returns the outputs **and** the gradient of
@@ -21,6 +23,109 @@ use std::time::Instant;
 pub enum BenchCommand {
     /// Time forward and gradient of the re-uploading ansatz (prints a line, or JSON).
     Gradients(GradientsArgs),
+    /// Time one SAC update of a config's models on random transitions (a line, or JSON).
+    Update(UpdateArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct UpdateArgs {
+    /// Run config (TOML) whose actor, critics and SAC settings are timed.
+    #[arg(long, default_value = "configs/full_qsac.toml")]
+    pub config: std::path::PathBuf,
+    /// Batch size of the update (default: the config's `sac.batch_size`).
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Timed updates (the median is reported), after two warm-up updates.
+    #[arg(long, default_value_t = 15)]
+    pub repeats: usize,
+    /// Worker threads for the quantum layers' batch chunks (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Print one JSON object instead of a line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(serde::Serialize)]
+struct UpdateReport {
+    config: String,
+    batch: usize,
+    threads: usize,
+    repeats: usize,
+    update_ms: f64,
+    min_ms: f64,
+    max_ms: f64,
+}
+
+/// Median, min and max of one SAC update in ms.
+fn time_updates(a: &UpdateArgs, batch: usize) -> anyhow::Result<(f64, f64, f64)> {
+    use crate::rl::env::{ArmEnv, Env};
+    use crate::rl::replay::{Batch, ReplayBuffer};
+    use crate::rl::train::Trainer;
+    let mut cfg = crate::experiments::load_config(&a.config)?;
+    cfg.sac.batch_size = batch;
+    let env = ArmEnv::new(cfg.env.clone(), 0)?;
+    let (obs_dim, act_dim) = (env.observation_space().dim(), env.action_space().dim());
+    let mut tr = Trainer::<ArmEnv>::new(cfg, env)?;
+    // A replay memory of random transitions in the observation and action boxes.
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let mut rb = ReplayBuffer::new(10_000, obs_dim, act_dim)?;
+    for _ in 0..10_000 {
+        let o: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let o2: Vec<f32> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let act: Vec<f32> = (0..act_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        rb.push(&o, &act, rng.random_range(-2.0..0.0), &o2, false)?;
+    }
+    let mut b = Batch::<f32>::zeros(batch, obs_dim, act_dim);
+    let mut times = Vec::with_capacity(a.repeats);
+    for i in 0..a.repeats + 2 {
+        rb.sample_into(&mut b, &mut rng)?;
+        let t = Instant::now();
+        std::hint::black_box(tr.sac.update(&b, &mut rng)?);
+        if i >= 2 {
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((times[times.len() / 2], times[0], times[times.len() - 1]))
+}
+
+fn run_update(a: UpdateArgs) -> anyhow::Result<()> {
+    if a.repeats == 0 {
+        bail!("--repeats must be at least 1");
+    }
+    if a.batch == Some(0) {
+        bail!("--batch must be at least 1");
+    }
+    let cfg = crate::experiments::load_config(&a.config)?;
+    let batch = a.batch.unwrap_or(cfg.sac.batch_size);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads)
+        .build()
+        .context("building the thread pool")?;
+    let threads = pool.current_num_threads();
+    let (update_ms, min_ms, max_ms) = pool
+        .install(|| time_updates(&a, batch))
+        .with_context(|| format!("timing updates of {}", a.config.display()))?;
+    let r = UpdateReport {
+        config: cfg.name,
+        batch,
+        threads,
+        repeats: a.repeats,
+        update_ms,
+        min_ms,
+        max_ms,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!(
+            "{}: one SAC update at batch {} on {} thread(s): median {:.2} ms (min {:.2}, max \
+             {:.2}, {} updates)",
+            r.config, r.batch, r.threads, r.update_ms, r.min_ms, r.max_ms, r.repeats
+        );
+    }
+    Ok(())
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -169,7 +274,10 @@ fn measure<T: Scalar>(a: &GradientsArgs, circ: &Circuit) -> anyhow::Result<(f64,
 }
 
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
-    let BenchCommand::Gradients(a) = cmd;
+    let a = match cmd {
+        BenchCommand::Gradients(a) => a,
+        BenchCommand::Update(a) => return run_update(a),
+    };
     if !(1..=20).contains(&a.qubits) {
         bail!("--qubits must be in 1..=20, got {}", a.qubits);
     }
