@@ -156,7 +156,10 @@ fn rot2<T: Scalar, Co: Coef<T>>(
     let m = m.map(|c| c.fit(n));
     for b in 0..n {
         let (xr, xi, yr, yi) = (ar[b], ai[b], cr[b], ci[b]);
-        let [m0r, m0i, m1r, m1i, m2r, m2i, m3r, m3i] = m.map(|c| c.at(b));
+        // Element by element: `m.map(..)` here is left as a call per sample when the
+        // caller is large, which stops vectorisation (measured: 8x slower).
+        let [m0r, m0i, m1r, m1i] = [m[0].at(b), m[1].at(b), m[2].at(b), m[3].at(b)];
+        let [m2r, m2i, m3r, m3i] = [m[4].at(b), m[5].at(b), m[6].at(b), m[7].at(b)];
         ar[b] = fma(m0r, xr, fma(-m0i, xi, fma(m1r, yr, -(m1i * yi))));
         ai[b] = fma(m0r, xi, fma(m0i, xr, fma(m1r, yi, m1i * yr)));
         cr[b] = fma(m2r, xr, fma(-m2i, xi, fma(m3r, yr, -(m3i * yi))));
@@ -714,7 +717,7 @@ impl FusedCircuit {
                 PStep::Block(bp) => match bp.shared {
                     Some(e) => pulp::Arch::new().dispatch(ApplyPass {
                         s,
-                        wire: bp.wire,
+                        pairing: bp.pairing,
                         m: e.map(Shared),
                     }),
                     None => {
@@ -722,7 +725,7 @@ impl FusedCircuit {
                         let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
                         pulp::Arch::new().dispatch(ApplyPass {
                             s,
-                            wire: bp.wire,
+                            pairing: bp.pairing,
                             m: co.map(Lane),
                         });
                     }
@@ -734,6 +737,9 @@ impl FusedCircuit {
                     kernels::apply_gate(s, op.gate, &op.wires, &a, Parallelism::Serial);
                 }
             }
+        }
+        if let Some(map) = &plan.final_map {
+            permute_rows(s, map, true);
         }
     }
 
@@ -962,6 +968,10 @@ impl FusedCircuit {
         let mut d = vec![T::zero(); 8 * c];
         let mut tmp = vec![T::zero(); 8 * c];
         let mut acc = vec![T::zero(); c];
+        if let Some(map) = &plan.final_map {
+            permute_rows(&mut psi, map, false);
+            permute_rows(&mut lam, map, false);
+        }
         for step in plan.steps.iter().rev() {
             match step {
                 PStep::Block(bp) => {
@@ -972,7 +982,7 @@ impl FusedCircuit {
                             pulp::Arch::new().dispatch(BackPass {
                                 psi: &mut psi,
                                 lam: &mut lam,
-                                wire: bp.wire,
+                                pairing: bp.pairing,
                                 d: dg.map(Shared),
                                 r: &mut r,
                             });
@@ -984,7 +994,7 @@ impl FusedCircuit {
                             pulp::Arch::new().dispatch(BackPass {
                                 psi: &mut psi,
                                 lam: &mut lam,
-                                wire: bp.wire,
+                                pairing: bp.pairing,
                                 d: co.map(Lane),
                                 r: &mut r,
                             });
@@ -1060,6 +1070,8 @@ struct BlockPlan<T> {
     us: Vec<Src<T>>,
     /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
     slots: Vec<(usize, Src<T>, Angle)>,
+    /// Which rows pair up for this wire (through the CNOT relabelling, [`Relabel`]).
+    pairing: Pairing,
 }
 
 enum PStep<T> {
@@ -1078,7 +1090,122 @@ struct Plan<T> {
     /// Per key: `(c, G)` when the gate is `exp(-i c θ G)` with `G² = I` (rx, ry, rz), so its
     /// lanes are `cos(cθ) I - i sin(cθ) G`, evaluated in `T` without building matrices.
     rotations: Vec<Option<(T, [T; 8])>>,
+    /// With CNOTs as relabellings: the logical basis state each row holds at the end
+    /// (`final_map[p]`), so chunk states are put back in order once per pass.
+    final_map: Option<Vec<usize>>,
 }
+
+/// A GF(2)-linear relabelling of basis rows: row `p` holds the amplitude of logical basis
+/// state `f(p)`. A CNOT permutes amplitudes by `l -> l ^ (bit_c(l) << t)`, which is linear, so
+/// instead of moving rows it composes into `f`; one-qubit blocks then pair rows through `f`.
+#[derive(Clone)]
+struct Relabel {
+    /// `f(1 << k)` for every bit `k`.
+    col: Vec<usize>,
+    /// `f^{-1}(1 << k)`.
+    inv_col: Vec<usize>,
+}
+
+/// Rows `p` with `parity(p & row) == 0` hold the wire's `|0>` half; their partner is `p ^ mask`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Pairing {
+    row: usize,
+    mask: usize,
+}
+
+impl Pairing {
+    /// The plain layout: rows differing in `bit`.
+    fn bit(bit: usize) -> Self {
+        Pairing {
+            row: 1 << bit,
+            mask: 1 << bit,
+        }
+    }
+
+    /// `(|0> row, |1> row)` for every pair of an `n`-qubit state.
+    #[inline(always)]
+    fn pairs(self, n: usize) -> impl Iterator<Item = (usize, usize)> {
+        (0..1usize << n)
+            .filter(move |p| (p & self.row).count_ones() % 2 == 0)
+            .map(move |p| (p, p ^ self.mask))
+    }
+}
+
+/// Rows `a != b` of a row-major buffer with rows of `c`, both mutable.
+#[inline(always)]
+fn two_rows<T>(v: &mut [T], a: usize, b: usize, c: usize) -> (&mut [T], &mut [T]) {
+    if a < b {
+        let (x, y) = v.split_at_mut(b * c);
+        (&mut x[a * c..(a + 1) * c], &mut y[..c])
+    } else {
+        let (x, y) = v.split_at_mut(a * c);
+        (&mut y[..c], &mut x[b * c..(b + 1) * c])
+    }
+}
+
+/// Reorder the rows of `s`: to logical order (`row map[p] <- row p`) or back from it
+/// (`row p <- row map[p]`).
+fn permute_rows<T: Scalar>(s: &mut StateBatch<T>, map: &[usize], to_logical: bool) {
+    let c = s.batch;
+    for v in [&mut s.re, &mut s.im] {
+        let src = v.clone();
+        for (p, &l) in map.iter().enumerate() {
+            let (to, from) = if to_logical { (l, p) } else { (p, l) };
+            v[to * c..(to + 1) * c].copy_from_slice(&src[from * c..(from + 1) * c]);
+        }
+    }
+}
+
+fn apply_linear(cols: &[usize], p: usize) -> usize {
+    cols.iter()
+        .enumerate()
+        .filter(|(k, _)| p >> k & 1 == 1)
+        .fold(0, |a, (_, c)| a ^ c)
+}
+
+impl Relabel {
+    fn identity(n: usize) -> Self {
+        let col: Vec<usize> = (0..n).map(|k| 1 << k).collect();
+        Relabel {
+            inv_col: col.clone(),
+            col,
+        }
+    }
+
+    /// `f <- C f` for the CNOT `C` on bit positions `pc` (control) and `pt` (target).
+    fn cnot(&mut self, pc: usize, pt: usize) {
+        let c = |l: usize| l ^ ((l >> pc & 1) << pt);
+        for v in &mut self.col {
+            *v = c(*v);
+        }
+        let old = self.inv_col.clone();
+        for (k, v) in self.inv_col.iter_mut().enumerate() {
+            *v = apply_linear(&old, c(1 << k));
+        }
+    }
+
+    fn pairing(&self, bit: usize) -> Pairing {
+        let row = self
+            .col
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| *c >> bit & 1 == 1)
+            .fold(0, |a, (k, _)| a | 1 << k);
+        Pairing {
+            row,
+            mask: self.inv_col[bit],
+        }
+    }
+
+    fn table(&self) -> Vec<usize> {
+        (0..1usize << self.col.len())
+            .map(|p| apply_linear(&self.col, p))
+            .collect()
+    }
+}
+
+/// Up to this many qubits CNOTs are relabellings (the map is a `2^n` table).
+const RELABEL_MAX_QUBITS: usize = 16;
 
 /// `(sin x, cos x)` of every lane: `wide`'s SIMD polynomials in `f32` (the training
 /// precision; a libm call per lane cost a third of a full-QSAC update), libm in `f64`.
@@ -1128,12 +1255,27 @@ impl<T: Scalar> Plan<T> {
                 })
                 .collect()
         };
+        let n = fc.circ.n_qubits();
+        let relabel = std::env::var("QSAC_NO_RELABEL").is_err()
+            && n <= RELABEL_MAX_QUBITS
+            && fc.steps.iter().any(|s| matches!(s, Step::Cx { .. }))
+            && fc.steps.iter().all(|s| !matches!(s, Step::Op(_)));
+        let mut map = relabel.then(|| Relabel::identity(n));
         let mut steps = Vec::with_capacity(fc.steps.len());
         for st in &fc.steps {
             steps.push(match st {
-                Step::Cx { control, target } => PStep::Cx {
-                    control: *control,
-                    target: *target,
+                Step::Cx { control, target } => match &mut map {
+                    Some(f) => {
+                        f.cnot(
+                            kernels::drivers::bit_of(n, *control),
+                            kernels::drivers::bit_of(n, *target),
+                        );
+                        continue;
+                    }
+                    None => PStep::Cx {
+                        control: *control,
+                        target: *target,
+                    },
                 },
                 Step::Op(i) => PStep::Op(*i),
                 Step::Block(b) => {
@@ -1202,6 +1344,10 @@ impl<T: Scalar> Plan<T> {
                         factors,
                         us,
                         slots,
+                        pairing: {
+                            let bit = kernels::drivers::bit_of(n, b.wire);
+                            map.as_ref().map_or(Pairing::bit(bit), |f| f.pairing(bit))
+                        },
                     })
                 }
             });
@@ -1212,6 +1358,7 @@ impl<T: Scalar> Plan<T> {
             steps,
             keys,
             rotations,
+            final_map: map.map(|f| f.table()),
         }
     }
 }
@@ -1538,7 +1685,7 @@ fn map_chunks<R: Send>(
 /// compiled with the dispatched target features.
 struct ApplyPass<'a, T: Scalar, Co> {
     s: &'a mut StateBatch<T>,
-    wire: usize,
+    pairing: Pairing,
     m: [Co; 8],
 }
 
@@ -1547,27 +1694,10 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for ApplyPass<'_, T, Co> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let (n, c) = (self.s.n_qubits, self.s.batch);
-        let p = kernels::drivers::bit_of(n, self.wire);
-        let stride = c << p;
-        // Blocks of 2^(p+1) rows: the first half has the bit clear, the second set.
-        let it = self
-            .s
-            .re
-            .chunks_exact_mut(2 * stride)
-            .zip(self.s.im.chunks_exact_mut(2 * stride));
-        for (re, im) in it {
-            let (r0, r1) = re.split_at_mut(stride);
-            let (i0, i1) = im.split_at_mut(stride);
-            for j in 0..(stride / c) {
-                let rg = j * c..(j + 1) * c;
-                rot2(
-                    self.m,
-                    &mut r0[rg.clone()],
-                    &mut i0[rg.clone()],
-                    &mut r1[rg.clone()],
-                    &mut i1[rg],
-                );
-            }
+        for (a, b) in self.pairing.pairs(n) {
+            let (r0, r1) = two_rows(&mut self.s.re, a, b, c);
+            let (i0, i1) = two_rows(&mut self.s.im, a, b, c);
+            rot2(self.m, r0, i0, r1, i1);
         }
     }
 }
@@ -1576,7 +1706,7 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for ApplyPass<'_, T, Co> {
 struct BackPass<'a, T: Scalar, Co> {
     psi: &'a mut StateBatch<T>,
     lam: &'a mut StateBatch<T>,
-    wire: usize,
+    pairing: Pairing,
     d: [Co; 8],
     r: &'a mut [T],
 }
@@ -1586,39 +1716,12 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let (n, c) = (self.psi.n_qubits, self.psi.batch);
-        let p = kernels::drivers::bit_of(n, self.wire);
-        let stride = c << p;
-        let it = self
-            .psi
-            .re
-            .chunks_exact_mut(2 * stride)
-            .zip(self.psi.im.chunks_exact_mut(2 * stride))
-            .zip(self.lam.re.chunks_exact_mut(2 * stride))
-            .zip(self.lam.im.chunks_exact_mut(2 * stride));
-        for (((pr, pi), lr), li) in it {
-            let (pr0, pr1) = pr.split_at_mut(stride);
-            let (pi0, pi1) = pi.split_at_mut(stride);
-            let (lr0, lr1) = lr.split_at_mut(stride);
-            let (li0, li1) = li.split_at_mut(stride);
-            for j in 0..(stride / c) {
-                let rg = j * c..(j + 1) * c;
-                back2(
-                    self.d,
-                    [
-                        &mut pr0[rg.clone()],
-                        &mut pi0[rg.clone()],
-                        &mut pr1[rg.clone()],
-                        &mut pi1[rg.clone()],
-                    ],
-                    [
-                        &mut lr0[rg.clone()],
-                        &mut li0[rg.clone()],
-                        &mut lr1[rg.clone()],
-                        &mut li1[rg],
-                    ],
-                    self.r,
-                );
-            }
+        for (a, b) in self.pairing.pairs(n) {
+            let (pr0, pr1) = two_rows(&mut self.psi.re, a, b, c);
+            let (pi0, pi1) = two_rows(&mut self.psi.im, a, b, c);
+            let (lr0, lr1) = two_rows(&mut self.lam.re, a, b, c);
+            let (li0, li1) = two_rows(&mut self.lam.im, a, b, c);
+            back2(self.d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], self.r);
         }
     }
 }
@@ -1764,6 +1867,57 @@ mod tests {
         assert!(max_diff(&up(&v1.d_params), &v0.d_params) < 1e-3);
         assert!(max_diff(&up(&v1.d_inputs), &v0.d_inputs) < 1e-4);
         assert!(max_diff(&up(&v1.z), &v0.z) < 1e-5);
+    }
+
+    #[test]
+    fn cnots_as_relabellings_match_the_per_gate_path() {
+        // Only one-qubit gates and CNOTs: the plan relabels rows instead of swapping them.
+        let mut rng = ChaCha8Rng::seed_from_u64(73);
+        let one_q: Vec<Gate> = Gate::ALL.into_iter().filter(|g| g.arity() == 1).collect();
+        for (n, n_ops, batch) in [(2, 30, 3), (3, 60, 5), (5, 120, 17), (7, 150, 9)] {
+            let mut circ = Circuit::new(n).unwrap();
+            circ.reserve_params(4);
+            circ.reserve_inputs(3);
+            for _ in 0..n_ops {
+                if rng.random_range(0..3) == 0 {
+                    let c = rng.random_range(0..n);
+                    let t = (c + rng.random_range(1..n)) % n;
+                    circ.push(Gate::Cx, &[c, t], &[]).unwrap();
+                    continue;
+                }
+                let g = one_q[rng.random_range(0..one_q.len())];
+                let a: Vec<Angle> = (0..g.n_angles())
+                    .map(|_| match rng.random_range(0..3) {
+                        0 => Angle::Const(rng.random_range(-3.0..3.0)),
+                        1 => Angle::Param(rng.random_range(0..4)),
+                        _ => Angle::Input(rng.random_range(0..3)),
+                    })
+                    .collect();
+                circ.push(g, &[rng.random_range(0..n)], &a).unwrap();
+            }
+            let fc = FusedCircuit::new(&circ);
+            let plan = Plan::new(&fc, &[0.0f64; 4]);
+            assert!(plan.final_map.is_some(), "n={n}: relabelling in use");
+            let params = vals(&mut rng, 4);
+            let inputs = vals(&mut rng, batch * 3);
+            let g = vals(&mut rng, batch * n);
+            let want =
+                simulate::forward_unfused(&circ, &params, &inputs, batch, Parallelism::Serial)
+                    .unwrap();
+            let got = fc
+                .forward(&params, &inputs, batch, Parallelism::Serial)
+                .unwrap();
+            assert!(got.max_abs_diff(&want) < 1e-12, "n={n}");
+            let v0 =
+                adjoint::vjp_z_unfused(&circ, &params, &inputs, batch, &g, Parallelism::Serial)
+                    .unwrap();
+            let v1 = fc
+                .vjp_z(&params, &inputs, batch, &g, Parallelism::Serial)
+                .unwrap();
+            assert!(max_diff(&v1.z, &v0.z) < 1e-12);
+            assert!(max_diff(&v1.d_params, &v0.d_params) < 1e-10, "n={n}");
+            assert!(max_diff(&v1.d_inputs, &v0.d_inputs) < 1e-10, "n={n}");
+        }
     }
 
     #[test]
