@@ -154,10 +154,56 @@ fn rot2<T: Scalar, Co: Coef<T>>(
     let n = ar.len();
     let (ai, cr, ci) = (&mut ai[..n], &mut cr[..n], &mut ci[..n]);
     let m = m.map(|c| c.fit(n));
-    for b in 0..n {
+    // Blocks of `W` samples through fixed-size arrays: straight-line code that vectorises
+    // without the runtime alias checks and epilogues a plain loop over 12 streams gets
+    // (those cost about 40 ns per call, measured, as much as 128 samples of arithmetic).
+    const W: usize = 8;
+    let full = n / W * W;
+    for o in (0..full).step_by(W) {
+        let ld = |v: &[T]| -> [T; W] { v[o..o + W].try_into().expect("W samples") };
+        let (xr, xi, yr, yi) = (ld(ar), ld(ai), ld(cr), ld(ci));
+        let [m0r, m0i, m1r, m1i] = [
+            m[0].block::<W>(o),
+            m[1].block::<W>(o),
+            m[2].block::<W>(o),
+            m[3].block::<W>(o),
+        ];
+        let [m2r, m2i, m3r, m3i] = [
+            m[4].block::<W>(o),
+            m[5].block::<W>(o),
+            m[6].block::<W>(o),
+            m[7].block::<W>(o),
+        ];
+        let mut out = [[T::zero(); W]; 4];
+        for l in 0..W {
+            out[0][l] = fma(
+                m0r[l],
+                xr[l],
+                fma(-m0i[l], xi[l], fma(m1r[l], yr[l], -(m1i[l] * yi[l]))),
+            );
+            out[1][l] = fma(
+                m0r[l],
+                xi[l],
+                fma(m0i[l], xr[l], fma(m1r[l], yi[l], m1i[l] * yr[l])),
+            );
+            out[2][l] = fma(
+                m2r[l],
+                xr[l],
+                fma(-m2i[l], xi[l], fma(m3r[l], yr[l], -(m3i[l] * yi[l]))),
+            );
+            out[3][l] = fma(
+                m2r[l],
+                xi[l],
+                fma(m2i[l], xr[l], fma(m3r[l], yi[l], m3i[l] * yr[l])),
+            );
+        }
+        ar[o..o + W].copy_from_slice(&out[0]);
+        ai[o..o + W].copy_from_slice(&out[1]);
+        cr[o..o + W].copy_from_slice(&out[2]);
+        ci[o..o + W].copy_from_slice(&out[3]);
+    }
+    for b in full..n {
         let (xr, xi, yr, yi) = (ar[b], ai[b], cr[b], ci[b]);
-        // Element by element: `m.map(..)` here is left as a call per sample when the
-        // caller is large, which stops vectorisation (measured: 8x slower).
         let [m0r, m0i, m1r, m1i] = [m[0].at(b), m[1].at(b), m[2].at(b), m[3].at(b)];
         let [m2r, m2i, m3r, m3i] = [m[4].at(b), m[5].at(b), m[6].at(b), m[7].at(b)];
         ar[b] = fma(m0r, xr, fma(-m0i, xi, fma(m1r, yr, -(m1i * yi))));
@@ -1061,7 +1107,6 @@ enum Src<T> {
 
 /// A fused block with its shared matrices evaluated for one parameter vector.
 struct BlockPlan<T> {
-    wire: usize,
     /// The whole block when no constituent reads an input.
     shared: Option<[T; 8]>,
     /// Factors in application order (consecutive shared constituents pre-multiplied).
@@ -1339,7 +1384,6 @@ impl<T: Scalar> Plan<T> {
                         None
                     };
                     PStep::Block(BlockPlan {
-                        wire: b.wire,
                         shared,
                         factors,
                         us,

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -35,12 +35,20 @@ pub struct ReproduceArgs {
     /// Worker threads (default: all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// SAC minibatch size (default: the config's `sac.batch_size`; the paper's reference
+    /// code used 32).
+    #[arg(long)]
+    pub batch_size: Option<usize>,
     #[arg(long)]
     pub quiet: bool,
 }
 
 pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
-    let config = load_config(&args.config)?;
+    let mut config = load_config(&args.config)?;
+    if let Some(b) = args.batch_size {
+        config.sac.batch_size = b;
+        config.sac.validate().context("--batch-size")?;
+    }
     let episodes = args.episodes.unwrap_or(config.train.episodes);
     if args.runs == 0 || episodes == 0 || args.eval_episodes == 0 {
         bail!("--runs, --episodes and --eval-episodes must be at least 1");

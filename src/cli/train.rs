@@ -32,6 +32,10 @@ pub struct TrainArgs {
     /// Checkpoint every this many episodes (default: the config's `train.checkpoint_every`).
     #[arg(long)]
     pub checkpoint_every: Option<usize>,
+    /// SAC minibatch size (default: the config's `sac.batch_size`; the paper's reference
+    /// code used 32).
+    #[arg(long, conflicts_with = "resume")]
+    pub batch_size: Option<usize>,
     /// Episodes of the deterministic benchmark behind the solved test.
     #[arg(long, default_value_t = REFERENCE_EPISODES)]
     pub benchmark_episodes: usize,
@@ -64,6 +68,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             let mut c = load_config(&args.config)?;
             if let Some(s) = args.seed {
                 c.train.seed = s;
+            }
+            if let Some(b) = args.batch_size {
+                c.sac.batch_size = b;
+                c.sac.validate().context("--batch-size")?;
             }
             let out = args
                 .out

@@ -13,6 +13,8 @@ pub trait Coef<T>: Copy + Send + Sync {
     fn at(self, b: usize) -> T;
     /// Restrict to `n` samples (lets the optimiser drop bounds checks).
     fn fit(self, n: usize) -> Self;
+    /// Samples `o .. o + W` as an array (a vector register's worth of work).
+    fn block<const W: usize>(self, o: usize) -> [T; W];
 }
 
 /// The same coefficient for every sample.
@@ -32,6 +34,10 @@ impl<T: Scalar> Coef<T> for Shared<T> {
     fn fit(self, _n: usize) -> Self {
         self
     }
+    #[inline(always)]
+    fn block<const W: usize>(self, _o: usize) -> [T; W] {
+        [self.0; W]
+    }
 }
 
 impl<T: Scalar> Coef<T> for Lane<'_, T> {
@@ -42,6 +48,10 @@ impl<T: Scalar> Coef<T> for Lane<'_, T> {
     #[inline(always)]
     fn fit(self, n: usize) -> Self {
         Lane(&self.0[..n])
+    }
+    #[inline(always)]
+    fn block<const W: usize>(self, o: usize) -> [T; W] {
+        self.0[o..o + W].try_into().expect("W samples")
     }
 }
 

@@ -242,6 +242,13 @@ where
     }
 }
 
+impl SacConfig {
+    /// The range checks `Sac::new` applies (an error names the field).
+    pub fn validate(&self) -> Result<(), SacError> {
+        validate(self)
+    }
+}
+
 fn validate(c: &SacConfig) -> Result<(), SacError> {
     let bad = |field, value: String, reason| {
         Err(SacError::InvalidConfig {
