@@ -30,6 +30,8 @@ enum Command {
     Eval(cli::eval::EvalArgs),
     /// Independent runs in parallel, learning curve, return distribution and summary.
     Reproduce(cli::reproduce::ReproduceArgs),
+    /// Finished reproduce directories on shared figures (learning curves, return distributions).
+    Compare(cli::compare::CompareArgs),
     /// The paper's two configuration tables: our parameter counts next to the paper's.
     Models(cli::models::ModelsArgs),
 }
@@ -45,6 +47,7 @@ fn main() {
         Command::Train(args) => cli::train::run(args),
         Command::Eval(args) => cli::eval::run(args),
         Command::Reproduce(args) => cli::reproduce::run(args),
+        Command::Compare(args) => cli::compare::run(args),
         Command::Models(args) => cli::models::run(args),
     };
     if let Err(err) = result {

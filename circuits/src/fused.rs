@@ -751,7 +751,12 @@ impl FusedCircuit {
     }
 
     /// Run one chunk forward from `|0..0>` (`s.batch` = chunk size, `cin` chunk inputs).
-    fn forward_chunk<T: Scalar>(&self, plan: &Plan<T>, cache: &KeyCache<T>, s: &mut StateBatch<T>) {
+    fn forward_chunk<T: Scalar>(
+        &self,
+        plan: &Plan<T>,
+        cache: &mut KeyCache<T>,
+        s: &mut StateBatch<T>,
+    ) {
         let c = s.batch;
         s.re.fill(T::zero());
         s.im.fill(T::zero());
@@ -767,6 +772,7 @@ impl FusedCircuit {
                         m: e.map(Shared),
                     }),
                     None => {
+                        cache.load(plan, bp);
                         bp.matrix_lanes(cache, &mut m, &mut tmp, c);
                         let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
                         pulp::Arch::new().dispatch(ApplyPass {
@@ -809,8 +815,8 @@ impl FusedCircuit {
     ) -> StateBatch<T> {
         let mut s = StateBatch::zeros(self.circ.n_qubits(), c);
         let chunk = self.chunk_inputs(inputs, batch, ci * c, c);
-        let cache = KeyCache::new(plan, chunk, self.circ.n_inputs(), c);
-        self.forward_chunk(plan, &cache, &mut s);
+        let mut cache = KeyCache::new(chunk, self.circ.n_inputs(), c);
+        self.forward_chunk(plan, &mut cache, &mut s);
         s
     }
 
@@ -958,19 +964,19 @@ impl FusedCircuit {
         let run = |ci: usize, kept: Option<StateBatch<T>>| {
             let b0 = ci * c;
             let valid = c.min(batch - b0);
-            let cache = KeyCache::new(&plan, self.chunk_inputs(inputs, batch, b0, c), ni, c);
+            let mut cache = KeyCache::new(self.chunk_inputs(inputs, batch, b0, c), ni, c);
             let mut cg = vec![T::zero(); c * n];
             cg[..valid * n].copy_from_slice(&g[b0 * n..(b0 + valid) * n]);
             let psi = kept.unwrap_or_else(|| {
                 let mut psi = StateBatch::zeros(n, c);
-                self.forward_chunk(&plan, &cache, &mut psi);
+                self.forward_chunk(&plan, &mut cache, &mut psi);
                 psi
             });
             let mut dp = vec![T::zero(); np];
             let mut di = vec![T::zero(); c * ni];
             let z = observable::expect_z(&psi);
             let lam = observable::apply_weighted_z(&psi, &cg);
-            self.backward_chunk(&plan, &cache, psi, lam, &mut dp, &mut di);
+            self.backward_chunk(&plan, &mut cache, psi, lam, &mut dp, &mut di);
             (z, dp, di)
         };
         let items: Vec<Option<StateBatch<T>>> = match states {
@@ -1001,7 +1007,7 @@ impl FusedCircuit {
     fn backward_chunk<T: Scalar>(
         &self,
         plan: &Plan<T>,
-        cache: &KeyCache<T>,
+        cache: &mut KeyCache<T>,
         mut psi: StateBatch<T>,
         mut lam: StateBatch<T>,
         dp: &mut [T],
@@ -1022,6 +1028,7 @@ impl FusedCircuit {
             match step {
                 PStep::Block(bp) => {
                     r.fill(T::zero());
+                    cache.load(plan, bp);
                     match bp.shared {
                         Some(e) => {
                             let dg = dagger8(e);
@@ -1410,6 +1417,11 @@ impl<T: Scalar> Plan<T> {
 /// Per-chunk lanes of every key (and of its generators where they depend on the angle).
 struct KeyCache<T> {
     cin: Vec<T>,
+    ni: usize,
+    c: usize,
+    /// The keys of the block last loaded, with their lanes (`u`) and generator lanes (`g`):
+    /// only one block's keys are held at a time, so memory does not grow with depth.
+    ids: Vec<usize>,
     u: Vec<Vec<T>>,
     g: Vec<Vec<Vec<T>>>,
 }
@@ -1432,68 +1444,108 @@ impl<T: Scalar> LMRef<'_, T> {
 }
 
 impl<T: Scalar> KeyCache<T> {
-    fn new(plan: &Plan<T>, cin: Vec<T>, ni: usize, c: usize) -> Self {
-        let mut u = Vec::with_capacity(plan.keys.len());
-        let mut g = Vec::with_capacity(plan.keys.len());
-        for (id, (gate, a)) in plan.keys.iter().enumerate() {
-            let mut lu = vec![T::zero(); 8 * c];
-            if let (Some((cc, gm)), [Angle::Input(i)]) = (plan.rotations[id], a.as_slice()) {
-                // U = cos(cθ) I - i sin(cθ) G, entry by entry (re, im interleaved).
-                let th: Vec<T> = (0..c).map(|b| cc * cin[b * ni + i]).collect();
-                let (sn, cs) = sin_cos_lanes(&th);
-                for e in 0..4 {
-                    let diag = if e == 0 || e == 3 {
-                        T::one()
-                    } else {
-                        T::zero()
-                    };
-                    let (re, im) = (&mut lu[2 * e * c..(2 * e + 2) * c]).split_at_mut(c);
-                    for b in 0..c {
-                        re[b] = diag * cs[b] + sn[b] * gm[2 * e + 1];
-                        im[b] = -sn[b] * gm[2 * e];
-                    }
-                }
-                u.push(lu);
-                g.push(Vec::new());
-                continue;
-            }
-            let mut lg: Vec<Vec<T>> = if *gate == Gate::U3 {
-                vec![vec![T::zero(); 8 * c]; a.len()]
-            } else {
-                Vec::new()
-            };
-            for b in 0..c {
-                let ang: Vec<f64> = a
-                    .iter()
-                    .map(|x| match *x {
-                        Angle::Const(v) => v,
-                        Angle::Param(p) => plan.params[p].to_f64(),
-                        Angle::Input(i) => cin[b * ni + i].to_f64(),
-                    })
-                    .collect();
-                let m: [T; 8] = entries(&gate.matrix(&ang));
-                for e in 0..8 {
-                    lu[e * c + b] = m[e];
-                }
-                for (k, lane) in lg.iter_mut().enumerate() {
-                    let (cc, gm) = gate.generator(&ang, k);
-                    let ge: [T; 8] = entries(&gm.scale(num_complex::Complex64::new(cc, 0.0)));
-                    for e in 0..8 {
-                        lane[e * c + b] = ge[e];
-                    }
-                }
-            }
-            u.push(lu);
-            g.push(lg);
+    fn new(cin: Vec<T>, ni: usize, c: usize) -> Self {
+        KeyCache {
+            cin,
+            ni,
+            c,
+            ids: Vec::new(),
+            u: Vec::new(),
+            g: Vec::new(),
         }
-        KeyCache { cin, u, g }
+    }
+
+    /// Evaluate the lanes of every key `bp` reads (a no-op when they are loaded already).
+    fn load(&mut self, plan: &Plan<T>, bp: &BlockPlan<T>) {
+        let srcs = bp
+            .factors
+            .iter()
+            .chain(&bp.us)
+            .chain(bp.slots.iter().map(|s| &s.1));
+        let mut wanted = Vec::new();
+        for src in srcs {
+            if let Src::Key(id) | Src::KeyGen(id, _) = *src
+                && !wanted.contains(&id)
+            {
+                wanted.push(id);
+            }
+        }
+        if wanted.is_empty() || wanted == self.ids {
+            return;
+        }
+        self.u.resize_with(wanted.len(), Vec::new);
+        self.g.resize_with(wanted.len(), Vec::new);
+        for (slot, &id) in wanted.iter().enumerate() {
+            self.key_lanes(plan, id, slot);
+        }
+        self.ids = wanted;
+    }
+
+    /// Key `id`'s lanes into `u[slot]` (and its generators' into `g[slot]` for u3).
+    fn key_lanes(&mut self, plan: &Plan<T>, id: usize, slot: usize) {
+        let (c, ni, cin) = (self.c, self.ni, &self.cin);
+        let (gate, a) = &plan.keys[id];
+        let lu = &mut self.u[slot];
+        lu.clear();
+        lu.resize(8 * c, T::zero());
+        let lg = &mut self.g[slot];
+        lg.clear();
+        if let (Some((cc, gm)), [Angle::Input(i)]) = (plan.rotations[id], a.as_slice()) {
+            // U = cos(cθ) I - i sin(cθ) G, entry by entry (re, im interleaved).
+            let th: Vec<T> = (0..c).map(|b| cc * cin[b * ni + i]).collect();
+            let (sn, cs) = sin_cos_lanes(&th);
+            for e in 0..4 {
+                let diag = if e == 0 || e == 3 {
+                    T::one()
+                } else {
+                    T::zero()
+                };
+                let (re, im) = (&mut lu[2 * e * c..(2 * e + 2) * c]).split_at_mut(c);
+                for b in 0..c {
+                    re[b] = diag * cs[b] + sn[b] * gm[2 * e + 1];
+                    im[b] = -sn[b] * gm[2 * e];
+                }
+            }
+            return;
+        }
+        if *gate == Gate::U3 {
+            lg.resize(a.len(), vec![T::zero(); 8 * c]);
+        }
+        for b in 0..c {
+            let ang: Vec<f64> = a
+                .iter()
+                .map(|x| match *x {
+                    Angle::Const(v) => v,
+                    Angle::Param(p) => plan.params[p].to_f64(),
+                    Angle::Input(i) => cin[b * ni + i].to_f64(),
+                })
+                .collect();
+            let m: [T; 8] = entries(&gate.matrix(&ang));
+            for e in 0..8 {
+                lu[e * c + b] = m[e];
+            }
+            for (k, lane) in lg.iter_mut().enumerate() {
+                let (cc, gm) = gate.generator(&ang, k);
+                let ge: [T; 8] = entries(&gm.scale(num_complex::Complex64::new(cc, 0.0)));
+                for e in 0..8 {
+                    lane[e * c + b] = ge[e];
+                }
+            }
+        }
+    }
+
+    fn slot(&self, id: usize) -> usize {
+        self.ids
+            .iter()
+            .position(|&k| k == id)
+            .expect("the block's keys were loaded")
     }
 
     fn get(&self, s: &Src<T>) -> LMRef<'_, T> {
         match *s {
             Src::Shared(e) => LMRef::S(e),
-            Src::Key(id) => LMRef::L(&self.u[id]),
-            Src::KeyGen(id, k) => LMRef::L(&self.g[id][k]),
+            Src::Key(id) => LMRef::L(&self.u[self.slot(id)]),
+            Src::KeyGen(id, k) => LMRef::L(&self.g[self.slot(id)][k]),
         }
     }
 }

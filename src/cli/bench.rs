@@ -178,6 +178,14 @@ pub struct GradientsArgs {
     /// Use rayon threads across batch chunks (default: one thread).
     #[arg(long)]
     pub threads: bool,
+    /// Give every encoding gate its own input column, as a hybrid layer with trainable input
+    /// scaling does (`w_r ⊙ x` per upload round): `layers x qubits` inputs.
+    #[arg(long)]
+    pub distinct_inputs: bool,
+    /// Measure the process's peak resident memory over ONE gradient call instead of timing
+    /// (Linux: `/proc/self/status` VmHWM minus the resident size just before the call).
+    #[arg(long)]
+    pub memory: bool,
     /// Print one JSON object instead of a line.
     #[arg(long)]
     pub json: bool,
@@ -196,6 +204,23 @@ struct Report {
     repeats: usize,
     forward_ms: f64,
     gradient_ms: f64,
+    /// With `--memory`: peak resident bytes the gradient call added (KiB).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    peak_extra_kib: Option<u64>,
+}
+
+/// `VmRSS` and `VmHWM` of this process in KiB.
+fn resident_kib() -> anyhow::Result<(u64, u64)> {
+    let status = std::fs::read_to_string("/proc/self/status")
+        .context("reading /proc/self/status (--memory needs Linux)")?;
+    let field = |name: &str| -> anyhow::Result<u64> {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+            .with_context(|| format!("no {name} in /proc/self/status"))
+    };
+    Ok((field("VmRSS:")?, field("VmHWM:")?))
 }
 
 fn median_ms(repeats: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyhow::Result<f64> {
@@ -210,7 +235,12 @@ fn median_ms(repeats: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyho
     Ok(v[v.len() / 2])
 }
 
-fn measure<T: Scalar>(a: &GradientsArgs, circ: &Circuit) -> anyhow::Result<(f64, f64)> {
+/// `(forward_ms, gradient_ms, peak_extra_kib)`: medians, or with `--memory` one call each
+/// and the resident memory the gradient call added.
+fn measure<T: Scalar>(
+    a: &GradientsArgs,
+    circ: &Circuit,
+) -> anyhow::Result<(f64, f64, Option<u64>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut v = |n: usize| -> Vec<T> {
         (0..n)
@@ -229,11 +259,11 @@ fn measure<T: Scalar>(a: &GradientsArgs, circ: &Circuit) -> anyhow::Result<(f64,
     };
     let obs = Observable::sum_z(circ.n_qubits());
     let fused = std::sync::Arc::new(qsac_circuits::fused::FusedCircuit::new(circ));
-    let forward = median_ms(a.repeats, || {
+    let forward_once = || -> anyhow::Result<()> {
         std::hint::black_box(simulate::z_expectations(circ, &p, &x, a.batch, par)?);
         Ok(())
-    })?;
-    let gradient = median_ms(a.repeats, || {
+    };
+    let gradient_once = || -> anyhow::Result<()> {
         match a.method {
             Method::Tape => {
                 // The hybrid layers' path: the circuit as one fused node on the tape, the
@@ -269,8 +299,22 @@ fn measure<T: Scalar>(a: &GradientsArgs, circ: &Circuit) -> anyhow::Result<(f64,
             }
         }
         Ok(())
-    })?;
-    Ok((forward, gradient))
+    };
+    if a.memory {
+        // Nothing has run yet, so the high-water mark starts at the resident size now.
+        let (before, _) = resident_kib()?;
+        let t = Instant::now();
+        gradient_once()?;
+        let gradient = t.elapsed().as_secs_f64() * 1e3;
+        let (_, peak) = resident_kib()?;
+        let t = Instant::now();
+        forward_once()?;
+        let forward = t.elapsed().as_secs_f64() * 1e3;
+        return Ok((forward, gradient, Some(peak.saturating_sub(before))));
+    }
+    let forward = median_ms(a.repeats, forward_once)?;
+    let gradient = median_ms(a.repeats, gradient_once)?;
+    Ok((forward, gradient, None))
 }
 
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
@@ -290,8 +334,11 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     if a.repeats == 0 {
         bail!("--repeats must be at least 1");
     }
-    let circ = templates::reuploading(a.qubits, a.layers);
-    let (forward_ms, gradient_ms) = match a.precision {
+    let mut circ = templates::reuploading(a.qubits, a.layers);
+    if a.distinct_inputs {
+        circ = crate::models::model::split_rounds(&circ, a.qubits)?.0;
+    }
+    let (forward_ms, gradient_ms, peak_extra_kib) = match a.precision {
         Precision::F32 => measure::<f32>(&a, &circ),
         Precision::F64 => measure::<f64>(&a, &circ),
     }
@@ -311,6 +358,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         repeats: a.repeats,
         forward_ms,
         gradient_ms,
+        peak_extra_kib,
     };
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
@@ -328,6 +376,9 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             r.gradient_ms,
             r.gradient_ms / r.forward_ms
         );
+        if let Some(k) = r.peak_extra_kib {
+            println!("peak resident memory added by the gradient call: {k} KiB (one call)");
+        }
     }
     Ok(())
 }

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod benchmark;
 pub mod circuit;
+pub mod compare;
 pub mod eval;
 pub mod models;
 pub mod reproduce;

@@ -5,13 +5,15 @@
 //!   standard deviation band, the deterministic benchmark's mean as a line (`fig:hybridplot`);
 //! - `return_distribution.png`: returns of the trained deterministic policies against the
 //!   benchmark's on the same episodes (`fig:qsac_distr`);
-//! - `summary.json`: each run's outcome (solved episode or `null`), the benchmark reference.
+//! - `summary.json`: each run's outcome (solved episode or `null`), the benchmark reference;
+//! - `eval_returns.json`: the trained policies' evaluation returns (for `qsac compare`).
 
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::experiments::compare::{EVAL_RETURNS, EvalReturns};
 use crate::experiments::plots::{curve_over_runs, learning_curve, return_distribution};
 use crate::experiments::reference::{BenchmarkReference, REFERENCE_EPISODES, benchmark_reference};
 use crate::experiments::run::{
@@ -117,6 +119,14 @@ pub fn reproduce(
         failed += r.failed;
         trained.extend(r.episodes.iter().map(|e| e.ret));
     }
+    let eval = EvalReturns {
+        config: config.name.clone(),
+        episodes_per_run: opts.eval_episodes,
+        seed: 0,
+        returns: trained.clone(),
+    };
+    let text = serde_json::to_string(&eval).expect("serialisable");
+    write_atomic(&out.join(EVAL_RETURNS), text.as_bytes())?;
     let policy = IkPolicy::new(&config.env, DEFAULT_C1, DEFAULT_C2)?;
     let bench = run_benchmark(&config.env, &policy, opts.eval_episodes, 0, &|_| {})?;
     let bench_returns: Vec<f64> = bench.episodes.iter().map(|e| e.ret).collect();

@@ -136,7 +136,10 @@ fn reuploading_circuit(
 }
 
 /// Give the `r`-th use of feature `i` its own input column `r * m + i`; returns the rounds.
-fn split_rounds(c: &Circuit, m: usize) -> Result<(Circuit, usize), qsac_circuits::CircuitError> {
+pub fn split_rounds(
+    c: &Circuit,
+    m: usize,
+) -> Result<(Circuit, usize), qsac_circuits::CircuitError> {
     let mut uses = vec![0usize; m];
     let mut out = Circuit::new(c.n_qubits())?;
     out.reserve_params(c.n_params());

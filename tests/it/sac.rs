@@ -328,6 +328,30 @@ fn table_examples_quick_mode_runs_the_classical_columns() {
     }
     // Parameters with biases, actor + 4 critics: 149 + 4 (8*64+64 + 64*64+64 + 64+1).
     assert_eq!(rows[0].num_params, 149 + 4 * (576 + 4160 + 65));
+    // Two reproduced columns on shared figures; the evaluation returns come from the
+    // eval_returns.json reproduce wrote (2 runs x 4 episodes).
+    let out = dir.join("compare");
+    let s = qsac::experiments::compare::compare(&[dir.join("sac"), dir.join("sac_270k")], &out, 4)
+        .unwrap();
+    let got: Vec<(&str, usize, usize, usize)> = s
+        .configs
+        .iter()
+        .map(|c| (c.config.as_str(), c.runs, c.episodes, c.eval_episodes))
+        .collect();
+    assert_eq!(got, [("sac", 2, 3, 8), ("sac_270k", 2, 3, 8)]);
+    for f in [
+        "learning_curves.png",
+        "learning_curves.svg",
+        "return_distribution.png",
+        "compare.json",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let err = qsac::experiments::compare::compare(&[dir.clone()], &out, 4).unwrap_err();
+    assert!(
+        err.to_string().contains("not a reproduce directory"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
