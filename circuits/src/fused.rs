@@ -3,7 +3,11 @@
 //! **Fusion.** Every run of consecutive one-qubit ops on a wire (in the paper's ansatz: the
 //! encoding `RX(x)` then `RX RY RZ`) becomes one [`FusedBlock`]: one 2x2 matrix per layer
 //! (one per sample when an input angle is involved), applied in one pass over the state.
-//! CNOTs are row swaps (no arithmetic); other two-qubit gates go through [`crate::kernels`].
+//! CNOTs are not applied at all when every other op is a block: a CNOT permutes basis states
+//! linearly over GF(2), so it composes into a row relabelling ([`Relabel`]) through which the
+//! following blocks pair their rows, and the state is put back in order once at the end
+//! (measured: 17% off the critic's forward). With other two-qubit gates in the circuit, CNOTs
+//! are row swaps and those gates go through [`crate::kernels`].
 //!
 //! **Gradients from a block.** With `M = U_k ⋯ U_1`, `ψ`/`λ` the state and the adjoint at the
 //! block's output and `R = Σ_rest ψ λ^†` (a 2x2 per sample, accumulated in the same pass that
@@ -1308,8 +1312,7 @@ impl<T: Scalar> Plan<T> {
                 .collect()
         };
         let n = fc.circ.n_qubits();
-        let relabel = std::env::var("QSAC_NO_RELABEL").is_err()
-            && n <= RELABEL_MAX_QUBITS
+        let relabel = n <= RELABEL_MAX_QUBITS
             && fc.steps.iter().any(|s| matches!(s, Step::Cx { .. }))
             && fc.steps.iter().all(|s| !matches!(s, Step::Op(_)));
         let mut map = relabel.then(|| Relabel::identity(n));

@@ -8,6 +8,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::experiments::load_config;
+use crate::experiments::plots::{curve_over_runs, learning_curve};
 use crate::experiments::reference::{REFERENCE_EPISODES, benchmark_reference};
 use crate::experiments::run::{ArmTrainer, CHECKPOINT, train_to_dir};
 use crate::rl::train::read_checkpoint_policy;
@@ -149,6 +150,20 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             None => "not (yet)".into(),
         }
     );
-    println!("log, checkpoint and summary in {}", out.display());
+    // The run's learning curve (20-episode average) against the benchmark's mean.
+    let (_, _, log) = read_checkpoint_policy(&out.join(CHECKPOINT))?;
+    let returns: Vec<f64> = log.iter().map(|e| e.ret).collect();
+    let curve = curve_over_runs(&outcome.name, &[returns], 20);
+    learning_curve(
+        &out.join("learning_curve"),
+        &format!("{} (seed {})", outcome.name, outcome.seed),
+        &[curve],
+        reference.mu,
+    )
+    .context("writing the learning curve")?;
+    println!(
+        "log, checkpoint, summary and learning_curve.png/.svg in {}",
+        out.display()
+    );
     Ok(())
 }

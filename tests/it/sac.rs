@@ -449,6 +449,7 @@ fn train_then_eval_cli_writes_log_checkpoint_table_and_histogram() {
         "episode,steps,return,reached,wall_s,critic_loss,actor_loss"
     );
     assert_eq!(lines.len(), 3);
+    assert!(dir.join("learning_curve.png").exists());
     let ckpt = dir.join("checkpoint.qsac");
     let table = run(&[
         "eval",
