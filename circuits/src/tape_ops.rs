@@ -860,9 +860,10 @@ mod tests {
 /// `batch x n_inputs` tensor of per-sample angles (`Input(i)` reads column `i`).
 ///
 /// When a gradient will flow, the node keeps the final states of its forward pass (one state,
-/// whatever the depth) and backward runs one fused adjoint sweep from them
-/// ([`FusedCircuit::vjp_z_from`]); otherwise it keeps nothing. It returns `Σ_{b,q} g_{b,q} ∂<Z_q>_b/∂θ_k` to the angle row and
-/// `Σ_q g_{b,q} ∂<Z_q>_b/∂x_{b,i}` to the inputs. The one-node-per-gate path ([`circuit`] then
+/// whatever the depth, so that backward does not simulate the circuit again) and backward runs one fused adjoint sweep from them
+/// ([`FusedCircuit::vjp_z_from`]); otherwise it keeps nothing. It returns
+/// `Σ_{b,q} g_{b,q} ∂<Z_q>_b/∂θ_k` to the angle row and `Σ_q g_{b,q} ∂<Z_q>_b/∂x_{b,i}` to the
+/// inputs. The one-node-per-gate path ([`circuit`] then
 /// [`expect_z`]) is the reference it is tested against.
 pub fn fused_expect_z<T: Scalar>(
     tape: &mut Tape<T>,
