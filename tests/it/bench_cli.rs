@@ -1,6 +1,6 @@
-//! `qsac bench gradients` end to end: the JSON keys and their meaning, every method that is
-//! (tape, adjoint, parameter-shift, finite-diff), and the clear errors (bad sizes: exit
-//! status 2).
+//! `qsac bench gradients` and `qsac bench update` end to end: the JSON keys and their meaning,
+//! every method that is (tape, adjoint, parameter-shift, finite-diff), the memory mode, and the
+//! clear errors (bad sizes: exit status 2).
 
 use std::process::{Command, Output};
 
@@ -57,4 +57,67 @@ fn bench_gradients_errors_are_clear() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--qubits"));
     let out = qsac(&["bench", "gradients", "--batch", "0"]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn bench_gradients_memory_and_distinct_inputs() {
+    let out = qsac(&[
+        "bench",
+        "gradients",
+        "--qubits",
+        "3",
+        "--layers",
+        "4",
+        "--batch",
+        "8",
+        "--method",
+        "tape",
+        "--distinct-inputs",
+        "--memory",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // One input column per qubit and upload round.
+    assert_eq!(v["inputs"], 3 * 4);
+    assert!(v["peak_extra_kib"].as_u64().is_some(), "{v}");
+}
+
+#[test]
+fn bench_update_times_a_config_and_rejects_bad_sizes() {
+    let config = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/sac.toml");
+    let config = config.to_str().unwrap();
+    let out = qsac(&[
+        "bench",
+        "update",
+        "--config",
+        config,
+        "--batch",
+        "8",
+        "--repeats",
+        "1",
+        "--threads",
+        "1",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["config"], "sac");
+    assert_eq!(v["batch"], 8);
+    assert_eq!(v["threads"], 1);
+    assert!(v["update_ms"].as_f64().unwrap() > 0.0);
+    let out = qsac(&["bench", "update", "--config", config, "--batch", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--batch"));
+    let out = qsac(&["bench", "update", "--config", "no/such.toml"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such.toml"));
 }
