@@ -9,8 +9,8 @@
 //! (e) phi_targ_i <- rho phi_targ_i + (1 - rho) phi_i
 //! ```
 //!
-//! Matrix products of at least `MatmulPar::AUTO_THRESHOLD` multiply-adds (the 256-wide critics
-//! of `sac_270k`) use rayon's pool: `RAYON_NUM_THREADS=1` keeps an update on one thread.
+//! The tapes keep matrix products on one thread (`MatmulPar::Seq`): with rayon across two
+//! cores, `sac_270k` trained slower (measured: 128 against 151 learning steps/s).
 //!
 //! (c) uses the critics updated in (b); the gradient of (c) flows through the critics into the
 //! action, with the critics' parameters frozen on that tape. `alpha` is the value at the start
@@ -18,7 +18,6 @@
 //! step: a non-finite loss leaves the agent unchanged and returns an error.
 
 use qsac_autodiff::nn::Module;
-use qsac_autodiff::ops::MatmulPar;
 use qsac_autodiff::optim::polyak_update;
 use qsac_autodiff::{ParamId, Scalar, Tape, Tensor, Var};
 use rand::RngExt;
@@ -104,7 +103,7 @@ where
 
         // (a) Target values, recorded on a tape that keeps no backward data.
         let y = {
-            let mut tape = Tape::no_grad().with_matmul_par(MatmulPar::Auto);
+            let mut tape = Tape::no_grad();
             let s2 = tape.constant(batch.next_obs.clone());
             let (a2, logp2) = self.policy.sample(&mut tape, &self.actor, s2, &noise.next);
             let q_targ = Self::min_q(&mut tape, &self.targets, s2, a2);
@@ -119,7 +118,7 @@ where
 
         // (b) Critic regression onto y; both critics on one tape (disjoint parameters).
         let critic_loss = {
-            let mut tape = Tape::new().with_matmul_par(MatmulPar::Auto);
+            let mut tape = Tape::new();
             let s = tape.constant(batch.obs.clone());
             let a = tape.constant(batch.act.clone());
             let y = tape.constant(y);
@@ -139,7 +138,7 @@ where
 
         // (c) Actor: maximise min_i Q_i(s, a~) - alpha log pi(a~|s) through the frozen critics.
         let (actor_loss, log_pi) = {
-            let mut tape = Tape::new().with_matmul_par(MatmulPar::Auto);
+            let mut tape = Tape::new();
             for c in &self.critics {
                 tape.freeze(c.params());
             }
@@ -166,7 +165,7 @@ where
 
         // (d) Temperature: dL/d(log alpha) = -mean(log pi + target_entropy).
         if let Some(e) = &mut self.entropy {
-            let mut tape = Tape::new().with_matmul_par(MatmulPar::Auto);
+            let mut tape = Tape::new();
             let la = tape.param(&e.log_alpha, ParamId(0));
             let c = tape.constant(Tensor::scalar(T::from_f64(-(log_pi + e.target_entropy))));
             let loss = tape.mul(la, c);
