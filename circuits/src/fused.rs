@@ -1897,33 +1897,45 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// `fc`'s forward and VJP on random arguments (4 params, 3 inputs per sample) against the
+    /// per-gate path; returns the arguments and the fused VJP.
+    #[allow(clippy::type_complexity)]
+    fn check_against_per_gate(
+        rng: &mut ChaCha8Rng,
+        fc: &FusedCircuit,
+        batch: usize,
+    ) -> (Vec<f64>, Vec<f64>, Vec<f64>, ZVjp<f64>) {
+        let circ = fc.circuit();
+        let n = circ.n_qubits();
+        let params = vals(rng, 4);
+        let inputs = vals(rng, batch * 3);
+        let g = vals(rng, batch * n);
+        let want =
+            simulate::forward_unfused(circ, &params, &inputs, batch, Parallelism::Serial).unwrap();
+        let got = fc
+            .forward(&params, &inputs, batch, Parallelism::Serial)
+            .unwrap();
+        // Same unitary, different rounding order: |Δ| ~ depth * ε.
+        assert!(got.max_abs_diff(&want) < 1e-12, "n={n}");
+        let v0 =
+            adjoint::vjp_z_unfused(circ, &params, &inputs, batch, &g, Parallelism::Serial).unwrap();
+        let v1 = fc
+            .vjp_z(&params, &inputs, batch, &g, Parallelism::Serial)
+            .unwrap();
+        assert!(max_diff(&v1.z, &v0.z) < 1e-12);
+        assert!(max_diff(&v1.d_params, &v0.d_params) < 1e-10, "n={n}");
+        assert!(max_diff(&v1.d_inputs, &v0.d_inputs) < 1e-10, "n={n}");
+        (params, inputs, g, v1)
+    }
+
     #[test]
     fn fused_forward_and_vjp_match_the_per_gate_path() {
         let mut rng = ChaCha8Rng::seed_from_u64(71);
         for (n, n_ops, batch) in [(1, 12, 1), (2, 20, 3), (3, 40, 9), (4, 60, 70), (5, 50, 33)] {
             let circ = random_circuit(&mut rng, n, n_ops, 4, 3);
-            let params = vals(&mut rng, 4);
-            let inputs = vals(&mut rng, batch * 3);
-            let g = vals(&mut rng, batch * n);
-            let want =
-                simulate::forward_unfused(&circ, &params, &inputs, batch, Parallelism::Serial)
-                    .unwrap();
             let fc = FusedCircuit::new(&circ);
-            let got = fc
-                .forward(&params, &inputs, batch, Parallelism::Serial)
-                .unwrap();
-            // Same unitary, different rounding order: |Δ| ~ depth * ε.
-            assert!(got.max_abs_diff(&want) < 1e-12, "n={n}");
-            let v0 =
-                adjoint::vjp_z_unfused(&circ, &params, &inputs, batch, &g, Parallelism::Serial)
-                    .unwrap();
-            let v1 = fc
-                .vjp_z(&params, &inputs, batch, &g, Parallelism::Serial)
-                .unwrap();
-            assert!(max_diff(&v1.z, &v0.z) < 1e-12);
-            assert!(max_diff(&v1.d_params, &v0.d_params) < 1e-10, "n={n}");
-            assert!(max_diff(&v1.d_inputs, &v0.d_inputs) < 1e-10, "n={n}");
-            assert!(v0.d_params.iter().any(|x| x.abs() > 1e-3));
+            let (params, inputs, g, v1) = check_against_per_gate(&mut rng, &fc, batch);
+            assert!(v1.d_params.iter().any(|x| x.abs() > 1e-3));
             // Threads over chunks change nothing, bit for bit.
             let v2 = fc
                 .vjp_z(
@@ -1997,25 +2009,7 @@ mod tests {
             let fc = FusedCircuit::new(&circ);
             let plan = Plan::new(&fc, &[0.0f64; 4]);
             assert!(plan.final_map.is_some(), "n={n}: relabelling in use");
-            let params = vals(&mut rng, 4);
-            let inputs = vals(&mut rng, batch * 3);
-            let g = vals(&mut rng, batch * n);
-            let want =
-                simulate::forward_unfused(&circ, &params, &inputs, batch, Parallelism::Serial)
-                    .unwrap();
-            let got = fc
-                .forward(&params, &inputs, batch, Parallelism::Serial)
-                .unwrap();
-            assert!(got.max_abs_diff(&want) < 1e-12, "n={n}");
-            let v0 =
-                adjoint::vjp_z_unfused(&circ, &params, &inputs, batch, &g, Parallelism::Serial)
-                    .unwrap();
-            let v1 = fc
-                .vjp_z(&params, &inputs, batch, &g, Parallelism::Serial)
-                .unwrap();
-            assert!(max_diff(&v1.z, &v0.z) < 1e-12);
-            assert!(max_diff(&v1.d_params, &v0.d_params) < 1e-10, "n={n}");
-            assert!(max_diff(&v1.d_inputs, &v0.d_inputs) < 1e-10, "n={n}");
+            check_against_per_gate(&mut rng, &fc, batch);
         }
     }
 
