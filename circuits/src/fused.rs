@@ -767,12 +767,14 @@ impl FusedCircuit {
         s.re[..c].fill(T::one());
         let mut m = vec![T::zero(); 8 * c];
         let mut tmp = vec![T::zero(); 8 * c];
+        let mut pairs = Vec::new();
         for step in &plan.steps {
             match step {
                 PStep::Block(bp) => match bp.shared {
                     Some(e) => pulp::Arch::new().dispatch(ApplyPass {
                         s,
                         pairing: bp.pairing,
+                        pairs: &mut pairs,
                         m: e.map(Shared),
                     }),
                     None => {
@@ -782,6 +784,7 @@ impl FusedCircuit {
                         pulp::Arch::new().dispatch(ApplyPass {
                             s,
                             pairing: bp.pairing,
+                            pairs: &mut pairs,
                             m: co.map(Lane),
                         });
                     }
@@ -1024,6 +1027,7 @@ impl FusedCircuit {
         let mut d = vec![T::zero(); 8 * c];
         let mut tmp = vec![T::zero(); 8 * c];
         let mut acc = vec![T::zero(); c];
+        let mut pairs = Vec::new();
         if let Some(map) = &plan.final_map {
             permute_rows(&mut psi, map, false);
             permute_rows(&mut lam, map, false);
@@ -1040,6 +1044,7 @@ impl FusedCircuit {
                                 psi: &mut psi,
                                 lam: &mut lam,
                                 pairing: bp.pairing,
+                                pairs: &mut pairs,
                                 d: dg.map(Shared),
                                 r: &mut r,
                             });
@@ -1052,6 +1057,7 @@ impl FusedCircuit {
                                 psi: &mut psi,
                                 lam: &mut lam,
                                 pairing: bp.pairing,
+                                pairs: &mut pairs,
                                 d: co.map(Lane),
                                 r: &mut r,
                             });
@@ -1178,12 +1184,22 @@ impl Pairing {
         }
     }
 
-    /// `(|0> row, |1> row)` for every pair of an `n`-qubit state.
+    /// `(|0> row, |1> row)` for every pair of an `n`-qubit state, into `out`. Branch-free:
+    /// under a relabelling the parity pattern is irregular, and a filtering loop mispredicted
+    /// inside the kernel's row loop.
     #[inline(always)]
-    fn pairs(self, n: usize) -> impl Iterator<Item = (usize, usize)> {
-        (0..1usize << n)
-            .filter(move |p| (p & self.row).count_ones() % 2 == 0)
-            .map(move |p| (p, p ^ self.mask))
+    fn fill_pairs(self, n: usize, out: &mut Vec<(usize, usize)>) {
+        let half = (1usize << n) / 2;
+        out.clear();
+        // One spare slot: rows after the last `|0>` row are written there and dropped.
+        out.resize(half + 1, (0, 0));
+        let mut k = 0;
+        for p in 0..1usize << n {
+            out[k] = (p, p ^ self.mask);
+            k += ((p & self.row).count_ones() & 1 == 0) as usize;
+        }
+        debug_assert_eq!(k, half);
+        out.truncate(half);
     }
 }
 
@@ -1785,6 +1801,8 @@ fn map_chunks<R: Send>(
 struct ApplyPass<'a, T: Scalar, Co> {
     s: &'a mut StateBatch<T>,
     pairing: Pairing,
+    /// Scratch for the row pairs.
+    pairs: &'a mut Vec<(usize, usize)>,
     m: [Co; 8],
 }
 
@@ -1793,7 +1811,8 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for ApplyPass<'_, T, Co> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let (n, c) = (self.s.n_qubits, self.s.batch);
-        for (a, b) in self.pairing.pairs(n) {
+        self.pairing.fill_pairs(n, self.pairs);
+        for &(a, b) in self.pairs.iter() {
             let (r0, r1) = two_rows(&mut self.s.re, a, b, c);
             let (i0, i1) = two_rows(&mut self.s.im, a, b, c);
             rot2(self.m, r0, i0, r1, i1);
@@ -1806,6 +1825,8 @@ struct BackPass<'a, T: Scalar, Co> {
     psi: &'a mut StateBatch<T>,
     lam: &'a mut StateBatch<T>,
     pairing: Pairing,
+    /// Scratch for the row pairs.
+    pairs: &'a mut Vec<(usize, usize)>,
     d: [Co; 8],
     r: &'a mut [T],
 }
@@ -1815,7 +1836,8 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let (n, c) = (self.psi.n_qubits, self.psi.batch);
-        for (a, b) in self.pairing.pairs(n) {
+        self.pairing.fill_pairs(n, self.pairs);
+        for &(a, b) in self.pairs.iter() {
             let (pr0, pr1) = two_rows(&mut self.psi.re, a, b, c);
             let (pi0, pi1) = two_rows(&mut self.psi.im, a, b, c);
             let (lr0, lr1) = two_rows(&mut self.lam.re, a, b, c);
