@@ -180,26 +180,9 @@ fn rot2<T: Scalar, Co: Coef<T>>(
         ];
         let mut out = [[T::zero(); W]; 4];
         for l in 0..W {
-            out[0][l] = fma(
-                m0r[l],
-                xr[l],
-                fma(-m0i[l], xi[l], fma(m1r[l], yr[l], -(m1i[l] * yi[l]))),
-            );
-            out[1][l] = fma(
-                m0r[l],
-                xi[l],
-                fma(m0i[l], xr[l], fma(m1r[l], yi[l], m1i[l] * yr[l])),
-            );
-            out[2][l] = fma(
-                m2r[l],
-                xr[l],
-                fma(-m2i[l], xi[l], fma(m3r[l], yr[l], -(m3i[l] * yi[l]))),
-            );
-            out[3][l] = fma(
-                m2r[l],
-                xi[l],
-                fma(m2i[l], xr[l], fma(m3r[l], yi[l], m3i[l] * yr[l])),
-            );
+            let (x, y) = ((xr[l], xi[l]), (yr[l], yi[l]));
+            (out[0][l], out[1][l]) = row_dot((m0r[l], m0i[l]), (m1r[l], m1i[l]), x, y);
+            (out[2][l], out[3][l]) = row_dot((m2r[l], m2i[l]), (m3r[l], m3i[l]), x, y);
         }
         ar[o..o + W].copy_from_slice(&out[0]);
         ai[o..o + W].copy_from_slice(&out[1]);
@@ -207,14 +190,19 @@ fn rot2<T: Scalar, Co: Coef<T>>(
         ci[o..o + W].copy_from_slice(&out[3]);
     }
     for b in full..n {
-        let (xr, xi, yr, yi) = (ar[b], ai[b], cr[b], ci[b]);
-        let [m0r, m0i, m1r, m1i] = [m[0].at(b), m[1].at(b), m[2].at(b), m[3].at(b)];
-        let [m2r, m2i, m3r, m3i] = [m[4].at(b), m[5].at(b), m[6].at(b), m[7].at(b)];
-        ar[b] = fma(m0r, xr, fma(-m0i, xi, fma(m1r, yr, -(m1i * yi))));
-        ai[b] = fma(m0r, xi, fma(m0i, xr, fma(m1r, yi, m1i * yr)));
-        cr[b] = fma(m2r, xr, fma(-m2i, xi, fma(m3r, yr, -(m3i * yi))));
-        ci[b] = fma(m2r, xi, fma(m2i, xr, fma(m3r, yi, m3i * yr)));
+        let (x, y) = ((ar[b], ai[b]), (cr[b], ci[b]));
+        let at = |e: usize| (m[e].at(b), m[e + 1].at(b));
+        (ar[b], ai[b]) = row_dot(at(0), at(2), x, y);
+        (cr[b], ci[b]) = row_dot(at(4), at(6), x, y);
     }
+}
+
+/// `p x + q y` for complex numbers as `(re, im)`: one output of a 2x2 applied to `(x, y)`.
+#[inline(always)]
+fn row_dot<T: Scalar>(p: (T, T), q: (T, T), x: (T, T), y: (T, T)) -> (T, T) {
+    let re = fma(p.0, x.0, fma(-p.1, x.1, fma(q.0, y.0, -(q.1 * y.1))));
+    let im = fma(p.0, x.1, fma(p.1, x.0, fma(q.0, y.1, q.1 * y.0)));
+    (re, im)
 }
 
 /// `R += ψ λ^†` on one amplitude pair (4 complex multiply-adds: 32 flops per sample);
@@ -613,16 +601,6 @@ enum Step {
 pub struct FinalStates<T: Scalar> {
     batch: usize,
     chunks: Vec<StateBatch<T>>,
-}
-
-impl<T: Scalar> FinalStates<T> {
-    /// Bytes held (amplitudes of every chunk, padding included).
-    pub fn bytes(&self) -> usize {
-        self.chunks
-            .iter()
-            .map(|s| (s.re.len() + s.im.len()) * std::mem::size_of::<T>())
-            .sum()
-    }
 }
 
 /// A [`Circuit`] compiled into fused blocks, CNOT swaps and plain ops, run in cache-resident
@@ -1134,6 +1112,8 @@ struct BlockPlan<T> {
     slots: Vec<(usize, Src<T>, Angle)>,
     /// Which rows pair up for this wire (through the CNOT relabelling, [`Relabel`]).
     pairing: Pairing,
+    /// The per-sample keys the block reads (its lanes are evaluated for it, see [`KeyCache`]).
+    keys: Vec<usize>,
 }
 
 enum PStep<T> {
@@ -1409,7 +1389,17 @@ impl<T: Scalar> Plan<T> {
                     } else {
                         None
                     };
+                    let mut block_keys = Vec::new();
+                    let srcs = factors.iter().chain(&us).chain(slots.iter().map(|s| &s.1));
+                    for src in srcs {
+                        if let Src::Key(id) | Src::KeyGen(id, _) = *src
+                            && !block_keys.contains(&id)
+                        {
+                            block_keys.push(id);
+                        }
+                    }
                     PStep::Block(BlockPlan {
+                        keys: block_keys,
                         shared,
                         factors,
                         us,
@@ -1476,28 +1466,15 @@ impl<T: Scalar> KeyCache<T> {
 
     /// Evaluate the lanes of every key `bp` reads (a no-op when they are loaded already).
     fn load(&mut self, plan: &Plan<T>, bp: &BlockPlan<T>) {
-        let srcs = bp
-            .factors
-            .iter()
-            .chain(&bp.us)
-            .chain(bp.slots.iter().map(|s| &s.1));
-        let mut wanted = Vec::new();
-        for src in srcs {
-            if let Src::Key(id) | Src::KeyGen(id, _) = *src
-                && !wanted.contains(&id)
-            {
-                wanted.push(id);
-            }
-        }
-        if wanted.is_empty() || wanted == self.ids {
+        if bp.keys.is_empty() || bp.keys == self.ids {
             return;
         }
-        self.u.resize_with(wanted.len(), Vec::new);
-        self.g.resize_with(wanted.len(), Vec::new);
-        for (slot, &id) in wanted.iter().enumerate() {
+        self.u.resize_with(bp.keys.len(), Vec::new);
+        self.g.resize_with(bp.keys.len(), Vec::new);
+        for (slot, &id) in bp.keys.iter().enumerate() {
             self.key_lanes(plan, id, slot);
         }
-        self.ids = wanted;
+        self.ids.clone_from(&bp.keys);
     }
 
     /// Key `id`'s lanes into `u[slot]` (and its generators' into `g[slot]` for u3).

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::experiments::plots::{curve_over_runs, learning_curve, return_distribution};
-use crate::experiments::run::{CHECKPOINT, RunError, evaluate_checkpoint};
-use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
+use crate::experiments::run::{CHECKPOINT, RunError, evaluate_checkpoint, io};
+use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, Describe, IkPolicy, run_benchmark};
 use crate::rl::train::{read_checkpoint_policy, write_atomic};
 
 /// File name of the trained policies' evaluation returns in a reproduce directory.
@@ -41,6 +41,7 @@ pub struct ComparedConfig {
     pub episodes: usize,
     pub eval_episodes: usize,
     pub eval_return_mean: f64,
+    /// Sample standard deviation, as in the benchmark's statistics table.
     pub eval_return_std: f64,
 }
 
@@ -50,13 +51,6 @@ pub struct CompareSummary {
     pub configs: Vec<ComparedConfig>,
     pub benchmark_mu: f64,
     pub benchmark_return_mean: f64,
-}
-
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |source| RunError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
 }
 
 fn bad(path: &Path, what: &str) -> RunError {
@@ -112,15 +106,6 @@ fn eval_returns(dir: &Path, runs: &[PathBuf], episodes: usize) -> Result<EvalRet
     })
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len().max(1) as f64;
-    let m = v.iter().sum::<f64>() / n;
-    (
-        m,
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
-    )
-}
-
 /// Overlays `dirs` into `out`: `learning_curves.png/.svg`, `return_distribution.png`,
 /// `compare.json`. `eval_episodes` is used only where a directory has no `eval_returns.json`.
 pub fn compare(
@@ -154,15 +139,15 @@ pub fn compare(
         }
         let curve = curve_over_runs(&name, &returns, 20);
         let ev = eval_returns(dir, &runs, eval_episodes)?;
-        let (m, s) = mean_std(&ev.returns);
+        let d = Describe::of(&ev.returns);
         configs.push(ComparedConfig {
             dir: dir.clone(),
             config: name,
             runs: runs.len(),
             episodes: curve.x.len(),
             eval_episodes: ev.returns.len(),
-            eval_return_mean: m,
-            eval_return_std: s,
+            eval_return_mean: d.mean,
+            eval_return_std: d.std,
         });
         curves.push(curve);
         evals.push(ev);
@@ -172,7 +157,7 @@ pub fn compare(
     let policy = IkPolicy::new(&env, DEFAULT_C1, DEFAULT_C2)?;
     let bench = run_benchmark(&env, &policy, per_run, 0, &|_| {})?;
     let bench_returns: Vec<f64> = bench.episodes.iter().map(|e| e.ret).collect();
-    let (bench_mean, _) = mean_std(&bench_returns);
+    let bench_mean = Describe::of(&bench_returns).mean;
     // The solved test's reference: the benchmark over the paper's 8000 episodes.
     let reference = crate::experiments::reference::benchmark_reference(
         &env,
