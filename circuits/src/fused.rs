@@ -244,6 +244,122 @@ fn back2<T: Scalar, Co: Coef<T>>(
     rot2(d, lr0, li0, lr1, li1);
 }
 
+/// Samples per register block of the lane-blocked cores (one vector register of `T` under
+/// the dispatched `S`: 8 or 16 in f32), or `None` when chunk rows of `c` samples do not
+/// split into such blocks (tiny batches).
+#[inline(always)]
+fn lane_width<S: pulp::Simd, T>(c: usize) -> Option<usize> {
+    let w = std::mem::size_of::<S::f32s>() / std::mem::size_of::<T>();
+    (w >= 4 && c % w == 0).then_some(w)
+}
+
+/// `W` samples of row `r` (rows of `c`) starting at sample `o`.
+#[inline(always)]
+fn ld<T: Scalar, const W: usize>(v: &[T], r: usize, c: usize, o: usize) -> [T; W] {
+    v[r * c + o..r * c + o + W].try_into().expect("W samples")
+}
+
+#[inline(always)]
+fn st<T: Scalar, const W: usize>(v: &mut [T], r: usize, c: usize, o: usize, x: [T; W]) {
+    v[r * c + o..r * c + o + W].copy_from_slice(&x);
+}
+
+/// `(x, y) ← M (x, y)` on one register block: `x`, `y` as `(re, im)`.
+#[inline(always)]
+fn rot2_block<T: Scalar, const W: usize>(
+    m: &[[T; W]; 8],
+    x: ([T; W], [T; W]),
+    y: ([T; W], [T; W]),
+) -> [[T; W]; 4] {
+    let mut out = [[T::zero(); W]; 4];
+    for l in 0..W {
+        let (p, q) = ((x.0[l], x.1[l]), (y.0[l], y.1[l]));
+        (out[0][l], out[1][l]) = row_dot((m[0][l], m[1][l]), (m[2][l], m[3][l]), p, q);
+        (out[2][l], out[3][l]) = row_dot((m[4][l], m[5][l]), (m[6][l], m[7][l]), p, q);
+    }
+    out
+}
+
+/// [`rot2`] over every row pair of a chunk, one register block of `W` samples at a time:
+/// the block's coefficients are loaded once and stay in registers through all pairs, so a
+/// pair costs 4 loads and 4 stores for its 16 vector FMAs (row by row it also reloaded the 8
+/// coefficient vectors).
+#[inline(always)]
+fn rot2_lanes<T: Scalar, Co: Coef<T>, const W: usize>(
+    m: [Co; 8],
+    re: &mut [T],
+    im: &mut [T],
+    pairs: &[(usize, usize)],
+    c: usize,
+) {
+    let m = m.map(|x| x.fit(c));
+    for o in (0..c).step_by(W) {
+        let mb = m.map(|x| x.block::<W>(o));
+        for &(a, b) in pairs {
+            let x = (ld::<T, W>(re, a, c, o), ld::<T, W>(im, a, c, o));
+            let y = (ld::<T, W>(re, b, c, o), ld::<T, W>(im, b, c, o));
+            let [xr, xi, yr, yi] = rot2_block(&mb, x, y);
+            st(re, a, c, o, xr);
+            st(im, a, c, o, xi);
+            st(re, b, c, o, yr);
+            st(im, b, c, o, yi);
+        }
+    }
+}
+
+/// [`back2`] over every row pair of a chunk, one register block at a time: `R`'s 8 lane
+/// vectors accumulate in registers across all pairs and are added to `r` once per block.
+#[inline(always)]
+fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize>(
+    d: [Co; 8],
+    psi: [&mut [T]; 2],
+    lam: [&mut [T]; 2],
+    r: &mut [T],
+    pairs: &[(usize, usize)],
+    c: usize,
+) {
+    let ([pr, pi], [lr, li]) = (psi, lam);
+    let d = d.map(|x| x.fit(c));
+    for o in (0..c).step_by(W) {
+        let db = d.map(|x| x.block::<W>(o));
+        let mut acc = [[T::zero(); W]; 8];
+        for &(a, b) in pairs {
+            let p = [
+                (ld(pr, a, c, o), ld(pi, a, c, o)),
+                (ld(pr, b, c, o), ld(pi, b, c, o)),
+            ];
+            let q = [
+                (ld(lr, a, c, o), ld(li, a, c, o)),
+                (ld(lr, b, c, o), ld(li, b, c, o)),
+            ];
+            // R_ab += ψ_a conj(λ_b) = (xr yr + xi yi) + i (xi yr - xr yi)
+            for (idx, ra) in acc.chunks_exact_mut(2).enumerate() {
+                let ((xr, xi), (yr, yi)): (([T; W], [T; W]), ([T; W], [T; W])) =
+                    (p[idx / 2], q[idx % 2]);
+                for l in 0..W {
+                    ra[0][l] = fma(xr[l], yr[l], fma(xi[l], yi[l], ra[0][l]));
+                    ra[1][l] = fma(xi[l], yr[l], fma(-xr[l], yi[l], ra[1][l]));
+                }
+            }
+            let [p0r, p0i, p1r, p1i] = rot2_block(&db, p[0], p[1]);
+            let [l0r, l0i, l1r, l1i] = rot2_block(&db, q[0], q[1]);
+            st(pr, a, c, o, p0r);
+            st(pi, a, c, o, p0i);
+            st(pr, b, c, o, p1r);
+            st(pi, b, c, o, p1i);
+            st(lr, a, c, o, l0r);
+            st(li, a, c, o, l0i);
+            st(lr, b, c, o, l1r);
+            st(li, b, c, o, l1i);
+        }
+        for (e, v) in acc.iter().enumerate() {
+            for l in 0..W {
+                r[e * c + o + l] = r[e * c + o + l] + v[l];
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Fused blocks: the public primitive.
 
@@ -611,10 +727,12 @@ pub struct FusedCircuit {
     steps: Vec<Step>,
 }
 
-/// Samples per chunk for `n_qubits` and `T`: about 256 KiB per state, so that `ψ` and `λ`
-/// stay in L2 (2 MiB) through the whole circuit while rows stay long enough (up to 256
-/// samples) to amortise the per-row loop overhead (measured: 8-16 sample rows ran 5x
-/// slower). `QSAC_CHUNK` overrides it for tuning.
+/// Samples per chunk for `n_qubits` and `T`: about 32 KiB per state, so that the chunk stays
+/// in L1 (48 KiB here) through the whole circuit while the lane-blocked cores
+/// ([`rot2_lanes`]) sweep its row pairs one register block at a time; at least one 512-bit
+/// register block (16 samples in f32). Measured (f32, batch 256, one core): the critic
+/// (8 qubits) ran fastest at 16 samples, the actor (6 qubits) at 64, f64 critic at 8.
+/// `QSAC_CHUNK` overrides it for tuning.
 fn chunk_size<T: Scalar>(n_qubits: usize, batch: usize) -> usize {
     if let Some(c) = std::env::var("QSAC_CHUNK")
         .ok()
@@ -623,7 +741,8 @@ fn chunk_size<T: Scalar>(n_qubits: usize, batch: usize) -> usize {
         return c.max(1);
     }
     let bytes = (1usize << n_qubits) * 2 * std::mem::size_of::<T>();
-    let c = (256 * 1024 / bytes).clamp(8, 256);
+    let block = 64 / std::mem::size_of::<T>();
+    let c = (32 * 1024 / bytes).clamp(block, 256);
     let c = 1 << c.ilog2();
     c.min(batch.next_power_of_two())
 }
@@ -745,14 +864,12 @@ impl FusedCircuit {
         s.re[..c].fill(T::one());
         let mut m = vec![T::zero(); 8 * c];
         let mut tmp = vec![T::zero(); 8 * c];
-        let mut pairs = Vec::new();
         for step in &plan.steps {
             match step {
                 PStep::Block(bp) => match bp.shared {
                     Some(e) => pulp::Arch::new().dispatch(ApplyPass {
                         s,
-                        pairing: bp.pairing,
-                        pairs: &mut pairs,
+                        pairs: &bp.pairs,
                         m: e.map(Shared),
                     }),
                     None => {
@@ -761,8 +878,7 @@ impl FusedCircuit {
                         let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
                         pulp::Arch::new().dispatch(ApplyPass {
                             s,
-                            pairing: bp.pairing,
-                            pairs: &mut pairs,
+                            pairs: &bp.pairs,
                             m: co.map(Lane),
                         });
                     }
@@ -1005,7 +1121,6 @@ impl FusedCircuit {
         let mut d = vec![T::zero(); 8 * c];
         let mut tmp = vec![T::zero(); 8 * c];
         let mut acc = vec![T::zero(); c];
-        let mut pairs = Vec::new();
         if let Some(map) = &plan.final_map {
             permute_rows(&mut psi, map, false);
             permute_rows(&mut lam, map, false);
@@ -1021,8 +1136,7 @@ impl FusedCircuit {
                             pulp::Arch::new().dispatch(BackPass {
                                 psi: &mut psi,
                                 lam: &mut lam,
-                                pairing: bp.pairing,
-                                pairs: &mut pairs,
+                                pairs: &bp.pairs,
                                 d: dg.map(Shared),
                                 r: &mut r,
                             });
@@ -1034,8 +1148,7 @@ impl FusedCircuit {
                             pulp::Arch::new().dispatch(BackPass {
                                 psi: &mut psi,
                                 lam: &mut lam,
-                                pairing: bp.pairing,
-                                pairs: &mut pairs,
+                                pairs: &bp.pairs,
                                 d: co.map(Lane),
                                 r: &mut r,
                             });
@@ -1110,8 +1223,9 @@ struct BlockPlan<T> {
     us: Vec<Src<T>>,
     /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
     slots: Vec<(usize, Src<T>, Angle)>,
-    /// Which rows pair up for this wire (through the CNOT relabelling, [`Relabel`]).
-    pairing: Pairing,
+    /// Which rows pair up for this wire (through the CNOT relabelling, [`Relabel`]), as
+    /// `(|0> row, |1> row)`: the same for every chunk, so generated once per call.
+    pairs: Vec<(usize, usize)>,
     /// The per-sample keys the block reads (its lanes are evaluated for it, see [`KeyCache`]).
     keys: Vec<usize>,
 }
@@ -1404,9 +1518,13 @@ impl<T: Scalar> Plan<T> {
                         factors,
                         us,
                         slots,
-                        pairing: {
+                        pairs: {
                             let bit = kernels::drivers::bit_of(n, b.wire);
-                            map.as_ref().map_or(Pairing::bit(bit), |f| f.pairing(bit))
+                            let pairing =
+                                map.as_ref().map_or(Pairing::bit(bit), |f| f.pairing(bit));
+                            let mut pairs = Vec::new();
+                            pairing.fill_pairs(n, &mut pairs);
+                            pairs
                         },
                     })
                 }
@@ -1777,9 +1895,7 @@ fn map_chunks<R: Send>(
 /// compiled with the dispatched target features.
 struct ApplyPass<'a, T: Scalar, Co> {
     s: &'a mut StateBatch<T>,
-    pairing: Pairing,
-    /// Scratch for the row pairs.
-    pairs: &'a mut Vec<(usize, usize)>,
+    pairs: &'a [(usize, usize)],
     m: [Co; 8],
 }
 
@@ -1787,12 +1903,19 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for ApplyPass<'_, T, Co> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let (n, c) = (self.s.n_qubits, self.s.batch);
-        self.pairing.fill_pairs(n, self.pairs);
-        for &(a, b) in self.pairs.iter() {
-            let (r0, r1) = two_rows(&mut self.s.re, a, b, c);
-            let (i0, i1) = two_rows(&mut self.s.im, a, b, c);
-            rot2(self.m, r0, i0, r1, i1);
+        let c = self.s.batch;
+        let (re, im) = (&mut self.s.re[..], &mut self.s.im[..]);
+        match lane_width::<S, T>(c) {
+            Some(16) => rot2_lanes::<T, Co, 16>(self.m, re, im, self.pairs, c),
+            Some(8) => rot2_lanes::<T, Co, 8>(self.m, re, im, self.pairs, c),
+            Some(_) => rot2_lanes::<T, Co, 4>(self.m, re, im, self.pairs, c),
+            None => {
+                for &(a, b) in self.pairs {
+                    let (r0, r1) = two_rows(re, a, b, c);
+                    let (i0, i1) = two_rows(im, a, b, c);
+                    rot2(self.m, r0, i0, r1, i1);
+                }
+            }
         }
     }
 }
@@ -1801,9 +1924,7 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for ApplyPass<'_, T, Co> {
 struct BackPass<'a, T: Scalar, Co> {
     psi: &'a mut StateBatch<T>,
     lam: &'a mut StateBatch<T>,
-    pairing: Pairing,
-    /// Scratch for the row pairs.
-    pairs: &'a mut Vec<(usize, usize)>,
+    pairs: &'a [(usize, usize)],
     d: [Co; 8],
     r: &'a mut [T],
 }
@@ -1812,14 +1933,23 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let (n, c) = (self.psi.n_qubits, self.psi.batch);
-        self.pairing.fill_pairs(n, self.pairs);
-        for &(a, b) in self.pairs.iter() {
-            let (pr0, pr1) = two_rows(&mut self.psi.re, a, b, c);
-            let (pi0, pi1) = two_rows(&mut self.psi.im, a, b, c);
-            let (lr0, lr1) = two_rows(&mut self.lam.re, a, b, c);
-            let (li0, li1) = two_rows(&mut self.lam.im, a, b, c);
-            back2(self.d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], self.r);
+        let c = self.psi.batch;
+        let psi = [&mut self.psi.re[..], &mut self.psi.im[..]];
+        let lam = [&mut self.lam.re[..], &mut self.lam.im[..]];
+        match lane_width::<S, T>(c) {
+            Some(16) => back2_lanes::<T, Co, 16>(self.d, psi, lam, self.r, self.pairs, c),
+            Some(8) => back2_lanes::<T, Co, 8>(self.d, psi, lam, self.r, self.pairs, c),
+            Some(_) => back2_lanes::<T, Co, 4>(self.d, psi, lam, self.r, self.pairs, c),
+            None => {
+                let ([pr, pi], [lr, li]) = (psi, lam);
+                for &(a, b) in self.pairs {
+                    let (pr0, pr1) = two_rows(pr, a, b, c);
+                    let (pi0, pi1) = two_rows(pi, a, b, c);
+                    let (lr0, lr1) = two_rows(lr, a, b, c);
+                    let (li0, li1) = two_rows(li, a, b, c);
+                    back2(self.d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], self.r);
+                }
+            }
         }
     }
 }
