@@ -873,8 +873,13 @@ impl FusedCircuit {
                         m: e.map(Shared),
                     }),
                     None => {
-                        cache.load(plan, bp);
-                        bp.matrix_lanes(cache, &mut m, &mut tmp, c);
+                        pulp::Arch::new().dispatch(LanesPass {
+                            plan,
+                            bp,
+                            cache,
+                            m: &mut m,
+                            tmp: &mut tmp,
+                        });
                         let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
                         pulp::Arch::new().dispatch(ApplyPass {
                             s,
@@ -1039,7 +1044,78 @@ impl FusedCircuit {
                 got: states.chunks.iter().map(|s| s.batch).sum(),
             });
         }
-        self.vjp_z_inner(params, inputs, batch, g, par, Some(states.chunks))
+        self.circ.check_args(params, inputs, batch)?;
+        let n = self.circ.n_qubits();
+        if g.len() != batch * n {
+            return Err(CircuitError::UpstreamShape {
+                expected: batch * n,
+                got: g.len(),
+            });
+        }
+        let live: Vec<usize> = (0..batch)
+            .filter(|&b| g[b * n..(b + 1) * n].iter().any(|v| *v != T::zero()))
+            .collect();
+        if 4 * live.len() > 3 * batch {
+            return self.vjp_z_inner(params, inputs, batch, g, par, Some(states.chunks));
+        }
+        self.vjp_z_live(params, inputs, g, &states, &live, par)
+    }
+
+    /// [`FusedCircuit::vjp_z_from`] when many samples have a zero upstream gradient (the
+    /// actor loss's `min(Q1, Q2)` sends each sample's gradient to one critic only): sweep
+    /// back only the `live` samples, their kept states gathered into a compact batch. The
+    /// others contribute nothing; their `z` comes from the kept states.
+    fn vjp_z_live<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        g: &[T],
+        states: &FinalStates<T>,
+        live: &[usize],
+        par: Parallelism,
+    ) -> Result<ZVjp<T>, CircuitError> {
+        let (n, ni, batch) = (self.circ.n_qubits(), self.circ.n_inputs(), states.batch);
+        let c = states.chunks[0].batch;
+        let mut z = Vec::with_capacity(batch * n);
+        for (ci, s) in states.chunks.iter().enumerate() {
+            let valid = c.min(batch - ci * c);
+            z.extend_from_slice(&observable::expect_z(s)[..valid * n]);
+        }
+        let mut d_inputs = vec![T::zero(); batch * ni];
+        if live.is_empty() {
+            let d_params = vec![T::zero(); self.circ.n_params()];
+            return Ok(ZVjp {
+                z,
+                d_params,
+                d_inputs,
+            });
+        }
+        let nl = live.len();
+        let (lc, nlc) = self.chunks::<T>(nl);
+        let mut kept: Vec<StateBatch<T>> = (0..nlc).map(|_| StateBatch::zeros(n, lc)).collect();
+        for (j, &b) in live.iter().enumerate() {
+            let (dst, l) = (&mut kept[j / lc], j % lc);
+            let (src, sl) = (&states.chunks[b / c], b % c);
+            for k in 0..1usize << n {
+                dst.re[k * lc + l] = src.re[k * c + sl];
+                dst.im[k * lc + l] = src.im[k * c + sl];
+            }
+        }
+        let rows = |v: &[T], w: usize| -> Vec<T> {
+            live.iter()
+                .flat_map(|&b| v[b * w..(b + 1) * w].iter().copied())
+                .collect()
+        };
+        let (gl, il) = (rows(g, n), rows(inputs, ni));
+        let part = self.vjp_z_inner(params, &il, nl, &gl, par, Some(kept))?;
+        for (j, &b) in live.iter().enumerate() {
+            d_inputs[b * ni..(b + 1) * ni].copy_from_slice(&part.d_inputs[j * ni..(j + 1) * ni]);
+        }
+        Ok(ZVjp {
+            z,
+            d_params: part.d_params,
+            d_inputs,
+        })
     }
 
     fn vjp_z_inner<T: Scalar>(
@@ -1129,7 +1205,13 @@ impl FusedCircuit {
             match step {
                 PStep::Block(bp) => {
                     r.fill(T::zero());
-                    cache.load(plan, bp);
+                    pulp::Arch::new().dispatch(LanesPass {
+                        plan,
+                        bp,
+                        cache,
+                        m: &mut m,
+                        tmp: &mut tmp,
+                    });
                     match bp.shared {
                         Some(e) => {
                             let dg = dagger8(e);
@@ -1142,7 +1224,6 @@ impl FusedCircuit {
                             });
                         }
                         None => {
-                            bp.matrix_lanes(cache, &mut m, &mut tmp, c);
                             lm_dagger(&m, &mut d, c);
                             let co: [&[T]; 8] = std::array::from_fn(|e| &d[e * c..(e + 1) * c]);
                             pulp::Arch::new().dispatch(BackPass {
@@ -1373,28 +1454,35 @@ impl Relabel {
 /// Up to this many qubits CNOTs are relabellings (the map is a `2^n` table).
 const RELABEL_MAX_QUBITS: usize = 16;
 
-/// `(sin x, cos x)` of every lane: `wide`'s SIMD polynomials in `f32` (the training
-/// precision; a libm call per lane cost a third of a full-QSAC update), libm in `f64`.
-#[allow(clippy::ptr_arg)] // a `Vec` so that `Any` can tell f32 lanes apart
-fn sin_cos_lanes<T: Scalar>(x: &Vec<T>) -> (Vec<T>, Vec<T>) {
+/// `(sin x, cos x)` of every lane into `(sn, cs)` (resized to `x`): `wide`'s SIMD polynomials
+/// in `f32` (the training precision; a libm call per lane cost a third of a full-QSAC
+/// update), libm in `f64`. No allocation once the buffers have grown.
+#[allow(clippy::ptr_arg)] // `Vec`s so that `Any` can tell f32 lanes apart
+fn sin_cos_lanes<T: Scalar>(x: &Vec<T>, sn: &mut Vec<T>, cs: &mut Vec<T>) {
     use std::any::Any;
-    if let Some(x32) = (x as &dyn Any).downcast_ref::<Vec<f32>>() {
-        let (mut s, mut c) = (Vec::with_capacity(x.len()), Vec::with_capacity(x.len()));
-        for part in x32.chunks(8) {
+    sn.resize(x.len(), T::zero());
+    cs.resize(x.len(), T::zero());
+    let f32s = (
+        (x as &dyn Any).downcast_ref::<Vec<f32>>(),
+        (sn as &mut dyn Any).downcast_mut::<Vec<f32>>(),
+    );
+    if let (Some(x32), Some(s32)) = f32s {
+        let c32 = (cs as &mut dyn Any)
+            .downcast_mut::<Vec<f32>>()
+            .expect("T is f32 here");
+        let parts = x32.chunks(8).zip(s32.chunks_mut(8)).zip(c32.chunks_mut(8));
+        for ((part, s), c) in parts {
             let mut lane = [0.0f32; 8];
             lane[..part.len()].copy_from_slice(part);
             let (vs, vc) = wide::f32x8::from(lane).sin_cos();
-            s.extend_from_slice(&vs.to_array()[..part.len()]);
-            c.extend_from_slice(&vc.to_array()[..part.len()]);
+            s.copy_from_slice(&vs.to_array()[..part.len()]);
+            c.copy_from_slice(&vc.to_array()[..part.len()]);
         }
-        let back = |v: Vec<f32>| -> Vec<T> {
-            *(Box::new(v) as Box<dyn Any>)
-                .downcast::<Vec<T>>()
-                .expect("T is f32 here")
-        };
-        return (back(s), back(c));
+        return;
     }
-    x.iter().map(|v| v.sin_cos()).unzip()
+    for ((v, s), c) in x.iter().zip(sn.iter_mut()).zip(cs.iter_mut()) {
+        (*s, *c) = v.sin_cos();
+    }
 }
 
 /// `(c, G)` of a one-qubit, one-angle gate whose generator squares to the identity.
@@ -1551,6 +1639,8 @@ struct KeyCache<T> {
     ids: Vec<usize>,
     u: Vec<Vec<T>>,
     g: Vec<Vec<Vec<T>>>,
+    /// Scratch for rotation keys: angles, sines, cosines.
+    trig: [Vec<T>; 3],
 }
 
 /// A lane matrix operand: shared entries or `8 n` lanes.
@@ -1579,10 +1669,12 @@ impl<T: Scalar> KeyCache<T> {
             ids: Vec::new(),
             u: Vec::new(),
             g: Vec::new(),
+            trig: Default::default(),
         }
     }
 
     /// Evaluate the lanes of every key `bp` reads (a no-op when they are loaded already).
+    #[inline(always)]
     fn load(&mut self, plan: &Plan<T>, bp: &BlockPlan<T>) {
         if bp.keys.is_empty() || bp.keys == self.ids {
             return;
@@ -1596,6 +1688,7 @@ impl<T: Scalar> KeyCache<T> {
     }
 
     /// Key `id`'s lanes into `u[slot]` (and its generators' into `g[slot]` for u3).
+    #[inline(always)]
     fn key_lanes(&mut self, plan: &Plan<T>, id: usize, slot: usize) {
         let (c, ni, cin) = (self.c, self.ni, &self.cin);
         let (gate, a) = &plan.keys[id];
@@ -1606,8 +1699,10 @@ impl<T: Scalar> KeyCache<T> {
         lg.clear();
         if let (Some((cc, gm)), [Angle::Input(i)]) = (plan.rotations[id], a.as_slice()) {
             // U = cos(cθ) I - i sin(cθ) G, entry by entry (re, im interleaved).
-            let th: Vec<T> = (0..c).map(|b| cc * cin[b * ni + i]).collect();
-            let (sn, cs) = sin_cos_lanes(&th);
+            let [th, sn, cs] = &mut self.trig;
+            th.clear();
+            th.extend((0..c).map(|b| cc * cin[b * ni + i]));
+            sin_cos_lanes(th, sn, cs);
             for e in 0..4 {
                 let diag = if e == 0 || e == 3 {
                     T::one()
@@ -1666,6 +1761,7 @@ impl<T: Scalar> KeyCache<T> {
 
 impl<T: Scalar> BlockPlan<T> {
     /// The block's matrix for the chunk's lanes into `m` (`tmp`: scratch).
+    #[inline(always)]
     fn matrix_lanes(&self, cache: &KeyCache<T>, m: &mut Vec<T>, tmp: &mut Vec<T>, n: usize) {
         for (idx, f) in self.factors.iter().enumerate() {
             let f = cache.get(f);
@@ -1954,6 +2050,28 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
     }
 }
 
+/// A block's per-sample lanes for one chunk, inside `pulp` dispatch: its keys' lanes into
+/// the cache and, for a per-sample block, its matrix into `m`.
+struct LanesPass<'a, T: Scalar> {
+    plan: &'a Plan<T>,
+    bp: &'a BlockPlan<T>,
+    cache: &'a mut KeyCache<T>,
+    m: &'a mut Vec<T>,
+    tmp: &'a mut Vec<T>,
+}
+
+impl<T: Scalar> pulp::WithSimd for LanesPass<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.cache.load(self.plan, self.bp);
+        if self.bp.shared.is_none() {
+            let c = self.cache.c;
+            self.bp.matrix_lanes(self.cache, self.m, self.tmp, c);
+        }
+    }
+}
+
 /// One amplitude pair of a full batch (the public block primitive's apply).
 struct PairPass<'a, T: Scalar> {
     m: [&'a [T]; 8],
@@ -2089,6 +2207,41 @@ mod tests {
     }
 
     #[test]
+    fn zero_upstream_samples_are_skipped_with_the_same_gradients() {
+        let mut rng = ChaCha8Rng::seed_from_u64(73);
+        let circ = crate::templates::reuploading(4, 3);
+        let fc = FusedCircuit::new(&circ);
+        // Every other sample, every third, only the first, or none, with a nonzero upstream row (as the
+        // actor loss's min over two critics gives): the compacted sweep matches the full one.
+        for (batch, live) in [(70usize, 2usize), (70, 70), (37, 0), (40, 3)] {
+            let params = vals(&mut rng, circ.n_params());
+            let inputs = vals(&mut rng, batch * circ.n_inputs());
+            let mut g = vals(&mut rng, batch * 4);
+            for b in 0..batch {
+                if live == 0 || b % live != 0 {
+                    g[b * 4..(b + 1) * 4].fill(0.0);
+                }
+            }
+            let full = fc
+                .vjp_z(&params, &inputs, batch, &g, Parallelism::Serial)
+                .unwrap();
+            let (_, kept) = fc
+                .z_expectations_keep(&params, &inputs, batch, Parallelism::Serial)
+                .unwrap();
+            let part = fc
+                .vjp_z_from(&params, &inputs, &g, kept, Parallelism::Serial)
+                .unwrap();
+            assert_eq!(part.z, full.z, "batch {batch}, live every {live}");
+            assert!(max_diff(&part.d_params, &full.d_params) < 1e-12);
+            assert_eq!(part.d_inputs.len(), full.d_inputs.len());
+            assert!(max_diff(&part.d_inputs, &full.d_inputs) < 1e-12);
+            if live == 2 {
+                assert!(part.d_params.iter().any(|x| x.abs() > 1e-3));
+            }
+        }
+    }
+
+    #[test]
     fn fused_paper_circuits_f32_close_to_f64_reference() {
         let mut rng = ChaCha8Rng::seed_from_u64(72);
         let (n, batch) = (6, 40);
@@ -2145,14 +2298,16 @@ mod tests {
     #[test]
     fn simd_sin_cos_lanes_match_libm() {
         let x: Vec<f32> = (0..1001).map(|i| -60.0 + 0.12 * i as f32).collect();
-        let (s, c) = sin_cos_lanes(&x);
+        let (mut s, mut c) = (Vec::new(), Vec::new());
+        sin_cos_lanes(&x, &mut s, &mut c);
         for ((v, s), c) in x.iter().zip(&s).zip(&c) {
             let (ws, wc) = (*v as f64).sin_cos();
             assert!((*s as f64 - ws).abs() < 2e-6, "sin({v})");
             assert!((*c as f64 - wc).abs() < 2e-6, "cos({v})");
         }
         let x64: Vec<f64> = x.iter().map(|v| *v as f64).collect();
-        let (s64, _) = sin_cos_lanes(&x64);
+        let (mut s64, mut c64) = (Vec::new(), Vec::new());
+        sin_cos_lanes(&x64, &mut s64, &mut c64);
         assert_eq!(s64[7], x64[7].sin());
     }
 

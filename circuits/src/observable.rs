@@ -233,18 +233,21 @@ impl Observable {
 pub fn expect_z<T: Scalar>(s: &StateBatch<T>) -> Vec<T> {
     let (n, batch) = (s.n_qubits, s.batch);
     let mut acc = vec![T::zero(); n * batch]; // qubit-major while accumulating
+    let mut p = vec![T::zero(); batch];
     for k in 0..s.dim() {
-        let base = k * batch;
-        for q in 0..n {
-            let one = (k >> (n - 1 - q)) & 1 == 1;
-            let row = &mut acc[q * batch..(q + 1) * batch];
-            for b in 0..batch {
-                let p = s.re[base + b] * s.re[base + b] + s.im[base + b] * s.im[base + b];
-                if one {
-                    row[b] -= p;
-                } else {
-                    row[b] += p;
-                }
+        let (re, im) = (
+            &s.re[k * batch..(k + 1) * batch],
+            &s.im[k * batch..(k + 1) * batch],
+        );
+        for ((p, &r), &i) in p.iter_mut().zip(re).zip(im) {
+            *p = r * r + i * i;
+        }
+        for (q, row) in acc.chunks_exact_mut(batch).enumerate() {
+            // The sign is per row, so each inner loop is a plain vector add or subtract.
+            if (k >> (n - 1 - q)) & 1 == 1 {
+                row.iter_mut().zip(&p).for_each(|(a, &v)| *a -= v);
+            } else {
+                row.iter_mut().zip(&p).for_each(|(a, &v)| *a += v);
             }
         }
     }
@@ -262,25 +265,28 @@ pub fn expect_z<T: Scalar>(s: &StateBatch<T>) -> Vec<T> {
 pub fn apply_weighted_z<T: Scalar>(s: &StateBatch<T>, g: &[T]) -> StateBatch<T> {
     let (n, batch) = (s.n_qubits, s.batch);
     assert_eq!(g.len(), n * batch);
+    let mut gq = vec![T::zero(); n * batch]; // qubit-major, so that rows vectorise
+    for b in 0..batch {
+        for q in 0..n {
+            gq[q * batch + b] = g[b * n + q];
+        }
+    }
     let mut out = StateBatch::zeros(n, batch);
     let mut w = vec![T::zero(); batch];
     for k in 0..s.dim() {
-        w.iter_mut().for_each(|x| *x = T::zero());
-        for q in 0..n {
-            let one = (k >> (n - 1 - q)) & 1 == 1;
-            for b in 0..batch {
-                let v = g[b * n + q];
-                if one {
-                    w[b] -= v;
-                } else {
-                    w[b] += v;
-                }
+        w.fill(T::zero());
+        for (q, gr) in gq.chunks_exact(batch).enumerate() {
+            if (k >> (n - 1 - q)) & 1 == 1 {
+                w.iter_mut().zip(gr).for_each(|(a, &v)| *a -= v);
+            } else {
+                w.iter_mut().zip(gr).for_each(|(a, &v)| *a += v);
             }
         }
-        let base = k * batch;
-        for b in 0..batch {
-            out.re[base + b] = w[b] * s.re[base + b];
-            out.im[base + b] = w[b] * s.im[base + b];
+        let rows = k * batch..(k + 1) * batch;
+        for (o, i) in [(&mut out.re, &s.re), (&mut out.im, &s.im)] {
+            for ((o, &x), &wv) in o[rows.clone()].iter_mut().zip(&i[rows.clone()]).zip(&w) {
+                *o = wv * x;
+            }
         }
     }
     out
