@@ -1709,10 +1709,12 @@ impl<T: Scalar> KeyCache<T> {
                 } else {
                     T::zero()
                 };
+                let (gr, gi) = (gm[2 * e], gm[2 * e + 1]);
                 let (re, im) = (&mut lu[2 * e * c..(2 * e + 2) * c]).split_at_mut(c);
-                for b in 0..c {
-                    re[b] = diag * cs[b] + sn[b] * gm[2 * e + 1];
-                    im[b] = -sn[b] * gm[2 * e];
+                // Zipped slices: no bounds checks, no reloads through `self`, so it vectorises.
+                for (((r, i), &s), &co) in re.iter_mut().zip(im.iter_mut()).zip(&*sn).zip(&*cs) {
+                    *r = diag * co + s * gi;
+                    *i = -s * gr;
                 }
             }
             return;
@@ -1774,6 +1776,28 @@ impl<T: Scalar> BlockPlan<T> {
             } else {
                 lm_mul_src(f, m, tmp, n);
                 std::mem::swap(m, tmp);
+            }
+        }
+    }
+}
+
+impl<T: Scalar> BlockPlan<T> {
+    /// [`BlockPlan::matrix_lanes`] one register block at a time.
+    #[inline(always)]
+    fn matrix_blocks<const W: usize>(&self, cache: &KeyCache<T>, m: &mut [T], c: usize) {
+        for o in (0..c).step_by(W) {
+            let mut acc: Option<LaneMat<T, W>> = None;
+            for f in &self.factors {
+                let f = lane_mat(cache.get(f), c, o);
+                acc = Some(match acc {
+                    None => f,
+                    Some(a) => lane_mul(&f, &a, false),
+                });
+            }
+            if let Some(a) = acc {
+                for (e, v) in a.iter().enumerate() {
+                    m[e * c + o..e * c + o + W].copy_from_slice(v);
+                }
             }
         }
     }
@@ -1904,6 +1928,127 @@ impl<T: Scalar> pulp::WithSimd for WalkPass<'_, T> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        match lane_width::<S, T>(self.acc.len()) {
+            Some(16) => self.walk_blocks::<16>(),
+            Some(8) => self.walk_blocks::<8>(),
+            Some(_) => self.walk_blocks::<4>(),
+            None => self.walk_rows(),
+        }
+    }
+}
+
+/// A 2x2 lane matrix held in registers: entries `[re, im]` row-major, `W` samples each.
+type LaneMat<T, const W: usize> = [[T; W]; 8];
+
+#[inline(always)]
+fn lane_mat<T: Scalar, const W: usize>(m: LMRef<'_, T>, c: usize, o: usize) -> LaneMat<T, W> {
+    match m {
+        LMRef::S(e) => e.map(|v| [v; W]),
+        LMRef::L(v) => {
+            std::array::from_fn(|e| v[e * c + o..e * c + o + W].try_into().expect("W samples"))
+        }
+    }
+}
+
+/// `a b` (`dagger_a`: `a^† b`) on register blocks.
+#[inline(always)]
+fn lane_mul<T: Scalar, const W: usize>(
+    a: &LaneMat<T, W>,
+    b: &LaneMat<T, W>,
+    dagger_a: bool,
+) -> LaneMat<T, W> {
+    let mut out = [[T::zero(); W]; 8];
+    for r in 0..2 {
+        for c in 0..2 {
+            for l in 0..W {
+                let (mut sr, mut si) = (T::zero(), T::zero());
+                for k in 0..2 {
+                    // (a^†)_{rk} = conj(a_{kr})
+                    let e = if dagger_a { 2 * k + r } else { 2 * r + k };
+                    let (xr, xi) = (a[2 * e][l], a[2 * e + 1][l]);
+                    let xi = if dagger_a { -xi } else { xi };
+                    let (yr, yi) = (b[2 * (2 * k + c)][l], b[2 * (2 * k + c) + 1][l]);
+                    sr = fma(xr, yr, fma(-xi, yi, sr));
+                    si = fma(xr, yi, fma(xi, yr, si));
+                }
+                out[2 * (2 * r + c)][l] = sr;
+                out[2 * (2 * r + c) + 1][l] = si;
+            }
+        }
+    }
+    out
+}
+
+/// `2 Im Tr(G R)` per sample (`Tr(G R) = Σ_ab G_ba R_ab`).
+#[inline(always)]
+fn lane_grad<T: Scalar, const W: usize>(g: &LaneMat<T, W>, r: &LaneMat<T, W>) -> [T; W] {
+    let mut im = [T::zero(); W];
+    for a in 0..2 {
+        for b in 0..2 {
+            let (gr, gi) = (&g[2 * (2 * b + a)], &g[2 * (2 * b + a) + 1]);
+            let (rr, ri) = (&r[2 * (2 * a + b)], &r[2 * (2 * a + b) + 1]);
+            for l in 0..W {
+                im[l] = fma(gr[l], ri[l], fma(gi[l], rr[l], im[l]));
+            }
+        }
+    }
+    let two = T::from_f64(2.0);
+    im.map(|v| two * v)
+}
+
+/// Where the slots of constituent `j` start (slots are stored in constituent order; those of
+/// `j` end at `s_end`).
+fn slots_of<T>(bp: &BlockPlan<T>, j: usize, s_end: usize) -> usize {
+    let mut s0 = s_end;
+    while s0 > 0 && bp.slots[s0 - 1].0 == j {
+        s0 -= 1;
+    }
+    s0
+}
+
+impl<T: Scalar> WalkPass<'_, T> {
+    /// The walk on register blocks of `W` samples: `R` stays in registers from the block's
+    /// output back to its first constituent.
+    #[inline(always)]
+    fn walk_blocks<const W: usize>(self) {
+        let (bp, cache, ni) = (self.bp, self.cache, self.ni);
+        let c = self.acc.len();
+        for o in (0..c).step_by(W) {
+            let mut r: LaneMat<T, W> = lane_mat(LMRef::L(self.r), c, o);
+            let mut s_end = bp.slots.len();
+            for j in (0..bp.us.len()).rev() {
+                let s0 = slots_of(bp, j, s_end);
+                for (_, gsrc, angle) in &bp.slots[s0..s_end] {
+                    let g = lane_grad(&lane_mat(cache.get(gsrc), c, o), &r);
+                    match *angle {
+                        Angle::Param(p) => {
+                            let mut t = T::zero();
+                            for v in g {
+                                t += v;
+                            }
+                            self.dp[p] += t;
+                        }
+                        Angle::Input(i) => {
+                            for (l, v) in g.into_iter().enumerate() {
+                                self.di[(o + l) * ni + i] += v;
+                            }
+                        }
+                        Angle::Const(_) => {}
+                    }
+                }
+                s_end = s0;
+                if s0 == 0 {
+                    break;
+                }
+                // R_{j-1} = U_j^† R_j U_j
+                let u = lane_mat(cache.get(&bp.us[j]), c, o);
+                r = lane_mul(&u, &lane_mul(&r, &u, false), true);
+            }
+        }
+    }
+
+    /// The walk row by row over the chunk (chunks too small for a register block).
+    fn walk_rows(self) {
         let WalkPass {
             bp,
             cache,
@@ -1917,10 +2062,7 @@ impl<T: Scalar> pulp::WithSimd for WalkPass<'_, T> {
         let n = acc.len();
         let mut s_end = bp.slots.len();
         for j in (0..bp.us.len()).rev() {
-            let mut s0 = s_end;
-            while s0 > 0 && bp.slots[s0 - 1].0 == j {
-                s0 -= 1;
-            }
+            let s0 = slots_of(bp, j, s_end);
             for (_, gsrc, angle) in &bp.slots[s0..s_end] {
                 with_coefs!(cache.get(gsrc), n, |co| lm_grad_c(co, r, acc, n));
                 match *angle {
@@ -2067,7 +2209,12 @@ impl<T: Scalar> pulp::WithSimd for LanesPass<'_, T> {
         self.cache.load(self.plan, self.bp);
         if self.bp.shared.is_none() {
             let c = self.cache.c;
-            self.bp.matrix_lanes(self.cache, self.m, self.tmp, c);
+            match lane_width::<S, T>(c) {
+                Some(16) => self.bp.matrix_blocks::<16>(self.cache, self.m, c),
+                Some(8) => self.bp.matrix_blocks::<8>(self.cache, self.m, c),
+                Some(_) => self.bp.matrix_blocks::<4>(self.cache, self.m, c),
+                None => self.bp.matrix_lanes(self.cache, self.m, self.tmp, c),
+            }
         }
     }
 }
@@ -2293,6 +2440,64 @@ mod tests {
             assert!(plan.final_map.is_some(), "n={n}: relabelling in use");
             check_against_per_gate(&mut rng, &fc, batch);
         }
+    }
+
+    #[test]
+    fn lane_blocked_cores_match_the_row_cores_at_every_width() {
+        // Each width runs on some machine (4: f64 under AVX2, 8, 16: f32 under AVX2 and
+        // AVX-512); here all three run through the same generic code, outside dispatch.
+        fn check<const W: usize>(rng: &mut ChaCha8Rng) {
+            let (n, c) = (3usize, 2 * W);
+            let pairs: Vec<(usize, usize)> = vec![(0, 4), (1, 5), (2, 6), (3, 7)];
+            let d = 1usize << n;
+            let m = vals(rng, 8 * c);
+            let co: [Lane<'_, f64>; 8] = std::array::from_fn(|e| Lane(&m[e * c..(e + 1) * c]));
+            let (re, im) = (vals(rng, d * c), vals(rng, d * c));
+            let (lr, li) = (vals(rng, d * c), vals(rng, d * c));
+            // Forward: all pairs at once against one pair at a time.
+            let (mut a, mut b) = (re.clone(), im.clone());
+            rot2_lanes::<f64, _, W>(co, &mut a, &mut b, &pairs, c);
+            let (mut x, mut y) = (re.clone(), im.clone());
+            for &(p, q) in &pairs {
+                let (r0, r1) = two_rows(&mut x, p, q, c);
+                let (i0, i1) = two_rows(&mut y, p, q, c);
+                rot2(co, r0, i0, r1, i1);
+            }
+            assert!(
+                max_diff(&a, &x) < 1e-14 && max_diff(&b, &y) < 1e-14,
+                "W={W}"
+            );
+            // Backward: R accumulated in registers against row by row.
+            let (mut pa, mut pb, mut la, mut lb) = (re.clone(), im.clone(), lr.clone(), li.clone());
+            let mut r1 = vec![0.0; 8 * c];
+            back2_lanes::<f64, _, W>(
+                co,
+                [&mut pa, &mut pb],
+                [&mut la, &mut lb],
+                &mut r1,
+                &pairs,
+                c,
+            );
+            let (mut px, mut py, mut lx, mut ly) = (re, im, lr, li);
+            let mut r2 = vec![0.0; 8 * c];
+            for &(p, q) in &pairs {
+                let (pr0, pr1) = two_rows(&mut px, p, q, c);
+                let (pi0, pi1) = two_rows(&mut py, p, q, c);
+                let (lr0, lr1) = two_rows(&mut lx, p, q, c);
+                let (li0, li1) = two_rows(&mut ly, p, q, c);
+                back2(co, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], &mut r2);
+            }
+            assert!(max_diff(&r1, &r2) < 1e-13, "W={W}: R");
+            assert!(
+                max_diff(&pa, &px) < 1e-14 && max_diff(&lb, &ly) < 1e-14,
+                "W={W}"
+            );
+            assert!(r1.iter().any(|v| v.abs() > 1e-3));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(74);
+        check::<4>(&mut rng);
+        check::<8>(&mut rng);
+        check::<16>(&mut rng);
     }
 
     #[test]
