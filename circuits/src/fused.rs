@@ -725,6 +725,7 @@ pub struct FinalStates<T: Scalar> {
 pub struct FusedCircuit {
     circ: Circuit,
     steps: Vec<Step>,
+    layout: std::sync::Arc<Layout>,
 }
 
 /// Samples per chunk for `n_qubits` and `T`: about 32 KiB per state, so that the chunk stays
@@ -784,9 +785,11 @@ impl FusedCircuit {
         for w in 0..n {
             flush(w, &mut pending, &mut steps);
         }
+        let layout = std::sync::Arc::new(Layout::new(n, &steps));
         FusedCircuit {
             circ: circ.clone(),
             steps,
+            layout,
         }
     }
 
@@ -846,6 +849,13 @@ impl FusedCircuit {
             .sum()
     }
 
+    /// The work of one pass, compared with [`Parallelism`]'s threshold: amplitudes times
+    /// steps, so that a deep circuit at batch 32 (two chunks of 16) runs on two threads while
+    /// a batch-1 action stays on one.
+    fn work(&self, batch: usize) -> usize {
+        (batch << self.circ.n_qubits()) * self.steps.len().max(1)
+    }
+
     fn chunks<T: Scalar>(&self, batch: usize) -> (usize, usize) {
         let c = chunk_size::<T>(self.circ.n_qubits(), batch);
         (c, batch.div_ceil(c))
@@ -896,7 +906,7 @@ impl FusedCircuit {
                 }
             }
         }
-        if let Some(map) = &plan.final_map {
+        if let Some(map) = &plan.layout.final_map {
             permute_rows(s, map, true);
         }
     }
@@ -939,7 +949,7 @@ impl FusedCircuit {
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(self, params);
         let run = |ci: usize| self.simulate_chunk(&plan, inputs, batch, ci, c);
-        let parts = map_chunks(nc, par, batch << n, run);
+        let parts = map_chunks(nc, par, self.work(batch), run);
         let mut out = StateBatch::zeros(n, batch);
         for (ci, s) in parts.into_iter().enumerate() {
             let b0 = ci * c;
@@ -997,7 +1007,7 @@ impl FusedCircuit {
             let z = observable::expect_z(&s);
             (z, keep.then_some(s))
         };
-        let parts = map_chunks(nc, par, batch << n, run);
+        let parts = map_chunks(nc, par, self.work(batch), run);
         let mut z = Vec::with_capacity(batch * n);
         let mut states = Vec::with_capacity(if keep { nc } else { 0 });
         for (ci, (p, s)) in parts.into_iter().enumerate() {
@@ -1160,7 +1170,7 @@ impl FusedCircuit {
             Some(v) => v.into_iter().map(Some).collect(),
             None => (0..nc).map(|_| None).collect(),
         };
-        let parts = map_items(items, par, batch << n, run);
+        let parts = map_items(items, par, self.work(batch), run);
         let mut z = Vec::with_capacity(batch * n);
         let mut d_params = vec![T::zero(); np];
         let mut d_inputs = Vec::with_capacity(batch * ni);
@@ -1197,7 +1207,7 @@ impl FusedCircuit {
         let mut d = vec![T::zero(); 8 * c];
         let mut tmp = vec![T::zero(); 8 * c];
         let mut acc = vec![T::zero(); c];
-        if let Some(map) = &plan.final_map {
+        if let Some(map) = &plan.layout.final_map {
             permute_rows(&mut psi, map, false);
             permute_rows(&mut lam, map, false);
         }
@@ -1305,8 +1315,8 @@ struct BlockPlan<T> {
     /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
     slots: Vec<(usize, Src<T>, Angle)>,
     /// Which rows pair up for this wire (through the CNOT relabelling, [`Relabel`]), as
-    /// `(|0> row, |1> row)`: the same for every chunk, so generated once per call.
-    pairs: Vec<(usize, usize)>,
+    /// `(|0> row, |1> row)`: from the circuit's [`Layout`].
+    pairs: std::sync::Arc<[(usize, usize)]>,
     /// The per-sample keys the block reads (its lanes are evaluated for it, see [`KeyCache`]).
     keys: Vec<usize>,
 }
@@ -1323,13 +1333,7 @@ enum PStep<T> {
 struct Plan<T> {
     params: Vec<T>,
     steps: Vec<PStep<T>>,
-    keys: Vec<(Gate, Vec<Angle>)>,
-    /// Per key: `(c, G)` when the gate is `exp(-i c θ G)` with `G² = I` (rx, ry, rz), so its
-    /// lanes are `cos(cθ) I - i sin(cθ) G`, evaluated in `T` without building matrices.
-    rotations: Vec<Option<(T, [T; 8])>>,
-    /// With CNOTs as relabellings: the logical basis state each row holds at the end
-    /// (`final_map[p]`), so chunk states are put back in order once per pass.
-    final_map: Option<Vec<usize>>,
+    layout: std::sync::Arc<Layout>,
 }
 
 /// A GF(2)-linear relabelling of basis rows: row `p` holds the amplitude of logical basis
@@ -1497,71 +1501,139 @@ fn pauli_rotation<T: Scalar>(gate: Gate) -> Option<(T, [T; 8])> {
     involutory.then(|| (T::from_f64(c), entries(&g)))
 }
 
-impl<T: Scalar> Plan<T> {
-    fn new(fc: &FusedCircuit, params: &[T]) -> Self {
-        let mut keys: Vec<(Gate, Vec<Angle>)> = Vec::new();
-        let val = |a: &[Angle]| -> Vec<f64> {
-            a.iter()
-                .map(|x| match *x {
-                    Angle::Const(v) => v,
-                    Angle::Param(p) => params[p].to_f64(),
-                    Angle::Input(_) => 0.0,
-                })
-                .collect()
-        };
-        let n = fc.circ.n_qubits();
+/// What a [`Plan`] takes from the circuit's structure alone, worked out once in
+/// [`FusedCircuit::new`]: the per-sample keys, each block's key ids and row pairs, and the
+/// CNOT relabelling. (Per call, this search over 160 keys and the pair tables had cost more
+/// than the batch-32 simulation itself.)
+struct Layout {
+    keys: Vec<(Gate, Vec<Angle>)>,
+    /// Per key: `(c, G)` when the gate is `exp(-i c θ G)` with `G² = I` (rx, ry, rz), so its
+    /// lanes are `cos(cθ) I - i sin(cθ) G`, evaluated in `T` without building matrices.
+    rotations: Vec<Option<(f64, [f64; 8])>>,
+    /// Per step of [`FusedCircuit`]: for a block, its constituents' keys and its row pairs.
+    blocks: Vec<Option<BlockLayout>>,
+    /// CNOTs are relabellings (see [`Relabel`]).
+    relabel: bool,
+    /// With relabelling: the logical basis state each row holds at the end (`final_map[p]`),
+    /// so chunk states are put back in order once per pass.
+    final_map: Option<Vec<usize>>,
+}
+
+struct BlockLayout {
+    /// Each constituent's key (`None`: no input angle).
+    key_of: Vec<Option<usize>>,
+    /// The distinct keys the block reads.
+    keys: Vec<usize>,
+    /// `(|0> row, |1> row)` of the wire, through the relabelling.
+    pairs: std::sync::Arc<[(usize, usize)]>,
+}
+
+impl Layout {
+    fn new(n: usize, steps: &[Step]) -> Self {
         let relabel = n <= RELABEL_MAX_QUBITS
-            && fc.steps.iter().any(|s| matches!(s, Step::Cx { .. }))
-            && fc.steps.iter().all(|s| !matches!(s, Step::Op(_)));
+            && steps.iter().any(|s| matches!(s, Step::Cx { .. }))
+            && steps.iter().all(|s| !matches!(s, Step::Op(_)));
         let mut map = relabel.then(|| Relabel::identity(n));
-        let mut steps = Vec::with_capacity(fc.steps.len());
-        for st in &fc.steps {
-            steps.push(match st {
-                Step::Cx { control, target } => match &mut map {
-                    Some(f) => {
+        let mut keys: Vec<(Gate, Vec<Angle>)> = Vec::new();
+        let mut blocks = Vec::with_capacity(steps.len());
+        for st in steps {
+            match st {
+                Step::Cx { control, target } => {
+                    if let Some(f) = &mut map {
                         f.cnot(
                             kernels::drivers::bit_of(n, *control),
                             kernels::drivers::bit_of(n, *target),
                         );
-                        continue;
                     }
-                    None => PStep::Cx {
-                        control: *control,
-                        target: *target,
-                    },
-                },
-                Step::Op(i) => PStep::Op(*i),
+                    blocks.push(None);
+                }
+                Step::Op(_) => blocks.push(None),
                 Step::Block(b) => {
-                    let mut factors = Vec::new();
-                    let mut us = Vec::new();
-                    let mut slots = Vec::new();
-                    let mut run: Option<Matrix> = None;
-                    for (j, (g, a)) in b.gates.iter().enumerate() {
+                    let mut key_of = Vec::with_capacity(b.gates.len());
+                    let mut block_keys = Vec::new();
+                    for (g, a) in &b.gates {
                         let per = a.iter().any(|x| matches!(x, Angle::Input(_)));
-                        let ang = val(a);
-                        let key = if per {
-                            let id = match keys.iter().position(|k| k.0 == *g && k.1 == *a) {
+                        let id =
+                            per.then(|| match keys.iter().position(|k| k.0 == *g && k.1 == *a) {
                                 Some(id) => id,
                                 None => {
                                     keys.push((*g, a.clone()));
                                     keys.len() - 1
                                 }
+                            });
+                        if let Some(id) = id
+                            && !block_keys.contains(&id)
+                        {
+                            block_keys.push(id);
+                        }
+                        key_of.push(id);
+                    }
+                    let bit = kernels::drivers::bit_of(n, b.wire);
+                    let pairing = map.as_ref().map_or(Pairing::bit(bit), |f| f.pairing(bit));
+                    let mut pairs = Vec::new();
+                    pairing.fill_pairs(n, &mut pairs);
+                    blocks.push(Some(BlockLayout {
+                        key_of,
+                        keys: block_keys,
+                        pairs: pairs.into(),
+                    }));
+                }
+            }
+        }
+        let rotations = keys.iter().map(|(g, _)| pauli_rotation(*g)).collect();
+        Layout {
+            keys,
+            rotations,
+            blocks,
+            relabel,
+            final_map: map.map(|f| f.table()),
+        }
+    }
+}
+
+impl<T: Scalar> Plan<T> {
+    fn new(fc: &FusedCircuit, params: &[T]) -> Self {
+        let layout = &fc.layout;
+        let mut steps = Vec::with_capacity(fc.steps.len());
+        for (st, bl) in fc.steps.iter().zip(&layout.blocks) {
+            steps.push(match st {
+                Step::Cx { .. } if layout.relabel => continue,
+                Step::Cx { control, target } => PStep::Cx {
+                    control: *control,
+                    target: *target,
+                },
+                Step::Op(i) => PStep::Op(*i),
+                Step::Block(b) => {
+                    let bl = bl.as_ref().expect("a block has its layout");
+                    let mut factors = Vec::new();
+                    let mut us = Vec::with_capacity(b.gates.len());
+                    let mut slots = Vec::new();
+                    let mut run: Option<Matrix> = None;
+                    for (j, (g, a)) in b.gates.iter().enumerate() {
+                        let mut buf = [0.0f64; 4];
+                        for (v, x) in buf.iter_mut().zip(a) {
+                            *v = match *x {
+                                Angle::Const(v) => v,
+                                Angle::Param(p) => params[p].to_f64(),
+                                Angle::Input(_) => 0.0,
                             };
+                        }
+                        let ang = &buf[..a.len()];
+                        let key = bl.key_of[j];
+                        if let Some(id) = key {
                             if let Some(m) = run.take() {
                                 factors.push(Src::Shared(entries(&m)));
                             }
                             factors.push(Src::Key(id));
                             us.push(Src::Key(id));
-                            Some(id)
                         } else {
-                            let m = g.matrix(&ang);
+                            let m = g.matrix(ang);
                             us.push(Src::Shared(entries(&m)));
                             run = Some(match run {
                                 Some(r) => m.mul(&r),
                                 None => m,
                             });
-                            None
-                        };
+                        }
                         for (k, x) in a.iter().enumerate() {
                             if matches!(x, Angle::Const(_)) {
                                 continue;
@@ -1570,7 +1642,7 @@ impl<T: Scalar> Plan<T> {
                                 Some(id) if *g == Gate::U3 => Src::KeyGen(id, k),
                                 // Single-angle generators do not depend on the angle.
                                 _ => {
-                                    let (c, gm) = g.generator(&ang, k);
+                                    let (c, gm) = g.generator(ang, k);
                                     Src::Shared(entries(
                                         &gm.scale(num_complex::Complex64::new(c, 0.0)),
                                     ))
@@ -1591,40 +1663,21 @@ impl<T: Scalar> Plan<T> {
                     } else {
                         None
                     };
-                    let mut block_keys = Vec::new();
-                    let srcs = factors.iter().chain(&us).chain(slots.iter().map(|s| &s.1));
-                    for src in srcs {
-                        if let Src::Key(id) | Src::KeyGen(id, _) = *src
-                            && !block_keys.contains(&id)
-                        {
-                            block_keys.push(id);
-                        }
-                    }
                     PStep::Block(BlockPlan {
-                        keys: block_keys,
+                        keys: bl.keys.clone(),
                         shared,
                         factors,
                         us,
                         slots,
-                        pairs: {
-                            let bit = kernels::drivers::bit_of(n, b.wire);
-                            let pairing =
-                                map.as_ref().map_or(Pairing::bit(bit), |f| f.pairing(bit));
-                            let mut pairs = Vec::new();
-                            pairing.fill_pairs(n, &mut pairs);
-                            pairs
-                        },
+                        pairs: bl.pairs.clone(),
                     })
                 }
             });
         }
-        let rotations = keys.iter().map(|(g, _)| pauli_rotation(*g)).collect();
         Plan {
             params: params.to_vec(),
             steps,
-            keys,
-            rotations,
-            final_map: map.map(|f| f.table()),
+            layout: layout.clone(),
         }
     }
 }
@@ -1691,13 +1744,14 @@ impl<T: Scalar> KeyCache<T> {
     #[inline(always)]
     fn key_lanes(&mut self, plan: &Plan<T>, id: usize, slot: usize) {
         let (c, ni, cin) = (self.c, self.ni, &self.cin);
-        let (gate, a) = &plan.keys[id];
+        let (gate, a) = &plan.layout.keys[id];
         let lu = &mut self.u[slot];
         lu.clear();
         lu.resize(8 * c, T::zero());
         let lg = &mut self.g[slot];
         lg.clear();
-        if let (Some((cc, gm)), [Angle::Input(i)]) = (plan.rotations[id], a.as_slice()) {
+        if let (Some((cc, gm)), [Angle::Input(i)]) = (plan.layout.rotations[id], a.as_slice()) {
+            let (cc, gm) = (T::from_f64(cc), gm.map(T::from_f64));
             // U = cos(cθ) I - i sin(cθ) G, entry by entry (re, im interleaved).
             let [th, sn, cs] = &mut self.trig;
             th.clear();
@@ -2091,7 +2145,8 @@ impl<T: Scalar> WalkPass<'_, T> {
 }
 
 /// Run `f(index, item)` for every item (one per chunk), on rayon threads when `par` allows
-/// and the work (`elems` amplitudes) is above its threshold; results in item order.
+/// and the work (`elems`, see [`FusedCircuit::work`]) is above its threshold; results in
+/// item order.
 fn map_items<I: Send, R: Send>(
     items: Vec<I>,
     par: Parallelism,
@@ -2113,7 +2168,7 @@ fn map_items<I: Send, R: Send>(
 }
 
 /// Run `f(chunk)` for every chunk, on rayon threads when `par` allows and the work
-/// (`elems` amplitudes) is above its threshold; results in chunk order.
+/// (`elems`, see [`FusedCircuit::work`]) is above its threshold; results in chunk order.
 fn map_chunks<R: Send>(
     nc: usize,
     par: Parallelism,
@@ -2437,7 +2492,7 @@ mod tests {
             }
             let fc = FusedCircuit::new(&circ);
             let plan = Plan::new(&fc, &[0.0f64; 4]);
-            assert!(plan.final_map.is_some(), "n={n}: relabelling in use");
+            assert!(plan.layout.final_map.is_some(), "n={n}: relabelling in use");
             check_against_per_gate(&mut rng, &fc, batch);
         }
     }
