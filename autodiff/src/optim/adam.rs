@@ -97,17 +97,125 @@ impl<T: Scalar> Adam<T> {
             let step_size = T::from_f64(c.lr / bc1);
             let pd = p.data_mut();
             let (m, v) = (slot.m.data_mut(), slot.v.data_mut());
-            for k in 0..pd.len() {
-                let mut gk = g.data()[k];
-                if c.weight_decay != 0.0 {
-                    gk += wd * pd[k];
+            pulp::Arch::new().dispatch(AdamPass {
+                p: pd,
+                m,
+                v,
+                g: g.data(),
+                k: AdamConsts {
+                    w,
+                    b2,
+                    one_m_b2,
+                    wd: (c.weight_decay != 0.0).then_some(wd),
+                    eps,
+                    bc2_sqrt,
+                    step_size,
+                },
+            });
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct AdamConsts<T> {
+    w: T,
+    b2: T,
+    one_m_b2: T,
+    wd: Option<T>,
+    eps: T,
+    bc2_sqrt: T,
+    step_size: T,
+}
+
+/// One parameter's Adam update inside `pulp` dispatch: zipped slices and the weight-decay
+/// test outside the loop, so it runs in the widest vectors the CPU has (it had been 4-lane
+/// SSE, a fifth of a 271k-parameter SAC update). The same operations in the same order as
+/// element by element, so the same bits.
+struct AdamPass<'a, T> {
+    p: &'a mut [T],
+    m: &'a mut [T],
+    v: &'a mut [T],
+    g: &'a [T],
+    k: AdamConsts<T>,
+}
+
+impl<T: Scalar> pulp::WithSimd for AdamPass<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let k = self.k;
+        let update = |p: &mut T, m: &mut T, v: &mut T, gk: T| {
+            // torch's lerp for weight < 0.5.
+            *m = flush(*m + k.w * (gk - *m));
+            *v = flush(*v * k.b2 + k.one_m_b2 * gk * gk);
+            let denom = v.sqrt() / k.bc2_sqrt + k.eps;
+            *p += (-k.step_size) * *m / denom;
+        };
+        let lanes = self.p.iter_mut().zip(self.m.iter_mut());
+        let lanes = lanes.zip(self.v.iter_mut()).zip(self.g);
+        match k.wd {
+            Some(wd) => {
+                for (((p, m), v), &gk) in lanes {
+                    let gk = gk + wd * *p;
+                    update(p, m, v, gk);
                 }
-                // torch's lerp for weight < 0.5.
-                m[k] = m[k] + w * (gk - m[k]);
-                v[k] = v[k] * b2 + one_m_b2 * gk * gk;
-                let denom = v[k].sqrt() / bc2_sqrt + eps;
-                pd[k] += (-step_size) * m[k] / denom;
+            }
+            None => {
+                for (((p, m), v), &gk) in lanes {
+                    update(p, m, v, gk);
+                }
             }
         }
+    }
+}
+
+/// A moment below the smallest normal number becomes zero. torch keeps subnormal moments;
+/// they move no weight measurably (a step of `lr * m / eps` below `1e-30`), but every
+/// operation on one costs a microcode assist on x86: the first moments of dead ReLU units
+/// decay by `beta1` per update and turn subnormal after about 800 updates.
+#[inline(always)]
+fn flush<T: Scalar>(x: T) -> T {
+    if x.abs() < T::min_positive_value() {
+        T::zero()
+    } else {
+        x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decayed_moments_flush_to_zero_and_move_no_weight() {
+        // One gradient, then zeros (a dead unit): m decays by beta1 per step and would turn
+        // subnormal after about 800 steps in f32.
+        let mut store = ParamStore::<f32>::new();
+        let id = store.add("w", Tensor::full(1, 2, 0.5)).unwrap();
+        let mut opt = Adam::new(&store, AdamConfig::default());
+        let (mut p, mut m, mut v) = (0.5f32, 0.0f32, 0.0f32);
+        let mut moved_at = Vec::new();
+        for t in 1..=1500 {
+            let g = if t == 1 { 1e-3 } else { 0.0 };
+            let grads = vec![Some(Tensor::from_vec(1, 2, vec![g, g]).unwrap())];
+            opt.step_with(&mut store, &grads);
+            // The same step without the flush.
+            m = m + 0.1 * (g - m);
+            v = v * 0.999 + 0.001 * g * g;
+            let bc1 = 1.0 - 0.9f64.powi(t);
+            let bc2 = ((1.0 - 0.999f64.powi(t)).sqrt()) as f32;
+            let before = p;
+            p += -((1e-3 / bc1) as f32) * m / (v.sqrt() / bc2 + 1e-8);
+            if p != before {
+                moved_at.push(t);
+            }
+            let (sm, sv) = (opt.slots[0].m.data()[0], opt.slots[0].v.data()[0]);
+            assert!(sm == 0.0 || sm.is_normal(), "step {t}: m = {sm:e}");
+            assert!(sv == 0.0 || sv.is_normal(), "step {t}: v = {sv:e}");
+            assert_eq!(store.get(id).data()[0], p, "step {t}");
+        }
+        assert!(m != 0.0 && !m.is_normal(), "the reference did go subnormal");
+        assert_eq!(opt.slots[0].m.data()[0], 0.0);
+        assert!(moved_at.len() > 10);
     }
 }
