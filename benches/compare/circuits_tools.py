@@ -18,7 +18,7 @@ pennylane, pennylane-lightning, qulacs. Missing tools are skipped.
 
 Run:  cargo build --release --bin qsac
       python3 benches/compare/circuits_tools.py --out benches/compare/circuits_results.json
-Options: --tools tc,pl_jax,lightning,qulacs,qsac  --configs actor,critic  --batches 256,1
+Options: --tools tc,tc_scan,pl_jax,lightning,qulacs,qsac  --configs actor,critic  --batches 256,1
          --repeats 5  --qsac target/release/qsac
 """
 
@@ -97,6 +97,60 @@ def bench_tc(n, layers, batch, dtype, repeats):
                 c.cnot(a, b)
         return jnp.stack([jnp.real(c.expectation_ps(z=[q])) for q in range(n)])
 
+    batched = jax.vmap(circuit_z, in_axes=(None, 0))
+    fwd = jax.jit(batched)
+    loss = lambda th, xs: jnp.sum(batched(th, xs))
+    vg = jax.jit(jax.value_and_grad(loss, argnums=(0, 1)))
+    fdt = jnp.float64 if dtype == "complex128" else jnp.float32
+    th, xs = data(n, layers, batch)
+    th, xs = jnp.asarray(th, fdt), jnp.asarray(xs, fdt)
+    f = median_ms(lambda: fwd(th, xs).block_until_ready(), repeats)
+    g = median_ms(lambda: jax.block_until_ready(vg(th, xs)), repeats)
+    return f, g
+
+
+def tc_scan_circuit(n, layers):
+    """The re-uploading circuit for tensorcircuit-ng with ``jax.lax.scan`` over the repeated
+    layers (``<Z_q>`` of one sample); needs the jax backend set."""
+    import jax
+    import jax.numpy as jnp
+    import tensorcircuit as tc
+
+    def layer(state, x, th, last):
+        c = tc.Circuit(n, inputs=state)
+        for q in range(n):
+            c.rx(q, theta=x[q])
+        gates = ("ry", "rz") if last else ("rx", "ry", "rz")
+        for q in range(n):
+            for j, g in enumerate(gates):
+                getattr(c, g)(q, theta=th[q * len(gates) + j])
+        for a, b in ring(n):
+            c.cnot(a, b)
+        return c
+
+    def circuit_z(theta, x):
+        body = theta[: 3 * n * (layers - 1)].reshape(layers - 1, 3 * n)
+        state = tc.Circuit(n).state()
+        state, _ = jax.lax.scan(lambda s, th: (layer(s, x, th, False).state(), None),
+                                state, body)
+        c = layer(state, x, theta[3 * n * (layers - 1):], True)
+        return jnp.stack([jnp.real(c.expectation_ps(z=[q])) for q in range(n)])
+
+    return circuit_z
+
+
+def bench_tc_scan(n, layers, batch, dtype, repeats):
+    """tensorcircuit-ng with ``jax.lax.scan`` over the repeated layers: the idiom its docs give
+    for deep circuits, since XLA then compiles one layer instead of the unrolled circuit (the
+    unrolled critic did not compile within 5 minutes here)."""
+    import jax
+    import jax.numpy as jnp
+    import tensorcircuit as tc
+
+    jax.config.update("jax_enable_x64", dtype == "complex128")
+    tc.set_backend("jax")
+    tc.set_dtype(dtype)
+    circuit_z = tc_scan_circuit(n, layers)
     batched = jax.vmap(circuit_z, in_axes=(None, 0))
     fwd = jax.jit(batched)
     loss = lambda th, xs: jnp.sum(batched(th, xs))
@@ -245,6 +299,8 @@ def bench_qsac(n, layers, batch, dtype, repeats, exe):
 
 TOOLS = {
     "tc": ("tensorcircuit-ng (jax jit)", bench_tc, ("complex64", "complex128")),
+    "tc_scan": ("tensorcircuit-ng (jax jit, scan over layers)", bench_tc_scan,
+                ("complex64", "complex128")),
     "pl_jax": ("pennylane default.qubit (jax jit backprop)", bench_pl_jax,
                ("complex64", "complex128")),
     "qulacs": ("qulacs (backprop, per sample)", bench_qulacs, ("complex128",)),

@@ -3,12 +3,20 @@
 //! `z_expectations`, `vjp_z`), f32 and f64, batch 256, with GFLOP/s of the fused kernels
 //! (flops counted by `FusedCircuit::{forward,backward}_flops`).
 //!
+//! Last, the practical roofline of this CPU for these kernels: a sweep of one shared `RY` per
+//! wire and layer (CNOT rings in between, so no two layers fuse), batch 256, the same
+//! batch-innermost split re/im layout and dispatch, no per-sample matrices; its GFLOP/s is
+//! the ceiling the paper circuits' forward is compared with.
+//!
 //! Run: `cargo run --release -p qsac-circuits --example perf [-- --threads]`.
 //! Medians of repeated runs; criterion benches (`cargo bench --bench circuits`) are the
 //! committed measurement.
 
 use qsac_autodiff::Scalar;
+use qsac_circuits::circuit::Circuit;
 use qsac_circuits::fused::FusedCircuit;
+use qsac_circuits::gate::Gate;
+use qsac_circuits::templates::{Entangler, entangle};
 use qsac_circuits::{Parallelism, adjoint, observable, simulate, templates};
 use std::time::Instant;
 
@@ -77,6 +85,33 @@ fn run<T: Scalar>(name: &str, n: usize, l: usize, batch: usize, par: Parallelism
     );
 }
 
+/// GFLOP/s of a shared-matrix one-qubit-gate sweep (see the module doc).
+fn sweep<T: Scalar>(n: usize, layers: usize, batch: usize, par: Parallelism) {
+    let mut circ = Circuit::new(n).expect("qubits");
+    for _ in 0..layers {
+        for q in 0..n {
+            let p = circ.new_param();
+            circ.rot(Gate::Ry, &[q], p).expect("a one-qubit gate");
+        }
+        entangle(&mut circ, Entangler::Ring, Gate::Cx);
+    }
+    let p: Vec<T> = (0..circ.n_params())
+        .map(|i| T::from_f64((i as f64 * 0.37).sin()))
+        .collect();
+    let fc = FusedCircuit::new(&circ);
+    let t = median_ms(
+        || {
+            std::hint::black_box(fc.z_expectations(&p, &[], batch, par).unwrap());
+        },
+        9,
+    );
+    println!(
+        "sweep  {:3} b{batch:3}  {n} qubits x {layers} layers of shared RY: {t:7.3} ms, {:5.1} GFLOP/s (roofline)",
+        T::NAME,
+        fc.forward_flops(batch) / t / 1e6,
+    );
+}
+
 fn main() {
     let threads = std::env::args().any(|a| a == "--threads");
     let par = if threads {
@@ -90,4 +125,6 @@ fn main() {
         run::<f32>("actor", 6, 5, batch, par);
         run::<f64>("actor", 6, 5, batch, par);
     }
+    sweep::<f32>(8, 40, 256, par);
+    sweep::<f64>(8, 40, 256, par);
 }

@@ -250,7 +250,7 @@ fn back2<T: Scalar, Co: Coef<T>>(
 #[inline(always)]
 fn lane_width<S: pulp::Simd, T>(c: usize) -> Option<usize> {
     let w = std::mem::size_of::<S::f32s>() / std::mem::size_of::<T>();
-    (w >= 4 && c % w == 0).then_some(w)
+    (w >= 4 && c.is_multiple_of(w)).then_some(w)
 }
 
 /// `W` samples of row `r` (rows of `c`) starting at sample `o`.
@@ -334,8 +334,7 @@ fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize>(
             ];
             // R_ab += ψ_a conj(λ_b) = (xr yr + xi yi) + i (xi yr - xr yi)
             for (idx, ra) in acc.chunks_exact_mut(2).enumerate() {
-                let ((xr, xi), (yr, yi)): (([T; W], [T; W]), ([T; W], [T; W])) =
-                    (p[idx / 2], q[idx % 2]);
+                let ((xr, xi), (yr, yi)) = (p[idx / 2], q[idx % 2]);
                 for l in 0..W {
                     ra[0][l] = fma(xr[l], yr[l], fma(xi[l], yi[l], ra[0][l]));
                     ra[1][l] = fma(xi[l], yr[l], fma(-xr[l], yi[l], ra[1][l]));
@@ -354,7 +353,7 @@ fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize>(
         }
         for (e, v) in acc.iter().enumerate() {
             for l in 0..W {
-                r[e * c + o + l] = r[e * c + o + l] + v[l];
+                r[e * c + o + l] += v[l];
             }
         }
     }
@@ -1764,7 +1763,7 @@ impl<T: Scalar> KeyCache<T> {
                     T::zero()
                 };
                 let (gr, gi) = (gm[2 * e], gm[2 * e + 1]);
-                let (re, im) = (&mut lu[2 * e * c..(2 * e + 2) * c]).split_at_mut(c);
+                let (re, im) = lu[2 * e * c..(2 * e + 2) * c].split_at_mut(c);
                 // Zipped slices: no bounds checks, no reloads through `self`, so it vectorises.
                 for (((r, i), &s), &co) in re.iter_mut().zip(im.iter_mut()).zip(&*sn).zip(&*cs) {
                     *r = diag * co + s * gi;
