@@ -73,6 +73,24 @@ def data(n, layers, batch, seed=1):
 
 
 # ---------------------------------------------------------------------------------------------
+def time_jax(circuit_z, n, layers, batch, dtype, repeats):
+    """Forward and value-and-gradient (angles and inputs) of a one-sample jax circuit, vmapped
+    over the batch and jitted."""
+    import jax
+    import jax.numpy as jnp
+
+    batched = jax.vmap(circuit_z, in_axes=(None, 0))
+    fwd = jax.jit(batched)
+    loss = lambda th, xs: jnp.sum(batched(th, xs))
+    vg = jax.jit(jax.value_and_grad(loss, argnums=(0, 1)))
+    fdt = jnp.float64 if dtype == "complex128" else jnp.float32
+    th, xs = data(n, layers, batch)
+    th, xs = jnp.asarray(th, fdt), jnp.asarray(xs, fdt)
+    f = median_ms(lambda: fwd(th, xs).block_until_ready(), repeats)
+    g = median_ms(lambda: jax.block_until_ready(vg(th, xs)), repeats)
+    return f, g
+
+
 def bench_tc(n, layers, batch, dtype, repeats):
     import jax
     import jax.numpy as jnp
@@ -97,16 +115,7 @@ def bench_tc(n, layers, batch, dtype, repeats):
                 c.cnot(a, b)
         return jnp.stack([jnp.real(c.expectation_ps(z=[q])) for q in range(n)])
 
-    batched = jax.vmap(circuit_z, in_axes=(None, 0))
-    fwd = jax.jit(batched)
-    loss = lambda th, xs: jnp.sum(batched(th, xs))
-    vg = jax.jit(jax.value_and_grad(loss, argnums=(0, 1)))
-    fdt = jnp.float64 if dtype == "complex128" else jnp.float32
-    th, xs = data(n, layers, batch)
-    th, xs = jnp.asarray(th, fdt), jnp.asarray(xs, fdt)
-    f = median_ms(lambda: fwd(th, xs).block_until_ready(), repeats)
-    g = median_ms(lambda: jax.block_until_ready(vg(th, xs)), repeats)
-    return f, g
+    return time_jax(circuit_z, n, layers, batch, dtype, repeats)
 
 
 def tc_scan_circuit(n, layers):
@@ -151,16 +160,7 @@ def bench_tc_scan(n, layers, batch, dtype, repeats):
     tc.set_backend("jax")
     tc.set_dtype(dtype)
     circuit_z = tc_scan_circuit(n, layers)
-    batched = jax.vmap(circuit_z, in_axes=(None, 0))
-    fwd = jax.jit(batched)
-    loss = lambda th, xs: jnp.sum(batched(th, xs))
-    vg = jax.jit(jax.value_and_grad(loss, argnums=(0, 1)))
-    fdt = jnp.float64 if dtype == "complex128" else jnp.float32
-    th, xs = data(n, layers, batch)
-    th, xs = jnp.asarray(th, fdt), jnp.asarray(xs, fdt)
-    f = median_ms(lambda: fwd(th, xs).block_until_ready(), repeats)
-    g = median_ms(lambda: jax.block_until_ready(vg(th, xs)), repeats)
-    return f, g
+    return time_jax(circuit_z, n, layers, batch, dtype, repeats)
 
 
 def pl_circuit(qml, n, layers):

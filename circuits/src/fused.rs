@@ -19,12 +19,18 @@
 //! `R_{j-1} = U_j^† R_j U_j`. So a block costs one pass over memory in the backward sweep
 //! however many angles it holds; the per-angle work is 2x2 algebra per sample.
 //!
-//! **Chunks.** [`FusedCircuit`] runs the batch in chunks of `C` samples (a multiple of the
-//! SIMD width) that stay in L1/L2 through the whole circuit, inside `pulp` runtime dispatch
-//! (AVX2+FMA where present). Chunks are independent, so they run on rayon threads above a size
-//! threshold; per-chunk partial sums are combined in chunk order, so results do not depend on
-//! the thread count. Padding lanes of the last chunk carry zero inputs and zero upstream
-//! weights and are dropped.
+//! **Chunks and register blocks.** [`FusedCircuit`] runs the batch in chunks of `C` samples
+//! (about 32 KiB of state: 16 samples of the 8-qubit critic in f32) that stay in L1 through
+//! the whole circuit, inside `pulp` runtime dispatch (AVX-512 or AVX2+FMA where present).
+//! Within a chunk the cores ([`rot2_lanes`], [`back2_lanes`]) take one register block of
+//! samples (one vector: 16 f32 under AVX-512) at a time and sweep every row pair with the
+//! block's 2x2 coefficients, and in the backward sweep its `R` accumulators, held in
+//! registers; the gradient walk and the per-sample block matrices run on the same register
+//! blocks. Chunks are independent, so they run on rayon threads above a work threshold;
+//! per-chunk partial sums are combined in chunk order, so results do not depend on the thread
+//! count. Padding lanes of the last chunk carry zero inputs and zero upstream weights and are
+//! dropped. Samples whose upstream gradient is zero (the actor loss's `min(Q1, Q2)` sends each
+//! sample to one critic) are left out of the backward sweep.
 //!
 //! The plain one-op-per-gate path ([`crate::simulate::forward_unfused`],
 //! [`crate::adjoint::sweep`]) stays as the reference the tests compare this module to.
@@ -882,13 +888,7 @@ impl FusedCircuit {
                         m: e.map(Shared),
                     }),
                     None => {
-                        pulp::Arch::new().dispatch(LanesPass {
-                            plan,
-                            bp,
-                            cache,
-                            m: &mut m,
-                            tmp: &mut tmp,
-                        });
+                        LanesPass::run(plan, bp, cache, &mut m, &mut tmp);
                         let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
                         pulp::Arch::new().dispatch(ApplyPass {
                             s,
@@ -1214,13 +1214,7 @@ impl FusedCircuit {
             match step {
                 PStep::Block(bp) => {
                     r.fill(T::zero());
-                    pulp::Arch::new().dispatch(LanesPass {
-                        plan,
-                        bp,
-                        cache,
-                        m: &mut m,
-                        tmp: &mut tmp,
-                    });
+                    LanesPass::run(plan, bp, cache, &mut m, &mut tmp);
                     match bp.shared {
                         Some(e) => {
                             let dg = dagger8(e);
@@ -2254,6 +2248,24 @@ struct LanesPass<'a, T: Scalar> {
     cache: &'a mut KeyCache<T>,
     m: &'a mut Vec<T>,
     tmp: &'a mut Vec<T>,
+}
+
+impl<'a, T: Scalar> LanesPass<'a, T> {
+    fn run(
+        plan: &'a Plan<T>,
+        bp: &'a BlockPlan<T>,
+        cache: &'a mut KeyCache<T>,
+        m: &'a mut Vec<T>,
+        tmp: &'a mut Vec<T>,
+    ) {
+        pulp::Arch::new().dispatch(LanesPass {
+            plan,
+            bp,
+            cache,
+            m,
+            tmp,
+        })
+    }
 }
 
 impl<T: Scalar> pulp::WithSimd for LanesPass<'_, T> {

@@ -10,7 +10,9 @@
 //! ```
 //!
 //! The tapes keep matrix products on one thread (`MatmulPar::Seq`): with rayon across two
-//! cores, `sac_270k` trained slower (measured: 128 against 151 learning steps/s).
+//! cores, `sac_270k` trained slower (measured: 128 against 151 learning steps/s). Threads
+//! come in one level up instead: the two critics' regressions in (b) are independent and run
+//! side by side, each on its own tape (`rayon::join`; the same values as one tape).
 //!
 //! (c) uses the critics updated in (b); the gradient of (c) flows through the critics into the
 //! action, with the critics' parameters frozen on that tape. `alpha` is the value at the start
@@ -70,7 +72,7 @@ impl<T, A, C> Sac<T, A, C>
 where
     T: Scalar,
     A: Module<T> + Clone,
-    C: Module<T> + Clone,
+    C: Module<T> + Clone + Send + Sync,
 {
     /// `min(Q_1(s, a), Q_2(s, a))` for the pair `qs`, recorded on `tape`.
     fn min_q(tape: &mut Tape<T>, qs: &[C; 2], s: Var, a: Var) -> Var {
@@ -116,25 +118,29 @@ where
             })
         };
 
-        // (b) Critic regression onto y; both critics on one tape (disjoint parameters).
-        let critic_loss = {
+        // (b) Critic regression onto y: the two critics are independent (disjoint parameters,
+        // the loss a sum), so each runs on its own tape and thread; no step before both
+        // losses are known to be finite.
+        let regress = |critic: &C| {
             let mut tape = Tape::new();
             let s = tape.constant(batch.obs.clone());
             let a = tape.constant(batch.act.clone());
-            let y = tape.constant(y);
+            let y = tape.constant(y.clone());
             let sa = tape.concat_cols(&[s, a]);
-            let q1 = self.critics[0].forward(&mut tape, sa);
-            let q2 = self.critics[1].forward(&mut tape, sa);
-            let l1 = tape.mse(q1, y);
-            let l2 = tape.mse(q2, y);
-            let loss = tape.add(l1, l2);
-            let value = finite("critic", tape.tensor(loss).item())? / 2.0;
-            let g = tape.backward(loss)?;
-            for (critic, opt) in self.critics.iter_mut().zip(&mut self.critic_opts) {
-                opt.step(critic.params_mut(), &g);
-            }
-            value
+            let q = critic.forward(&mut tape, sa);
+            let loss = tape.mse(q, y);
+            let value = tape.tensor(loss).item();
+            tape.backward(loss).map(|g| (value, g))
         };
+        let (r1, r2) = rayon::join(|| regress(&self.critics[0]), || regress(&self.critics[1]));
+        let ((l1, g1), (l2, g2)) = (r1?, r2?);
+        let critic_loss = finite("critic", l1 + l2)? / 2.0;
+        let [o1, o2] = &mut self.critic_opts;
+        let [c1, c2] = &mut self.critics;
+        rayon::join(
+            || o1.step(c1.params_mut(), &g1),
+            || o2.step(c2.params_mut(), &g2),
+        );
 
         // (c) Actor: maximise min_i Q_i(s, a~) - alpha log pi(a~|s) through the frozen critics.
         let (actor_loss, log_pi) = {
