@@ -1529,6 +1529,7 @@ impl Layout {
         let mut map = relabel.then(|| Relabel::identity(n));
         let mut keys: Vec<(Gate, Vec<Angle>)> = Vec::new();
         let mut blocks = Vec::with_capacity(steps.len());
+        let mut tables: Vec<(Pairing, std::sync::Arc<[(usize, usize)]>)> = Vec::new();
         for st in steps {
             match st {
                 Step::Cx { control, target } => {
@@ -1563,12 +1564,22 @@ impl Layout {
                     }
                     let bit = kernels::drivers::bit_of(n, b.wire);
                     let pairing = map.as_ref().map_or(Pairing::bit(bit), |f| f.pairing(bit));
-                    let mut pairs = Vec::new();
-                    pairing.fill_pairs(n, &mut pairs);
+                    // Blocks with the same pairing share one table, so that the tables do not
+                    // grow with depth (the ring's relabellings repeat).
+                    let pairs = match tables.iter().find(|(p, _)| *p == pairing) {
+                        Some((_, t)) => std::sync::Arc::clone(t),
+                        None => {
+                            let mut pairs = Vec::new();
+                            pairing.fill_pairs(n, &mut pairs);
+                            let t: std::sync::Arc<[(usize, usize)]> = pairs.into();
+                            tables.push((pairing, t.clone()));
+                            t
+                        }
+                    };
                     blocks.push(Some(BlockLayout {
                         key_of,
                         keys: block_keys,
-                        pairs: pairs.into(),
+                        pairs,
                     }));
                 }
             }
