@@ -80,6 +80,15 @@ def time_jax(circuit_z, n, layers, batch, dtype, repeats):
     import jax.numpy as jnp
 
     batched = jax.vmap(circuit_z, in_axes=(None, 0))
+    return time_batched(batched, n, layers, batch, dtype, repeats)
+
+
+def time_batched(batched, n, layers, batch, dtype, repeats):
+    """Forward and value-and-gradient (angles and inputs) of a jax function of
+    ``(theta, xs)`` returning ``batch x n`` expectations, jitted."""
+    import jax
+    import jax.numpy as jnp
+
     fwd = jax.jit(batched)
     loss = lambda th, xs: jnp.sum(batched(th, xs))
     vg = jax.jit(jax.value_and_grad(loss, argnums=(0, 1)))
@@ -189,15 +198,7 @@ def bench_pl_jax(n, layers, batch, dtype, repeats):
     jax.config.update("jax_enable_x64", dtype == "complex128")
     dev = qml.device("default.qubit", wires=n)
     qn = qml.QNode(pl_circuit(qml, n, layers), dev, interface="jax", diff_method="backprop")
-    fwd = jax.jit(lambda th, xs: jnp.stack(qn(th, xs)))
-    loss = lambda th, xs: jnp.sum(jnp.stack(qn(th, xs)))
-    vg = jax.jit(jax.value_and_grad(loss, argnums=(0, 1)))
-    fdt = jnp.float64 if dtype == "complex128" else jnp.float32
-    th, xs = data(n, layers, batch)
-    th, xs = jnp.asarray(th, fdt), jnp.asarray(xs, fdt)
-    f = median_ms(lambda: fwd(th, xs).block_until_ready(), repeats)
-    g = median_ms(lambda: jax.block_until_ready(vg(th, xs)), repeats)
-    return f, g
+    return time_batched(lambda th, xs: jnp.stack(qn(th, xs)), n, layers, batch, dtype, repeats)
 
 
 def bench_lightning(n, layers, batch, dtype, repeats):
