@@ -11,11 +11,22 @@ fn qsac(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// Run `qsac args` (expected to succeed, stderr shown if not) and parse its JSON line.
+fn qsac_json(args: &[&str]) -> serde_json::Value {
+    let out = qsac(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 #[test]
 fn bench_gradients_json_has_the_documented_keys() {
     for method in ["tape", "adjoint", "parameter-shift", "finite-diff"] {
         for precision in ["f32", "f64"] {
-            let out = qsac(&[
+            let v = qsac_json(&[
                 "bench",
                 "gradients",
                 "--qubits",
@@ -32,12 +43,6 @@ fn bench_gradients_json_has_the_documented_keys() {
                 "1",
                 "--json",
             ]);
-            assert!(
-                out.status.success(),
-                "{}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-            let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
             assert_eq!(v["method"], method);
             assert_eq!(v["qubits"], 3);
             assert_eq!(v["layers"], 2);
@@ -61,7 +66,7 @@ fn bench_gradients_errors_are_clear() {
 
 #[test]
 fn bench_gradients_memory_and_distinct_inputs() {
-    let out = qsac(&[
+    let v = qsac_json(&[
         "bench",
         "gradients",
         "--qubits",
@@ -76,12 +81,6 @@ fn bench_gradients_memory_and_distinct_inputs() {
         "--memory",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     // One input column per qubit and upload round.
     assert_eq!(v["inputs"], 3 * 4);
     assert!(v["peak_extra_kib"].as_u64().is_some(), "{v}");
@@ -91,7 +90,7 @@ fn bench_gradients_memory_and_distinct_inputs() {
 fn bench_update_times_a_config_and_rejects_bad_sizes() {
     let config = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/sac.toml");
     let config = config.to_str().unwrap();
-    let out = qsac(&[
+    let v = qsac_json(&[
         "bench",
         "update",
         "--config",
@@ -104,12 +103,6 @@ fn bench_update_times_a_config_and_rejects_bad_sizes() {
         "1",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["config"], "sac");
     assert_eq!(v["batch"], 8);
     assert_eq!(v["threads"], 1);
