@@ -884,7 +884,7 @@ impl FusedCircuit {
                 PStep::Block(bp) => match bp.shared {
                     Some(e) => pulp::Arch::new().dispatch(ApplyPass {
                         s,
-                        pairs: &bp.pairs,
+                        pairs: &plan.layout_of(bp).pairs,
                         m: e.map(Shared),
                     }),
                     None => {
@@ -892,7 +892,7 @@ impl FusedCircuit {
                         let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
                         pulp::Arch::new().dispatch(ApplyPass {
                             s,
-                            pairs: &bp.pairs,
+                            pairs: &plan.layout_of(bp).pairs,
                             m: co.map(Lane),
                         });
                     }
@@ -1027,6 +1027,7 @@ impl FusedCircuit {
         g: &[T],
         par: Parallelism,
     ) -> Result<ZVjp<T>, CircuitError> {
+        self.check_vjp_args(params, inputs, batch, g)?;
         self.vjp_z_inner(params, inputs, batch, g, par, None)
     }
 
@@ -1053,14 +1054,8 @@ impl FusedCircuit {
                 got: states.chunks.iter().map(|s| s.batch).sum(),
             });
         }
-        self.circ.check_args(params, inputs, batch)?;
+        self.check_vjp_args(params, inputs, batch, g)?;
         let n = self.circ.n_qubits();
-        if g.len() != batch * n {
-            return Err(CircuitError::UpstreamShape {
-                expected: batch * n,
-                got: g.len(),
-            });
-        }
         let live: Vec<usize> = (0..batch)
             .filter(|&b| g[b * n..(b + 1) * n].iter().any(|v| *v != T::zero()))
             .collect();
@@ -1127,6 +1122,24 @@ impl FusedCircuit {
         })
     }
 
+    /// The argument checks of [`FusedCircuit::vjp_z`]; `vjp_z_inner` takes checked arguments.
+    fn check_vjp_args<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        g: &[T],
+    ) -> Result<(), CircuitError> {
+        let n = self.circ.n_qubits();
+        if g.len() != batch * n {
+            return Err(CircuitError::UpstreamShape {
+                expected: batch * n,
+                got: g.len(),
+            });
+        }
+        self.circ.check_args(params, inputs, batch)
+    }
+
     fn vjp_z_inner<T: Scalar>(
         &self,
         params: &[T],
@@ -1137,13 +1150,6 @@ impl FusedCircuit {
         states: Option<Vec<StateBatch<T>>>,
     ) -> Result<ZVjp<T>, CircuitError> {
         let n = self.circ.n_qubits();
-        if g.len() != batch * n {
-            return Err(CircuitError::UpstreamShape {
-                expected: batch * n,
-                got: g.len(),
-            });
-        }
-        self.circ.check_args(params, inputs, batch)?;
         let (np, ni) = (self.circ.n_params(), self.circ.n_inputs());
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(self, params);
@@ -1221,7 +1227,7 @@ impl FusedCircuit {
                             pulp::Arch::new().dispatch(BackPass {
                                 psi: &mut psi,
                                 lam: &mut lam,
-                                pairs: &bp.pairs,
+                                pairs: &plan.layout_of(bp).pairs,
                                 d: dg.map(Shared),
                                 r: &mut r,
                             });
@@ -1232,7 +1238,7 @@ impl FusedCircuit {
                             pulp::Arch::new().dispatch(BackPass {
                                 psi: &mut psi,
                                 lam: &mut lam,
-                                pairs: &bp.pairs,
+                                pairs: &plan.layout_of(bp).pairs,
                                 d: co.map(Lane),
                                 r: &mut r,
                             });
@@ -1307,11 +1313,8 @@ struct BlockPlan<T> {
     us: Vec<Src<T>>,
     /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
     slots: Vec<(usize, Src<T>, Angle)>,
-    /// Which rows pair up for this wire (through the CNOT relabelling, [`Relabel`]), as
-    /// `(|0> row, |1> row)`: from the circuit's [`Layout`].
-    pairs: std::sync::Arc<[(usize, usize)]>,
-    /// The per-sample keys the block reads (its lanes are evaluated for it, see [`KeyCache`]).
-    keys: Vec<usize>,
+    /// Its step in the circuit's [`Layout`] (row pairs and keys: see [`Plan::layout_of`]).
+    step: usize,
 }
 
 enum PStep<T> {
@@ -1596,10 +1599,17 @@ impl Layout {
 }
 
 impl<T: Scalar> Plan<T> {
+    /// What block `bp` takes from the circuit's structure: its row pairs and keys.
+    fn layout_of(&self, bp: &BlockPlan<T>) -> &BlockLayout {
+        self.layout.blocks[bp.step]
+            .as_ref()
+            .expect("a block has its layout")
+    }
+
     fn new(fc: &FusedCircuit, params: &[T]) -> Self {
         let layout = &fc.layout;
         let mut steps = Vec::with_capacity(fc.steps.len());
-        for (st, bl) in fc.steps.iter().zip(&layout.blocks) {
+        for (step, (st, bl)) in fc.steps.iter().zip(&layout.blocks).enumerate() {
             steps.push(match st {
                 Step::Cx { .. } if layout.relabel => continue,
                 Step::Cx { control, target } => PStep::Cx {
@@ -1668,12 +1678,11 @@ impl<T: Scalar> Plan<T> {
                         None
                     };
                     PStep::Block(BlockPlan {
-                        keys: bl.keys.clone(),
                         shared,
                         factors,
                         us,
                         slots,
-                        pairs: bl.pairs.clone(),
+                        step,
                     })
                 }
             });
@@ -1733,15 +1742,16 @@ impl<T: Scalar> KeyCache<T> {
     /// Evaluate the lanes of every key `bp` reads (a no-op when they are loaded already).
     #[inline(always)]
     fn load(&mut self, plan: &Plan<T>, bp: &BlockPlan<T>) {
-        if bp.keys.is_empty() || bp.keys == self.ids {
+        let keys = &plan.layout_of(bp).keys;
+        if keys.is_empty() || *keys == self.ids {
             return;
         }
-        self.u.resize_with(bp.keys.len(), Vec::new);
-        self.g.resize_with(bp.keys.len(), Vec::new);
-        for (slot, &id) in bp.keys.iter().enumerate() {
+        self.u.resize_with(keys.len(), Vec::new);
+        self.g.resize_with(keys.len(), Vec::new);
+        for (slot, &id) in keys.iter().enumerate() {
             self.key_lanes(plan, id, slot);
         }
-        self.ids.clone_from(&bp.keys);
+        self.ids.clone_from(keys);
     }
 
     /// Key `id`'s lanes into `u[slot]` (and its generators' into `g[slot]` for u3).
@@ -1837,9 +1847,7 @@ impl<T: Scalar> BlockPlan<T> {
             }
         }
     }
-}
 
-impl<T: Scalar> BlockPlan<T> {
     /// [`BlockPlan::matrix_lanes`] one register block at a time.
     #[inline(always)]
     fn matrix_blocks<const W: usize>(&self, cache: &KeyCache<T>, m: &mut [T], c: usize) {
