@@ -36,6 +36,10 @@ enum Command {
     Models(cli::models::ModelsArgs),
 }
 
+/// Counts heap bytes only inside `bench gradients --memory`'s measured call.
+#[global_allocator]
+static ALLOC: cli::heap::CountingAlloc = cli::heap::CountingAlloc;
+
 fn main() {
     // Tapes free and reallocate the same buffers every step: keep them in the process.
     qsac_autodiff::alloc::tune_malloc_for_tapes();

@@ -881,18 +881,18 @@ impl FusedCircuit {
         let mut tmp = vec![T::zero(); 8 * c];
         for step in &plan.steps {
             match step {
-                PStep::Block(bp) => match bp.shared {
+                PStep::Block(bp) => match plan.block(bp).shared() {
                     Some(e) => pulp::Arch::new().dispatch(ApplyPass {
                         s,
-                        pairs: &plan.layout_of(bp).pairs,
+                        pairs: &plan.block(bp).layout.pairs,
                         m: e.map(Shared),
                     }),
                     None => {
-                        LanesPass::run(plan, bp, cache, &mut m, &mut tmp);
+                        LanesPass::run(plan, plan.block(bp), cache, &mut m, &mut tmp);
                         let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
                         pulp::Arch::new().dispatch(ApplyPass {
                             s,
-                            pairs: &plan.layout_of(bp).pairs,
+                            pairs: &plan.block(bp).layout.pairs,
                             m: co.map(Lane),
                         });
                     }
@@ -1219,15 +1219,16 @@ impl FusedCircuit {
         for step in plan.steps.iter().rev() {
             match step {
                 PStep::Block(bp) => {
+                    let bp = plan.block(bp);
                     r.fill(T::zero());
                     LanesPass::run(plan, bp, cache, &mut m, &mut tmp);
-                    match bp.shared {
+                    match bp.shared() {
                         Some(e) => {
                             let dg = dagger8(e);
                             pulp::Arch::new().dispatch(BackPass {
                                 psi: &mut psi,
                                 lam: &mut lam,
-                                pairs: &plan.layout_of(bp).pairs,
+                                pairs: &bp.layout.pairs,
                                 d: dg.map(Shared),
                                 r: &mut r,
                             });
@@ -1238,7 +1239,7 @@ impl FusedCircuit {
                             pulp::Arch::new().dispatch(BackPass {
                                 psi: &mut psi,
                                 lam: &mut lam,
-                                pairs: &plan.layout_of(bp).pairs,
+                                pairs: &bp.layout.pairs,
                                 d: co.map(Lane),
                                 r: &mut r,
                             });
@@ -1293,32 +1294,50 @@ impl FusedCircuit {
     }
 }
 
-/// Where a lane matrix comes from in a [`Plan`]: one value for the batch, the chunk's lanes
-/// of per-sample key `id` (its `U`), or of key `id`'s generator `k` (`c G`, for gates whose
-/// generator depends on the angles).
+/// Where a lane matrix comes from: this call's matrix `k` of the block (evaluated from the
+/// parameters once per call, see [`CallMat`]), matrix `k` of those fixed by the circuit
+/// ([`Layout::fixed`]: the one-angle gates' `c G`), the chunk's lanes of per-sample key `id` (its `U`), or of key `id`'s
+/// generator `k` (`c G`, for gates whose generator depends on the angles).
 #[derive(Clone, Copy)]
-enum Src<T> {
-    Shared([T; 8]),
+enum Src {
+    Call(usize),
+    Fixed(usize),
     Key(usize),
     KeyGen(usize, usize),
 }
 
-/// A fused block with its shared matrices evaluated for one parameter vector.
-struct BlockPlan<T> {
-    /// The whole block when no constituent reads an input.
-    shared: Option<[T; 8]>,
-    /// Factors in application order (consecutive shared constituents pre-multiplied).
-    factors: Vec<Src<T>>,
-    /// Each constituent's `U`.
-    us: Vec<Src<T>>,
-    /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
-    slots: Vec<(usize, Src<T>, Angle)>,
-    /// Its step in the circuit's [`Layout`] (row pairs and keys: see [`Plan::layout_of`]).
-    step: usize,
+/// A matrix a block needs per call, from the parameters (the block's [`Src::Call`] entries,
+/// in this order).
+#[derive(Clone)]
+enum CallMat {
+    /// Constituent `j`'s `U`.
+    U(usize),
+    /// The product of the shared constituents in the range, applied in order (the identity
+    /// when empty).
+    Run(std::ops::Range<usize>),
+    /// Constituent `j`'s `c G` for its angle `k` (a shared u3's, which depends on the angles).
+    Gen(usize, usize),
 }
 
-enum PStep<T> {
-    Block(BlockPlan<T>),
+/// A fused block of a [`Plan`]: its step in the circuit's [`Layout`] and where this call's
+/// matrices for it start in [`Plan::mats`]. The structure (factors, slots, row pairs) is the
+/// layout's, so a call stores only the matrices, and its memory grows by a few of them per
+/// block.
+struct BlockPlan {
+    step: usize,
+    base: usize,
+}
+
+/// One block of a [`Plan`]: the circuit's layout of it and this call's matrices.
+#[derive(Clone, Copy)]
+struct BlockRef<'a, T> {
+    layout: &'a BlockLayout,
+    mats: &'a [[T; 8]],
+    fixed: &'a [[T; 8]],
+}
+
+enum PStep {
+    Block(BlockPlan),
     Cx { control: usize, target: usize },
     Op(usize),
 }
@@ -1328,7 +1347,11 @@ enum PStep<T> {
 /// key per qubit, `RX(x_q)`, reused by every layer).
 struct Plan<T> {
     params: Vec<T>,
-    steps: Vec<PStep<T>>,
+    /// The blocks' per-call matrices (see [`CallMat`]), block after block.
+    mats: Vec<[T; 8]>,
+    /// [`Layout::fixed`] in `T`.
+    fixed: Vec<[T; 8]>,
+    steps: Vec<PStep>,
     layout: std::sync::Arc<Layout>,
 }
 
@@ -1508,6 +1531,8 @@ struct Layout {
     rotations: Vec<Option<(f64, [f64; 8])>>,
     /// Per step of [`FusedCircuit`]: for a block, its constituents' keys and its row pairs.
     blocks: Vec<Option<BlockLayout>>,
+    /// The distinct matrices fixed by the circuit (the one-angle gates' `c G`).
+    fixed: Vec<[f64; 8]>,
     /// CNOTs are relabellings (see [`Relabel`]).
     relabel: bool,
     /// With relabelling: the logical basis state each row holds at the end (`final_map[p]`),
@@ -1515,13 +1540,97 @@ struct Layout {
     final_map: Option<Vec<usize>>,
 }
 
+/// A block's `(|0> row, |1> row)` pairs, shared between blocks with the same pairing.
+type PairTable = std::sync::Arc<[(usize, usize)]>;
+
 struct BlockLayout {
     /// Each constituent's key (`None`: no input angle).
     key_of: Vec<Option<usize>>,
     /// The distinct keys the block reads.
     keys: Vec<usize>,
     /// `(|0> row, |1> row)` of the wire, through the relabelling.
-    pairs: std::sync::Arc<[(usize, usize)]>,
+    pairs: PairTable,
+    /// No constituent reads an input: the block is one matrix per call, `factors[0]`.
+    shared: bool,
+    /// Factors in application order (consecutive shared constituents pre-multiplied).
+    factors: Vec<Src>,
+    /// Each constituent's `U`.
+    us: Vec<Src>,
+    /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
+    slots: Vec<(usize, Src, Angle)>,
+    /// The matrices a call evaluates for the block (its `Src::Call` entries).
+    call: Vec<CallMat>,
+}
+
+impl BlockLayout {
+    /// The structure of block `b` whose constituents have the keys `key_of`: which of its
+    /// matrices come from keys, which are fixed and which a call evaluates.
+    fn structure(
+        b: &FusedBlock,
+        key_of: Vec<Option<usize>>,
+        keys: Vec<usize>,
+        pairs: PairTable,
+        fixed: &mut Vec<[f64; 8]>,
+    ) -> Self {
+        let (mut factors, mut us, mut slots, mut call) = (vec![], vec![], vec![], vec![]);
+        let mut evaluated = |m: CallMat| {
+            call.push(m);
+            Src::Call(call.len() - 1)
+        };
+        let mut run_start: Option<usize> = None;
+        for (j, (g, a)) in b.gates.iter().enumerate() {
+            match key_of[j] {
+                Some(id) => {
+                    if let Some(s) = run_start.take() {
+                        factors.push(evaluated(CallMat::Run(s..j)));
+                    }
+                    factors.push(Src::Key(id));
+                    us.push(Src::Key(id));
+                }
+                None => {
+                    us.push(evaluated(CallMat::U(j)));
+                    run_start.get_or_insert(j);
+                }
+            }
+            for (k, x) in a.iter().enumerate() {
+                if matches!(x, Angle::Const(_)) {
+                    continue;
+                }
+                let src = match key_of[j] {
+                    Some(id) if *g == Gate::U3 => Src::KeyGen(id, k),
+                    None if *g == Gate::U3 => evaluated(CallMat::Gen(j, k)),
+                    // Single-angle generators do not depend on the angle.
+                    _ => {
+                        let (c, gm) = g.generator(&[0.0], k);
+                        let e = entries(&gm.scale(num_complex::Complex64::new(c, 0.0)));
+                        Src::Fixed(match fixed.iter().position(|f| *f == e) {
+                            Some(k) => k,
+                            None => {
+                                fixed.push(e);
+                                fixed.len() - 1
+                            }
+                        })
+                    }
+                };
+                slots.push((j, src, *x));
+            }
+        }
+        let shared = key_of.iter().all(Option::is_none);
+        if shared || run_start.is_some() {
+            let s = run_start.unwrap_or(0);
+            factors.push(evaluated(CallMat::Run(s..b.gates.len())));
+        }
+        BlockLayout {
+            key_of,
+            keys,
+            pairs,
+            shared,
+            factors,
+            us,
+            slots,
+            call,
+        }
+    }
 }
 
 impl Layout {
@@ -1532,7 +1641,8 @@ impl Layout {
         let mut map = relabel.then(|| Relabel::identity(n));
         let mut keys: Vec<(Gate, Vec<Angle>)> = Vec::new();
         let mut blocks = Vec::with_capacity(steps.len());
-        let mut tables: Vec<(Pairing, std::sync::Arc<[(usize, usize)]>)> = Vec::new();
+        let mut tables: Vec<(Pairing, PairTable)> = Vec::new();
+        let mut fixed = Vec::new();
         for st in steps {
             match st {
                 Step::Cx { control, target } => {
@@ -1574,16 +1684,13 @@ impl Layout {
                         None => {
                             let mut pairs = Vec::new();
                             pairing.fill_pairs(n, &mut pairs);
-                            let t: std::sync::Arc<[(usize, usize)]> = pairs.into();
+                            let t: PairTable = pairs.into();
                             tables.push((pairing, t.clone()));
                             t
                         }
                     };
-                    blocks.push(Some(BlockLayout {
-                        key_of,
-                        keys: block_keys,
-                        pairs,
-                    }));
+                    let bl = BlockLayout::structure(b, key_of, block_keys, pairs, &mut fixed);
+                    blocks.push(Some(bl));
                 }
             }
         }
@@ -1592,6 +1699,7 @@ impl Layout {
             keys,
             rotations,
             blocks,
+            fixed,
             relabel,
             final_map: map.map(|f| f.table()),
         }
@@ -1599,16 +1707,24 @@ impl Layout {
 }
 
 impl<T: Scalar> Plan<T> {
-    /// What block `bp` takes from the circuit's structure: its row pairs and keys.
-    fn layout_of(&self, bp: &BlockPlan<T>) -> &BlockLayout {
-        self.layout.blocks[bp.step]
+    /// Block `bp`: its layout and this call's matrices.
+    fn block(&self, bp: &BlockPlan) -> BlockRef<'_, T> {
+        let layout = self.layout.blocks[bp.step]
             .as_ref()
-            .expect("a block has its layout")
+            .expect("a block has its layout");
+        BlockRef {
+            layout,
+            mats: &self.mats[bp.base..bp.base + layout.call.len()],
+            fixed: &self.fixed,
+        }
     }
 
     fn new(fc: &FusedCircuit, params: &[T]) -> Self {
         let layout = &fc.layout;
         let mut steps = Vec::with_capacity(fc.steps.len());
+        let mut mats = Vec::new();
+        // The block's constituent matrices in f64 (`None`: per-sample).
+        let mut us: Vec<Option<Matrix>> = Vec::new();
         for (step, (st, bl)) in fc.steps.iter().zip(&layout.blocks).enumerate() {
             steps.push(match st {
                 Step::Cx { .. } if layout.relabel => continue,
@@ -1619,76 +1735,52 @@ impl<T: Scalar> Plan<T> {
                 Step::Op(i) => PStep::Op(*i),
                 Step::Block(b) => {
                     let bl = bl.as_ref().expect("a block has its layout");
-                    let mut factors = Vec::new();
-                    let mut us = Vec::with_capacity(b.gates.len());
-                    let mut slots = Vec::new();
-                    let mut run: Option<Matrix> = None;
-                    for (j, (g, a)) in b.gates.iter().enumerate() {
-                        let mut buf = [0.0f64; 4];
-                        for (v, x) in buf.iter_mut().zip(a) {
-                            *v = match *x {
+                    let angles = |a: &[Angle]| -> Vec<f64> {
+                        a.iter()
+                            .map(|x| match *x {
                                 Angle::Const(v) => v,
                                 Angle::Param(p) => params[p].to_f64(),
                                 Angle::Input(_) => 0.0,
-                            };
-                        }
-                        let ang = &buf[..a.len()];
-                        let key = bl.key_of[j];
-                        if let Some(id) = key {
-                            if let Some(m) = run.take() {
-                                factors.push(Src::Shared(entries(&m)));
-                            }
-                            factors.push(Src::Key(id));
-                            us.push(Src::Key(id));
-                        } else {
-                            let m = g.matrix(ang);
-                            us.push(Src::Shared(entries(&m)));
-                            run = Some(match run {
-                                Some(r) => m.mul(&r),
-                                None => m,
-                            });
-                        }
-                        for (k, x) in a.iter().enumerate() {
-                            if matches!(x, Angle::Const(_)) {
-                                continue;
-                            }
-                            let src = match key {
-                                Some(id) if *g == Gate::U3 => Src::KeyGen(id, k),
-                                // Single-angle generators do not depend on the angle.
-                                _ => {
-                                    let (c, gm) = g.generator(ang, k);
-                                    Src::Shared(entries(
-                                        &gm.scale(num_complex::Complex64::new(c, 0.0)),
-                                    ))
-                                }
-                            };
-                            slots.push((j, src, *x));
-                        }
-                    }
-                    let all_shared = factors.is_empty();
-                    if let Some(m) = run {
-                        factors.push(Src::Shared(entries(&m)));
-                    }
-                    let shared = if all_shared {
-                        Some(match factors.first() {
-                            Some(Src::Shared(e)) => *e,
-                            _ => entries(&Matrix::identity(2)),
-                        })
-                    } else {
-                        None
+                            })
+                            .collect()
                     };
-                    PStep::Block(BlockPlan {
-                        shared,
-                        factors,
-                        us,
-                        slots,
-                        step,
-                    })
+                    us.clear();
+                    us.extend(
+                        b.gates
+                            .iter()
+                            .zip(&bl.key_of)
+                            .map(|((g, a), key)| key.is_none().then(|| g.matrix(&angles(a)))),
+                    );
+                    let u = |j: usize| us[j].as_ref().expect("a shared constituent");
+                    let base = mats.len();
+                    for m in &bl.call {
+                        mats.push(match m {
+                            CallMat::U(j) => entries(u(*j)),
+                            CallMat::Run(r) => {
+                                let mut run: Option<Matrix> = None;
+                                for j in r.clone() {
+                                    run = Some(match run {
+                                        Some(x) => u(j).mul(&x),
+                                        None => *u(j),
+                                    });
+                                }
+                                entries(&run.unwrap_or_else(|| Matrix::identity(2)))
+                            }
+                            CallMat::Gen(j, k) => {
+                                let (g, a) = &b.gates[*j];
+                                let (c, gm) = g.generator(&angles(a), *k);
+                                entries(&gm.scale(num_complex::Complex64::new(c, 0.0)))
+                            }
+                        });
+                    }
+                    PStep::Block(BlockPlan { step, base })
                 }
             });
         }
         Plan {
             params: params.to_vec(),
+            mats,
+            fixed: layout.fixed.iter().map(|e| e.map(T::from_f64)).collect(),
             steps,
             layout: layout.clone(),
         }
@@ -1741,8 +1833,7 @@ impl<T: Scalar> KeyCache<T> {
 
     /// Evaluate the lanes of every key `bp` reads (a no-op when they are loaded already).
     #[inline(always)]
-    fn load(&mut self, plan: &Plan<T>, bp: &BlockPlan<T>) {
-        let keys = &plan.layout_of(bp).keys;
+    fn load(&mut self, plan: &Plan<T>, keys: &[usize]) {
         if keys.is_empty() || *keys == self.ids {
             return;
         }
@@ -1751,7 +1842,8 @@ impl<T: Scalar> KeyCache<T> {
         for (slot, &id) in keys.iter().enumerate() {
             self.key_lanes(plan, id, slot);
         }
-        self.ids.clone_from(keys);
+        self.ids.clear();
+        self.ids.extend_from_slice(keys);
     }
 
     /// Key `id`'s lanes into `u[slot]` (and its generators' into `g[slot]` for u3).
@@ -1819,22 +1911,36 @@ impl<T: Scalar> KeyCache<T> {
             .position(|&k| k == id)
             .expect("the block's keys were loaded")
     }
-
-    fn get(&self, s: &Src<T>) -> LMRef<'_, T> {
-        match *s {
-            Src::Shared(e) => LMRef::S(e),
-            Src::Key(id) => LMRef::L(&self.u[self.slot(id)]),
-            Src::KeyGen(id, k) => LMRef::L(&self.g[self.slot(id)][k]),
-        }
-    }
 }
 
-impl<T: Scalar> BlockPlan<T> {
+impl<'a, T: Scalar> BlockRef<'a, T> {
+    /// The whole block's matrix when it is one for the batch.
+    fn shared(&self) -> Option<[T; 8]> {
+        self.layout.shared.then(|| match self.layout.factors[0] {
+            Src::Call(k) => self.mats[k],
+            _ => unreachable!("a shared block's factor is evaluated per call"),
+        })
+    }
+
+    /// The lane matrix `s` names, for the chunk whose keys `cache` holds.
+    #[inline(always)]
+    fn get<'c>(&self, cache: &'c KeyCache<T>, s: &Src) -> LMRef<'c, T>
+    where
+        'a: 'c,
+    {
+        match *s {
+            Src::Call(k) => LMRef::S(self.mats[k]),
+            Src::Fixed(k) => LMRef::S(self.fixed[k]),
+            Src::Key(id) => LMRef::L(&cache.u[cache.slot(id)]),
+            Src::KeyGen(id, k) => LMRef::L(&cache.g[cache.slot(id)][k]),
+        }
+    }
+
     /// The block's matrix for the chunk's lanes into `m` (`tmp`: scratch).
     #[inline(always)]
     fn matrix_lanes(&self, cache: &KeyCache<T>, m: &mut Vec<T>, tmp: &mut Vec<T>, n: usize) {
-        for (idx, f) in self.factors.iter().enumerate() {
-            let f = cache.get(f);
+        for (idx, f) in self.layout.factors.iter().enumerate() {
+            let f = self.get(cache, f);
             if idx == 0 {
                 for e in 0..8 {
                     for j in 0..n {
@@ -1848,13 +1954,13 @@ impl<T: Scalar> BlockPlan<T> {
         }
     }
 
-    /// [`BlockPlan::matrix_lanes`] one register block at a time.
+    /// [`BlockRef::matrix_lanes`] one register block at a time.
     #[inline(always)]
     fn matrix_blocks<const W: usize>(&self, cache: &KeyCache<T>, m: &mut [T], c: usize) {
         for o in (0..c).step_by(W) {
             let mut acc: Option<LaneMat<T, W>> = None;
-            for f in &self.factors {
-                let f = lane_mat(cache.get(f), c, o);
+            for f in &self.layout.factors {
+                let f = lane_mat(self.get(cache, f), c, o);
                 acc = Some(match acc {
                     None => f,
                     Some(a) => lane_mul(&f, &a, false),
@@ -1980,7 +2086,7 @@ fn lm_grad_c<T: Scalar, C: Coef<T>>(g: [C; 8], r: &[T], acc: &mut [T], n: usize)
 /// The per-slot part of a block's backward step, inside `pulp` dispatch: from `R` (lanes),
 /// every slot's gradient, walking the constituents back (`R_{j-1} = U_j^† R_j U_j`).
 struct WalkPass<'a, T: Scalar> {
-    bp: &'a BlockPlan<T>,
+    bp: BlockRef<'a, T>,
     cache: &'a KeyCache<T>,
     r: &'a mut [T],
     tmp: &'a mut [T],
@@ -2064,9 +2170,9 @@ fn lane_grad<T: Scalar, const W: usize>(g: &LaneMat<T, W>, r: &LaneMat<T, W>) ->
 
 /// Where the slots of constituent `j` start (slots are stored in constituent order; those of
 /// `j` end at `s_end`).
-fn slots_of<T>(bp: &BlockPlan<T>, j: usize, s_end: usize) -> usize {
+fn slots_of(bl: &BlockLayout, j: usize, s_end: usize) -> usize {
     let mut s0 = s_end;
-    while s0 > 0 && bp.slots[s0 - 1].0 == j {
+    while s0 > 0 && bl.slots[s0 - 1].0 == j {
         s0 -= 1;
     }
     s0
@@ -2081,11 +2187,12 @@ impl<T: Scalar> WalkPass<'_, T> {
         let c = self.acc.len();
         for o in (0..c).step_by(W) {
             let mut r: LaneMat<T, W> = lane_mat(LMRef::L(self.r), c, o);
-            let mut s_end = bp.slots.len();
-            for j in (0..bp.us.len()).rev() {
-                let s0 = slots_of(bp, j, s_end);
-                for (_, gsrc, angle) in &bp.slots[s0..s_end] {
-                    let g = lane_grad(&lane_mat(cache.get(gsrc), c, o), &r);
+            let bl = bp.layout;
+            let mut s_end = bl.slots.len();
+            for j in (0..bl.us.len()).rev() {
+                let s0 = slots_of(bl, j, s_end);
+                for (_, gsrc, angle) in &bl.slots[s0..s_end] {
+                    let g = lane_grad(&lane_mat(bp.get(cache, gsrc), c, o), &r);
                     match *angle {
                         Angle::Param(p) => {
                             let mut t = T::zero();
@@ -2107,7 +2214,7 @@ impl<T: Scalar> WalkPass<'_, T> {
                     break;
                 }
                 // R_{j-1} = U_j^† R_j U_j
-                let u = lane_mat(cache.get(&bp.us[j]), c, o);
+                let u = lane_mat(bp.get(cache, &bl.us[j]), c, o);
                 r = lane_mul(&u, &lane_mul(&r, &u, false), true);
             }
         }
@@ -2126,11 +2233,12 @@ impl<T: Scalar> WalkPass<'_, T> {
             ni,
         } = self;
         let n = acc.len();
-        let mut s_end = bp.slots.len();
-        for j in (0..bp.us.len()).rev() {
-            let s0 = slots_of(bp, j, s_end);
-            for (_, gsrc, angle) in &bp.slots[s0..s_end] {
-                with_coefs!(cache.get(gsrc), n, |co| lm_grad_c(co, r, acc, n));
+        let bl = bp.layout;
+        let mut s_end = bl.slots.len();
+        for j in (0..bl.us.len()).rev() {
+            let s0 = slots_of(bl, j, s_end);
+            for (_, gsrc, angle) in &bl.slots[s0..s_end] {
+                with_coefs!(bp.get(cache, gsrc), n, |co| lm_grad_c(co, r, acc, n));
                 match *angle {
                     Angle::Param(p) => {
                         let mut t = T::zero();
@@ -2151,7 +2259,7 @@ impl<T: Scalar> WalkPass<'_, T> {
             if s0 == 0 {
                 break;
             }
-            with_coefs!(cache.get(&bp.us[j]), n, |co| lm_conj_c(r, co, tmp, n));
+            with_coefs!(bp.get(cache, &bl.us[j]), n, |co| lm_conj_c(r, co, tmp, n));
         }
     }
 }
@@ -2263,7 +2371,7 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
 /// the cache and, for a per-sample block, its matrix into `m`.
 struct LanesPass<'a, T: Scalar> {
     plan: &'a Plan<T>,
-    bp: &'a BlockPlan<T>,
+    bp: BlockRef<'a, T>,
     cache: &'a mut KeyCache<T>,
     m: &'a mut Vec<T>,
     tmp: &'a mut Vec<T>,
@@ -2272,7 +2380,7 @@ struct LanesPass<'a, T: Scalar> {
 impl<'a, T: Scalar> LanesPass<'a, T> {
     fn run(
         plan: &'a Plan<T>,
-        bp: &'a BlockPlan<T>,
+        bp: BlockRef<'a, T>,
         cache: &'a mut KeyCache<T>,
         m: &'a mut Vec<T>,
         tmp: &'a mut Vec<T>,
@@ -2291,8 +2399,8 @@ impl<T: Scalar> pulp::WithSimd for LanesPass<'_, T> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        self.cache.load(self.plan, self.bp);
-        if self.bp.shared.is_none() {
+        self.cache.load(self.plan, &self.bp.layout.keys);
+        if !self.bp.layout.shared {
             let c = self.cache.c;
             match lane_width::<S, T>(c) {
                 Some(16) => self.bp.matrix_blocks::<16>(self.cache, self.m, c),

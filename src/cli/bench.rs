@@ -182,8 +182,9 @@ pub struct GradientsArgs {
     /// scaling does (`w_r ⊙ x` per upload round): `layers x qubits` inputs.
     #[arg(long)]
     pub distinct_inputs: bool,
-    /// Measure the process's peak resident memory over ONE gradient call instead of timing
-    /// (Linux: `/proc/self/status` VmHWM minus the resident size just before the call).
+    /// Measure the memory ONE gradient call adds instead of timing: the peak of live heap
+    /// bytes (exact) and the peak resident size (Linux: `/proc/self/status` VmHWM minus the
+    /// resident size just before the call).
     #[arg(long)]
     pub memory: bool,
     /// Print one JSON object instead of a line.
@@ -204,9 +205,20 @@ struct Report {
     repeats: usize,
     forward_ms: f64,
     gradient_ms: f64,
-    /// With `--memory`: peak resident bytes the gradient call added (KiB).
+    /// With `--memory`: peak resident bytes the gradient call added (KiB, `VmHWM`; the
+    /// kernel's batched counters make it vary by a few hundred KiB between processes).
     #[serde(skip_serializing_if = "Option::is_none")]
     peak_extra_kib: Option<u64>,
+    /// With `--memory`: the most heap bytes the gradient call held at once beyond what was
+    /// live before it (KiB, counted exactly by [`super::heap`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    peak_heap_kib: Option<f64>,
+}
+
+/// What `--memory` measured over one gradient call (KiB).
+struct Memory {
+    resident: u64,
+    heap: Option<f64>,
 }
 
 /// `VmRSS` and `VmHWM` of this process in KiB.
@@ -235,12 +247,12 @@ fn median_ms(repeats: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyho
     Ok(v[v.len() / 2])
 }
 
-/// `(forward_ms, gradient_ms, peak_extra_kib)`: medians, or with `--memory` one call each
-/// and the resident memory the gradient call added.
+/// `(forward_ms, gradient_ms, memory)`: medians, or with `--memory` one call each and the
+/// memory the gradient call added.
 fn measure<T: Scalar>(
     a: &GradientsArgs,
     circ: &Circuit,
-) -> anyhow::Result<(f64, f64, Option<u64>)> {
+) -> anyhow::Result<(f64, f64, Option<Memory>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut v = |n: usize| -> Vec<T> {
         (0..n)
@@ -304,13 +316,18 @@ fn measure<T: Scalar>(
         // Nothing has run yet, so the high-water mark starts at the resident size now.
         let (before, _) = resident_kib()?;
         let t = Instant::now();
-        gradient_once()?;
+        let (done, heap) = super::heap::measure(gradient_once);
+        done?;
         let gradient = t.elapsed().as_secs_f64() * 1e3;
         let (_, peak) = resident_kib()?;
         let t = Instant::now();
         forward_once()?;
         let forward = t.elapsed().as_secs_f64() * 1e3;
-        return Ok((forward, gradient, Some(peak.saturating_sub(before))));
+        let memory = Memory {
+            resident: peak.saturating_sub(before),
+            heap: heap.map(|b| (b as f64 / 1024.0 * 10.0).round() / 10.0),
+        };
+        return Ok((forward, gradient, Some(memory)));
     }
     let forward = median_ms(a.repeats, forward_once)?;
     let gradient = median_ms(a.repeats, gradient_once)?;
@@ -338,7 +355,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     if a.distinct_inputs {
         circ = crate::models::model::split_rounds(&circ, a.qubits)?.0;
     }
-    let (forward_ms, gradient_ms, peak_extra_kib) = match a.precision {
+    let (forward_ms, gradient_ms, memory) = match a.precision {
         Precision::F32 => measure::<f32>(&a, &circ),
         Precision::F64 => measure::<f64>(&a, &circ),
     }
@@ -358,7 +375,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         repeats: a.repeats,
         forward_ms,
         gradient_ms,
-        peak_extra_kib,
+        peak_extra_kib: memory.as_ref().map(|m| m.resident),
+        peak_heap_kib: memory.as_ref().and_then(|m| m.heap),
     };
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
@@ -378,6 +396,9 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         );
         if let Some(k) = r.peak_extra_kib {
             println!("peak resident memory added by the gradient call: {k} KiB (one call)");
+        }
+        if let Some(k) = r.peak_heap_kib {
+            println!("peak heap bytes the gradient call held: {k} KiB (exact)");
         }
     }
     Ok(())

@@ -6,6 +6,7 @@ pub mod benchmark;
 pub mod circuit;
 pub mod compare;
 pub mod eval;
+pub mod heap;
 pub mod models;
 pub mod reproduce;
 pub mod train;

@@ -84,6 +84,9 @@ fn bench_gradients_memory_and_distinct_inputs() {
     // One input column per qubit and upload round.
     assert_eq!(v["inputs"], 3 * 4);
     assert!(v["peak_extra_kib"].as_u64().is_some(), "{v}");
+    // The binary counts heap bytes exactly: at least the 3-qubit states of the batch.
+    let heap = v["peak_heap_kib"].as_f64().expect("peak_heap_kib");
+    assert!(heap * 1024.0 >= (8 * 8 * 2 * 4) as f64, "{v}");
 }
 
 #[test]
