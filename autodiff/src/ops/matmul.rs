@@ -61,6 +61,24 @@ pub(crate) fn gemm<T: Scalar>(
         Accum::Replace
     };
     matmul(d, beta, a, b, T::one(), p);
+    clear_upper_simd_state();
+}
+
+/// `vzeroupper` after faer's AVX-512 microkernels, which return with the upper halves of the
+/// vector registers dirty. Until they are cleared, every legacy-SSE instruction waits on them:
+/// glibc's `expf` over 512 values took 75-88 us after a product instead of 2 us, a twentieth
+/// of a `sac_270k` update in the policy's few small elementwise ops.
+#[inline]
+fn clear_upper_simd_state() {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        #[target_feature(enable = "avx")]
+        fn zero_upper() {
+            std::arch::x86_64::_mm256_zeroupper();
+        }
+        // SAFETY: the CPU supports AVX (checked above; the check is cached by std).
+        unsafe { zero_upper() };
+    }
 }
 
 /// Plain product of two tensors (no tape): `a (m x k) * b (k x n)`.
