@@ -23,6 +23,7 @@
 //! treated it as terminal.
 
 pub mod policy;
+pub mod twin;
 pub mod update;
 
 pub use policy::SquashedGaussian;

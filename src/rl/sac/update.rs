@@ -11,11 +11,12 @@
 //!
 //! The tapes keep matrix products on one thread (`MatmulPar::Seq`): with rayon across two
 //! cores, `sac_270k` trained slower (measured: 128 against 151 learning steps/s). Threads
-//! come in one level up instead: the two critics' regressions in (b) are independent and run
-//! side by side, each on its own tape (`rayon::join`; the same values as one tape).
+//! come in one level up instead: the two critics are independent, so they run side by side,
+//! each on its own tape (`rayon::join`; the same values as one tape): their regressions in
+//! (b), and the `min_i Q_i` of (a) and (c) ([`super::twin`]).
 //!
 //! (c) uses the critics updated in (b); the gradient of (c) flows through the critics into the
-//! action, with the critics' parameters frozen on that tape. `alpha` is the value at the start
+//! action, with the critics' parameters held fixed. `alpha` is the value at the start
 //! of the step throughout (as Stable-Baselines3). Losses are checked before any optimiser
 //! step: a non-finite loss leaves the agent unchanged and returns an error.
 
@@ -25,7 +26,7 @@ use qsac_autodiff::{ParamId, Scalar, Tape, Tensor, Var};
 use rand::RngExt;
 use rand_distr::StandardNormal;
 
-use super::{Sac, SacError};
+use super::{Sac, SacError, twin};
 use crate::rl::replay::Batch;
 
 /// The standard-normal noise one update consumes (`batch x A` each).
@@ -74,12 +75,11 @@ where
     A: Module<T> + Clone,
     C: Module<T> + Clone + Send + Sync,
 {
-    /// `min(Q_1(s, a), Q_2(s, a))` for the pair `qs`, recorded on `tape`.
+    /// `min(Q_1(s, a), Q_2(s, a))` for the pair `qs`, recorded on `tape` (the critics'
+    /// parameters held fixed).
     fn min_q(tape: &mut Tape<T>, qs: &[C; 2], s: Var, a: Var) -> Var {
         let sa = tape.concat_cols(&[s, a]);
-        let q1 = qs[0].forward(tape, sa);
-        let q2 = qs[1].forward(tape, sa);
-        tape.minimum(q1, q2)
+        twin::min_q(tape, qs, sa)
     }
 
     /// One gradient step on `batch` with the given noise (Algorithm 1's update).
@@ -145,9 +145,6 @@ where
         // (c) Actor: maximise min_i Q_i(s, a~) - alpha log pi(a~|s) through the frozen critics.
         let (actor_loss, log_pi) = {
             let mut tape = Tape::new();
-            for c in &self.critics {
-                tape.freeze(c.params());
-            }
             let s = tape.constant(batch.obs.clone());
             let (a, logp) = self
                 .policy
