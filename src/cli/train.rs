@@ -117,19 +117,28 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     );
     let start = std::time::Instant::now();
     let mut steps0 = None;
-    let outcome = train_to_dir(
-        config,
-        &out,
-        resume,
-        episodes,
-        Some(&reference),
-        &mut |tr| {
-            let s0 = *steps0.get_or_insert(tr.total_steps);
-            let rate = (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-            pb.set_position(tr.episodes_done() as u64);
-            pb.set_message(bar_message(tr, rate));
-        },
-    )?;
+    // Train on a thread of the pool (`RAYON_NUM_THREADS`, default one per core), so that the
+    // update's `rayon::join`s run inline with one thread, instead of every join waking a
+    // worker from outside the pool and moving the work to another core. From outside, the
+    // `sac_270k` updates were 25-40% slower than `qsac bench update` measures.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .build()
+        .context("starting the thread pool")?;
+    let outcome = pool.install(|| {
+        train_to_dir(
+            config,
+            &out,
+            resume,
+            episodes,
+            Some(&reference),
+            &mut |tr| {
+                let s0 = *steps0.get_or_insert(tr.total_steps);
+                let rate = (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
+                pb.set_position(tr.episodes_done() as u64);
+                pb.set_message(bar_message(tr, rate));
+            },
+        )
+    })?;
     pb.finish_and_clear();
     println!(
         "{}: {} episodes, {} env steps in {:.1} s ({:.0} steps/s), {} parameters",
