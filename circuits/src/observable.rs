@@ -230,34 +230,51 @@ impl Observable {
 }
 
 /// `<Z_q>` for every sample and qubit, sample-major: `out[b * n_qubits + q]`.
+///
+/// `<Z_q> = Σ_k p_k - 2 Σ_{k: bit_q(k) = 1} p_k`. The rows of probabilities are folded in half
+/// once per qubit, most significant first: the upper half's sum is that qubit's second term,
+/// and the folded rows keep the marginals of every later qubit. That is about `2 · 2^n` row
+/// additions instead of `n · 2^n`, vectorised across the batch.
 pub fn expect_z<T: Scalar>(s: &StateBatch<T>) -> Vec<T> {
-    let (n, batch) = (s.n_qubits, s.batch);
-    let mut acc = vec![T::zero(); n * batch]; // qubit-major while accumulating
-    let mut p = vec![T::zero(); batch];
-    for k in 0..s.dim() {
-        let (re, im) = (
-            &s.re[k * batch..(k + 1) * batch],
-            &s.im[k * batch..(k + 1) * batch],
-        );
-        for ((p, &r), &i) in p.iter_mut().zip(re).zip(im) {
-            *p = r * r + i * i;
+    pulp::Arch::new().dispatch(ExpectZ { s })
+}
+
+struct ExpectZ<'a, T: Scalar> {
+    s: &'a StateBatch<T>,
+}
+
+impl<T: Scalar> pulp::WithSimd for ExpectZ<'_, T> {
+    type Output = Vec<T>;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Vec<T> {
+        let s = self.s;
+        let (n, c) = (s.n_qubits, s.batch);
+        let mut p: Vec<T> =
+            s.re.iter()
+                .zip(&s.im)
+                .map(|(&r, &i)| r * r + i * i)
+                .collect();
+        let mut upper = vec![T::zero(); n * c]; // qubit-major
+        let mut rows = s.dim();
+        for m in upper.chunks_exact_mut(c) {
+            let half = rows / 2;
+            let (lo, hi) = p[..rows * c].split_at_mut(half * c);
+            for row in hi.chunks_exact(c) {
+                m.iter_mut().zip(row).for_each(|(a, &v)| *a += v);
+            }
+            lo.iter_mut().zip(&*hi).for_each(|(a, &v)| *a += v);
+            rows = half;
         }
-        for (q, row) in acc.chunks_exact_mut(batch).enumerate() {
-            // The sign is per row, so each inner loop is a plain vector add or subtract.
-            if (k >> (n - 1 - q)) & 1 == 1 {
-                row.iter_mut().zip(&p).for_each(|(a, &v)| *a -= v);
-            } else {
-                row.iter_mut().zip(&p).for_each(|(a, &v)| *a += v);
+        // After every fold, the first row holds each sample's total probability.
+        let two = T::from_f64(2.0);
+        let mut out = vec![T::zero(); n * c];
+        for (q, m) in upper.chunks_exact(c).enumerate() {
+            for (b, &v) in m.iter().enumerate() {
+                out[b * n + q] = p[b] - two * v;
             }
         }
+        out
     }
-    let mut out = vec![T::zero(); n * batch];
-    for q in 0..n {
-        for b in 0..batch {
-            out[b * n + q] = acc[q * batch + b];
-        }
-    }
-    out
 }
 
 /// `(Σ_q g[b, q] Z_q) |ψ_b>` for every sample, `g` sample-major `batch x n_qubits`: the

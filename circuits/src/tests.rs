@@ -457,3 +457,25 @@ fn pennylane_vectors_match_within_1e_10() {
         "every gate appears in the vectors"
     );
 }
+
+#[test]
+fn expect_z_folds_agree_with_the_pauli_word_expectation() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    for n in 1..=7 {
+        for batch in [1, 3, 16] {
+            let mut s = StateBatch::<f64>::zeros(n, batch);
+            for v in s.re.iter_mut().chain(s.im.iter_mut()) {
+                *v = rng.random_range(-1.0..1.0);
+            }
+            // Unnormalised on purpose: <Z_q> is the signed sum of |amp|^2 either way.
+            let z = observable::expect_z(&s);
+            for q in 0..n {
+                let word = Observable::z(q).expectation(&s);
+                for b in 0..batch {
+                    let d = (z[b * n + q] - word[b]).abs();
+                    assert!(d < 1e-12, "n {n} batch {batch} qubit {q} sample {b}: {d}");
+                }
+            }
+        }
+    }
+}
