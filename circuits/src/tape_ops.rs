@@ -527,6 +527,106 @@ pub fn circuit_with<T: Scalar>(
     Ok(state)
 }
 
+/// A whole circuit's `<Z_q>` as ONE tape node on the fused fast path ([`FusedCircuit`]): a
+/// `batch x n_qubits` tensor from a `1 x n_params` row of trainable angles and a
+/// `batch x n_inputs` tensor of per-sample angles (`Input(i)` reads column `i`).
+///
+/// When a gradient will flow, the node keeps the final states of its forward pass (one state,
+/// whatever the depth, so that backward does not simulate the circuit again) and backward runs one fused adjoint sweep from them
+/// ([`FusedCircuit::vjp_z_from`]); otherwise it keeps nothing. It returns
+/// `Σ_{b,q} g_{b,q} ∂<Z_q>_b/∂θ_k` to the angle row and `Σ_q g_{b,q} ∂<Z_q>_b/∂x_{b,i}` to the
+/// inputs. The one-node-per-gate path ([`circuit`] then
+/// [`expect_z`]) is the reference it is tested against.
+pub fn fused_expect_z<T: Scalar>(
+    tape: &mut Tape<T>,
+    fused: &std::sync::Arc<FusedCircuit>,
+    params: Option<Var>,
+    inputs: Option<Var>,
+    batch: usize,
+    par: Parallelism,
+) -> Result<Var, TapeOpError> {
+    let circ = fused.circuit();
+    // Shapes are checked here; lengths, finiteness and the batch by `check_args` below.
+    let row = |tape: &Tape<T>, v: Option<Var>, rows: usize, cols: usize| {
+        let Some(v) = v else { return Ok(Vec::new()) };
+        let t = tensor_of(tape, v)?;
+        if (t.rows(), t.cols()) != (rows, cols) {
+            return Err(TapeOpError::FusedShape {
+                var: v,
+                rows: t.rows(),
+                cols: t.cols(),
+                expected_rows: rows,
+                expected_cols: cols,
+            });
+        }
+        Ok(t.data().to_vec())
+    };
+    let p = row(tape, params, 1, circ.n_params())?;
+    let x = row(tape, inputs, batch, circ.n_inputs())?;
+    let vars: Vec<Var> = params.into_iter().chain(inputs).collect();
+    let tracked = tape.grad_enabled() && vars.iter().any(|&v| tape.requires_grad(v));
+    let (z, states) = if tracked {
+        let (z, s) = fused.z_expectations_keep(&p, &x, batch, par)?;
+        (z, Some(s))
+    } else {
+        (fused.z_expectations(&p, &x, batch, par)?, None)
+    };
+    let y = Tensor::from_vec(batch, circ.n_qubits(), z).expect("batch x n values");
+    let op = FusedExpectZ {
+        fused: fused.clone(),
+        params: p,
+        inputs: x,
+        batch,
+        par,
+        has_params: params.is_some(),
+        states,
+    };
+    Ok(tape.record(y, &vars, op))
+}
+
+struct FusedExpectZ<T: Scalar> {
+    fused: std::sync::Arc<FusedCircuit>,
+    params: Vec<T>,
+    inputs: Vec<T>,
+    batch: usize,
+    par: Parallelism,
+    has_params: bool,
+    /// The forward pass's final states (taken by backward).
+    states: Option<FinalStates<T>>,
+}
+
+impl<T: Scalar> Op<T> for FusedExpectZ<T> {
+    fn name(&self) -> &'static str {
+        "fused_expect_z"
+    }
+    fn backward(&mut self, ctx: &mut BackwardCtx<'_, T>) {
+        let g = ctx.output_grad_tensor().data().to_vec();
+        let vjp = match self.states.take() {
+            Some(states) => self
+                .fused
+                .vjp_z_from(&self.params, &self.inputs, &g, states, self.par),
+            None => self
+                .fused
+                .vjp_z(&self.params, &self.inputs, self.batch, &g, self.par),
+        }
+        .expect("arguments were checked at forward");
+        let circ = self.fused.circuit();
+        let mut slot = 0;
+        if self.has_params {
+            if ctx.needs_grad(slot) {
+                let d = Tensor::from_vec(1, circ.n_params(), vjp.d_params).expect("1 x n_params");
+                ctx.accumulate(slot, d);
+            }
+            slot += 1;
+        }
+        if slot < ctx.num_inputs() && ctx.needs_grad(slot) {
+            let d = Tensor::from_vec(self.batch, circ.n_inputs(), vjp.d_inputs)
+                .expect("batch x n_inputs");
+            ctx.accumulate(slot, d);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -851,106 +951,6 @@ mod tests {
         let dp = grads.tensor(p).unwrap().data();
         for (a, b) in dp.iter().zip(&r.d_params) {
             assert!((a - b).abs() < 1e-4, "{a} vs {b}");
-        }
-    }
-}
-
-/// A whole circuit's `<Z_q>` as ONE tape node on the fused fast path ([`FusedCircuit`]): a
-/// `batch x n_qubits` tensor from a `1 x n_params` row of trainable angles and a
-/// `batch x n_inputs` tensor of per-sample angles (`Input(i)` reads column `i`).
-///
-/// When a gradient will flow, the node keeps the final states of its forward pass (one state,
-/// whatever the depth, so that backward does not simulate the circuit again) and backward runs one fused adjoint sweep from them
-/// ([`FusedCircuit::vjp_z_from`]); otherwise it keeps nothing. It returns
-/// `Σ_{b,q} g_{b,q} ∂<Z_q>_b/∂θ_k` to the angle row and `Σ_q g_{b,q} ∂<Z_q>_b/∂x_{b,i}` to the
-/// inputs. The one-node-per-gate path ([`circuit`] then
-/// [`expect_z`]) is the reference it is tested against.
-pub fn fused_expect_z<T: Scalar>(
-    tape: &mut Tape<T>,
-    fused: &std::sync::Arc<FusedCircuit>,
-    params: Option<Var>,
-    inputs: Option<Var>,
-    batch: usize,
-    par: Parallelism,
-) -> Result<Var, TapeOpError> {
-    let circ = fused.circuit();
-    // Shapes are checked here; lengths, finiteness and the batch by `check_args` below.
-    let row = |tape: &Tape<T>, v: Option<Var>, rows: usize, cols: usize| {
-        let Some(v) = v else { return Ok(Vec::new()) };
-        let t = tensor_of(tape, v)?;
-        if (t.rows(), t.cols()) != (rows, cols) {
-            return Err(TapeOpError::FusedShape {
-                var: v,
-                rows: t.rows(),
-                cols: t.cols(),
-                expected_rows: rows,
-                expected_cols: cols,
-            });
-        }
-        Ok(t.data().to_vec())
-    };
-    let p = row(tape, params, 1, circ.n_params())?;
-    let x = row(tape, inputs, batch, circ.n_inputs())?;
-    let vars: Vec<Var> = params.into_iter().chain(inputs).collect();
-    let tracked = tape.grad_enabled() && vars.iter().any(|&v| tape.requires_grad(v));
-    let (z, states) = if tracked {
-        let (z, s) = fused.z_expectations_keep(&p, &x, batch, par)?;
-        (z, Some(s))
-    } else {
-        (fused.z_expectations(&p, &x, batch, par)?, None)
-    };
-    let y = Tensor::from_vec(batch, circ.n_qubits(), z).expect("batch x n values");
-    let op = FusedExpectZ {
-        fused: fused.clone(),
-        params: p,
-        inputs: x,
-        batch,
-        par,
-        has_params: params.is_some(),
-        states,
-    };
-    Ok(tape.record(y, &vars, op))
-}
-
-struct FusedExpectZ<T: Scalar> {
-    fused: std::sync::Arc<FusedCircuit>,
-    params: Vec<T>,
-    inputs: Vec<T>,
-    batch: usize,
-    par: Parallelism,
-    has_params: bool,
-    /// The forward pass's final states (taken by backward).
-    states: Option<FinalStates<T>>,
-}
-
-impl<T: Scalar> Op<T> for FusedExpectZ<T> {
-    fn name(&self) -> &'static str {
-        "fused_expect_z"
-    }
-    fn backward(&mut self, ctx: &mut BackwardCtx<'_, T>) {
-        let g = ctx.output_grad_tensor().data().to_vec();
-        let vjp = match self.states.take() {
-            Some(states) => self
-                .fused
-                .vjp_z_from(&self.params, &self.inputs, &g, states, self.par),
-            None => self
-                .fused
-                .vjp_z(&self.params, &self.inputs, self.batch, &g, self.par),
-        }
-        .expect("arguments were checked at forward");
-        let circ = self.fused.circuit();
-        let mut slot = 0;
-        if self.has_params {
-            if ctx.needs_grad(slot) {
-                let d = Tensor::from_vec(1, circ.n_params(), vjp.d_params).expect("1 x n_params");
-                ctx.accumulate(slot, d);
-            }
-            slot += 1;
-        }
-        if slot < ctx.num_inputs() && ctx.needs_grad(slot) {
-            let d = Tensor::from_vec(self.batch, circ.n_inputs(), vjp.d_inputs)
-                .expect("batch x n_inputs");
-            ctx.accumulate(slot, d);
         }
     }
 }

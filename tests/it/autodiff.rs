@@ -15,9 +15,9 @@ struct Phase;
 
 fn phase(s: &mut StateBatch<f64>, w: &[f64], sign: f64) {
     for k in 0..s.dim() {
-        for b in 0..s.batch {
+        for (b, &wb) in w.iter().enumerate().take(s.batch) {
             let i = k * s.batch + b;
-            let (sn, cs) = (sign * w[b] * (k + 1) as f64).sin_cos();
+            let (sn, cs) = (sign * wb * (k + 1) as f64).sin_cos();
             let (r, m) = (s.re[i], s.im[i]);
             s.re[i] = cs * r - sn * m;
             s.im[i] = sn * r + cs * m;

@@ -347,7 +347,7 @@ fn table_examples_quick_mode_runs_the_classical_columns() {
     ] {
         assert!(out.join(f).exists(), "{f}");
     }
-    let err = qsac::experiments::compare::compare(&[dir.clone()], &out, 4).unwrap_err();
+    let err = qsac::experiments::compare::compare(std::slice::from_ref(&dir), &out, 4).unwrap_err();
     assert!(
         err.to_string().contains("not a reproduce directory"),
         "{err}"

@@ -1,0 +1,351 @@
+//! What a fused circuit's evaluation takes from its structure alone, worked out once per
+//! circuit: the per-sample keys, each block's factors, gradient slots and row pairs, and the
+//! CNOT relabelling ([`Relabel`]).
+
+use super::*;
+
+/// Where a lane matrix comes from: this call's matrix `k` of the block (evaluated from the
+/// parameters once per call, see [`CallMat`]), matrix `k` of those fixed by the circuit
+/// ([`Layout::fixed`]: the one-angle gates' `c G`), the chunk's lanes of per-sample key `id`
+/// (its `U`), or of key `id`'s generator `k` (`c G`, for gates whose generator depends on the
+/// angles).
+#[derive(Clone, Copy)]
+pub(super) enum Src {
+    Call(usize),
+    Fixed(usize),
+    Key(usize),
+    KeyGen(usize, usize),
+}
+
+/// A matrix a block needs per call, from the parameters (the block's [`Src::Call`] entries,
+/// in this order).
+#[derive(Clone)]
+pub(super) enum CallMat {
+    /// Constituent `j`'s `U`.
+    U(usize),
+    /// The product of the shared constituents in the range, applied in order (the identity
+    /// when empty).
+    Run(std::ops::Range<usize>),
+    /// Constituent `j`'s `c G` for its angle `k` (a shared u3's, which depends on the angles).
+    Gen(usize, usize),
+}
+
+/// A GF(2)-linear relabelling of basis rows: row `p` holds the amplitude of logical basis
+/// state `f(p)`. A CNOT permutes amplitudes by `l -> l ^ (bit_c(l) << t)`, which is linear, so
+/// instead of moving rows it composes into `f`; one-qubit blocks then pair rows through `f`.
+#[derive(Clone)]
+pub(super) struct Relabel {
+    /// `f(1 << k)` for every bit `k`.
+    pub(super) col: Vec<usize>,
+    /// `f^{-1}(1 << k)`.
+    pub(super) inv_col: Vec<usize>,
+}
+
+/// Rows `p` with `parity(p & row) == 0` hold the wire's `|0>` half; their partner is `p ^ mask`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Pairing {
+    pub(super) row: usize,
+    pub(super) mask: usize,
+}
+
+impl Pairing {
+    /// The plain layout: rows differing in `bit`.
+    pub(super) fn bit(bit: usize) -> Self {
+        Pairing {
+            row: 1 << bit,
+            mask: 1 << bit,
+        }
+    }
+
+    /// `(|0> row, |1> row)` for every pair of an `n`-qubit state, into `out`. Branch-free:
+    /// under a relabelling the parity pattern is irregular, and a filtering loop mispredicted
+    /// inside the kernel's row loop.
+    #[inline(always)]
+    pub(super) fn fill_pairs(self, n: usize, out: &mut Vec<(usize, usize)>) {
+        let half = (1usize << n) / 2;
+        out.clear();
+        // One spare slot: rows after the last `|0>` row are written there and dropped.
+        out.resize(half + 1, (0, 0));
+        let mut k = 0;
+        for p in 0..1usize << n {
+            out[k] = (p, p ^ self.mask);
+            k += ((p & self.row).count_ones() & 1 == 0) as usize;
+        }
+        debug_assert_eq!(k, half);
+        out.truncate(half);
+    }
+}
+
+/// Rows `a != b` of a row-major buffer with rows of `c`, both mutable.
+#[inline(always)]
+pub(super) fn two_rows<T>(v: &mut [T], a: usize, b: usize, c: usize) -> (&mut [T], &mut [T]) {
+    if a < b {
+        let (x, y) = v.split_at_mut(b * c);
+        (&mut x[a * c..(a + 1) * c], &mut y[..c])
+    } else {
+        let (x, y) = v.split_at_mut(a * c);
+        (&mut y[..c], &mut x[b * c..(b + 1) * c])
+    }
+}
+
+/// Reorder the rows of `s`: to logical order (`row map[p] <- row p`) or back from it
+/// (`row p <- row map[p]`).
+pub(super) fn permute_rows<T: Scalar>(s: &mut StateBatch<T>, map: &[usize], to_logical: bool) {
+    let c = s.batch;
+    for v in [&mut s.re, &mut s.im] {
+        let src = v.clone();
+        for (p, &l) in map.iter().enumerate() {
+            let (to, from) = if to_logical { (l, p) } else { (p, l) };
+            v[to * c..(to + 1) * c].copy_from_slice(&src[from * c..(from + 1) * c]);
+        }
+    }
+}
+
+pub(super) fn apply_linear(cols: &[usize], p: usize) -> usize {
+    cols.iter()
+        .enumerate()
+        .filter(|(k, _)| p >> k & 1 == 1)
+        .fold(0, |a, (_, c)| a ^ c)
+}
+
+impl Relabel {
+    pub(super) fn identity(n: usize) -> Self {
+        let col: Vec<usize> = (0..n).map(|k| 1 << k).collect();
+        Relabel {
+            inv_col: col.clone(),
+            col,
+        }
+    }
+
+    /// `f <- C f` for the CNOT `C` on bit positions `pc` (control) and `pt` (target).
+    pub(super) fn cnot(&mut self, pc: usize, pt: usize) {
+        let c = |l: usize| l ^ ((l >> pc & 1) << pt);
+        for v in &mut self.col {
+            *v = c(*v);
+        }
+        let old = self.inv_col.clone();
+        for (k, v) in self.inv_col.iter_mut().enumerate() {
+            *v = apply_linear(&old, c(1 << k));
+        }
+    }
+
+    pub(super) fn pairing(&self, bit: usize) -> Pairing {
+        let row = self
+            .col
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| *c >> bit & 1 == 1)
+            .fold(0, |a, (k, _)| a | 1 << k);
+        Pairing {
+            row,
+            mask: self.inv_col[bit],
+        }
+    }
+
+    pub(super) fn table(&self) -> Vec<usize> {
+        (0..1usize << self.col.len())
+            .map(|p| apply_linear(&self.col, p))
+            .collect()
+    }
+}
+
+/// Up to this many qubits CNOTs are relabellings (the map is a `2^n` table).
+pub(super) const RELABEL_MAX_QUBITS: usize = 16;
+
+/// `(c, G)` of a one-qubit, one-angle gate whose generator squares to the identity.
+pub(super) fn pauli_rotation<T: Scalar>(gate: Gate) -> Option<(T, [T; 8])> {
+    if gate.arity() != 1 || gate.n_angles() != 1 {
+        return None;
+    }
+    let (c, g) = gate.generator(&[0.0], 0);
+    let gg = g.mul(&g);
+    let id = Matrix::identity(2);
+    let involutory = gg.m.iter().zip(&id.m).all(|(a, b)| (a - b).norm() < 1e-14);
+    involutory.then(|| (T::from_f64(c), entries(&g)))
+}
+
+/// What a [`Plan`] takes from the circuit's structure alone, worked out once in
+/// [`FusedCircuit::new`]: the per-sample keys, each block's key ids and row pairs, and the
+/// CNOT relabelling. (Per call, this search over 160 keys and the pair tables had cost more
+/// than the batch-32 simulation itself.)
+pub(super) struct Layout {
+    pub(super) keys: Vec<(Gate, Vec<Angle>)>,
+    /// Per key: `(c, G)` when the gate is `exp(-i c θ G)` with `G² = I` (rx, ry, rz), so its
+    /// lanes are `cos(cθ) I - i sin(cθ) G`, evaluated in `T` without building matrices.
+    pub(super) rotations: Vec<Option<(f64, [f64; 8])>>,
+    /// Per step of [`FusedCircuit`]: for a block, its constituents' keys and its row pairs.
+    pub(super) blocks: Vec<Option<BlockLayout>>,
+    /// The distinct matrices fixed by the circuit (the one-angle gates' `c G`).
+    pub(super) fixed: Vec<[f64; 8]>,
+    /// CNOTs are relabellings (see [`Relabel`]).
+    pub(super) relabel: bool,
+    /// With relabelling: the logical basis state each row holds at the end (`final_map[p]`),
+    /// so chunk states are put back in order once per pass.
+    pub(super) final_map: Option<Vec<usize>>,
+}
+
+/// A block's `(|0> row, |1> row)` pairs, shared between blocks with the same pairing.
+pub(super) type PairTable = std::sync::Arc<[(usize, usize)]>;
+
+pub(super) struct BlockLayout {
+    /// Each constituent's key (`None`: no input angle).
+    pub(super) key_of: Vec<Option<usize>>,
+    /// The distinct keys the block reads.
+    pub(super) keys: Vec<usize>,
+    /// `(|0> row, |1> row)` of the wire, through the relabelling.
+    pub(super) pairs: PairTable,
+    /// No constituent reads an input: the block is one matrix per call, `factors[0]`.
+    pub(super) shared: bool,
+    /// Factors in application order (consecutive shared constituents pre-multiplied).
+    pub(super) factors: Vec<Src>,
+    /// Each constituent's `U`.
+    pub(super) us: Vec<Src>,
+    /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
+    pub(super) slots: Vec<(usize, Src, Angle)>,
+    /// The matrices a call evaluates for the block (its `Src::Call` entries).
+    pub(super) call: Vec<CallMat>,
+}
+
+impl BlockLayout {
+    /// The structure of block `b` whose constituents have the keys `key_of`: which of its
+    /// matrices come from keys, which are fixed and which a call evaluates.
+    pub(super) fn structure(
+        b: &FusedBlock,
+        key_of: Vec<Option<usize>>,
+        keys: Vec<usize>,
+        pairs: PairTable,
+        fixed: &mut Vec<[f64; 8]>,
+    ) -> Self {
+        let (mut factors, mut us, mut slots, mut call) = (vec![], vec![], vec![], vec![]);
+        let mut evaluated = |m: CallMat| {
+            call.push(m);
+            Src::Call(call.len() - 1)
+        };
+        let mut run_start: Option<usize> = None;
+        for (j, (g, a)) in b.gates.iter().enumerate() {
+            match key_of[j] {
+                Some(id) => {
+                    if let Some(s) = run_start.take() {
+                        factors.push(evaluated(CallMat::Run(s..j)));
+                    }
+                    factors.push(Src::Key(id));
+                    us.push(Src::Key(id));
+                }
+                None => {
+                    us.push(evaluated(CallMat::U(j)));
+                    run_start.get_or_insert(j);
+                }
+            }
+            for (k, x) in a.iter().enumerate() {
+                if matches!(x, Angle::Const(_)) {
+                    continue;
+                }
+                let src = match key_of[j] {
+                    Some(id) if *g == Gate::U3 => Src::KeyGen(id, k),
+                    None if *g == Gate::U3 => evaluated(CallMat::Gen(j, k)),
+                    // Single-angle generators do not depend on the angle.
+                    _ => {
+                        let (c, gm) = g.generator(&[0.0], k);
+                        let e = entries(&gm.scale(num_complex::Complex64::new(c, 0.0)));
+                        Src::Fixed(match fixed.iter().position(|f| *f == e) {
+                            Some(k) => k,
+                            None => {
+                                fixed.push(e);
+                                fixed.len() - 1
+                            }
+                        })
+                    }
+                };
+                slots.push((j, src, *x));
+            }
+        }
+        let shared = key_of.iter().all(Option::is_none);
+        if shared || run_start.is_some() {
+            let s = run_start.unwrap_or(0);
+            factors.push(evaluated(CallMat::Run(s..b.gates.len())));
+        }
+        BlockLayout {
+            key_of,
+            keys,
+            pairs,
+            shared,
+            factors,
+            us,
+            slots,
+            call,
+        }
+    }
+}
+
+impl Layout {
+    pub(super) fn new(n: usize, steps: &[Step]) -> Self {
+        let relabel = n <= RELABEL_MAX_QUBITS
+            && steps.iter().any(|s| matches!(s, Step::Cx { .. }))
+            && steps.iter().all(|s| !matches!(s, Step::Op(_)));
+        let mut map = relabel.then(|| Relabel::identity(n));
+        let mut keys: Vec<(Gate, Vec<Angle>)> = Vec::new();
+        let mut blocks = Vec::with_capacity(steps.len());
+        let mut tables: Vec<(Pairing, PairTable)> = Vec::new();
+        let mut fixed = Vec::new();
+        for st in steps {
+            match st {
+                Step::Cx { control, target } => {
+                    if let Some(f) = &mut map {
+                        f.cnot(
+                            kernels::drivers::bit_of(n, *control),
+                            kernels::drivers::bit_of(n, *target),
+                        );
+                    }
+                    blocks.push(None);
+                }
+                Step::Op(_) => blocks.push(None),
+                Step::Block(b) => {
+                    let mut key_of = Vec::with_capacity(b.gates.len());
+                    let mut block_keys = Vec::new();
+                    for (g, a) in &b.gates {
+                        let per = a.iter().any(|x| matches!(x, Angle::Input(_)));
+                        let id =
+                            per.then(|| match keys.iter().position(|k| k.0 == *g && k.1 == *a) {
+                                Some(id) => id,
+                                None => {
+                                    keys.push((*g, a.clone()));
+                                    keys.len() - 1
+                                }
+                            });
+                        if let Some(id) = id
+                            && !block_keys.contains(&id)
+                        {
+                            block_keys.push(id);
+                        }
+                        key_of.push(id);
+                    }
+                    let bit = kernels::drivers::bit_of(n, b.wire);
+                    let pairing = map.as_ref().map_or(Pairing::bit(bit), |f| f.pairing(bit));
+                    // Blocks with the same pairing share one table, so that the tables do not
+                    // grow with depth (the ring's relabellings repeat).
+                    let pairs = match tables.iter().find(|(p, _)| *p == pairing) {
+                        Some((_, t)) => std::sync::Arc::clone(t),
+                        None => {
+                            let mut pairs = Vec::new();
+                            pairing.fill_pairs(n, &mut pairs);
+                            let t: PairTable = pairs.into();
+                            tables.push((pairing, t.clone()));
+                            t
+                        }
+                    };
+                    let bl = BlockLayout::structure(b, key_of, block_keys, pairs, &mut fixed);
+                    blocks.push(Some(bl));
+                }
+            }
+        }
+        let rotations = keys.iter().map(|(g, _)| pauli_rotation(*g)).collect();
+        Layout {
+            keys,
+            rotations,
+            blocks,
+            fixed,
+            relabel,
+            final_map: map.map(|f| f.table()),
+        }
+    }
+}

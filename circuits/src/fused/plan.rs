@@ -1,0 +1,346 @@
+//! A fused circuit evaluated for one parameter vector ([`Plan`]: the blocks' matrices, once
+//! per call) and for one chunk of samples ([`KeyCache`]: the per-sample keys' lanes).
+
+use super::*;
+
+/// A fused block of a [`Plan`]: its step in the circuit's [`Layout`] and where this call's
+/// matrices for it start in [`Plan::mats`]. The structure (factors, slots, row pairs) is the
+/// layout's, so a call stores only the matrices, and its memory grows by a few of them per
+/// block.
+pub(super) struct BlockPlan {
+    pub(super) step: usize,
+    pub(super) base: usize,
+}
+
+/// One block of a [`Plan`]: the circuit's layout of it and this call's matrices.
+#[derive(Clone, Copy)]
+pub(super) struct BlockRef<'a, T> {
+    pub(super) layout: &'a BlockLayout,
+    pub(super) mats: &'a [[T; 8]],
+    pub(super) fixed: &'a [[T; 8]],
+}
+
+pub(super) enum PStep {
+    Block(BlockPlan),
+    Cx { control: usize, target: usize },
+    Op(usize),
+}
+
+/// A [`FusedCircuit`] evaluated for one parameter vector: every shared matrix computed once
+/// per call, per-sample constituents deduplicated into keys (the re-uploading ansatz has one
+/// key per qubit, `RX(x_q)`, reused by every layer).
+pub(super) struct Plan<T> {
+    pub(super) params: Vec<T>,
+    /// The blocks' per-call matrices (see [`CallMat`]), block after block.
+    pub(super) mats: Vec<[T; 8]>,
+    /// [`Layout::fixed`] in `T`.
+    pub(super) fixed: Vec<[T; 8]>,
+    pub(super) steps: Vec<PStep>,
+    pub(super) layout: std::sync::Arc<Layout>,
+}
+
+/// `(sin x, cos x)` of every lane into `(sn, cs)` (resized to `x`): `wide`'s SIMD polynomials
+/// in `f32` (the training precision; a libm call per lane cost a third of a full-QSAC
+/// update), libm in `f64`. No allocation once the buffers have grown.
+#[allow(clippy::ptr_arg)] // `Vec`s so that `Any` can tell f32 lanes apart
+pub(super) fn sin_cos_lanes<T: Scalar>(x: &Vec<T>, sn: &mut Vec<T>, cs: &mut Vec<T>) {
+    use std::any::Any;
+    sn.resize(x.len(), T::zero());
+    cs.resize(x.len(), T::zero());
+    let f32s = (
+        (x as &dyn Any).downcast_ref::<Vec<f32>>(),
+        (sn as &mut dyn Any).downcast_mut::<Vec<f32>>(),
+    );
+    if let (Some(x32), Some(s32)) = f32s {
+        let c32 = (cs as &mut dyn Any)
+            .downcast_mut::<Vec<f32>>()
+            .expect("T is f32 here");
+        let parts = x32.chunks(8).zip(s32.chunks_mut(8)).zip(c32.chunks_mut(8));
+        for ((part, s), c) in parts {
+            let mut lane = [0.0f32; 8];
+            lane[..part.len()].copy_from_slice(part);
+            let (vs, vc) = wide::f32x8::from(lane).sin_cos();
+            s.copy_from_slice(&vs.to_array()[..part.len()]);
+            c.copy_from_slice(&vc.to_array()[..part.len()]);
+        }
+        return;
+    }
+    for ((v, s), c) in x.iter().zip(sn.iter_mut()).zip(cs.iter_mut()) {
+        (*s, *c) = v.sin_cos();
+    }
+}
+
+impl<T: Scalar> Plan<T> {
+    /// Block `bp`: its layout and this call's matrices.
+    pub(super) fn block(&self, bp: &BlockPlan) -> BlockRef<'_, T> {
+        let layout = self.layout.blocks[bp.step]
+            .as_ref()
+            .expect("a block has its layout");
+        BlockRef {
+            layout,
+            mats: &self.mats[bp.base..bp.base + layout.call.len()],
+            fixed: &self.fixed,
+        }
+    }
+
+    pub(super) fn new(fc: &FusedCircuit, params: &[T]) -> Self {
+        let layout = &fc.layout;
+        let mut steps = Vec::with_capacity(fc.steps.len());
+        let mut mats = Vec::new();
+        // The block's constituent matrices in f64 (`None`: per-sample).
+        let mut us: Vec<Option<Matrix>> = Vec::new();
+        for (step, (st, bl)) in fc.steps.iter().zip(&layout.blocks).enumerate() {
+            steps.push(match st {
+                Step::Cx { .. } if layout.relabel => continue,
+                Step::Cx { control, target } => PStep::Cx {
+                    control: *control,
+                    target: *target,
+                },
+                Step::Op(i) => PStep::Op(*i),
+                Step::Block(b) => {
+                    let bl = bl.as_ref().expect("a block has its layout");
+                    let angles = |a: &[Angle]| -> Vec<f64> {
+                        a.iter()
+                            .map(|x| match *x {
+                                Angle::Const(v) => v,
+                                Angle::Param(p) => params[p].to_f64(),
+                                Angle::Input(_) => 0.0,
+                            })
+                            .collect()
+                    };
+                    us.clear();
+                    us.extend(
+                        b.gates
+                            .iter()
+                            .zip(&bl.key_of)
+                            .map(|((g, a), key)| key.is_none().then(|| g.matrix(&angles(a)))),
+                    );
+                    let u = |j: usize| us[j].as_ref().expect("a shared constituent");
+                    let base = mats.len();
+                    for m in &bl.call {
+                        mats.push(match m {
+                            CallMat::U(j) => entries(u(*j)),
+                            CallMat::Run(r) => {
+                                let mut run: Option<Matrix> = None;
+                                for j in r.clone() {
+                                    run = Some(match run {
+                                        Some(x) => u(j).mul(&x),
+                                        None => *u(j),
+                                    });
+                                }
+                                entries(&run.unwrap_or_else(|| Matrix::identity(2)))
+                            }
+                            CallMat::Gen(j, k) => {
+                                let (g, a) = &b.gates[*j];
+                                let (c, gm) = g.generator(&angles(a), *k);
+                                entries(&gm.scale(num_complex::Complex64::new(c, 0.0)))
+                            }
+                        });
+                    }
+                    PStep::Block(BlockPlan { step, base })
+                }
+            });
+        }
+        Plan {
+            params: params.to_vec(),
+            mats,
+            fixed: layout.fixed.iter().map(|e| e.map(T::from_f64)).collect(),
+            steps,
+            layout: layout.clone(),
+        }
+    }
+}
+
+/// Per-chunk lanes of every key (and of its generators where they depend on the angle).
+pub(super) struct KeyCache<T> {
+    pub(super) cin: Vec<T>,
+    pub(super) ni: usize,
+    pub(super) c: usize,
+    /// The keys of the block last loaded, with their lanes (`u`) and generator lanes (`g`):
+    /// only one block's keys are held at a time, so memory does not grow with depth.
+    pub(super) ids: Vec<usize>,
+    pub(super) u: Vec<Vec<T>>,
+    pub(super) g: Vec<Vec<Vec<T>>>,
+    /// Scratch for rotation keys: angles, sines, cosines.
+    pub(super) trig: [Vec<T>; 3],
+}
+
+/// A lane matrix operand: shared entries or `8 n` lanes.
+#[derive(Clone, Copy)]
+pub(super) enum LMRef<'a, T> {
+    S([T; 8]),
+    L(&'a [T]),
+}
+
+impl<T: Scalar> LMRef<'_, T> {
+    #[inline(always)]
+    pub(super) fn at(&self, e: usize, j: usize, n: usize) -> T {
+        match self {
+            LMRef::S(a) => a[e],
+            LMRef::L(v) => v[e * n + j],
+        }
+    }
+}
+
+impl<T: Scalar> KeyCache<T> {
+    pub(super) fn new(cin: Vec<T>, ni: usize, c: usize) -> Self {
+        KeyCache {
+            cin,
+            ni,
+            c,
+            ids: Vec::new(),
+            u: Vec::new(),
+            g: Vec::new(),
+            trig: Default::default(),
+        }
+    }
+
+    /// Evaluate the lanes of every key `bp` reads (a no-op when they are loaded already).
+    #[inline(always)]
+    pub(super) fn load(&mut self, plan: &Plan<T>, keys: &[usize]) {
+        if keys.is_empty() || *keys == self.ids {
+            return;
+        }
+        self.u.resize_with(keys.len(), Vec::new);
+        self.g.resize_with(keys.len(), Vec::new);
+        for (slot, &id) in keys.iter().enumerate() {
+            self.key_lanes(plan, id, slot);
+        }
+        self.ids.clear();
+        self.ids.extend_from_slice(keys);
+    }
+
+    /// Key `id`'s lanes into `u[slot]` (and its generators' into `g[slot]` for u3).
+    #[inline(always)]
+    pub(super) fn key_lanes(&mut self, plan: &Plan<T>, id: usize, slot: usize) {
+        let (c, ni, cin) = (self.c, self.ni, &self.cin);
+        let (gate, a) = &plan.layout.keys[id];
+        let lu = &mut self.u[slot];
+        lu.clear();
+        lu.resize(8 * c, T::zero());
+        let lg = &mut self.g[slot];
+        lg.clear();
+        if let (Some((cc, gm)), [Angle::Input(i)]) = (plan.layout.rotations[id], a.as_slice()) {
+            let (cc, gm) = (T::from_f64(cc), gm.map(T::from_f64));
+            // U = cos(cθ) I - i sin(cθ) G, entry by entry (re, im interleaved).
+            let [th, sn, cs] = &mut self.trig;
+            th.clear();
+            th.extend((0..c).map(|b| cc * cin[b * ni + i]));
+            sin_cos_lanes(th, sn, cs);
+            for e in 0..4 {
+                let diag = if e == 0 || e == 3 {
+                    T::one()
+                } else {
+                    T::zero()
+                };
+                let (gr, gi) = (gm[2 * e], gm[2 * e + 1]);
+                let (re, im) = lu[2 * e * c..(2 * e + 2) * c].split_at_mut(c);
+                // Zipped slices: no bounds checks, no reloads through `self`, so it vectorises.
+                for (((r, i), &s), &co) in re.iter_mut().zip(im.iter_mut()).zip(&*sn).zip(&*cs) {
+                    *r = diag * co + s * gi;
+                    *i = -s * gr;
+                }
+            }
+            return;
+        }
+        if *gate == Gate::U3 {
+            lg.resize(a.len(), vec![T::zero(); 8 * c]);
+        }
+        for b in 0..c {
+            let ang: Vec<f64> = a
+                .iter()
+                .map(|x| match *x {
+                    Angle::Const(v) => v,
+                    Angle::Param(p) => plan.params[p].to_f64(),
+                    Angle::Input(i) => cin[b * ni + i].to_f64(),
+                })
+                .collect();
+            let m: [T; 8] = entries(&gate.matrix(&ang));
+            for e in 0..8 {
+                lu[e * c + b] = m[e];
+            }
+            for (k, lane) in lg.iter_mut().enumerate() {
+                let (cc, gm) = gate.generator(&ang, k);
+                let ge: [T; 8] = entries(&gm.scale(num_complex::Complex64::new(cc, 0.0)));
+                for e in 0..8 {
+                    lane[e * c + b] = ge[e];
+                }
+            }
+        }
+    }
+
+    pub(super) fn slot(&self, id: usize) -> usize {
+        self.ids
+            .iter()
+            .position(|&k| k == id)
+            .expect("the block's keys were loaded")
+    }
+}
+
+impl<'a, T: Scalar> BlockRef<'a, T> {
+    /// The whole block's matrix when it is one for the batch.
+    pub(super) fn shared(&self) -> Option<[T; 8]> {
+        self.layout.shared.then(|| match self.layout.factors[0] {
+            Src::Call(k) => self.mats[k],
+            _ => unreachable!("a shared block's factor is evaluated per call"),
+        })
+    }
+
+    /// The lane matrix `s` names, for the chunk whose keys `cache` holds.
+    #[inline(always)]
+    pub(super) fn get<'c>(&self, cache: &'c KeyCache<T>, s: &Src) -> LMRef<'c, T>
+    where
+        'a: 'c,
+    {
+        match *s {
+            Src::Call(k) => LMRef::S(self.mats[k]),
+            Src::Fixed(k) => LMRef::S(self.fixed[k]),
+            Src::Key(id) => LMRef::L(&cache.u[cache.slot(id)]),
+            Src::KeyGen(id, k) => LMRef::L(&cache.g[cache.slot(id)][k]),
+        }
+    }
+
+    /// The block's matrix for the chunk's lanes into `m` (`tmp`: scratch).
+    #[inline(always)]
+    pub(super) fn matrix_lanes(
+        &self,
+        cache: &KeyCache<T>,
+        m: &mut Vec<T>,
+        tmp: &mut Vec<T>,
+        n: usize,
+    ) {
+        for (idx, f) in self.layout.factors.iter().enumerate() {
+            let f = self.get(cache, f);
+            if idx == 0 {
+                for e in 0..8 {
+                    for j in 0..n {
+                        m[e * n + j] = f.at(e, j, n);
+                    }
+                }
+            } else {
+                lm_mul_src(f, m, tmp, n);
+                std::mem::swap(m, tmp);
+            }
+        }
+    }
+
+    /// [`BlockRef::matrix_lanes`] one register block at a time.
+    #[inline(always)]
+    pub(super) fn matrix_blocks<const W: usize>(&self, cache: &KeyCache<T>, m: &mut [T], c: usize) {
+        for o in (0..c).step_by(W) {
+            let mut acc: Option<LaneMat<T, W>> = None;
+            for f in &self.layout.factors {
+                let f = lane_mat(self.get(cache, f), c, o);
+                acc = Some(match acc {
+                    None => f,
+                    Some(a) => lane_mul(&f, &a, false),
+                });
+            }
+            if let Some(a) = acc {
+                for (e, v) in a.iter().enumerate() {
+                    m[e * c + o..e * c + o + W].copy_from_slice(v);
+                }
+            }
+        }
+    }
+}
