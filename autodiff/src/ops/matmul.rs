@@ -66,8 +66,8 @@ pub(crate) fn gemm<T: Scalar>(
 
 /// `vzeroupper` after faer's AVX-512 microkernels, which return with the upper halves of the
 /// vector registers dirty. Until they are cleared, every legacy-SSE instruction waits on them:
-/// glibc's `expf` over 512 values took 75-88 us after a product instead of 2 us, a twentieth
-/// of a `sac_270k` update in the policy's few small elementwise ops.
+/// glibc's `expf` over 512 values took 75-88 us after a product instead of 2 us. Clearing
+/// them here took a `sac_270k` update from 4.40 to 3.93 ms on one thread.
 #[inline]
 fn clear_upper_simd_state() {
     #[cfg(target_arch = "x86_64")]
