@@ -9,8 +9,8 @@
 //! - `eval_returns.json`: the trained policies' evaluation returns (for `qsac compare`).
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::experiments::compare::{EVAL_RETURNS, EvalReturns};
@@ -79,27 +79,10 @@ pub fn reproduce(
     } else {
         opts.threads
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.min(opts.runs.max(1)))
-        .build()
-        .expect("a thread pool");
-    let done = std::sync::atomic::AtomicUsize::new(0);
     let dirs: Vec<PathBuf> = (0..opts.runs)
         .map(|k| out.join(format!("run_{k}")))
         .collect();
-    let outcomes: Vec<RunOutcome> = pool.install(|| {
-        dirs.par_iter()
-            .enumerate()
-            .map(|(k, dir)| {
-                let mut c = config.clone();
-                c.train.seed = opts.seed + k as u64;
-                c.train.episodes = opts.episodes;
-                train_to_dir(c, dir, false, opts.episodes, Some(&reference), &mut |_| {
-                    progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1)
-                })
-            })
-            .collect::<Result<_, _>>()
-    })?;
+    let outcomes = train_runs(config, opts, threads, &dirs, &reference, progress)?;
 
     let returns: Vec<Vec<f64>> = dirs
         .iter()
@@ -115,7 +98,8 @@ pub fn reproduce(
     let mut trained = Vec::new();
     let mut failed = 0;
     for d in &dirs {
-        let r = pool.install(|| evaluate_checkpoint(&d.join(CHECKPOINT), opts.eval_episodes, 0))?;
+        let r = pool(threads)
+            .install(|| evaluate_checkpoint(&d.join(CHECKPOINT), opts.eval_episodes, 0))?;
         failed += r.failed;
         trained.extend(r.episodes.iter().map(|e| e.ret));
     }
@@ -154,4 +138,59 @@ pub fn reproduce(
     let text = serde_json::to_string_pretty(&summary).expect("serialisable");
     write_atomic(&out.join("summary.json"), text.as_bytes())?;
     Ok(summary)
+}
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool")
+}
+
+/// Train run `k` into `dirs[k]` (seed `opts.seed + k`) for every `k`, `threads` split between
+/// them: `min(runs, threads)` runs at a time, each on a pool of its own with an equal share of
+/// the cores. Separate pools keep a run that waits in a `rayon::join` from picking up a whole
+/// other run, and give a single run every core. The outcomes are in run order.
+fn train_runs(
+    config: &RunConfig,
+    opts: &ReproduceOptions,
+    threads: usize,
+    dirs: &[PathBuf],
+    reference: &BenchmarkReference,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Vec<RunOutcome>, RunError> {
+    let parallel = threads.min(dirs.len()).max(1);
+    let per_run = (threads / parallel).max(1);
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Vec<std::sync::Mutex<Option<Result<RunOutcome, RunError>>>> =
+        dirs.iter().map(|_| Default::default()).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..parallel {
+            scope.spawn(|| {
+                let pool = pool(per_run);
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(dir) = dirs.get(k) else { break };
+                    let mut c = config.clone();
+                    c.train.seed = opts.seed + k as u64;
+                    c.train.episodes = opts.episodes;
+                    let r = pool.install(|| {
+                        train_to_dir(c, dir, false, opts.episodes, Some(reference), &mut |_| {
+                            progress(done.fetch_add(1, Ordering::Relaxed) + 1)
+                        })
+                    });
+                    *results[k].lock().expect("no run panicked") = Some(r);
+                }
+            });
+        }
+    });
+    results
+        .into_iter()
+        .map(|r| {
+            r.into_inner()
+                .expect("no run panicked")
+                .expect("every run was trained")
+        })
+        .collect()
 }
