@@ -165,34 +165,7 @@ impl Circuit {
         angles: &[Angle],
     ) -> Result<&mut Self, CircuitError> {
         let op = self.ops.len();
-        if wires.len() != gate.arity() {
-            return Err(CircuitError::WrongWireCount {
-                op,
-                gate: gate.name(),
-                expected: gate.arity(),
-                got: wires.len(),
-            });
-        }
-        for (i, &w) in wires.iter().enumerate() {
-            if w >= self.n_qubits {
-                return Err(CircuitError::WireOutOfRange {
-                    op,
-                    wire: w,
-                    n_qubits: self.n_qubits,
-                });
-            }
-            if wires[..i].contains(&w) {
-                return Err(CircuitError::DuplicateWire { op, wire: w });
-            }
-        }
-        if angles.len() != gate.n_angles() {
-            return Err(CircuitError::WrongAngleCount {
-                op,
-                gate: gate.name(),
-                expected: gate.n_angles(),
-                got: angles.len(),
-            });
-        }
+        check_op_shape(op, gate, wires, self.n_qubits, angles.len())?;
         for (slot, a) in angles.iter().enumerate() {
             match *a {
                 Angle::Const(v) if !v.is_finite() => {
@@ -296,6 +269,47 @@ impl Circuit {
         }
         uses
     }
+}
+
+/// The shape checks of op `op` (`gate` on `wires` of an `n_qubits` register, with `n_angles`
+/// angles), shared by circuits, fused blocks and the tape's gate ops so that they report the
+/// same errors: the wire count, each wire in range and distinct, the angle count.
+pub(crate) fn check_op_shape(
+    op: usize,
+    gate: Gate,
+    wires: &[usize],
+    n_qubits: usize,
+    n_angles: usize,
+) -> Result<(), CircuitError> {
+    if wires.len() != gate.arity() {
+        return Err(CircuitError::WrongWireCount {
+            op,
+            gate: gate.name(),
+            expected: gate.arity(),
+            got: wires.len(),
+        });
+    }
+    for (i, &w) in wires.iter().enumerate() {
+        if w >= n_qubits {
+            return Err(CircuitError::WireOutOfRange {
+                op,
+                wire: w,
+                n_qubits,
+            });
+        }
+        if wires[..i].contains(&w) {
+            return Err(CircuitError::DuplicateWire { op, wire: w });
+        }
+    }
+    if n_angles != gate.n_angles() {
+        return Err(CircuitError::WrongAngleCount {
+            op,
+            gate: gate.name(),
+            expected: gate.n_angles(),
+            got: n_angles,
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -190,38 +190,8 @@ pub fn gate<T: Scalar>(
     let op = tape.len();
     let s = state_of(tape, state)?;
     let (n, batch) = (s.n_qubits, s.batch);
-    if wires.len() != gate.arity() {
-        return Err(CircuitError::WrongWireCount {
-            op,
-            gate: gate.name(),
-            expected: gate.arity(),
-            got: wires.len(),
-        }
-        .into());
-    }
-    for (i, &w) in wires.iter().enumerate() {
-        if w >= n {
-            return Err(CircuitError::WireOutOfRange {
-                op,
-                wire: w,
-                n_qubits: n,
-            }
-            .into());
-        }
-        if wires[..i].contains(&w) {
-            return Err(CircuitError::DuplicateWire { op, wire: w }.into());
-        }
-    }
+    crate::circuit::check_op_shape(op, gate, wires, n, angles.len())?;
     let na = gate.n_angles();
-    if angles.len() != na {
-        return Err(CircuitError::WrongAngleCount {
-            op,
-            gate: gate.name(),
-            expected: na,
-            got: angles.len(),
-        }
-        .into());
-    }
     let mut inputs = [state; 4];
     let mut n_inputs = 1;
     let mut srcs = [Src::Const; 3];

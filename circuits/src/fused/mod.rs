@@ -92,22 +92,8 @@ impl FusedBlock {
     /// offending constituent like circuit ops do.
     pub fn new(wire: usize, gates: Vec<(Gate, Vec<Angle>)>) -> Result<Self, CircuitError> {
         for (op, (g, a)) in gates.iter().enumerate() {
-            if g.arity() != 1 {
-                return Err(CircuitError::WrongWireCount {
-                    op,
-                    gate: g.name(),
-                    expected: g.arity(),
-                    got: 1,
-                });
-            }
-            if a.len() != g.n_angles() {
-                return Err(CircuitError::WrongAngleCount {
-                    op,
-                    gate: g.name(),
-                    expected: g.n_angles(),
-                    got: a.len(),
-                });
-            }
+            // One wire of its own: only the gate's arity and angle count can be wrong.
+            crate::circuit::check_op_shape(op, *g, &[0], 1, a.len())?;
         }
         Ok(FusedBlock { wire, gates })
     }
@@ -446,6 +432,16 @@ fn chunk_size<T: Scalar>(n_qubits: usize, batch: usize) -> usize {
     c.min(batch.next_power_of_two())
 }
 
+/// Real flops of one dense apply of an `arity`-qubit gate over `batch` samples of a `dim`-row
+/// state: a 2x2 on one amplitude pair is 28 (4 complex multiplies of 6, 2 complex adds of 2), a
+/// 4x4 on a group of four is 4 x (4 x 6 + 3 x 2) = 120.
+fn apply_flops(arity: usize, dim: f64, batch: f64) -> f64 {
+    match arity {
+        1 => 28.0 * dim / 2.0 * batch,
+        _ => 120.0 * dim / 4.0 * batch,
+    }
+}
+
 impl FusedCircuit {
     /// Fuse every maximal run of one-qubit ops on each wire (ops on other wires may sit in
     /// between: they commute with it).
@@ -513,12 +509,9 @@ impl FusedCircuit {
         self.steps
             .iter()
             .map(|s| match s {
-                Step::Block(_) => 28.0 * dim / 2.0 * b,
+                Step::Block(_) => apply_flops(1, dim, b),
                 Step::Cx { .. } => 0.0,
-                Step::Op(i) => match self.circ.ops()[*i].gate.arity() {
-                    1 => 28.0 * dim / 2.0 * b,
-                    _ => 120.0 * dim / 4.0 * b,
-                },
+                Step::Op(i) => apply_flops(self.circ.ops()[*i].gate.arity(), dim, b),
             })
             .sum()
     }
@@ -537,11 +530,7 @@ impl FusedCircuit {
                 Step::Cx { .. } => 0.0,
                 Step::Op(i) => {
                     let op = &self.circ.ops()[*i];
-                    let one = match op.gate.arity() {
-                        1 => 28.0 * dim / 2.0 * b,
-                        _ => 120.0 * dim / 4.0 * b,
-                    };
-                    one * (2 + op.gate.n_angles()) as f64
+                    apply_flops(op.gate.arity(), dim, b) * (2 + op.gate.n_angles()) as f64
                 }
             })
             .sum()
