@@ -14,7 +14,7 @@
 
 use qsac_autodiff::Scalar;
 use qsac_circuits::circuit::Circuit;
-use qsac_circuits::fused::FusedCircuit;
+use qsac_circuits::fused::{FusedCircuit, Wanted};
 use qsac_circuits::gate::Gate;
 use qsac_circuits::templates::{Entangler, entangle};
 use qsac_circuits::{Parallelism, adjoint, observable, simulate, templates};
@@ -71,6 +71,21 @@ fn run<T: Scalar>(name: &str, n: usize, l: usize, batch: usize, par: Parallelism
         },
         reps,
     );
+    // The backward sweep alone from kept final states, with every gradient and with the
+    // inputs' only (the actor loss's critics).
+    let from = |wanted: Wanted| {
+        let mut v: Vec<f64> = (0..reps)
+            .map(|_| {
+                let (_, kept) = fc.z_expectations_keep(&p, &x, batch, par).unwrap();
+                let t = Instant::now();
+                std::hint::black_box(fc.vjp_z_from(&p, &x, &g, kept, par, wanted).unwrap());
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (b_all, b_in) = (from(Wanted::All), from(Wanted::InputsOnly));
     let ff = fc.forward_flops(batch);
     let bf = fc.backward_flops(batch);
     println!(
@@ -82,6 +97,11 @@ fn run<T: Scalar>(name: &str, n: usize, l: usize, batch: usize, par: Parallelism
         (a1 - f1) / f1,
         ff / f1 / 1e6,
         (ff + bf) / a1 / 1e6,
+    );
+    println!(
+        "{name:6} {:3} b{batch:3}  backward sweep from kept states: all gradients {b_all:7.3} ms, inputs only {b_in:7.3} ms ({:.2}x)",
+        T::NAME,
+        b_all / b_in,
     );
 }
 

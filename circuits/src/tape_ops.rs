@@ -22,7 +22,7 @@
 
 use crate::circuit::{Angle, Circuit, MAX_QUBITS};
 use crate::error::CircuitError;
-use crate::fused::{FinalStates, FusedCircuit};
+use crate::fused::{FinalStates, FusedCircuit, Wanted};
 use crate::gate::Gate;
 use crate::kernels::{self, GateAngles, Parallelism, PreparedGate};
 use crate::observable::{self, Observable};
@@ -571,10 +571,16 @@ impl<T: Scalar> Op<T> for FusedExpectZ<T> {
     }
     fn backward(&mut self, ctx: &mut BackwardCtx<'_, T>) {
         let g = ctx.output_grad_tensor().data().to_vec();
+        let wanted = if self.has_params && ctx.needs_grad(0) {
+            Wanted::All
+        } else {
+            Wanted::InputsOnly
+        };
         let vjp = match self.states.take() {
-            Some(states) => self
-                .fused
-                .vjp_z_from(&self.params, &self.inputs, &g, states, self.par),
+            Some(states) => {
+                self.fused
+                    .vjp_z_from(&self.params, &self.inputs, &g, states, self.par, wanted)
+            }
             None => self
                 .fused
                 .vjp_z(&self.params, &self.inputs, self.batch, &g, self.par),

@@ -169,43 +169,150 @@ pub(super) fn row_dot<T: Scalar>(p: (T, T), q: (T, T), x: (T, T), y: (T, T)) -> 
     (re, im)
 }
 
-/// `R += ψ λ^†` on one amplitude pair (4 complex multiply-adds: 32 flops per sample);
-/// `racc` holds the 2x2 lanes `[R00, R01, R10, R11]` (re, im each).
-#[inline(always)]
-pub(super) fn acc_r<T: Scalar>(psi: [&[T]; 4], lam: [&[T]; 4], racc: &mut [T]) {
-    let n = psi[0].len();
-    let ps = [(&psi[0][..n], &psi[1][..n]), (&psi[2][..n], &psi[3][..n])];
-    let ls = [(&lam[0][..n], &lam[1][..n]), (&lam[2][..n], &lam[3][..n])];
-    for (idx, r) in racc.chunks_exact_mut(2 * n).enumerate() {
-        let (a, b) = (idx / 2, idx % 2);
-        let (rr, ri) = r.split_at_mut(n);
-        let ((xr, xi), (yr, yi)) = (ps[a], ls[b]);
-        // ψ_a conj(λ_b) = (xr yr + xi yi) + i (xi yr - xr yi)
-        for j in 0..n {
-            rr[j] = fma(xr[j], yr[j], fma(xi[j], yi[j], rr[j]));
-            ri[j] = fma(xi[j], yr[j], fma(-xr[j], yi[j], ri[j]));
-        }
+// ---------------------------------------------------------------------------------------------
+// What the backward cores accumulate.
+//
+// The gradients read `R = Σ ψ λ^†` only through `Im Tr(G R)` with Hermitian `G`, and for
+// Hermitian `H` `Tr(G H)` is real, so only `R`'s anti-Hermitian part `A = (R - R^†) / 2`
+// matters: 4 reals per sample, `[Im R00, Im R11, Re R01 - Re R10, Im R01 + Im R10]`
+// (`A00 = i Im R00`, `A11 = i Im R11`, `A01 = -conj(A10) = (Re R01 - Re R10 + i (Im R01 +
+// Im R10)) / 2`). Accumulating those is 12 FMAs per pair where the whole `R` is 16.
+
+/// What a backward core accumulates from each pair besides uncomputing it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Accum {
+    /// `A` at the block's output, 4 lanes (for the walk over every constituent).
+    Anti,
+    /// `Im Tr(P R)` at the block's input, one lane: the gradient of a first constituent
+    /// `exp(-i c θ P)` (it commutes with `P`, so its output and input give the same trace).
+    Probe(Pauli),
+    /// Nothing: no wanted gradient reads the block.
+    Skip,
+}
+
+/// A Pauli generator of a probed rotation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Pauli {
+    X,
+    Y,
+    Z,
+}
+
+impl Pauli {
+    /// The Pauli whose 2x2 entries (re, im, entry-major) are `g`, if any.
+    pub(super) fn of(g: &[f64; 8]) -> Option<Self> {
+        let is = |e: [f64; 8]| g.iter().zip(e).all(|(a, b)| (a - b).abs() < 1e-14);
+        [
+            (Pauli::X, [0., 0., 1., 0., 1., 0., 0., 0.]),
+            (Pauli::Y, [0., 0., 0., -1., 0., 1., 0., 0.]),
+            (Pauli::Z, [1., 0., 0., 0., 0., 0., -1., 0.]),
+        ]
+        .into_iter()
+        .find_map(|(p, e)| is(e).then_some(p))
     }
 }
 
-/// The fused backward step on one amplitude pair: `R += ψ λ^†`, then `ψ ← D ψ`, `λ ← D λ`
-/// with `D = M^†`: 32 + 2 x 28 = 88 flops per sample.
+/// The lanes an [`Accum`] fills per sample (0, 1 or 4).
+pub(super) fn accum_lanes(a: Accum) -> usize {
+    match a {
+        Accum::Anti => 4,
+        Accum::Probe(_) => 1,
+        Accum::Skip => 0,
+    }
+}
+
+/// A pair's contribution to `A` (`acc`: 4 values) from `ψ = (x0, x1)` and `λ = (y0, y1)`
+/// as `(re, im)`: 12 FMAs.
+#[inline(always)]
+pub(super) fn anti_terms<T: Scalar>(acc: [&mut T; 4], x: [(T, T); 2], y: [(T, T); 2]) {
+    let [(x0r, x0i), (x1r, x1i)] = x;
+    let [(y0r, y0i), (y1r, y1i)] = y;
+    let [u, v, p, q] = acc;
+    *u = fma(x0i, y0r, fma(-x0r, y0i, *u));
+    *v = fma(x1i, y1r, fma(-x1r, y1i, *v));
+    *p = fma(x0r, y1r, fma(x0i, y1i, fma(-x1r, y0r, fma(-x1i, y0i, *p))));
+    *q = fma(x0i, y1r, fma(-x0r, y1i, fma(x1i, y0r, fma(-x1r, y0i, *q))));
+}
+
+/// A pair's `Im Tr(P ψ λ^†)`: 4 FMAs.
+#[inline(always)]
+pub(super) fn probe_term<T: Scalar>(p: Pauli, acc: T, x: [(T, T); 2], y: [(T, T); 2]) -> T {
+    let [(x0r, x0i), (x1r, x1i)] = x;
+    let [(y0r, y0i), (y1r, y1i)] = y;
+    match p {
+        // Im(R01 + R10)
+        Pauli::X => fma(x0i, y1r, fma(-x0r, y1i, fma(x1i, y0r, fma(-x1r, y0i, acc)))),
+        // Re R01 - Re R10
+        Pauli::Y => fma(x0r, y1r, fma(x0i, y1i, fma(-x1r, y0r, fma(-x1i, y0i, acc)))),
+        // Im R00 - Im R11
+        Pauli::Z => fma(x0i, y0r, fma(-x0r, y0i, fma(-x1i, y1r, fma(x1r, y1i, acc)))),
+    }
+}
+
+/// `A`'s 4 lanes (`a4`, `4 n`) as the 8-lane 2x2 the walk reads (`r`, `8 n`).
+pub(super) fn expand_anti<T: Scalar>(a4: &[T], r: &mut [T], n: usize) {
+    let half = T::from_f64(0.5);
+    let (u, rest) = a4.split_at(n);
+    let (v, rest) = rest.split_at(n);
+    let (p, q) = rest.split_at(n);
+    let e = |k: usize| k * n..(k + 1) * n;
+    r[e(0)].fill(T::zero());
+    r[e(1)].copy_from_slice(u);
+    r[e(6)].fill(T::zero());
+    r[e(7)].copy_from_slice(v);
+    for j in 0..n {
+        let (pr, qi) = (half * p[j], half * q[j]);
+        r[2 * n + j] = pr;
+        r[3 * n + j] = qi;
+        r[4 * n + j] = -pr;
+        r[5 * n + j] = qi;
+    }
+}
+
+/// `A += anti(ψ λ^†)` over the samples of one amplitude pair (rows of `ψ`, `λ`: `[re0, im0,
+/// re1, im1]`; `a4`: 4 lanes).
+#[inline(always)]
+pub(super) fn acc_anti<T: Scalar>(psi: [&[T]; 4], lam: [&[T]; 4], a4: &mut [T]) {
+    let n = psi[0].len();
+    let (u, rest) = a4.split_at_mut(n);
+    let (v, rest) = rest.split_at_mut(n);
+    let (p, q) = rest.split_at_mut(n);
+    for j in 0..n {
+        let x = [(psi[0][j], psi[1][j]), (psi[2][j], psi[3][j])];
+        let y = [(lam[0][j], lam[1][j]), (lam[2][j], lam[3][j])];
+        anti_terms([&mut u[j], &mut v[j], &mut p[j], &mut q[j]], x, y);
+    }
+}
+
+/// The fused backward step on one amplitude pair, row by row: `ψ ← D ψ`, `λ ← D λ` with
+/// `D = M^†` (2 x 28 flops per sample), and what `accum` asks for into `a` (before the step
+/// for `A`, 24 flops; after it for a probe, 8).
 #[inline(always)]
 pub(super) fn back2<T: Scalar, Co: Coef<T>>(
     d: [Co; 8],
     psi: [&mut [T]; 4],
     lam: [&mut [T]; 4],
-    racc: &mut [T],
+    accum: Accum,
+    a: &mut [T],
 ) {
     let [pr0, pi0, pr1, pi1] = psi;
     let [lr0, li0, lr1, li1] = lam;
-    acc_r(
-        [&*pr0, &*pi0, &*pr1, &*pi1],
-        [&*lr0, &*li0, &*lr1, &*li1],
-        racc,
-    );
+    if accum == Accum::Anti {
+        acc_anti(
+            [&*pr0, &*pi0, &*pr1, &*pi1],
+            [&*lr0, &*li0, &*lr1, &*li1],
+            a,
+        );
+    }
     rot2(d, pr0, pi0, pr1, pi1);
     rot2(d, lr0, li0, lr1, li1);
+    if let Accum::Probe(p) = accum {
+        for (j, aj) in a.iter_mut().enumerate().take(pr0.len()) {
+            let x = [(pr0[j], pi0[j]), (pr1[j], pi1[j])];
+            let y = [(lr0[j], li0[j]), (lr1[j], li1[j])];
+            *aj = probe_term(p, *aj, x, y);
+        }
+    }
 }
 
 /// Samples per register block of the lane-blocked cores (one vector register of `T` under
@@ -271,54 +378,91 @@ pub(super) fn rot2_lanes<T: Scalar, Co: Coef<T>, const W: usize>(
     }
 }
 
-/// [`back2`] over every row pair of a chunk, one register block at a time: `R`'s 8 lane
-/// vectors accumulate in registers across all pairs and are added to `r` once per block.
+/// [`back2`] over every row pair of a chunk, one register block at a time: what `ACC` asks
+/// for (an [`Accum`] as [`accum_code`]) accumulates in registers across all pairs and is
+/// added to `a` once per block.
 #[inline(always)]
-pub(super) fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize>(
+pub(super) fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize, const ACC: u8>(
     d: [Co; 8],
     psi: [&mut [T]; 2],
     lam: [&mut [T]; 2],
-    r: &mut [T],
+    a: &mut [T],
     pairs: &[(usize, usize)],
     c: usize,
 ) {
     let ([pr, pi], [lr, li]) = (psi, lam);
     let d = d.map(|x| x.fit(c));
+    let probe = match ACC {
+        ACC_PROBE_X => Some(Pauli::X),
+        ACC_PROBE_Y => Some(Pauli::Y),
+        ACC_PROBE_Z => Some(Pauli::Z),
+        _ => None,
+    };
     for o in (0..c).step_by(W) {
         let db = d.map(|x| x.block::<W>(o));
-        let mut acc = [[T::zero(); W]; 8];
-        for &(a, b) in pairs {
+        let mut acc = [[T::zero(); W]; 4];
+        for &(ra, rb) in pairs {
             let p = [
-                (ld(pr, a, c, o), ld(pi, a, c, o)),
-                (ld(pr, b, c, o), ld(pi, b, c, o)),
+                (ld(pr, ra, c, o), ld(pi, ra, c, o)),
+                (ld(pr, rb, c, o), ld(pi, rb, c, o)),
             ];
             let q = [
-                (ld(lr, a, c, o), ld(li, a, c, o)),
-                (ld(lr, b, c, o), ld(li, b, c, o)),
+                (ld(lr, ra, c, o), ld(li, ra, c, o)),
+                (ld(lr, rb, c, o), ld(li, rb, c, o)),
             ];
-            // R_ab += ψ_a conj(λ_b) = (xr yr + xi yi) + i (xi yr - xr yi)
-            for (idx, ra) in acc.chunks_exact_mut(2).enumerate() {
-                let ((xr, xi), (yr, yi)) = (p[idx / 2], q[idx % 2]);
+            if ACC == ACC_ANTI {
+                let [u, v, s, t] = &mut acc;
                 for l in 0..W {
-                    ra[0][l] = fma(xr[l], yr[l], fma(xi[l], yi[l], ra[0][l]));
-                    ra[1][l] = fma(xi[l], yr[l], fma(-xr[l], yi[l], ra[1][l]));
+                    let x = [(p[0].0[l], p[0].1[l]), (p[1].0[l], p[1].1[l])];
+                    let y = [(q[0].0[l], q[0].1[l]), (q[1].0[l], q[1].1[l])];
+                    anti_terms([&mut u[l], &mut v[l], &mut s[l], &mut t[l]], x, y);
                 }
             }
             let [p0r, p0i, p1r, p1i] = rot2_block(&db, p[0], p[1]);
             let [l0r, l0i, l1r, l1i] = rot2_block(&db, q[0], q[1]);
-            st(pr, a, c, o, p0r);
-            st(pi, a, c, o, p0i);
-            st(pr, b, c, o, p1r);
-            st(pi, b, c, o, p1i);
-            st(lr, a, c, o, l0r);
-            st(li, a, c, o, l0i);
-            st(lr, b, c, o, l1r);
-            st(li, b, c, o, l1i);
+            if let Some(pauli) = probe {
+                for l in 0..W {
+                    let x = [(p0r[l], p0i[l]), (p1r[l], p1i[l])];
+                    let y = [(l0r[l], l0i[l]), (l1r[l], l1i[l])];
+                    acc[0][l] = probe_term(pauli, acc[0][l], x, y);
+                }
+            }
+            st(pr, ra, c, o, p0r);
+            st(pi, ra, c, o, p0i);
+            st(pr, rb, c, o, p1r);
+            st(pi, rb, c, o, p1i);
+            st(lr, ra, c, o, l0r);
+            st(li, ra, c, o, l0i);
+            st(lr, rb, c, o, l1r);
+            st(li, rb, c, o, l1i);
         }
-        for (e, v) in acc.iter().enumerate() {
+        let lanes = match ACC {
+            ACC_ANTI => 4,
+            ACC_SKIP => 0,
+            _ => 1,
+        };
+        for (e, v) in acc.iter().enumerate().take(lanes) {
             for l in 0..W {
-                r[e * c + o + l] += v[l];
+                a[e * c + o + l] += v[l];
             }
         }
+    }
+}
+
+/// [`back2_lanes`]'s `ACC` codes.
+pub(super) const ACC_ANTI: u8 = 0;
+pub(super) const ACC_PROBE_X: u8 = 1;
+pub(super) const ACC_PROBE_Y: u8 = 2;
+pub(super) const ACC_PROBE_Z: u8 = 3;
+pub(super) const ACC_SKIP: u8 = 4;
+
+/// An [`Accum`] as a [`back2_lanes`] code.
+pub(super) fn accum_code(a: Accum) -> u8 {
+    match a {
+        Accum::Anti => ACC_ANTI,
+        Accum::Probe(Pauli::X) => ACC_PROBE_X,
+        Accum::Probe(Pauli::Y) => ACC_PROBE_Y,
+        Accum::Probe(Pauli::Z) => ACC_PROBE_Z,
+        Accum::Skip => ACC_SKIP,
     }
 }

@@ -28,6 +28,22 @@ pub(super) enum CallMat {
     Run(std::ops::Range<usize>),
     /// Constituent `j`'s `c G` for its angle `k` (a shared u3's, which depends on the angles).
     Gen(usize, usize),
+    /// `-i V G_j` for the block's call matrix `V` (`None`: the identity) and constituent
+    /// `j`'s generator `G_j` (see [`RotFactor`]).
+    TimesGen(Option<usize>, usize),
+}
+
+/// A block `V exp(-i c x G)` whose only per-sample constituent is its first, a Pauli rotation
+/// by input `x` (the re-uploading ansatz's blocks): per sample its matrix is
+/// `cos(c x) V + sin(c x) W` with `W = -i V G` evaluated once per call, so a chunk needs
+/// only the sines and cosines of one input, not the key's lanes and a product.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct RotFactor {
+    pub(super) input: usize,
+    pub(super) c: f64,
+    /// `V`'s and `W`'s indices among the block's call matrices (`v`: `None` for the identity).
+    pub(super) v: Option<usize>,
+    pub(super) w: usize,
 }
 
 /// A GF(2)-linear relabelling of basis rows: row `p` holds the amplitude of logical basis
@@ -204,6 +220,36 @@ pub(super) struct BlockLayout {
     pub(super) slots: Vec<(usize, Src, Angle)>,
     /// The matrices a call evaluates for the block (its `Src::Call` entries).
     pub(super) call: Vec<CallMat>,
+    /// Some slot's angle is an input.
+    pub(super) reads_inputs: bool,
+    /// The block's only input angle is its first constituent's, a Pauli rotation: the
+    /// inputs' gradient needs one trace at the block's input (see [`Accum::Probe`]).
+    pub(super) probe: Option<Probe>,
+    pub(super) rot: Option<RotFactor>,
+}
+
+/// The gradient of a block's first constituent `exp(-i c θ P)`, `θ` = input `input`.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Probe {
+    pub(super) pauli: Pauli,
+    pub(super) c: f64,
+    pub(super) input: usize,
+}
+
+impl Probe {
+    fn of(b: &FusedBlock, slots: &[(usize, Src, Angle)]) -> Option<Self> {
+        let mut inputs = slots.iter().filter(|s| matches!(s.2, Angle::Input(_)));
+        let (Some(&(0, _, Angle::Input(input))), None) = (inputs.next(), inputs.next()) else {
+            return None;
+        };
+        let gate = b.gates[0].0;
+        if gate.arity() != 1 || gate.n_angles() != 1 {
+            return None;
+        }
+        let (c, g) = gate.generator(&[0.0], 0);
+        let pauli = Pauli::of(&entries::<f64>(&g))?;
+        Some(Probe { pauli, c, input })
+    }
 }
 
 impl BlockLayout {
@@ -264,6 +310,27 @@ impl BlockLayout {
             let s = run_start.unwrap_or(0);
             factors.push(evaluated(CallMat::Run(s..b.gates.len())));
         }
+        let reads_inputs = slots.iter().any(|s| matches!(s.2, Angle::Input(_)));
+        let probe = Probe::of(b, &slots);
+        let rot = match (factors.as_slice(), b.gates[0].1.as_slice()) {
+            ([Src::Key(_)], [Angle::Input(i)])
+            | ([Src::Key(_), Src::Call(_)], [Angle::Input(i)]) => {
+                pauli_rotation::<f64>(b.gates[0].0).map(|(c, _)| {
+                    let v = match factors[..] {
+                        [_, Src::Call(k)] => Some(k),
+                        _ => None,
+                    };
+                    call.push(CallMat::TimesGen(v, 0));
+                    RotFactor {
+                        input: *i,
+                        c,
+                        v,
+                        w: call.len() - 1,
+                    }
+                })
+            }
+            _ => None,
+        };
         BlockLayout {
             key_of,
             keys,
@@ -273,6 +340,9 @@ impl BlockLayout {
             us,
             slots,
             call,
+            reads_inputs,
+            probe,
+            rot,
         }
     }
 }

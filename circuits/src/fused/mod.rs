@@ -315,7 +315,7 @@ impl FusedBlock {
     ) -> Vec<T> {
         let (n, batch) = (psi_out.n_qubits, psi_out.batch);
         assert!(lambda_out.batch == batch && lambda_out.n_qubits == n);
-        let mut r = vec![T::zero(); 8 * batch];
+        let mut a4 = vec![T::zero(); 4 * batch];
         kernels::drivers::pairs_ro(n, self.wire, |i0, i1| {
             fn row<T: Scalar>(s: &StateBatch<T>, i: usize) -> (&[T], &[T]) {
                 let b = s.batch;
@@ -326,9 +326,11 @@ impl FusedBlock {
             pulp::Arch::new().dispatch(AccPass {
                 psi: [a, b, c, d],
                 lam: [e, f, g, h],
-                r: &mut r,
+                a4: &mut a4,
             });
         });
+        let mut r = vec![T::zero(); 8 * batch];
+        expand_anti(&a4, &mut r, batch);
         let (us, gs) = self.lanes(params, inputs, n_inputs, 0, batch, batch);
         let mut out = vec![T::zero(); self.slots().len() * batch];
         walk_gradients(self, &us, &gs, r, batch, |s, vals| {
@@ -394,6 +396,28 @@ enum Step {
     },
     /// Any other op, by index into the circuit, through the plain kernels.
     Op(usize),
+}
+
+/// Which gradients a VJP computes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Wanted {
+    /// With respect to the trainable angles and the inputs.
+    All,
+    /// With respect to the inputs only, the parameters held fixed (as the actor loss holds
+    /// the critics): [`ZVjp::d_params`] is left empty. A block that reads no input is only
+    /// uncomputed, and one whose only input angle is its first constituent, a Pauli rotation
+    /// (the re-uploading encoding), accumulates one trace instead of `R`: 36 FMAs per pair
+    /// and sample instead of 44.
+    InputsOnly,
+}
+
+impl Wanted {
+    fn params_len(self, n_params: usize) -> usize {
+        match self {
+            Wanted::All => n_params,
+            Wanted::InputsOnly => 0,
+        }
+    }
 }
 
 /// The final states of a batch, as the chunks [`FusedCircuit`] simulated them (padding lanes
@@ -516,8 +540,8 @@ impl FusedCircuit {
             .sum()
     }
 
-    /// Real flops of one backward sweep: per block and pair 28 x 2 (uncompute ψ and λ) + 32
-    /// (accumulate `R = ψ λ^†`: 4 complex multiply-adds of 8); other ops: two uncomputes and
+    /// Real flops of one backward sweep with [`Wanted::All`]: per block and pair 28 x 2
+    /// (uncompute ψ and λ) + 24 (accumulate `R`'s anti-Hermitian part: 12 FMAs); other ops: two uncomputes and
     /// one contraction per angle (same count as their apply), ignoring the `O(samples)` 2x2
     /// algebra per slot.
     pub fn backward_flops(&self, batch: usize) -> f64 {
@@ -526,7 +550,7 @@ impl FusedCircuit {
         self.steps
             .iter()
             .map(|s| match s {
-                Step::Block(_) => 88.0 * dim / 2.0 * b,
+                Step::Block(_) => 80.0 * dim / 2.0 * b,
                 Step::Cx { .. } => 0.0,
                 Step::Op(i) => {
                     let op = &self.circ.ops()[*i];
@@ -710,11 +734,12 @@ impl FusedCircuit {
         par: Parallelism,
     ) -> Result<ZVjp<T>, CircuitError> {
         self.check_vjp_args(params, inputs, batch, g)?;
-        self.vjp_z_inner(params, inputs, batch, g, par, None)
+        self.vjp_z_inner(params, inputs, batch, g, par, None, Wanted::All)
     }
 
     /// [`FusedCircuit::vjp_z`] from the final states of [`FusedCircuit::z_expectations_keep`]
-    /// with the same `params`, `inputs` and `batch`: the backward sweep only.
+    /// with the same `params`, `inputs` and `batch`: the backward sweep only, for the
+    /// gradients `wanted` asks for.
     pub fn vjp_z_from<T: Scalar>(
         &self,
         params: &[T],
@@ -722,6 +747,7 @@ impl FusedCircuit {
         g: &[T],
         states: FinalStates<T>,
         par: Parallelism,
+        wanted: Wanted,
     ) -> Result<ZVjp<T>, CircuitError> {
         let batch = states.batch;
         let (c, nc) = self.chunks::<T>(batch);
@@ -742,15 +768,17 @@ impl FusedCircuit {
             .filter(|&b| g[b * n..(b + 1) * n].iter().any(|v| *v != T::zero()))
             .collect();
         if 4 * live.len() > 3 * batch {
-            return self.vjp_z_inner(params, inputs, batch, g, par, Some(states.chunks));
+            let kept = Some(states.chunks);
+            return self.vjp_z_inner(params, inputs, batch, g, par, kept, wanted);
         }
-        self.vjp_z_live(params, inputs, g, &states, &live, par)
+        self.vjp_z_live(params, inputs, g, &states, &live, par, wanted)
     }
 
     /// [`FusedCircuit::vjp_z_from`] when many samples have a zero upstream gradient (the
     /// actor loss's `min(Q1, Q2)` sends each sample's gradient to one critic only): sweep
     /// back only the `live` samples, their kept states gathered into a compact batch. The
     /// others contribute nothing; their `z` comes from the kept states.
+    #[allow(clippy::too_many_arguments)]
     fn vjp_z_live<T: Scalar>(
         &self,
         params: &[T],
@@ -759,6 +787,7 @@ impl FusedCircuit {
         states: &FinalStates<T>,
         live: &[usize],
         par: Parallelism,
+        wanted: Wanted,
     ) -> Result<ZVjp<T>, CircuitError> {
         let (n, ni, batch) = (self.circ.n_qubits(), self.circ.n_inputs(), states.batch);
         let c = states.chunks[0].batch;
@@ -769,7 +798,7 @@ impl FusedCircuit {
         }
         let mut d_inputs = vec![T::zero(); batch * ni];
         if live.is_empty() {
-            let d_params = vec![T::zero(); self.circ.n_params()];
+            let d_params = vec![T::zero(); wanted.params_len(self.circ.n_params())];
             return Ok(ZVjp {
                 z,
                 d_params,
@@ -793,7 +822,7 @@ impl FusedCircuit {
                 .collect()
         };
         let (gl, il) = (rows(g, n), rows(inputs, ni));
-        let part = self.vjp_z_inner(params, &il, nl, &gl, par, Some(kept))?;
+        let part = self.vjp_z_inner(params, &il, nl, &gl, par, Some(kept), wanted)?;
         for (j, &b) in live.iter().enumerate() {
             d_inputs[b * ni..(b + 1) * ni].copy_from_slice(&part.d_inputs[j * ni..(j + 1) * ni]);
         }
@@ -822,6 +851,7 @@ impl FusedCircuit {
         self.circ.check_args(params, inputs, batch)
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn vjp_z_inner<T: Scalar>(
         &self,
         params: &[T],
@@ -830,6 +860,7 @@ impl FusedCircuit {
         g: &[T],
         par: Parallelism,
         states: Option<Vec<StateBatch<T>>>,
+        wanted: Wanted,
     ) -> Result<ZVjp<T>, CircuitError> {
         let n = self.circ.n_qubits();
         let (np, ni) = (self.circ.n_params(), self.circ.n_inputs());
@@ -850,7 +881,7 @@ impl FusedCircuit {
             let mut di = vec![T::zero(); c * ni];
             let z = observable::expect_z(&psi);
             let lam = observable::apply_weighted_z(&psi, &cg);
-            self.backward_chunk(&plan, &mut cache, psi, lam, &mut dp, &mut di);
+            self.backward_chunk(&plan, &mut cache, psi, lam, wanted, &mut dp, &mut di);
             (z, dp, di)
         };
         let items: Vec<Option<StateBatch<T>>> = match states {
@@ -869,6 +900,7 @@ impl FusedCircuit {
                 *a += v;
             }
         }
+        d_params.truncate(wanted.params_len(np));
         Ok(ZVjp {
             z,
             d_params,
@@ -877,18 +909,22 @@ impl FusedCircuit {
     }
 
     /// The fused backward sweep over one chunk (`psi` final state, `lam` adjoint at the
-    /// output). Adds `Σ_lanes ∂/∂params` to `dp` and per-lane input gradients to `di`.
+    /// output). Adds `Σ_lanes ∂/∂params` to `dp` (when `wanted`) and per-lane input
+    /// gradients to `di`.
+    #[allow(clippy::too_many_arguments)]
     fn backward_chunk<T: Scalar>(
         &self,
         plan: &Plan<T>,
         cache: &mut KeyCache<T>,
         mut psi: StateBatch<T>,
         mut lam: StateBatch<T>,
+        wanted: Wanted,
         dp: &mut [T],
         di: &mut [T],
     ) {
         let c = psi.batch;
         let ni = self.circ.n_inputs();
+        let mut a = vec![T::zero(); 4 * c];
         let mut r = vec![T::zero(); 8 * c];
         let mut m = vec![T::zero(); 8 * c];
         let mut d = vec![T::zero(); 8 * c];
@@ -902,7 +938,14 @@ impl FusedCircuit {
             match step {
                 PStep::Block(bp) => {
                     let bp = plan.block(bp);
-                    r.fill(T::zero());
+                    let accum = match (wanted, bp.layout.probe) {
+                        (Wanted::All, _) => Accum::Anti,
+                        (Wanted::InputsOnly, _) if !bp.layout.reads_inputs => Accum::Skip,
+                        (Wanted::InputsOnly, Some(pr)) => Accum::Probe(pr.pauli),
+                        (Wanted::InputsOnly, None) => Accum::Anti,
+                    };
+                    let a = &mut a[..accum_lanes(accum) * c];
+                    a.fill(T::zero());
                     LanesPass::run(plan, bp, cache, &mut m, &mut tmp);
                     match bp.shared() {
                         Some(e) => {
@@ -912,7 +955,8 @@ impl FusedCircuit {
                                 lam: &mut lam,
                                 pairs: &bp.layout.pairs,
                                 d: dg.map(Shared),
-                                r: &mut r,
+                                accum,
+                                a,
                             });
                         }
                         None => {
@@ -923,20 +967,34 @@ impl FusedCircuit {
                                 lam: &mut lam,
                                 pairs: &bp.layout.pairs,
                                 d: co.map(Lane),
-                                r: &mut r,
+                                accum,
+                                a,
                             });
                         }
                     }
-                    pulp::Arch::new().dispatch(WalkPass {
-                        bp,
-                        cache,
-                        r: &mut r,
-                        tmp: &mut tmp,
-                        acc: &mut acc,
-                        dp,
-                        di,
-                        ni,
-                    });
+                    match accum {
+                        Accum::Anti => {
+                            expand_anti(a, &mut r, c);
+                            pulp::Arch::new().dispatch(WalkPass {
+                                bp,
+                                cache,
+                                r: &mut r,
+                                tmp: &mut tmp,
+                                acc: &mut acc,
+                                dp,
+                                di,
+                                ni,
+                            });
+                        }
+                        Accum::Probe(_) => {
+                            let pr = bp.layout.probe.expect("a probed block has its probe");
+                            let two_c = T::from_f64(2.0 * pr.c);
+                            for (b, &v) in a.iter().enumerate() {
+                                di[b * ni + pr.input] += two_c * v;
+                            }
+                        }
+                        Accum::Skip => {}
+                    }
                 }
                 PStep::Cx { control, target } => {
                     cx_swap(&mut psi, *control, *target);
@@ -1340,7 +1398,28 @@ struct BackPass<'a, T: Scalar, Co> {
     lam: &'a mut StateBatch<T>,
     pairs: &'a [(usize, usize)],
     d: [Co; 8],
-    r: &'a mut [T],
+    accum: Accum,
+    a: &'a mut [T],
+}
+
+/// [`back2_lanes`] with `accum` as its const code.
+#[inline(always)]
+fn back2_lanes_for<T: Scalar, Co: Coef<T>, const W: usize>(
+    accum: Accum,
+    d: [Co; 8],
+    psi: [&mut [T]; 2],
+    lam: [&mut [T]; 2],
+    a: &mut [T],
+    pairs: &[(usize, usize)],
+    c: usize,
+) {
+    match accum_code(accum) {
+        ACC_ANTI => back2_lanes::<T, Co, W, ACC_ANTI>(d, psi, lam, a, pairs, c),
+        ACC_PROBE_X => back2_lanes::<T, Co, W, ACC_PROBE_X>(d, psi, lam, a, pairs, c),
+        ACC_PROBE_Y => back2_lanes::<T, Co, W, ACC_PROBE_Y>(d, psi, lam, a, pairs, c),
+        ACC_PROBE_Z => back2_lanes::<T, Co, W, ACC_PROBE_Z>(d, psi, lam, a, pairs, c),
+        _ => back2_lanes::<T, Co, W, ACC_SKIP>(d, psi, lam, a, pairs, c),
+    }
 }
 
 impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
@@ -1351,9 +1430,15 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
         let psi = [&mut self.psi.re[..], &mut self.psi.im[..]];
         let lam = [&mut self.lam.re[..], &mut self.lam.im[..]];
         match lane_width::<S, T>(c) {
-            Some(16) => back2_lanes::<T, Co, 16>(self.d, psi, lam, self.r, self.pairs, c),
-            Some(8) => back2_lanes::<T, Co, 8>(self.d, psi, lam, self.r, self.pairs, c),
-            Some(_) => back2_lanes::<T, Co, 4>(self.d, psi, lam, self.r, self.pairs, c),
+            Some(16) => {
+                back2_lanes_for::<T, Co, 16>(self.accum, self.d, psi, lam, self.a, self.pairs, c)
+            }
+            Some(8) => {
+                back2_lanes_for::<T, Co, 8>(self.accum, self.d, psi, lam, self.a, self.pairs, c)
+            }
+            Some(_) => {
+                back2_lanes_for::<T, Co, 4>(self.accum, self.d, psi, lam, self.a, self.pairs, c)
+            }
             None => {
                 let ([pr, pi], [lr, li]) = (psi, lam);
                 for &(a, b) in self.pairs {
@@ -1361,7 +1446,8 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
                     let (pi0, pi1) = two_rows(pi, a, b, c);
                     let (lr0, lr1) = two_rows(lr, a, b, c);
                     let (li0, li1) = two_rows(li, a, b, c);
-                    back2(self.d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], self.r);
+                    let (d, accum) = (self.d, self.accum);
+                    back2(d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], accum, self.a);
                 }
             }
         }
@@ -1400,6 +1486,10 @@ impl<T: Scalar> pulp::WithSimd for LanesPass<'_, T> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        if let Some(rot) = &self.bp.layout.rot {
+            self.bp.rot_lanes(rot, self.cache, self.m);
+            return;
+        }
         self.cache.load(self.plan, &self.bp.layout.keys);
         if !self.bp.layout.shared {
             let c = self.cache.c;
@@ -1428,18 +1518,18 @@ impl<T: Scalar> pulp::WithSimd for PairPass<'_, T> {
     }
 }
 
-/// `R += ψ λ^†` on one pair of a full batch (the public block primitive's gradients).
+/// `A += anti(ψ λ^†)` on one pair of a full batch (the public block primitive's gradients).
 struct AccPass<'a, T: Scalar> {
     psi: [&'a [T]; 4],
     lam: [&'a [T]; 4],
-    r: &'a mut [T],
+    a4: &'a mut [T],
 }
 
 impl<T: Scalar> pulp::WithSimd for AccPass<'_, T> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        acc_r(self.psi, self.lam, self.r);
+        acc_anti(self.psi, self.lam, self.a4);
     }
 }
 
@@ -1541,10 +1631,139 @@ mod tests {
                 .unwrap();
             assert_eq!(z, v1.z);
             let v3 = fc
-                .vjp_z_from(&params, &inputs, &g, kept, Parallelism::Serial)
+                .vjp_z_from(&params, &inputs, &g, kept, Parallelism::Serial, Wanted::All)
                 .unwrap();
             assert_eq!(v1, v3);
         }
+    }
+
+    #[test]
+    fn r_anti_hermitian_part_gives_every_trace_the_walk_reads() {
+        // Im Tr(G U^† R U) for Hermitian G and unitary U is the same from the whole
+        // R = Σ ψ λ^† and from the 4 lanes of its anti-Hermitian part.
+        let mut rng = ChaCha8Rng::seed_from_u64(75);
+        let (n, pairs) = (5usize, 6usize);
+        let mut r = vec![0.0; 8 * n];
+        let mut a4 = vec![0.0; 4 * n];
+        for _ in 0..pairs {
+            let (psi, lam) = (vals(&mut rng, 4 * n), vals(&mut rng, 4 * n));
+            let rows = |v: &[f64]| -> [Vec<f64>; 4] {
+                std::array::from_fn(|k| v[k * n..(k + 1) * n].to_vec())
+            };
+            let (p, l) = (rows(&psi), rows(&lam));
+            for j in 0..n {
+                let z = |v: &[Vec<f64>; 4], a: usize| {
+                    num_complex::Complex64::new(v[2 * a][j], v[2 * a + 1][j])
+                };
+                for a in 0..2 {
+                    for b in 0..2 {
+                        let e = z(&p, a) * z(&l, b).conj();
+                        r[2 * (2 * a + b) * n + j] += e.re;
+                        r[(2 * (2 * a + b) + 1) * n + j] += e.im;
+                    }
+                }
+            }
+            let pr: [&[f64]; 4] = std::array::from_fn(|k| &psi[k * n..(k + 1) * n]);
+            let lr: [&[f64]; 4] = std::array::from_fn(|k| &lam[k * n..(k + 1) * n]);
+            acc_anti(pr, lr, &mut a4);
+        }
+        let mut ra = vec![0.0; 8 * n];
+        expand_anti(&a4, &mut ra, n);
+        for _ in 0..4 {
+            let h = vals(&mut rng, 4);
+            // A Hermitian G and a unitary U.
+            let g = [h[0], 0.0, h[1], h[2], h[1], -h[2], h[3], 0.0];
+            let u = Gate::U3.matrix(&vals(&mut rng, 3));
+            let ul = {
+                let mut v = vec![0.0; 8 * n];
+                broadcast(&entries::<f64>(&u), n, &mut v);
+                v
+            };
+            let mut gl = vec![0.0; 8 * n];
+            broadcast(&g, n, &mut gl);
+            let trace = |r: &[f64]| {
+                let (mut tmp, mut out) = (vec![0.0; 8 * n], vec![0.0; 8 * n]);
+                lm_conj_by(r, &ul, &mut tmp, &mut out, n);
+                let mut acc = vec![0.0; n];
+                lm_add_grad(&gl, &out, &mut acc, n);
+                acc
+            };
+            let (full, anti) = (trace(&r), trace(&ra));
+            assert!(max_diff(&full, &anti) < 1e-12);
+            assert!(full.iter().any(|v| v.abs() > 1e-3));
+        }
+    }
+
+    #[test]
+    fn inputs_only_sweep_gives_the_full_sweeps_input_gradients() {
+        let mut rng = ChaCha8Rng::seed_from_u64(76);
+        let p = Angle::Param;
+        let x = Angle::Input;
+        // Blocks whose input is the first constituent's (probed: RX, RY, RZ), later in the
+        // block or twice (swept with R), or absent (only uncomputed).
+        let mut own = Circuit::new(3).unwrap();
+        own.reserve_params(4);
+        own.reserve_inputs(3);
+        let ops: [(Gate, &[usize], Vec<Angle>); 12] = [
+            (Gate::Ry, &[0], vec![x(0)]),
+            (Gate::Rx, &[0], vec![p(0)]),
+            (Gate::Rz, &[1], vec![x(1)]),
+            (Gate::Rx, &[2], vec![p(1)]),
+            (Gate::Ry, &[2], vec![x(2)]),
+            (Gate::Cx, &[0, 1], vec![]),
+            (Gate::Cx, &[1, 2], vec![]),
+            (Gate::Rx, &[0], vec![x(1)]),
+            (Gate::Rz, &[1], vec![p(2)]),
+            (Gate::Ry, &[1], vec![p(3)]),
+            (Gate::Rx, &[2], vec![x(0)]),
+            (Gate::Rz, &[2], vec![x(2)]),
+        ];
+        for (g, w, a) in ops {
+            own.push(g, w, &a).unwrap();
+        }
+        let mut circuits = vec![own, crate::templates::reuploading(4, 3)];
+        circuits.extend((0..4).map(|_| random_circuit(&mut rng, 3, 30, 3, 3)));
+        let mut probed = 0;
+        for (k, circ) in circuits.iter().enumerate() {
+            let fc = FusedCircuit::new(circ);
+            probed += fc
+                .layout
+                .blocks
+                .iter()
+                .flatten()
+                .filter(|b| b.probe.is_some())
+                .count();
+            // Batch 3: the row-by-row cores; 70: register blocks; zero rows: the compacted
+            // sweep.
+            for (batch, live) in [(3usize, 1usize), (70, 1), (70, 2)] {
+                let (np, ni, n) = (circ.n_params(), circ.n_inputs(), circ.n_qubits());
+                let params = vals(&mut rng, np);
+                let inputs = vals(&mut rng, batch * ni);
+                let mut g = vals(&mut rng, batch * n);
+                for b in (0..batch).filter(|b| b % live != 0) {
+                    g[b * n..(b + 1) * n].fill(0.0);
+                }
+                let run = |wanted| {
+                    let (_, kept) = fc
+                        .z_expectations_keep(&params, &inputs, batch, Parallelism::Serial)
+                        .unwrap();
+                    fc.vjp_z_from(&params, &inputs, &g, kept, Parallelism::Serial, wanted)
+                        .unwrap()
+                };
+                let (all, only) = (run(Wanted::All), run(Wanted::InputsOnly));
+                assert_eq!(only.z, all.z);
+                assert!(only.d_params.is_empty());
+                assert_eq!(all.d_params.len(), np);
+                assert_eq!(only.d_inputs.len(), all.d_inputs.len());
+                assert!(max_diff(&only.d_inputs, &all.d_inputs) < 1e-12);
+                // (A random circuit may have no input that reaches the readout.)
+                if k < 2 {
+                    assert!(all.d_inputs.iter().any(|v| v.abs() > 1e-3), "circuit {k}");
+                }
+            }
+        }
+        // The own circuit probes 4 blocks, the re-uploading one every encoding block.
+        assert!(probed >= 4 + 12, "{probed} probed blocks");
     }
 
     #[test]
@@ -1570,7 +1789,7 @@ mod tests {
                 .z_expectations_keep(&params, &inputs, batch, Parallelism::Serial)
                 .unwrap();
             let part = fc
-                .vjp_z_from(&params, &inputs, &g, kept, Parallelism::Serial)
+                .vjp_z_from(&params, &inputs, &g, kept, Parallelism::Serial, Wanted::All)
                 .unwrap();
             assert_eq!(part.z, full.z, "batch {batch}, live every {live}");
             assert!(max_diff(&part.d_params, &full.d_params) < 1e-12);
@@ -1661,32 +1880,50 @@ mod tests {
                 max_diff(&a, &x) < 1e-14 && max_diff(&b, &y) < 1e-14,
                 "W={W}"
             );
-            // Backward: R accumulated in registers against row by row.
-            let (mut pa, mut pb, mut la, mut lb) = (re.clone(), im.clone(), lr.clone(), li.clone());
-            let mut r1 = vec![0.0; 8 * c];
-            back2_lanes::<f64, _, W>(
-                co,
-                [&mut pa, &mut pb],
-                [&mut la, &mut lb],
-                &mut r1,
-                &pairs,
-                c,
-            );
-            let (mut px, mut py, mut lx, mut ly) = (re, im, lr, li);
-            let mut r2 = vec![0.0; 8 * c];
-            for &(p, q) in &pairs {
-                let (pr0, pr1) = two_rows(&mut px, p, q, c);
-                let (pi0, pi1) = two_rows(&mut py, p, q, c);
-                let (lr0, lr1) = two_rows(&mut lx, p, q, c);
-                let (li0, li1) = two_rows(&mut ly, p, q, c);
-                back2(co, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], &mut r2);
+            // Backward, for every accumulation: in registers against row by row.
+            for accum in [
+                Accum::Anti,
+                Accum::Probe(Pauli::X),
+                Accum::Probe(Pauli::Y),
+                Accum::Probe(Pauli::Z),
+                Accum::Skip,
+            ] {
+                let lanes = accum_lanes(accum) * c;
+                let (mut pa, mut pb) = (re.clone(), im.clone());
+                let (mut la, mut lb) = (lr.clone(), li.clone());
+                let mut r1 = vec![0.0; lanes];
+                back2_lanes_for::<f64, _, W>(
+                    accum,
+                    co,
+                    [&mut pa, &mut pb],
+                    [&mut la, &mut lb],
+                    &mut r1,
+                    &pairs,
+                    c,
+                );
+                let (mut px, mut py) = (re.clone(), im.clone());
+                let (mut lx, mut ly) = (lr.clone(), li.clone());
+                let mut r2 = vec![0.0; lanes];
+                for &(p, q) in &pairs {
+                    let (pr0, pr1) = two_rows(&mut px, p, q, c);
+                    let (pi0, pi1) = two_rows(&mut py, p, q, c);
+                    let (lr0, lr1) = two_rows(&mut lx, p, q, c);
+                    let (li0, li1) = two_rows(&mut ly, p, q, c);
+                    back2(
+                        co,
+                        [pr0, pi0, pr1, pi1],
+                        [lr0, li0, lr1, li1],
+                        accum,
+                        &mut r2,
+                    );
+                }
+                assert!(max_diff(&r1, &r2) < 1e-13, "W={W}: {accum:?}");
+                assert!(
+                    max_diff(&pa, &px) < 1e-14 && max_diff(&lb, &ly) < 1e-14,
+                    "W={W}"
+                );
+                assert_eq!(r1.iter().any(|v| v.abs() > 1e-3), lanes > 0);
             }
-            assert!(max_diff(&r1, &r2) < 1e-13, "W={W}: R");
-            assert!(
-                max_diff(&pa, &px) < 1e-14 && max_diff(&lb, &ly) < 1e-14,
-                "W={W}"
-            );
-            assert!(r1.iter().any(|v| v.abs() > 1e-3));
         }
         let mut rng = ChaCha8Rng::seed_from_u64(74);
         check::<4>(&mut rng);
@@ -1696,14 +1933,34 @@ mod tests {
 
     #[test]
     fn simd_sin_cos_lanes_match_libm() {
-        let x: Vec<f32> = (0..1001).map(|i| -60.0 + 0.12 * i as f32).collect();
+        // Dense over the angles training meets, then spread over the polynomial's range.
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        let mut x: Vec<f32> = (0..4001).map(|i| -60.0 + 0.03 * i as f32).collect();
+        x.extend((0..4000).map(|_| rng.random_range(-SIN_COS_F32_MAX..SIN_COS_F32_MAX)));
+        x.extend([0.0, -0.0, SIN_COS_F32_MAX, -SIN_COS_F32_MAX, 1e-30]);
         let (mut s, mut c) = (Vec::new(), Vec::new());
         sin_cos_lanes(&x, &mut s, &mut c);
         for ((v, s), c) in x.iter().zip(&s).zip(&c) {
             let (ws, wc) = (*v as f64).sin_cos();
-            assert!((*s as f64 - ws).abs() < 2e-6, "sin({v})");
-            assert!((*c as f64 - wc).abs() < 2e-6, "cos({v})");
+            assert!(
+                (*s as f64 - ws).abs() < 2.5e-7,
+                "sin({v}): {s} against {ws}"
+            );
+            assert!(
+                (*c as f64 - wc).abs() < 2.5e-7,
+                "cos({v}): {c} against {wc}"
+            );
         }
+        // Beyond the range, and for non-finite lanes, the whole call takes libm.
+        let big = vec![0.5f32, 1e6, -3e7];
+        sin_cos_lanes(&big, &mut s, &mut c);
+        for ((v, s), c) in big.iter().zip(&s).zip(&c) {
+            assert_eq!((*s, *c), v.sin_cos());
+        }
+        let nan = vec![f32::NAN, 0.25, f32::INFINITY];
+        sin_cos_lanes(&nan, &mut s, &mut c);
+        assert!(s[0].is_nan() && c[0].is_nan() && s[2].is_nan() && c[2].is_nan());
+        assert_eq!((s[1], c[1]), 0.25f32.sin_cos());
         let x64: Vec<f64> = x.iter().map(|v| *v as f64).collect();
         let (mut s64, mut c64) = (Vec::new(), Vec::new());
         sin_cos_lanes(&x64, &mut s64, &mut c64);

@@ -39,10 +39,12 @@ pub(super) struct Plan<T> {
     pub(super) layout: std::sync::Arc<Layout>,
 }
 
-/// `(sin x, cos x)` of every lane into `(sn, cs)` (resized to `x`): `wide`'s SIMD polynomials
-/// in `f32` (the training precision; a libm call per lane cost a third of a full-QSAC
-/// update), libm in `f64`. No allocation once the buffers have grown.
+/// `(sin x, cos x)` of every lane into `(sn, cs)` (resized to `x`): in `f32` (the training
+/// precision) [`sin_cos_f32`], branch-free so that the loop vectorises inside dispatch (a libm
+/// call per lane had cost a third of a full-QSAC update, `wide`'s polynomials, compiled for
+/// SSE in a portable build, 5%); libm in `f64`. No allocation once the buffers have grown.
 #[allow(clippy::ptr_arg)] // `Vec`s so that `Any` can tell f32 lanes apart
+#[inline(always)]
 pub(super) fn sin_cos_lanes<T: Scalar>(x: &Vec<T>, sn: &mut Vec<T>, cs: &mut Vec<T>) {
     use std::any::Any;
     sn.resize(x.len(), T::zero());
@@ -51,23 +53,56 @@ pub(super) fn sin_cos_lanes<T: Scalar>(x: &Vec<T>, sn: &mut Vec<T>, cs: &mut Vec
         (x as &dyn Any).downcast_ref::<Vec<f32>>(),
         (sn as &mut dyn Any).downcast_mut::<Vec<f32>>(),
     );
-    if let (Some(x32), Some(s32)) = f32s {
+    // (A fold, not `all`: an early exit would not vectorise. NaN lanes stay NaN either way.)
+    if let (Some(x32), Some(s32)) = f32s
+        && x32.iter().fold(0.0f32, |m, v| m.max(v.abs())) <= SIN_COS_F32_MAX
+    {
         let c32 = (cs as &mut dyn Any)
             .downcast_mut::<Vec<f32>>()
             .expect("T is f32 here");
-        let parts = x32.chunks(8).zip(s32.chunks_mut(8)).zip(c32.chunks_mut(8));
-        for ((part, s), c) in parts {
-            let mut lane = [0.0f32; 8];
-            lane[..part.len()].copy_from_slice(part);
-            let (vs, vc) = wide::f32x8::from(lane).sin_cos();
-            s.copy_from_slice(&vs.to_array()[..part.len()]);
-            c.copy_from_slice(&vc.to_array()[..part.len()]);
+        for ((v, s), c) in x32.iter().zip(s32.iter_mut()).zip(c32.iter_mut()) {
+            (*s, *c) = sin_cos_f32(*v);
         }
         return;
     }
     for ((v, s), c) in x.iter().zip(sn.iter_mut()).zip(cs.iter_mut()) {
         (*s, *c) = v.sin_cos();
     }
+}
+
+/// Where [`sin_cos_f32`]'s two-constant reduction keeps its error at an ulp of 1; larger
+/// arguments take libm.
+pub(super) const SIN_COS_F32_MAX: f32 = 65536.0;
+
+/// `(sin x, cos x)` in `f32` for `|x| <= SIN_COS_F32_MAX`: `x = j π/2 + r` with `|r| <= π/4`
+/// (Cody-Waite with FMA, two constants), Cephes' `sinf`/`cosf` minimax polynomials in `r`,
+/// and `j mod 4` picks and signs them. No branches, so a loop of it vectorises.
+#[inline(always)]
+pub(super) fn sin_cos_f32(x: f32) -> (f32, f32) {
+    // Adding and subtracting 1.5 * 2^23 rounds to the nearest integer.
+    const ROUND: f32 = 12_582_912.0;
+    const PIO2_HI: f32 = 1.570_796_4;
+    const PIO2_LO: f32 = -4.371_139e-8;
+    let t = x.mul_add(std::f32::consts::FRAC_2_PI, ROUND);
+    let j = t - ROUND;
+    let r = (-j).mul_add(PIO2_LO, (-j).mul_add(PIO2_HI, x));
+    let z = r * r;
+    let s = ((-1.951_529_6e-4f32)
+        .mul_add(z, 8.332_161e-3)
+        .mul_add(z, -1.666_665_5e-1)
+        * z)
+        .mul_add(r, r);
+    let c = (2.443_315_7e-5f32
+        .mul_add(z, -1.388_731_6e-3)
+        .mul_add(z, 4.166_664_6e-2)
+        * z)
+        .mul_add(z, (-0.5f32).mul_add(z, 1.0));
+    // `j mod 4` from `t`'s low mantissa bits (`j as i32` saturates, which does not vectorise).
+    let q = t.to_bits();
+    let (sv, cv) = if q & 1 != 0 { (c, s) } else { (s, c) };
+    let sin = if q & 2 != 0 { -sv } else { sv };
+    let cos = if q.wrapping_add(1) & 2 != 0 { -cv } else { cv };
+    (sin, cos)
 }
 
 impl<T: Scalar> Plan<T> {
@@ -87,8 +122,10 @@ impl<T: Scalar> Plan<T> {
         let layout = &fc.layout;
         let mut steps = Vec::with_capacity(fc.steps.len());
         let mut mats = Vec::new();
-        // The block's constituent matrices in f64 (`None`: per-sample).
+        // The block's constituent matrices in f64 (`None`: per-sample), and its call
+        // matrices in f64 (a `TimesGen` reads an earlier one).
         let mut us: Vec<Option<Matrix>> = Vec::new();
+        let mut evald: Vec<Matrix> = Vec::new();
         for (step, (st, bl)) in fc.steps.iter().zip(&layout.blocks).enumerate() {
             steps.push(match st {
                 Step::Cx { .. } if layout.relabel => continue,
@@ -117,9 +154,10 @@ impl<T: Scalar> Plan<T> {
                     );
                     let u = |j: usize| us[j].as_ref().expect("a shared constituent");
                     let base = mats.len();
+                    evald.clear();
                     for m in &bl.call {
-                        mats.push(match m {
-                            CallMat::U(j) => entries(u(*j)),
+                        let e = match m {
+                            CallMat::U(j) => *u(*j),
                             CallMat::Run(r) => {
                                 let mut run: Option<Matrix> = None;
                                 for j in r.clone() {
@@ -128,14 +166,22 @@ impl<T: Scalar> Plan<T> {
                                         None => *u(j),
                                     });
                                 }
-                                entries(&run.unwrap_or_else(|| Matrix::identity(2)))
+                                run.unwrap_or_else(|| Matrix::identity(2))
                             }
                             CallMat::Gen(j, k) => {
                                 let (g, a) = &b.gates[*j];
                                 let (c, gm) = g.generator(&angles(a), *k);
-                                entries(&gm.scale(num_complex::Complex64::new(c, 0.0)))
+                                gm.scale(num_complex::Complex64::new(c, 0.0))
                             }
-                        });
+                            CallMat::TimesGen(v, j) => {
+                                let (g, a) = &b.gates[*j];
+                                let (_, gm) = g.generator(&angles(a), 0);
+                                let v = v.map_or_else(|| Matrix::identity(2), |k| evald[k]);
+                                v.mul(&gm).scale(num_complex::Complex64::new(0.0, -1.0))
+                            }
+                        };
+                        mats.push(entries(&e));
+                        evald.push(e);
                     }
                     PStep::Block(BlockPlan { step, base })
                 }
@@ -297,6 +343,40 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
             Src::Fixed(k) => LMRef::S(self.fixed[k]),
             Src::Key(id) => LMRef::L(&cache.u[cache.slot(id)]),
             Src::KeyGen(id, k) => LMRef::L(&cache.g[cache.slot(id)][k]),
+        }
+    }
+
+    /// A [`RotFactor`] block's matrix for the chunk's lanes into `m`: `cos(c x) V + sin(c x)
+    /// W`, entry by entry.
+    #[inline(always)]
+    pub(super) fn rot_lanes(&self, rot: &RotFactor, cache: &mut KeyCache<T>, m: &mut [T]) {
+        let KeyCache {
+            cin, ni, c, trig, ..
+        } = cache;
+        let (c, ni) = (*c, *ni);
+        let [th, sn, cs] = trig;
+        let cc = T::from_f64(rot.c);
+        th.clear();
+        th.extend((0..c).map(|b| cc * cin[b * ni + rot.input]));
+        sin_cos_lanes(th, sn, cs);
+        let one: [T; 8] = std::array::from_fn(|e| {
+            if e == 0 || e == 6 {
+                T::one()
+            } else {
+                T::zero()
+            }
+        });
+        let v = rot.v.map_or(one, |k| self.mats[k]);
+        let w = self.mats[rot.w];
+        for e in 0..8 {
+            let (ve, we) = (v[e], w[e]);
+            let row = m[e * c..(e + 1) * c]
+                .iter_mut()
+                .zip(sn.iter())
+                .zip(cs.iter());
+            for ((o, &s), &co) in row {
+                *o = co * ve + s * we;
+            }
         }
     }
 
