@@ -280,31 +280,41 @@ impl<T: Scalar> pulp::WithSimd for ExpectZ<'_, T> {
 /// `(Σ_q g[b, q] Z_q) |ψ_b>` for every sample, `g` sample-major `batch x n_qubits`: the
 /// adjoint start state for the VJP of the `<Z_q>` outputs.
 pub fn apply_weighted_z<T: Scalar>(s: &StateBatch<T>, g: &[T]) -> StateBatch<T> {
-    let (n, batch) = (s.n_qubits, s.batch);
-    assert_eq!(g.len(), n * batch);
-    let mut gq = vec![T::zero(); n * batch]; // qubit-major, so that rows vectorise
-    for b in 0..batch {
+    assert_eq!(g.len(), s.n_qubits * s.batch);
+    pulp::Arch::new().dispatch(WeightedZ { s, g })
+}
+
+struct WeightedZ<'a, T: Scalar> {
+    s: &'a StateBatch<T>,
+    g: &'a [T],
+}
+
+impl<T: Scalar> pulp::WithSimd for WeightedZ<'_, T> {
+    type Output = StateBatch<T>;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> StateBatch<T> {
+        let (s, g) = (self.s, self.g);
+        let (n, batch) = (s.n_qubits, s.batch);
+        // Row k's weight `Σ_q ±g_q` (minus where qubit q, bit n-1-q, is set), built by
+        // doubling from the most significant qubit: the rows of q+1 leading bits are those of
+        // q bits with `+g_q` and `-g_q` appended, `2 · 2^n` row additions in all.
+        let mut w = vec![T::zero(); s.dim() * batch];
         for q in 0..n {
-            gq[q * batch + b] = g[b * n + q];
-        }
-    }
-    let mut out = StateBatch::zeros(n, batch);
-    let mut w = vec![T::zero(); batch];
-    for k in 0..s.dim() {
-        w.fill(T::zero());
-        for (q, gr) in gq.chunks_exact(batch).enumerate() {
-            if (k >> (n - 1 - q)) & 1 == 1 {
-                w.iter_mut().zip(gr).for_each(|(a, &v)| *a -= v);
-            } else {
-                w.iter_mut().zip(gr).for_each(|(a, &v)| *a += v);
+            let rows = 1usize << q;
+            for r in (0..rows).rev() {
+                for b in 0..batch {
+                    let (v, gq) = (w[r * batch + b], g[b * n + q]);
+                    w[2 * r * batch + b] = v + gq;
+                    w[(2 * r + 1) * batch + b] = v - gq;
+                }
             }
         }
-        let rows = k * batch..(k + 1) * batch;
+        let mut out = StateBatch::zeros(n, batch);
         for (o, i) in [(&mut out.re, &s.re), (&mut out.im, &s.im)] {
-            for ((o, &x), &wv) in o[rows.clone()].iter_mut().zip(&i[rows.clone()]).zip(&w) {
+            for ((o, &x), &wv) in o.iter_mut().zip(i).zip(&w) {
                 *o = wv * x;
             }
         }
+        out
     }
-    out
 }

@@ -479,3 +479,39 @@ fn expect_z_folds_agree_with_the_pauli_word_expectation() {
         }
     }
 }
+
+#[test]
+fn weighted_z_equals_the_sum_of_z_applied_one_qubit_at_a_time() {
+    let mut rng = ChaCha8Rng::seed_from_u64(18);
+    for n in 1..=7 {
+        for batch in [1, 3, 16] {
+            let mut s = StateBatch::<f64>::zeros(n, batch);
+            for v in s.re.iter_mut().chain(s.im.iter_mut()) {
+                *v = rng.random_range(-1.0..1.0);
+            }
+            let g: Vec<f64> = (0..n * batch)
+                .map(|_| rng.random_range(-2.0..2.0))
+                .collect();
+            let got = observable::apply_weighted_z(&s, &g);
+            let mut want = StateBatch::<f64>::zeros(n, batch);
+            for q in 0..n {
+                let zq = Observable::z(q).apply(&s);
+                for k in 0..s.dim() {
+                    for b in 0..batch {
+                        let (i, w) = (k * batch + b, g[b * n + q]);
+                        want.re[i] += w * zq.re[i];
+                        want.im[i] += w * zq.im[i];
+                    }
+                }
+            }
+            assert!(
+                max_abs_diff(&got.re, &want.re) < 1e-12,
+                "n {n} batch {batch}"
+            );
+            assert!(
+                max_abs_diff(&got.im, &want.im) < 1e-12,
+                "n {n} batch {batch}"
+            );
+        }
+    }
+}

@@ -53,9 +53,11 @@ pub(super) fn sin_cos_lanes<T: Scalar>(x: &Vec<T>, sn: &mut Vec<T>, cs: &mut Vec
         (x as &dyn Any).downcast_ref::<Vec<f32>>(),
         (sn as &mut dyn Any).downcast_mut::<Vec<f32>>(),
     );
-    // (A fold, not `all`: an early exit would not vectorise. NaN lanes stay NaN either way.)
+    // The largest |x| as an integer maximum of the bits (a float `max` fold, or `all` with
+    // its early exit, does not vectorise); NaN and infinities compare above the range.
+    let abs_bits = |v: &[f32]| v.iter().fold(0u32, |m, x| m.max(x.to_bits() & 0x7fff_ffff));
     if let (Some(x32), Some(s32)) = f32s
-        && x32.iter().fold(0.0f32, |m, v| m.max(v.abs())) <= SIN_COS_F32_MAX
+        && abs_bits(x32) <= SIN_COS_F32_MAX.to_bits()
     {
         let c32 = (cs as &mut dyn Any)
             .downcast_mut::<Vec<f32>>()
@@ -71,7 +73,7 @@ pub(super) fn sin_cos_lanes<T: Scalar>(x: &Vec<T>, sn: &mut Vec<T>, cs: &mut Vec
 }
 
 /// Where [`sin_cos_f32`]'s two-constant reduction keeps its error at an ulp of 1; larger
-/// arguments take libm.
+/// arguments (and NaN) take libm.
 pub(super) const SIN_COS_F32_MAX: f32 = 65536.0;
 
 /// `(sin x, cos x)` in `f32` for `|x| <= SIN_COS_F32_MAX`: `x = j π/2 + r` with `|r| <= π/4`
