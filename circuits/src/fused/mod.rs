@@ -17,7 +17,15 @@
 //!
 //! with `dU_j/dθ_s = -i c G U_j` ([`Gate::generator`]), `R_k = R` and
 //! `R_{j-1} = U_j^† R_j U_j`. So a block costs one pass over memory in the backward sweep
-//! however many angles it holds; the per-angle work is 2x2 algebra per sample.
+//! however many angles it holds; the per-angle work is 2x2 algebra per sample. The sweep
+//! accumulates only `R`'s anti-Hermitian part (4 reals per sample: `Im Tr(G R)` does not see
+//! the Hermitian part), and with the parameters held fixed ([`Wanted::InputsOnly`]) a block
+//! whose input drives its first rotation accumulates just that rotation's trace, at the
+//! block's input, and a block without inputs only uncomputes.
+//!
+//! **Per-sample matrices.** A block `V exp(-i c x G)` (the ansatz's: encoding first) is
+//! `cos(c x) V + sin(c x) W` per sample with `W = -i V G` evaluated once per call
+//! ([`RotFactor`]); other per-sample blocks multiply their keys' lanes.
 //!
 //! **Chunks and register blocks.** [`FusedCircuit`] runs the batch in chunks of `C` samples
 //! (about 32 KiB of state: 16 samples of the 8-qubit critic in f32) that stay in L1 through
