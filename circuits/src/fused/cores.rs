@@ -66,15 +66,6 @@ pub(super) fn lm_mul<T: Scalar>(a: &[T], b: &[T], out: &mut [T], n: usize) {
     }
 }
 
-/// `out = u^† r u` lane-wise (`tmp`: scratch of `8 n`).
-#[inline(always)]
-pub(super) fn lm_conj_by<T: Scalar>(r: &[T], u: &[T], tmp: &mut [T], out: &mut [T], n: usize) {
-    lm_mul(r, u, tmp, n);
-    lm_dagger(u, out, n);
-    let ud = out.to_vec();
-    lm_mul(&ud, tmp, out, n);
-}
-
 /// `out = a^†` lane-wise.
 #[inline(always)]
 pub(super) fn lm_dagger<T: Scalar>(a: &[T], out: &mut [T], n: usize) {
@@ -84,26 +75,6 @@ pub(super) fn lm_dagger<T: Scalar>(a: &[T], out: &mut [T], n: usize) {
             out[2 * dst * n + j] = a[2 * src * n + j];
             out[(2 * dst + 1) * n + j] = -a[(2 * src + 1) * n + j];
         }
-    }
-}
-
-/// `acc[b] += c · 2 Im Tr(G_b R_b)` (`Tr(G R) = Σ_ab G_ba R_ab`).
-#[inline(always)]
-pub(super) fn lm_add_grad<T: Scalar>(g: &[T], r: &[T], acc: &mut [T], n: usize) {
-    let g: [&[T]; 8] = std::array::from_fn(|e| &g[e * n..(e + 1) * n]);
-    let r: [&[T]; 8] = std::array::from_fn(|e| &r[e * n..(e + 1) * n]);
-    let two = T::from_f64(2.0);
-    let acc = &mut acc[..n];
-    for j in 0..n {
-        let mut im = T::zero();
-        for a in 0..2 {
-            for b in 0..2 {
-                let (gr, gi) = (g[2 * (2 * b + a)][j], g[2 * (2 * b + a) + 1][j]);
-                let (rr, ri) = (r[2 * (2 * a + b)][j], r[2 * (2 * a + b) + 1][j]);
-                im = mad(gr, ri, mad(gi, rr, im));
-            }
-        }
-        acc[j] = mad(two, im, acc[j]);
     }
 }
 
@@ -246,26 +217,6 @@ pub(super) fn probe_term<T: Scalar>(p: Pauli, acc: T, x: [(T, T); 2], y: [(T, T)
         Pauli::Y => fma(x0r, y1r, fma(x0i, y1i, fma(-x1r, y0r, fma(-x1i, y0i, acc)))),
         // Im R00 - Im R11
         Pauli::Z => fma(x0i, y0r, fma(-x0r, y0i, fma(-x1i, y1r, fma(x1r, y1i, acc)))),
-    }
-}
-
-/// `A`'s 4 lanes (`a4`, `4 n`) as the 8-lane 2x2 the walk reads (`r`, `8 n`).
-pub(super) fn expand_anti<T: Scalar>(a4: &[T], r: &mut [T], n: usize) {
-    let half = T::from_f64(0.5);
-    let (u, rest) = a4.split_at(n);
-    let (v, rest) = rest.split_at(n);
-    let (p, q) = rest.split_at(n);
-    let e = |k: usize| k * n..(k + 1) * n;
-    r[e(0)].fill(T::zero());
-    r[e(1)].copy_from_slice(u);
-    r[e(6)].fill(T::zero());
-    r[e(7)].copy_from_slice(v);
-    for j in 0..n {
-        let (pr, qi) = (half * p[j], half * q[j]);
-        r[2 * n + j] = pr;
-        r[3 * n + j] = qi;
-        r[4 * n + j] = -pr;
-        r[5 * n + j] = qi;
     }
 }
 

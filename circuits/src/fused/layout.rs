@@ -21,8 +21,6 @@ pub(super) enum Src {
 /// in this order).
 #[derive(Clone)]
 pub(super) enum CallMat {
-    /// Constituent `j`'s `U`.
-    U(usize),
     /// The product of the shared constituents in the range, applied in order (the identity
     /// when empty).
     Run(std::ops::Range<usize>),
@@ -214,8 +212,6 @@ pub(super) struct BlockLayout {
     pub(super) shared: bool,
     /// Factors in application order (consecutive shared constituents pre-multiplied).
     pub(super) factors: Vec<Src>,
-    /// Each constituent's `U`.
-    pub(super) us: Vec<Src>,
     /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
     pub(super) slots: Vec<(usize, Src, Angle)>,
     /// The matrices a call evaluates for the block (its `Src::Call` entries).
@@ -262,7 +258,7 @@ impl BlockLayout {
         pairs: PairTable,
         fixed: &mut Vec<[f64; 8]>,
     ) -> Self {
-        let (mut factors, mut us, mut slots, mut call) = (vec![], vec![], vec![], vec![]);
+        let (mut factors, mut slots, mut call) = (vec![], vec![], vec![]);
         let mut evaluated = |m: CallMat| {
             call.push(m);
             Src::Call(call.len() - 1)
@@ -275,10 +271,8 @@ impl BlockLayout {
                         factors.push(evaluated(CallMat::Run(s..j)));
                     }
                     factors.push(Src::Key(id));
-                    us.push(Src::Key(id));
                 }
                 None => {
-                    us.push(evaluated(CallMat::U(j)));
                     run_start.get_or_insert(j);
                 }
             }
@@ -337,7 +331,6 @@ impl BlockLayout {
             pairs,
             shared,
             factors,
-            us,
             slots,
             call,
             reads_inputs,

@@ -21,7 +21,9 @@
 //! accumulates only `R`'s anti-Hermitian part (4 reals per sample: `Im Tr(G R)` does not see
 //! the Hermitian part), and with the parameters held fixed ([`Wanted::InputsOnly`]) a block
 //! whose input drives its first rotation accumulates just that rotation's trace, at the
-//! block's input, and a block without inputs only uncomputes.
+//! block's input, and a block without inputs only uncomputes. The walk `R_k → R_1` runs on
+//! that part in the Pauli basis (`pauli`): 4 reals per sample, a trace is a dot product and a
+//! step back a 3x3 rotation.
 //!
 //! **Per-sample matrices.** A block `V exp(-i c x G)` (the ansatz's: encoding first) is
 //! `cos(c x) V + sin(c x) W` per sample with `W = -i V G` evaluated once per call
@@ -44,7 +46,8 @@
 //! [`crate::adjoint::sweep`]) stays as the reference the tests compare this module to.
 //!
 //! **Where things are.** This file: the blocks, the circuit and its passes over a chunk.
-//! `cores`: the 2x2 lane algebra and the state cores. `layout`: what is worked out once per
+//! `cores`: the 2x2 lane algebra and the state cores. `pauli`: the gradient walk's algebra.
+//! `layout`: what is worked out once per
 //! circuit. `plan`: what is evaluated once per call (the blocks' matrices) and per chunk (the
 //! keys' lanes).
 
@@ -60,10 +63,12 @@ use rayon::prelude::*;
 
 mod cores;
 mod layout;
+mod pauli;
 mod plan;
 
 use cores::*;
 use layout::*;
+use pauli::*;
 use plan::*;
 
 // ---------------------------------------------------------------------------------------------
@@ -337,17 +342,8 @@ impl FusedBlock {
                 a4: &mut a4,
             });
         });
-        let mut r = vec![T::zero(); 8 * batch];
-        expand_anti(&a4, &mut r, batch);
         let (us, gs) = self.lanes(params, inputs, n_inputs, 0, batch, batch);
-        let mut out = vec![T::zero(); self.slots().len() * batch];
-        walk_gradients(self, &us, &gs, r, batch, |s, vals| {
-            out[s * batch..(s + 1) * batch]
-                .iter_mut()
-                .zip(vals)
-                .for_each(|(o, v)| *o += *v)
-        });
-        out
+        walk_gradients(self, &us, &gs, &a4, batch)
     }
 }
 
@@ -359,38 +355,38 @@ fn m_from(e: &[f64; 8]) -> Matrix {
     ])
 }
 
-/// From `R = Σ ψ_out λ_out^†` (lanes), hand every slot's per-sample gradient to `sink(slot,
-/// values)`, walking the constituents from the last one back (`R ← U_j^† R U_j`).
+/// From the sweep's anti-Hermitian lanes `a4` at the block's output, every slot's per-sample
+/// gradient (`out[s * n + b]`), walking the constituents back in Pauli form ([`pauli`]).
 fn walk_gradients<T: Scalar>(
     block: &FusedBlock,
     us: &[Vec<T>],
     gs: &[Vec<T>],
-    mut r: Vec<T>,
+    a4: &[T],
     n: usize,
-    mut sink: impl FnMut(usize, &[T]),
-) {
+) -> Vec<T> {
     let n_slots_of: Vec<usize> = block
         .gates
         .iter()
         .map(|(_, a)| a.iter().filter(|x| !matches!(x, Angle::Const(_))).count())
         .collect();
-    let mut slot_end: usize = n_slots_of.iter().sum();
-    let mut acc = vec![T::zero(); n];
-    let mut tmp = vec![T::zero(); 8 * n];
-    let mut r2 = vec![T::zero(); 8 * n];
-    for j in (0..block.gates.len()).rev() {
-        let s0 = slot_end - n_slots_of[j];
-        for s in s0..slot_end {
-            acc.fill(T::zero());
-            lm_add_grad(&gs[s], &r, &mut acc, n);
-            sink(s, &acc);
-        }
-        slot_end = s0;
-        if j > 0 && s0 > 0 {
-            lm_conj_by(&r, &us[j], &mut tmp, &mut r2, n);
-            std::mem::swap(&mut r, &mut r2);
+    let n_slots: usize = n_slots_of.iter().sum();
+    let mut out = vec![T::zero(); n_slots * n];
+    for b in 0..n {
+        let [s0, mut sx, mut sy, mut sz] = from_anti(std::array::from_fn(|k| a4[k * n + b]));
+        let mut slot_end = n_slots;
+        for j in (0..block.gates.len()).rev() {
+            let first = slot_end - n_slots_of[j];
+            for sl in first..slot_end {
+                let g = pauli_of(&entries_at(&gs[sl], n, b));
+                out[sl * n + b] = trace(&g, [s0, sx, sy, sz]);
+            }
+            slot_end = first;
+            if first > 0 {
+                [sx, sy, sz] = turn(&rotation_of(&entries_at(&us[j], n, b)), [sx, sy, sz]);
+            }
         }
     }
+    out
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -873,7 +869,7 @@ impl FusedCircuit {
         let n = self.circ.n_qubits();
         let (np, ni) = (self.circ.n_params(), self.circ.n_inputs());
         let (c, nc) = self.chunks::<T>(batch);
-        let plan = Plan::new(self, params);
+        let plan = Plan::with_walk(self, params);
         let run = |ci: usize, kept: Option<StateBatch<T>>| {
             let b0 = ci * c;
             let valid = c.min(batch - b0);
@@ -933,7 +929,6 @@ impl FusedCircuit {
         let c = psi.batch;
         let ni = self.circ.n_inputs();
         let mut a = vec![T::zero(); 4 * c];
-        let mut r = vec![T::zero(); 8 * c];
         let mut m = vec![T::zero(); 8 * c];
         let mut d = vec![T::zero(); 8 * c];
         let mut tmp = vec![T::zero(); 8 * c];
@@ -982,12 +977,10 @@ impl FusedCircuit {
                     }
                     match accum {
                         Accum::Anti => {
-                            expand_anti(a, &mut r, c);
                             pulp::Arch::new().dispatch(WalkPass {
                                 bp,
                                 cache,
-                                r: &mut r,
-                                tmp: &mut tmp,
+                                s: a,
                                 acc: &mut acc,
                                 dp,
                                 di,
@@ -1086,77 +1079,15 @@ fn lm_mul_src<T: Scalar>(a: LMRef<'_, T>, b: &[T], out: &mut [T], n: usize) {
     with_coefs!(a, n, |co| lm_mul_c(co, b, out, n))
 }
 
-/// `r ← u^† r u` lane-wise.
-#[inline(always)]
-fn lm_conj_c<T: Scalar, C: Coef<T>>(r: &mut [T], u: [C; 8], tmp: &mut [T], n: usize) {
-    // tmp = r u
-    for a in 0..2 {
-        for c in 0..2 {
-            let (o, oi) = ((2 * a + c) * 2, (2 * a + c) * 2 + 1);
-            for j in 0..n {
-                let mut sr = T::zero();
-                let mut si = T::zero();
-                for k in 0..2 {
-                    let (xr, xi) = (
-                        r[(2 * (2 * a + k)) * n + j],
-                        r[(2 * (2 * a + k) + 1) * n + j],
-                    );
-                    let (yr, yi) = (u[2 * (2 * k + c)].at(j), u[2 * (2 * k + c) + 1].at(j));
-                    sr = sr + xr * yr - xi * yi;
-                    si = si + xr * yi + xi * yr;
-                }
-                tmp[o * n + j] = sr;
-                tmp[oi * n + j] = si;
-            }
-        }
-    }
-    // r = u^† tmp, (u^†)_{ak} = conj(u_{ka})
-    for a in 0..2 {
-        for c in 0..2 {
-            let (o, oi) = ((2 * a + c) * 2, (2 * a + c) * 2 + 1);
-            for j in 0..n {
-                let mut sr = T::zero();
-                let mut si = T::zero();
-                for k in 0..2 {
-                    let (xr, xi) = (u[2 * (2 * k + a)].at(j), -u[2 * (2 * k + a) + 1].at(j));
-                    let (yr, yi) = (
-                        tmp[(2 * (2 * k + c)) * n + j],
-                        tmp[(2 * (2 * k + c) + 1) * n + j],
-                    );
-                    sr = sr + xr * yr - xi * yi;
-                    si = si + xr * yi + xi * yr;
-                }
-                r[o * n + j] = sr;
-                r[oi * n + j] = si;
-            }
-        }
-    }
-}
-
-/// `acc[b] = 2 Im Tr(G_b R_b)` with `G` (= `c G`).
-#[inline(always)]
-fn lm_grad_c<T: Scalar, C: Coef<T>>(g: [C; 8], r: &[T], acc: &mut [T], n: usize) {
-    let two = T::from_f64(2.0);
-    for j in 0..n {
-        let mut im = T::zero();
-        for a in 0..2 {
-            for b in 0..2 {
-                let (gr, gi) = (g[2 * (2 * b + a)].at(j), g[2 * (2 * b + a) + 1].at(j));
-                let (rr, ri) = (r[2 * (2 * a + b) * n + j], r[(2 * (2 * a + b) + 1) * n + j]);
-                im = im + gr * ri + gi * rr;
-            }
-        }
-        acc[j] = two * im;
-    }
-}
-
-/// The per-slot part of a block's backward step, inside `pulp` dispatch: from `R` (lanes),
-/// every slot's gradient, walking the constituents back (`R_{j-1} = U_j^† R_j U_j`).
+/// The per-slot part of a block's backward step, inside `pulp` dispatch: from the sweep's
+/// anti-Hermitian lanes (`s`, `4 c`, turned into the walk's Pauli lanes in place), every
+/// slot's gradient, walking the constituents back in Pauli form ([`pauli`]). The walk's
+/// state is 4 lanes per sample, so it runs one constituent at a time over the chunk's samples
+/// (loops that vectorise at any chunk size, compacted chunks included).
 struct WalkPass<'a, T: Scalar> {
     bp: BlockRef<'a, T>,
     cache: &'a KeyCache<T>,
-    r: &'a mut [T],
-    tmp: &'a mut [T],
+    s: &'a mut [T],
     acc: &'a mut [T],
     dp: &'a mut [T],
     di: &'a mut [T],
@@ -1167,11 +1098,83 @@ impl<T: Scalar> pulp::WithSimd for WalkPass<'_, T> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        match lane_width::<S, T>(self.acc.len()) {
-            Some(16) => self.walk_blocks::<16>(),
-            Some(8) => self.walk_blocks::<8>(),
-            Some(_) => self.walk_blocks::<4>(),
-            None => self.walk_rows(),
+        let WalkPass {
+            bp,
+            cache,
+            s,
+            acc,
+            dp,
+            di,
+            ni,
+        } = self;
+        let c = acc.len();
+        let (s0, rest) = s.split_at_mut(c);
+        let (sx, rest) = rest.split_at_mut(c);
+        let (sy, sz) = rest.split_at_mut(c);
+        for (((u, v), p), q) in s0
+            .iter_mut()
+            .zip(sx.iter_mut())
+            .zip(sy.iter_mut())
+            .zip(sz.iter_mut())
+        {
+            [*u, *v, *p, *q] = from_anti([*u, *v, *p, *q]);
+        }
+        let bl = bp.layout;
+        let mut s_end = bl.slots.len();
+        for j in (0..bl.key_of.len()).rev() {
+            let first = slots_of(bl, j, s_end);
+            for (_, gsrc, angle) in &bl.slots[first..s_end] {
+                let lanes = acc
+                    .iter_mut()
+                    .zip(s0.iter())
+                    .zip(sx.iter())
+                    .zip(sy.iter())
+                    .zip(sz.iter());
+                match bp.generator(cache, gsrc) {
+                    PRef::S(g) => {
+                        for ((((a, &w), &x), &y), &z) in lanes {
+                            *a = trace(&g, [w, x, y, z]);
+                        }
+                    }
+                    PRef::L(m) => {
+                        for (b, ((((a, &w), &x), &y), &z)) in lanes.enumerate() {
+                            *a = trace(&pauli_of(&entries_at(m, c, b)), [w, x, y, z]);
+                        }
+                    }
+                }
+                match *angle {
+                    Angle::Param(p) => {
+                        let mut t = T::zero();
+                        for &v in acc.iter() {
+                            t += v;
+                        }
+                        dp[p] += t;
+                    }
+                    Angle::Input(i) => {
+                        for (b, &v) in acc.iter().enumerate() {
+                            di[b * ni + i] += v;
+                        }
+                    }
+                    Angle::Const(_) => {}
+                }
+            }
+            s_end = first;
+            if first == 0 {
+                break;
+            }
+            let lanes = sx.iter_mut().zip(sy.iter_mut()).zip(sz.iter_mut());
+            match bp.rotation(cache, j) {
+                PRef::S(m) => {
+                    for ((x, y), z) in lanes {
+                        [*x, *y, *z] = turn(&m, [*x, *y, *z]);
+                    }
+                }
+                PRef::L(u) => {
+                    for (b, ((x, y), z)) in lanes.enumerate() {
+                        [*x, *y, *z] = turn(&rotation_of(&entries_at(u, c, b)), [*x, *y, *z]);
+                    }
+                }
+            }
         }
     }
 }
@@ -1218,23 +1221,6 @@ fn lane_mul<T: Scalar, const W: usize>(
     out
 }
 
-/// `2 Im Tr(G R)` per sample (`Tr(G R) = Σ_ab G_ba R_ab`).
-#[inline(always)]
-fn lane_grad<T: Scalar, const W: usize>(g: &LaneMat<T, W>, r: &LaneMat<T, W>) -> [T; W] {
-    let mut im = [T::zero(); W];
-    for a in 0..2 {
-        for b in 0..2 {
-            let (gr, gi) = (&g[2 * (2 * b + a)], &g[2 * (2 * b + a) + 1]);
-            let (rr, ri) = (&r[2 * (2 * a + b)], &r[2 * (2 * a + b) + 1]);
-            for l in 0..W {
-                im[l] = fma(gr[l], ri[l], fma(gi[l], rr[l], im[l]));
-            }
-        }
-    }
-    let two = T::from_f64(2.0);
-    im.map(|v| two * v)
-}
-
 /// Where the slots of constituent `j` start (slots are stored in constituent order; those of
 /// `j` end at `s_end`).
 fn slots_of(bl: &BlockLayout, j: usize, s_end: usize) -> usize {
@@ -1243,92 +1229,6 @@ fn slots_of(bl: &BlockLayout, j: usize, s_end: usize) -> usize {
         s0 -= 1;
     }
     s0
-}
-
-impl<T: Scalar> WalkPass<'_, T> {
-    /// The walk on register blocks of `W` samples: `R` stays in registers from the block's
-    /// output back to its first constituent.
-    #[inline(always)]
-    fn walk_blocks<const W: usize>(self) {
-        let (bp, cache, ni) = (self.bp, self.cache, self.ni);
-        let c = self.acc.len();
-        for o in (0..c).step_by(W) {
-            let mut r: LaneMat<T, W> = lane_mat(LMRef::L(self.r), c, o);
-            let bl = bp.layout;
-            let mut s_end = bl.slots.len();
-            for j in (0..bl.us.len()).rev() {
-                let s0 = slots_of(bl, j, s_end);
-                for (_, gsrc, angle) in &bl.slots[s0..s_end] {
-                    let g = lane_grad(&lane_mat(bp.get(cache, gsrc), c, o), &r);
-                    match *angle {
-                        Angle::Param(p) => {
-                            let mut t = T::zero();
-                            for v in g {
-                                t += v;
-                            }
-                            self.dp[p] += t;
-                        }
-                        Angle::Input(i) => {
-                            for (l, v) in g.into_iter().enumerate() {
-                                self.di[(o + l) * ni + i] += v;
-                            }
-                        }
-                        Angle::Const(_) => {}
-                    }
-                }
-                s_end = s0;
-                if s0 == 0 {
-                    break;
-                }
-                // R_{j-1} = U_j^† R_j U_j
-                let u = lane_mat(bp.get(cache, &bl.us[j]), c, o);
-                r = lane_mul(&u, &lane_mul(&r, &u, false), true);
-            }
-        }
-    }
-
-    /// The walk row by row over the chunk (chunks too small for a register block).
-    fn walk_rows(self) {
-        let WalkPass {
-            bp,
-            cache,
-            r,
-            tmp,
-            acc,
-            dp,
-            di,
-            ni,
-        } = self;
-        let n = acc.len();
-        let bl = bp.layout;
-        let mut s_end = bl.slots.len();
-        for j in (0..bl.us.len()).rev() {
-            let s0 = slots_of(bl, j, s_end);
-            for (_, gsrc, angle) in &bl.slots[s0..s_end] {
-                with_coefs!(bp.get(cache, gsrc), n, |co| lm_grad_c(co, r, acc, n));
-                match *angle {
-                    Angle::Param(p) => {
-                        let mut t = T::zero();
-                        for &v in acc.iter() {
-                            t += v;
-                        }
-                        dp[p] += t;
-                    }
-                    Angle::Input(i) => {
-                        for (b, &v) in acc.iter().enumerate() {
-                            di[b * ni + i] += v;
-                        }
-                    }
-                    Angle::Const(_) => {}
-                }
-            }
-            s_end = s0;
-            if s0 == 0 {
-                break;
-            }
-            with_coefs!(bp.get(cache, &bl.us[j]), n, |co| lm_conj_c(r, co, tmp, n));
-        }
-    }
 }
 
 /// Run `f(index, item)` for every item (one per chunk), on rayon threads when `par` allows
@@ -1646,28 +1546,34 @@ mod tests {
     }
 
     #[test]
-    fn r_anti_hermitian_part_gives_every_trace_the_walk_reads() {
-        // Im Tr(G U^† R U) for Hermitian G and unitary U is the same from the whole
-        // R = Σ ψ λ^† and from the 4 lanes of its anti-Hermitian part.
+    fn pauli_walk_gives_the_traces_of_the_whole_r() {
+        // 2 Im Tr(G U_1^† U_2^† R U_2 U_1) for Hermitian G and unitary U_1, U_2, from the
+        // whole R = Σ ψ λ^† in complex 2x2 algebra, and from the 4 lanes of R's
+        // anti-Hermitian part walked back in Pauli form.
+        use num_complex::Complex64 as C;
+        type M2 = [[C; 2]; 2];
+        let mul = |a: &M2, b: &M2| -> M2 {
+            std::array::from_fn(|r| std::array::from_fn(|c| a[r][0] * b[0][c] + a[r][1] * b[1][c]))
+        };
+        let dag =
+            |a: &M2| -> M2 { std::array::from_fn(|r| std::array::from_fn(|c| a[c][r].conj())) };
+        let of = |e: &[f64; 8]| -> M2 {
+            [
+                [C::new(e[0], e[1]), C::new(e[2], e[3])],
+                [C::new(e[4], e[5]), C::new(e[6], e[7])],
+            ]
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(75);
         let (n, pairs) = (5usize, 6usize);
-        let mut r = vec![0.0; 8 * n];
+        let mut r = vec![[[C::new(0.0, 0.0); 2]; 2]; n];
         let mut a4 = vec![0.0; 4 * n];
         for _ in 0..pairs {
             let (psi, lam) = (vals(&mut rng, 4 * n), vals(&mut rng, 4 * n));
-            let rows = |v: &[f64]| -> [Vec<f64>; 4] {
-                std::array::from_fn(|k| v[k * n..(k + 1) * n].to_vec())
-            };
-            let (p, l) = (rows(&psi), rows(&lam));
-            for j in 0..n {
-                let z = |v: &[Vec<f64>; 4], a: usize| {
-                    num_complex::Complex64::new(v[2 * a][j], v[2 * a + 1][j])
-                };
+            for (j, rj) in r.iter_mut().enumerate() {
+                let z = |v: &[f64], a: usize| C::new(v[2 * a * n + j], v[(2 * a + 1) * n + j]);
                 for a in 0..2 {
                     for b in 0..2 {
-                        let e = z(&p, a) * z(&l, b).conj();
-                        r[2 * (2 * a + b) * n + j] += e.re;
-                        r[(2 * (2 * a + b) + 1) * n + j] += e.im;
+                        rj[a][b] += z(&psi, a) * z(&lam, b).conj();
                     }
                 }
             }
@@ -1675,30 +1581,28 @@ mod tests {
             let lr: [&[f64]; 4] = std::array::from_fn(|k| &lam[k * n..(k + 1) * n]);
             acc_anti(pr, lr, &mut a4);
         }
-        let mut ra = vec![0.0; 8 * n];
-        expand_anti(&a4, &mut ra, n);
         for _ in 0..4 {
             let h = vals(&mut rng, 4);
-            // A Hermitian G and a unitary U.
             let g = [h[0], 0.0, h[1], h[2], h[1], -h[2], h[3], 0.0];
-            let u = Gate::U3.matrix(&vals(&mut rng, 3));
-            let ul = {
-                let mut v = vec![0.0; 8 * n];
-                broadcast(&entries::<f64>(&u), n, &mut v);
-                v
+            let u1 = entries::<f64>(&Gate::U3.matrix(&vals(&mut rng, 3)));
+            let u2 = entries::<f64>(&Gate::U3.matrix(&vals(&mut rng, 3)));
+            let want = |x: &M2| {
+                let t = mul(&of(&g), x);
+                2.0 * (t[0][0] + t[1][1]).im
             };
-            let mut gl = vec![0.0; 8 * n];
-            broadcast(&g, n, &mut gl);
-            let trace = |r: &[f64]| {
-                let (mut tmp, mut out) = (vec![0.0; 8 * n], vec![0.0; 8 * n]);
-                lm_conj_by(r, &ul, &mut tmp, &mut out, n);
-                let mut acc = vec![0.0; n];
-                lm_add_grad(&gl, &out, &mut acc, n);
-                acc
-            };
-            let (full, anti) = (trace(&r), trace(&ra));
-            assert!(max_diff(&full, &anti) < 1e-12);
-            assert!(full.iter().any(|v| v.abs() > 1e-3));
+            let got = |s: [f64; 4]| trace(&pauli_of(&g), s);
+            let back = |u: &[f64; 8], x: &M2| mul(&dag(&of(u)), &mul(x, &of(u)));
+            for (j, rj) in r.iter().enumerate() {
+                let [s0, sx, sy, sz] = from_anti(std::array::from_fn(|k| a4[k * n + j]));
+                assert!((got([s0, sx, sy, sz]) - want(rj)).abs() < 1e-12);
+                let [sx, sy, sz] = turn(&rotation_of(&u2), [sx, sy, sz]);
+                let r2 = back(&u2, rj);
+                assert!((got([s0, sx, sy, sz]) - want(&r2)).abs() < 1e-12);
+                let [sx, sy, sz] = turn(&rotation_of(&u1), [sx, sy, sz]);
+                let r1 = back(&u1, &r2);
+                assert!((got([s0, sx, sy, sz]) - want(&r1)).abs() < 1e-12);
+                assert!(want(&r1).abs() > 1e-3);
+            }
         }
     }
 

@@ -10,6 +10,8 @@ use super::*;
 pub(super) struct BlockPlan {
     pub(super) step: usize,
     pub(super) base: usize,
+    /// Where the block's constituents' rotations start in [`Plan::rots`].
+    pub(super) walk: usize,
 }
 
 /// One block of a [`Plan`]: the circuit's layout of it and this call's matrices.
@@ -18,6 +20,9 @@ pub(super) struct BlockRef<'a, T> {
     pub(super) layout: &'a BlockLayout,
     pub(super) mats: &'a [[T; 8]],
     pub(super) fixed: &'a [[T; 8]],
+    /// Each constituent's rotation for the gradient walk ([`pauli`]; zero for per-sample
+    /// ones, empty unless the plan is [`Plan::with_walk`]'s).
+    pub(super) rots: &'a [[T; 9]],
 }
 
 pub(super) enum PStep {
@@ -33,6 +38,8 @@ pub(super) struct Plan<T> {
     pub(super) params: Vec<T>,
     /// The blocks' per-call matrices (see [`CallMat`]), block after block.
     pub(super) mats: Vec<[T; 8]>,
+    /// The shared constituents' rotations, block after block ([`Plan::with_walk`]).
+    pub(super) rots: Vec<[T; 9]>,
     /// [`Layout::fixed`] in `T`.
     pub(super) fixed: Vec<[T; 8]>,
     pub(super) steps: Vec<PStep>,
@@ -107,6 +114,17 @@ pub(super) fn sin_cos_f32(x: f32) -> (f32, f32) {
     (sin, cos)
 }
 
+/// The angles of a constituent that reads no input, from the call's parameters.
+fn shared_angles<T: Scalar>(a: &[Angle], params: &[T]) -> Vec<f64> {
+    a.iter()
+        .map(|x| match *x {
+            Angle::Const(v) => v,
+            Angle::Param(p) => params[p].to_f64(),
+            Angle::Input(_) => 0.0,
+        })
+        .collect()
+}
+
 impl<T: Scalar> Plan<T> {
     /// Block `bp`: its layout and this call's matrices.
     pub(super) fn block(&self, bp: &BlockPlan) -> BlockRef<'_, T> {
@@ -117,6 +135,10 @@ impl<T: Scalar> Plan<T> {
             layout,
             mats: &self.mats[bp.base..bp.base + layout.call.len()],
             fixed: &self.fixed,
+            rots: self
+                .rots
+                .get(bp.walk..bp.walk + layout.key_of.len())
+                .unwrap_or(&[]),
         }
     }
 
@@ -128,6 +150,7 @@ impl<T: Scalar> Plan<T> {
         // matrices in f64 (a `TimesGen` reads an earlier one).
         let mut us: Vec<Option<Matrix>> = Vec::new();
         let mut evald: Vec<Matrix> = Vec::new();
+        let mut n_walk = 0;
         for (step, (st, bl)) in fc.steps.iter().zip(&layout.blocks).enumerate() {
             steps.push(match st {
                 Step::Cx { .. } if layout.relabel => continue,
@@ -138,15 +161,7 @@ impl<T: Scalar> Plan<T> {
                 Step::Op(i) => PStep::Op(*i),
                 Step::Block(b) => {
                     let bl = bl.as_ref().expect("a block has its layout");
-                    let angles = |a: &[Angle]| -> Vec<f64> {
-                        a.iter()
-                            .map(|x| match *x {
-                                Angle::Const(v) => v,
-                                Angle::Param(p) => params[p].to_f64(),
-                                Angle::Input(_) => 0.0,
-                            })
-                            .collect()
-                    };
+                    let angles = |a: &[Angle]| shared_angles(a, params);
                     us.clear();
                     us.extend(
                         b.gates
@@ -155,11 +170,11 @@ impl<T: Scalar> Plan<T> {
                             .map(|((g, a), key)| key.is_none().then(|| g.matrix(&angles(a)))),
                     );
                     let u = |j: usize| us[j].as_ref().expect("a shared constituent");
-                    let base = mats.len();
+                    let (base, walk) = (mats.len(), n_walk);
+                    n_walk += b.gates.len();
                     evald.clear();
                     for m in &bl.call {
                         let e = match m {
-                            CallMat::U(j) => *u(*j),
                             CallMat::Run(r) => {
                                 let mut run: Option<Matrix> = None;
                                 for j in r.clone() {
@@ -185,17 +200,45 @@ impl<T: Scalar> Plan<T> {
                         mats.push(entries(&e));
                         evald.push(e);
                     }
-                    PStep::Block(BlockPlan { step, base })
+                    PStep::Block(BlockPlan { step, base, walk })
                 }
             });
         }
         Plan {
             params: params.to_vec(),
             mats,
+            rots: Vec::new(),
             fixed: layout.fixed.iter().map(|e| e.map(T::from_f64)).collect(),
             steps,
             layout: layout.clone(),
         }
+    }
+
+    /// [`Plan::new`] with what the gradient walk reads besides ([`pauli`]): each shared
+    /// constituent's rotation. Only a backward sweep needs them.
+    pub(super) fn with_walk(fc: &FusedCircuit, params: &[T]) -> Self {
+        let mut plan = Self::new(fc, params);
+        let n = fc.steps.iter().map(|st| match st {
+            Step::Block(b) => b.gates.len(),
+            _ => 0,
+        });
+        plan.rots = vec![[T::zero(); 9]; n.sum()];
+        for st in &plan.steps {
+            let PStep::Block(bp) = st else { continue };
+            let Step::Block(b) = &fc.steps[bp.step] else {
+                continue;
+            };
+            let bl = plan.layout.blocks[bp.step]
+                .as_ref()
+                .expect("a block has its layout");
+            for (j, ((g, a), key)) in b.gates.iter().zip(&bl.key_of).enumerate() {
+                if key.is_none() {
+                    let u = entries::<f64>(&g.matrix(&shared_angles(a, params)));
+                    plan.rots[bp.walk + j] = rotation_of(&u).map(T::from_f64);
+                }
+            }
+        }
+        plan
     }
 }
 
@@ -332,6 +375,31 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
             Src::Call(k) => self.mats[k],
             _ => unreachable!("a shared block's factor is evaluated per call"),
         })
+    }
+
+    /// Constituent `j`'s rotation for the walk ([`pauli`]): the call's, or for a per-sample
+    /// constituent its key's lanes.
+    #[inline(always)]
+    pub(super) fn rotation<'c>(&self, cache: &'c KeyCache<T>, j: usize) -> PRef<'c, T, 9>
+    where
+        'a: 'c,
+    {
+        match self.layout.key_of[j] {
+            Some(id) => PRef::L(&cache.u[cache.slot(id)]),
+            None => PRef::S(self.rots[j]),
+        }
+    }
+
+    /// Generator `s`'s Pauli vector for the walk ([`pauli`]).
+    #[inline(always)]
+    pub(super) fn generator<'c>(&self, cache: &'c KeyCache<T>, s: &Src) -> PRef<'c, T, 4>
+    where
+        'a: 'c,
+    {
+        match self.get(cache, s) {
+            LMRef::S(e) => PRef::S(pauli_of(&e)),
+            LMRef::L(v) => PRef::L(v),
+        }
     }
 
     /// The lane matrix `s` names, for the chunk whose keys `cache` holds.

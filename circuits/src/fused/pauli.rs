@@ -1,0 +1,88 @@
+//! A block's gradient walk in Pauli form.
+//!
+//! The backward sweep leaves, per sample, the anti-Hermitian part `A = iH` of `R` at the
+//! block's output (4 lanes, [`acc_anti`]). Every gradient the block returns is
+//! `2 Im Tr(G R_j) = 2 Tr(G H_j)` for a constituent's Hermitian generator `G` (the Hermitian
+//! part of `R` adds only a real trace), and a step back through constituent `U` maps `H` to
+//! `U^† H U`. Written in the Pauli basis, `H = h0 I + h·σ` (stored doubled, `s = 2 (h0, h)`)
+//! and `G = g0 I + g·σ`, a gradient is `2 (g0 s0 + g·s)` and a step back keeps `s0` and
+//! turns `(sx, sy, sz)` by `U`'s 3x3 rotation. With the generators' Pauli vectors and the
+//! shared constituents' rotations worked out once per call, a constituent costs a sample
+//! 4 + 9 FMAs; as 2x2 complex products the walk had cost 8 + 64.
+
+use super::*;
+
+/// A constituent's rotation (`N = 9`) or a generator's Pauli vector (`N = 4`): one per call,
+/// or, for a per-sample matrix, computed from its lanes (`8 c`, see [`KeyCache`]).
+#[derive(Clone, Copy)]
+pub(super) enum PRef<'a, T, const N: usize> {
+    S([T; N]),
+    L(&'a [T]),
+}
+
+/// Sample `b`'s entries of a lane matrix (`8 c` lanes).
+#[inline(always)]
+pub(super) fn entries_at<T: Scalar>(m: &[T], c: usize, b: usize) -> [T; 8] {
+    std::array::from_fn(|e| m[e * c + b])
+}
+
+/// `s` from the sweep's lanes `[Im R00, Im R11, Re R01 - Re R10, Im R01 + Im R10]`:
+/// `H = (R - R^†) / 2i` has `H00 = Im R00`, `H11 = Im R11`, `H01 = (q - i p) / 2`.
+#[inline(always)]
+pub(super) fn from_anti<T: Scalar>([u, v, p, q]: [T; 4]) -> [T; 4] {
+    [u + v, q, p, u - v]
+}
+
+/// `(g0, gx, gy, gz)` of a Hermitian 2x2 (entries `[re, im]`, row-major).
+#[inline(always)]
+pub(super) fn pauli_of<T: Scalar>(g: &[T; 8]) -> [T; 4] {
+    let h = T::from_f64(0.5);
+    [
+        h * (g[0] + g[6]),
+        h * (g[2] + g[4]),
+        h * (g[5] - g[3]),
+        h * (g[0] - g[6]),
+    ]
+}
+
+/// The rotation `M` (row-major) with `U^† (h·σ) U = (M h)·σ`, for a unitary `U` (entries
+/// `[re, im]`, row-major): column `k` is the Pauli vector of `U^† σ_k U`.
+pub(super) fn rotation_of<T: Scalar>(u: &[T; 8]) -> [T; 9] {
+    type C<T> = (T, T);
+    let (a, b, c, d) = ((u[0], u[1]), (u[2], u[3]), (u[4], u[5]), (u[6], u[7]));
+    let times_i = |z: C<T>| (-z.1, z.0);
+    let neg = |z: C<T>| (-z.0, -z.1);
+    // conj(x) y
+    let cm = |x: C<T>, y: C<T>| (x.0 * y.0 + x.1 * y.1, x.0 * y.1 - x.1 * y.0);
+    // The rows of σ_k U for U = [[a, b], [c, d]].
+    let su: [[[C<T>; 2]; 2]; 3] = [
+        [[c, d], [a, b]],
+        [[neg(times_i(c)), neg(times_i(d))], [times_i(a), times_i(b)]],
+        [[a, b], [neg(c), neg(d)]],
+    ];
+    let half = T::from_f64(0.5);
+    let mut m = [T::zero(); 9];
+    for (k, v) in su.iter().enumerate() {
+        // K = U^† σ_k U: K_xy = conj(U_0x) (σ_k U)_0y + conj(U_1x) (σ_k U)_1y.
+        let k00 = cm(a, v[0][0]).0 + cm(c, v[1][0]).0;
+        let k11 = cm(b, v[0][1]).0 + cm(d, v[1][1]).0;
+        let (x, y) = (cm(a, v[0][1]), cm(c, v[1][1]));
+        // K = k0 I + kx X + ky Y + kz Z: K01 = kx - i ky, K00 - K11 = 2 kz.
+        m[k] = x.0 + y.0;
+        m[3 + k] = -(x.1 + y.1);
+        m[6 + k] = half * (k00 - k11);
+    }
+    m
+}
+
+/// `2 (g0 s0 + g·s)`: `2 Im Tr(G R)`.
+#[inline(always)]
+pub(super) fn trace<T: Scalar>(g: &[T; 4], s: [T; 4]) -> T {
+    T::from_f64(2.0) * fma(g[0], s[0], fma(g[1], s[1], fma(g[2], s[2], g[3] * s[3])))
+}
+
+/// One step back through `U`: `(sx, sy, sz) ← M (sx, sy, sz)` (`s0` stays).
+#[inline(always)]
+pub(super) fn turn<T: Scalar>(m: &[T; 9], [x, y, z]: [T; 3]) -> [T; 3] {
+    std::array::from_fn(|i| fma(m[3 * i], x, fma(m[3 * i + 1], y, m[3 * i + 2] * z)))
+}
