@@ -142,7 +142,18 @@ impl<T: Scalar> Plan<T> {
         }
     }
 
+    /// The blocks' matrices for one call with `params` (what a forward pass reads).
     pub(super) fn new(fc: &FusedCircuit, params: &[T]) -> Self {
+        Self::build(fc, params, false)
+    }
+
+    /// [`Plan::new`] with what the gradient walk reads besides ([`pauli`]): each shared
+    /// constituent's rotation. Only a backward sweep needs them.
+    pub(super) fn with_walk(fc: &FusedCircuit, params: &[T]) -> Self {
+        Self::build(fc, params, true)
+    }
+
+    fn build(fc: &FusedCircuit, params: &[T], walk: bool) -> Self {
         let layout = &fc.layout;
         let mut steps = Vec::with_capacity(fc.steps.len());
         let mut mats = Vec::new();
@@ -150,7 +161,12 @@ impl<T: Scalar> Plan<T> {
         // matrices in f64 (a `TimesGen` reads an earlier one).
         let mut us: Vec<Option<Matrix>> = Vec::new();
         let mut evald: Vec<Matrix> = Vec::new();
-        let mut n_walk = 0;
+        // Exactly one rotation per constituent: a call's memory is what it needs.
+        let n_walk = fc.steps.iter().map(|st| match st {
+            Step::Block(b) if walk => b.gates.len(),
+            _ => 0,
+        });
+        let mut rots = Vec::with_capacity(n_walk.sum());
         for (step, (st, bl)) in fc.steps.iter().zip(&layout.blocks).enumerate() {
             steps.push(match st {
                 Step::Cx { .. } if layout.relabel => continue,
@@ -170,8 +186,14 @@ impl<T: Scalar> Plan<T> {
                             .map(|((g, a), key)| key.is_none().then(|| g.matrix(&angles(a)))),
                     );
                     let u = |j: usize| us[j].as_ref().expect("a shared constituent");
-                    let (base, walk) = (mats.len(), n_walk);
-                    n_walk += b.gates.len();
+                    let (base, walk_base) = (mats.len(), rots.len());
+                    if walk {
+                        rots.extend(us.iter().map(|m| {
+                            m.as_ref().map_or([T::zero(); 9], |m| {
+                                rotation_of(&entries::<f64>(m)).map(T::from_f64)
+                            })
+                        }));
+                    }
                     evald.clear();
                     for m in &bl.call {
                         let e = match m {
@@ -200,45 +222,22 @@ impl<T: Scalar> Plan<T> {
                         mats.push(entries(&e));
                         evald.push(e);
                     }
-                    PStep::Block(BlockPlan { step, base, walk })
+                    PStep::Block(BlockPlan {
+                        step,
+                        base,
+                        walk: walk_base,
+                    })
                 }
             });
         }
         Plan {
             params: params.to_vec(),
             mats,
-            rots: Vec::new(),
+            rots,
             fixed: layout.fixed.iter().map(|e| e.map(T::from_f64)).collect(),
             steps,
             layout: layout.clone(),
         }
-    }
-
-    /// [`Plan::new`] with what the gradient walk reads besides ([`pauli`]): each shared
-    /// constituent's rotation. Only a backward sweep needs them.
-    pub(super) fn with_walk(fc: &FusedCircuit, params: &[T]) -> Self {
-        let mut plan = Self::new(fc, params);
-        let n = fc.steps.iter().map(|st| match st {
-            Step::Block(b) => b.gates.len(),
-            _ => 0,
-        });
-        plan.rots = vec![[T::zero(); 9]; n.sum()];
-        for st in &plan.steps {
-            let PStep::Block(bp) = st else { continue };
-            let Step::Block(b) = &fc.steps[bp.step] else {
-                continue;
-            };
-            let bl = plan.layout.blocks[bp.step]
-                .as_ref()
-                .expect("a block has its layout");
-            for (j, ((g, a), key)) in b.gates.iter().zip(&bl.key_of).enumerate() {
-                if key.is_none() {
-                    let u = entries::<f64>(&g.matrix(&shared_angles(a, params)));
-                    plan.rots[bp.walk + j] = rotation_of(&u).map(T::from_f64);
-                }
-            }
-        }
-        plan
     }
 }
 
