@@ -4,7 +4,7 @@
 //! encoding `RX(x)` then `RX RY RZ`) becomes one [`FusedBlock`]: one 2x2 matrix per layer
 //! (one per sample when an input angle is involved), applied in one pass over the state.
 //! CNOTs are not applied at all when every other op is a block: a CNOT permutes basis states
-//! linearly over GF(2), so it composes into a row relabelling ([`Relabel`]) through which the
+//! linearly over GF(2), so it composes into a row relabelling (`Relabel`) through which the
 //! following blocks pair their rows, and the state is put back in order once at the end
 //! (measured: 17% off the critic's forward). With other two-qubit gates in the circuit, CNOTs
 //! are row swaps and those gates go through [`crate::kernels`].
@@ -27,12 +27,12 @@
 //!
 //! **Per-sample matrices.** A block `V exp(-i c x G)` (the ansatz's: encoding first) is
 //! `cos(c x) V + sin(c x) W` per sample with `W = -i V G` evaluated once per call
-//! ([`RotFactor`]); other per-sample blocks multiply their keys' lanes.
+//! (`RotFactor`); other per-sample blocks multiply their keys' lanes.
 //!
 //! **Chunks and register blocks.** [`FusedCircuit`] runs the batch in chunks of `C` samples
 //! (about 32 KiB of state: 16 samples of the 8-qubit critic in f32) that stay in L1 through
 //! the whole circuit, inside `pulp` runtime dispatch (AVX-512 or AVX2+FMA where present).
-//! Within a chunk the cores ([`rot2_lanes`], [`back2_lanes`]) take one register block of
+//! Within a chunk the cores (`rot2_lanes`, `back2_lanes`) take one register block of
 //! samples (one vector: 16 f32 under AVX-512) at a time and sweep every row pair with the
 //! block's 2x2 coefficients, and in the backward sweep its `R` accumulators, held in
 //! registers; the gradient walk and the per-sample block matrices run on the same register
@@ -47,9 +47,9 @@
 //!
 //! **Where things are.** This file: the blocks, the circuit and its passes over a chunk.
 //! `cores`: the 2x2 lane algebra and the state cores. `pauli`: the gradient walk's algebra.
-//! `layout`: what is worked out once per
-//! circuit. `plan`: what is evaluated once per call (the blocks' matrices) and per chunk (the
-//! keys' lanes).
+//! `layout`: what is worked out once per circuit. `plan`: what is evaluated once per call
+//! (the blocks' matrices, and for a backward call the constituents' rotations) and per chunk
+//! (the keys' lanes).
 
 use crate::adjoint::ZVjp;
 use crate::circuit::{Angle, Circuit};

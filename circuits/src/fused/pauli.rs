@@ -6,14 +6,16 @@
 //! part of `R` adds only a real trace), and a step back through constituent `U` maps `H` to
 //! `U^† H U`. Written in the Pauli basis, `H = h0 I + h·σ` (stored doubled, `s = 2 (h0, h)`)
 //! and `G = g0 I + g·σ`, a gradient is `2 (g0 s0 + g·s)` and a step back keeps `s0` and
-//! turns `(sx, sy, sz)` by `U`'s 3x3 rotation. With the generators' Pauli vectors and the
-//! shared constituents' rotations worked out once per call, a constituent costs a sample
-//! 4 + 9 FMAs; as 2x2 complex products the walk had cost 8 + 64.
+//! turns `(sx, sy, sz)` by `U`'s 3x3 rotation. With the shared constituents' rotations
+//! worked out once per backward call ([`Plan::with_walk`]) and a generator's Pauli vector
+//! read off its entries (a few adds, per chunk), a constituent costs a sample 4 + 9 FMAs; as
+//! 2x2 complex products the walk had cost 8 + 64.
 
 use super::*;
 
-/// A constituent's rotation (`N = 9`) or a generator's Pauli vector (`N = 4`): one per call,
-/// or, for a per-sample matrix, computed from its lanes (`8 c`, see [`KeyCache`]).
+/// A constituent's rotation (`N = 9`) or a generator's Pauli vector (`N = 4`): one for the
+/// chunk, or, for a per-sample matrix, its lanes (`8 c`, see [`KeyCache`]) to compute it from
+/// per sample.
 #[derive(Clone, Copy)]
 pub(super) enum PRef<'a, T, const N: usize> {
     S([T; N]),
