@@ -1192,23 +1192,17 @@ fn lane_mat<T: Scalar, const W: usize>(m: LMRef<'_, T>, c: usize, o: usize) -> L
     }
 }
 
-/// `a b` (`dagger_a`: `a^† b`) on register blocks.
+/// `a b` on register blocks.
 #[inline(always)]
-fn lane_mul<T: Scalar, const W: usize>(
-    a: &LaneMat<T, W>,
-    b: &LaneMat<T, W>,
-    dagger_a: bool,
-) -> LaneMat<T, W> {
+fn lane_mul<T: Scalar, const W: usize>(a: &LaneMat<T, W>, b: &LaneMat<T, W>) -> LaneMat<T, W> {
     let mut out = [[T::zero(); W]; 8];
     for r in 0..2 {
         for c in 0..2 {
             for l in 0..W {
                 let (mut sr, mut si) = (T::zero(), T::zero());
                 for k in 0..2 {
-                    // (a^†)_{rk} = conj(a_{kr})
-                    let e = if dagger_a { 2 * k + r } else { 2 * r + k };
+                    let e = 2 * r + k;
                     let (xr, xi) = (a[2 * e][l], a[2 * e + 1][l]);
-                    let xi = if dagger_a { -xi } else { xi };
                     let (yr, yi) = (b[2 * (2 * k + c)][l], b[2 * (2 * k + c) + 1][l]);
                     sr = fma(xr, yr, fma(-xi, yi, sr));
                     si = fma(xr, yi, fma(xi, yr, si));

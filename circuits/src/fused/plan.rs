@@ -482,7 +482,7 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
                 let f = lane_mat(self.get(cache, f), c, o);
                 acc = Some(match acc {
                     None => f,
-                    Some(a) => lane_mul(&f, &a, false),
+                    Some(a) => lane_mul(&f, &a),
                 });
             }
             if let Some(a) = acc {
