@@ -92,7 +92,7 @@ pub(super) fn rot2<T: Scalar, Co: Coef<T>>(
 ) {
     let n = ar.len();
     let (ai, cr, ci) = (&mut ai[..n], &mut cr[..n], &mut ci[..n]);
-    let m = m.map(|c| c.fit(n));
+    let m = each8(&m, |c| c.fit(n));
     // Blocks of `W` samples through fixed-size arrays: straight-line code that vectorises
     // without the runtime alias checks and epilogues a plain loop over 12 streams gets
     // (those cost about 40 ns per call, measured, as much as 128 samples of arithmetic).
@@ -275,6 +275,23 @@ pub(super) fn lane_width<S: pulp::Simd, T>(c: usize) -> Option<usize> {
     (w >= 4 && c.is_multiple_of(w)).then_some(w)
 }
 
+/// `[f(m[0]), .., f(m[7])]`, written out: `[T; 8]::map` over a block's coefficients was not
+/// inlined, and its out-of-line call copied the 512-byte result once per register block
+/// (with its `memcpy`, 2.5% of the samples in a profile of a training run).
+#[inline(always)]
+fn each8<A: Copy, B>(m: &[A; 8], f: impl Fn(A) -> B) -> [B; 8] {
+    [
+        f(m[0]),
+        f(m[1]),
+        f(m[2]),
+        f(m[3]),
+        f(m[4]),
+        f(m[5]),
+        f(m[6]),
+        f(m[7]),
+    ]
+}
+
 /// `W` samples of row `r` (rows of `c`) starting at sample `o`.
 #[inline(always)]
 pub(super) fn ld<T: Scalar, const W: usize>(v: &[T], r: usize, c: usize, o: usize) -> [T; W] {
@@ -314,9 +331,9 @@ pub(super) fn rot2_lanes<T: Scalar, Co: Coef<T>, const W: usize>(
     pairs: &[(usize, usize)],
     c: usize,
 ) {
-    let m = m.map(|x| x.fit(c));
+    let m = each8(&m, |x| x.fit(c));
     for o in (0..c).step_by(W) {
-        let mb = m.map(|x| x.block::<W>(o));
+        let mb = each8(&m, |x| x.block::<W>(o));
         for &(a, b) in pairs {
             let x = (ld::<T, W>(re, a, c, o), ld::<T, W>(im, a, c, o));
             let y = (ld::<T, W>(re, b, c, o), ld::<T, W>(im, b, c, o));
@@ -342,7 +359,7 @@ pub(super) fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize, const ACC: u8>
     c: usize,
 ) {
     let ([pr, pi], [lr, li]) = (psi, lam);
-    let d = d.map(|x| x.fit(c));
+    let d = each8(&d, |x| x.fit(c));
     let probe = match ACC {
         ACC_PROBE_X => Some(Pauli::X),
         ACC_PROBE_Y => Some(Pauli::Y),
@@ -350,7 +367,7 @@ pub(super) fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize, const ACC: u8>
         _ => None,
     };
     for o in (0..c).step_by(W) {
-        let db = d.map(|x| x.block::<W>(o));
+        let db = each8(&d, |x| x.block::<W>(o));
         let mut acc = [[T::zero(); W]; 4];
         for &(ra, rb) in pairs {
             let p = [

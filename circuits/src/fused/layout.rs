@@ -104,14 +104,27 @@ pub(super) fn two_rows<T>(v: &mut [T], a: usize, b: usize, c: usize) -> (&mut [T
 
 /// Reorder the rows of `s`: to logical order (`row map[p] <- row p`) or back from it
 /// (`row p <- row map[p]`).
+///
+/// Gathered into a fresh buffer row by row (one pass over the state; a copy of the state
+/// then a scatter back took two).
 pub(super) fn permute_rows<T: Scalar>(s: &mut StateBatch<T>, map: &[usize], to_logical: bool) {
     let c = s.batch;
-    for v in [&mut s.re, &mut s.im] {
-        let src = v.clone();
+    // Row `t` of the result is row `from[t]` of `s`.
+    let from: Vec<usize> = if to_logical {
+        let mut inv = vec![0; map.len()];
         for (p, &l) in map.iter().enumerate() {
-            let (to, from) = if to_logical { (l, p) } else { (p, l) };
-            v[to * c..(to + 1) * c].copy_from_slice(&src[from * c..(from + 1) * c]);
+            inv[l] = p;
         }
+        inv
+    } else {
+        map.to_vec()
+    };
+    for v in [&mut s.re, &mut s.im] {
+        let mut out = Vec::with_capacity(v.len());
+        for &f in &from {
+            out.extend_from_slice(&v[f * c..(f + 1) * c]);
+        }
+        *v = out;
     }
 }
 
