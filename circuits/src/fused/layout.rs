@@ -110,18 +110,20 @@ pub(super) fn two_rows<T>(v: &mut [T], a: usize, b: usize, c: usize) -> (&mut [T
 pub(super) fn permute_rows<T: Scalar>(s: &mut StateBatch<T>, map: &[usize], to_logical: bool) {
     let c = s.batch;
     // Row `t` of the result is row `from[t]` of `s`.
-    let from: Vec<usize> = if to_logical {
+    let inverse: Vec<usize>;
+    let from = if to_logical {
         let mut inv = vec![0; map.len()];
         for (p, &l) in map.iter().enumerate() {
             inv[l] = p;
         }
-        inv
+        inverse = inv;
+        &inverse
     } else {
-        map.to_vec()
+        map
     };
     for v in [&mut s.re, &mut s.im] {
         let mut out = Vec::with_capacity(v.len());
-        for &f in &from {
+        for &f in from {
             out.extend_from_slice(&v[f * c..(f + 1) * c]);
         }
         *v = out;
