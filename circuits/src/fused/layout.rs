@@ -102,31 +102,34 @@ pub(super) fn two_rows<T>(v: &mut [T], a: usize, b: usize, c: usize) -> (&mut [T
     }
 }
 
-/// Reorder the rows of `s`: to logical order (`row map[p] <- row p`) or back from it
-/// (`row p <- row map[p]`).
-///
-/// Gathered into a fresh buffer row by row (one pass over the state; a copy of the state
-/// then a scatter back took two).
-pub(super) fn permute_rows<T: Scalar>(s: &mut StateBatch<T>, map: &[usize], to_logical: bool) {
+/// Gather the rows of `s`: row `t` of the result is row `from[t]` (one pass over the state).
+pub(super) fn permute_rows<T: Scalar>(s: &mut StateBatch<T>, from: &[usize]) {
     let c = s.batch;
-    // Row `t` of the result is row `from[t]` of `s`.
-    let inverse: Vec<usize>;
-    let from = if to_logical {
-        let mut inv = vec![0; map.len()];
-        for (p, &l) in map.iter().enumerate() {
-            inv[l] = p;
-        }
-        inverse = inv;
-        &inverse
-    } else {
-        map
-    };
     for v in [&mut s.re, &mut s.im] {
         let mut out = Vec::with_capacity(v.len());
         for &f in from {
             out.extend_from_slice(&v[f * c..(f + 1) * c]);
         }
         *v = out;
+    }
+}
+
+/// The relabelling in force at the end of a circuit, as the two row orders that put chunk
+/// states in logical order and back ([`permute_rows`]).
+pub(super) struct FinalMap {
+    /// Row `p` holds logical basis state `table[p]` (the order the backward sweep restores).
+    pub(super) table: Vec<usize>,
+    /// Logical basis state `l` is in row `rows[l]` (the order the forward pass gathers by).
+    pub(super) rows: Vec<usize>,
+}
+
+impl FinalMap {
+    fn new(table: Vec<usize>) -> Self {
+        let mut rows = vec![0; table.len()];
+        for (p, &l) in table.iter().enumerate() {
+            rows[l] = p;
+        }
+        FinalMap { table, rows }
     }
 }
 
@@ -208,9 +211,9 @@ pub(super) struct Layout {
     pub(super) fixed: Vec<[f64; 8]>,
     /// CNOTs are relabellings (see [`Relabel`]).
     pub(super) relabel: bool,
-    /// With relabelling: the logical basis state each row holds at the end (`final_map[p]`),
-    /// so chunk states are put back in order once per pass.
-    pub(super) final_map: Option<Vec<usize>>,
+    /// With relabelling: where each row's logical basis state is at the end, so chunk states
+    /// are put back in order once per pass.
+    pub(super) final_map: Option<FinalMap>,
 }
 
 /// A block's `(|0> row, |1> row)` pairs, shared between blocks with the same pairing.
@@ -423,7 +426,7 @@ impl Layout {
             blocks,
             fixed,
             relabel,
-            final_map: map.map(|f| f.table()),
+            final_map: map.map(|f| FinalMap::new(f.table())),
         }
     }
 }

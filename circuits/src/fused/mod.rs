@@ -616,7 +616,7 @@ impl FusedCircuit {
             }
         }
         if let Some(map) = &plan.layout.final_map {
-            permute_rows(s, map, true);
+            permute_rows(s, &map.rows);
         }
     }
 
@@ -934,8 +934,8 @@ impl FusedCircuit {
         let mut tmp = vec![T::zero(); 8 * c];
         let mut acc = vec![T::zero(); c];
         if let Some(map) = &plan.layout.final_map {
-            permute_rows(&mut psi, map, false);
-            permute_rows(&mut lam, map, false);
+            permute_rows(&mut psi, &map.table);
+            permute_rows(&mut lam, &map.table);
         }
         for step in plan.steps.iter().rev() {
             match step {
