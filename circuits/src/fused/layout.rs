@@ -181,6 +181,45 @@ impl Relabel {
     }
 }
 
+/// The rows that can be nonzero in a forward pass from `|0..0>`, up to the step reached;
+/// `None` once that is every row, or after a step it does not follow (a general gate, a
+/// CNOT that moves rows).
+struct ZeroSupport(Option<Vec<bool>>);
+
+impl ZeroSupport {
+    fn new(n: usize) -> Self {
+        ZeroSupport((n <= RELABEL_MAX_QUBITS).then(|| {
+            let mut rows = vec![false; 1 << n];
+            rows[0] = true;
+            rows
+        }))
+    }
+
+    fn clear(&mut self) {
+        self.0 = None;
+    }
+
+    /// A block over `pairs` is applied: the pairs it must sweep (`None`: all of them), and
+    /// the rows it reaches join the support.
+    fn sweep(&mut self, pairs: &[(usize, usize)]) -> Option<PairTable> {
+        let rows = self.0.as_mut()?;
+        let live: Vec<(usize, usize)> = pairs
+            .iter()
+            .copied()
+            .filter(|&(a, b)| rows[a] || rows[b])
+            .collect();
+        for &(a, b) in &live {
+            rows[a] = true;
+            rows[b] = true;
+        }
+        let partial = live.len() < pairs.len();
+        if rows.iter().all(|&r| r) {
+            self.0 = None;
+        }
+        partial.then(|| live.into())
+    }
+}
+
 /// Up to this many qubits CNOTs are relabellings (the map is a `2^n` table).
 pub(super) const RELABEL_MAX_QUBITS: usize = 16;
 
@@ -226,6 +265,10 @@ pub(super) struct BlockLayout {
     pub(super) keys: Vec<usize>,
     /// `(|0> row, |1> row)` of the wire, through the relabelling.
     pub(super) pairs: PairTable,
+    /// In a forward pass from `|0..0>`, the pairs with a row that can be nonzero when the
+    /// block is reached, where that is not all of them (the first layer's blocks): the others
+    /// hold zeros, which the block maps to zeros, so the pass skips them.
+    pub(super) live_pairs: Option<PairTable>,
     /// No constituent reads an input: the block is one matrix per call, `factors[0]`.
     pub(super) shared: bool,
     /// Factors in application order (consecutive shared constituents pre-multiplied).
@@ -267,6 +310,11 @@ impl Probe {
 }
 
 impl BlockLayout {
+    /// The pairs a forward pass from `|0..0>` sweeps (see [`BlockLayout::live_pairs`]).
+    pub(super) fn forward_pairs(&self) -> &[(usize, usize)] {
+        self.live_pairs.as_deref().unwrap_or(&self.pairs)
+    }
+
     /// The structure of block `b` whose constituents have the keys `key_of`: which of its
     /// matrices come from keys, which are fixed and which a call evaluates.
     pub(super) fn structure(
@@ -347,6 +395,7 @@ impl BlockLayout {
             key_of,
             keys,
             pairs,
+            live_pairs: None,
             shared,
             factors,
             slots,
@@ -368,9 +417,14 @@ impl Layout {
         let mut blocks = Vec::with_capacity(steps.len());
         let mut tables: Vec<(Pairing, PairTable)> = Vec::new();
         let mut fixed = Vec::new();
+        let mut support = ZeroSupport::new(n);
         for st in steps {
             match st {
                 Step::Cx { control, target } => {
+                    // A relabelling moves no rows; a CNOT that swaps rows ends the tracking.
+                    if map.is_none() {
+                        support.clear();
+                    }
                     if let Some(f) = &mut map {
                         f.cnot(
                             kernels::drivers::bit_of(n, *control),
@@ -379,7 +433,10 @@ impl Layout {
                     }
                     blocks.push(None);
                 }
-                Step::Op(_) => blocks.push(None),
+                Step::Op(_) => {
+                    support.clear();
+                    blocks.push(None);
+                }
                 Step::Block(b) => {
                     let mut key_of = Vec::with_capacity(b.gates.len());
                     let mut block_keys = Vec::new();
@@ -414,7 +471,8 @@ impl Layout {
                             t
                         }
                     };
-                    let bl = BlockLayout::structure(b, key_of, block_keys, pairs, &mut fixed);
+                    let mut bl = BlockLayout::structure(b, key_of, block_keys, pairs, &mut fixed);
+                    bl.live_pairs = support.sweep(&bl.pairs);
                     blocks.push(Some(bl));
                 }
             }

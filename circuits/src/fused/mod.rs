@@ -594,7 +594,7 @@ impl FusedCircuit {
                 PStep::Block(bp) => match plan.block(bp).shared() {
                     Some(e) => pulp::Arch::new().dispatch(ApplyPass {
                         s,
-                        pairs: &plan.block(bp).layout.pairs,
+                        pairs: plan.block(bp).layout.forward_pairs(),
                         m: e.map(Shared),
                     }),
                     None => {
@@ -602,7 +602,7 @@ impl FusedCircuit {
                         let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
                         pulp::Arch::new().dispatch(ApplyPass {
                             s,
-                            pairs: &plan.block(bp).layout.pairs,
+                            pairs: plan.block(bp).layout.forward_pairs(),
                             m: co.map(Lane),
                         });
                     }
@@ -1537,6 +1537,51 @@ mod tests {
                 .unwrap();
             assert_eq!(v1, v3);
         }
+    }
+
+    #[test]
+    fn skipping_the_zero_pairs_from_the_start_changes_no_bit() {
+        // The forward pass sweeps only the pairs that can hold a nonzero amplitude while the
+        // state is still near |0..0> (`BlockLayout::live_pairs`); every other pair is 0 and
+        // stays 0, so the states must equal those of sweeping every pair, bit for bit.
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        let reupload = crate::templates::reuploading(4, 3);
+        let mut circuits = vec![reupload.clone()];
+        for (n, n_ops) in [(2, 20), (3, 40), (5, 50)] {
+            circuits.push(random_circuit(&mut rng, n, n_ops, 4, 3));
+        }
+        for circ in &circuits {
+            let fc = FusedCircuit::new(circ);
+            let mut every = FusedCircuit::new(circ);
+            let layout = std::sync::Arc::get_mut(&mut every.layout).expect("not shared yet");
+            for bl in layout.blocks.iter_mut().flatten() {
+                bl.live_pairs = None;
+            }
+            let batch = 21;
+            let params = vals(&mut rng, circ.n_params());
+            let inputs = vals(&mut rng, batch * circ.n_inputs());
+            let par = Parallelism::Serial;
+            let got = fc.forward(&params, &inputs, batch, par).unwrap();
+            let want = every.forward(&params, &inputs, batch, par).unwrap();
+            assert_eq!(got, want);
+            let p32: Vec<f32> = params.iter().map(|&v| v as f32).collect();
+            let i32: Vec<f32> = inputs.iter().map(|&v| v as f32).collect();
+            let got = fc.forward(&p32, &i32, batch, par).unwrap();
+            let want = every.forward(&p32, &i32, batch, par).unwrap();
+            assert_eq!(got, want);
+        }
+        // The re-uploading ansatz's first layer starts from |0..0>: its blocks sweep 1, 2, 4
+        // and 8 of a 4-qubit state's 8 pairs, and the blocks after it every pair.
+        let fc = FusedCircuit::new(&reupload);
+        let swept: Vec<usize> = fc
+            .layout
+            .blocks
+            .iter()
+            .flatten()
+            .map(|bl| bl.forward_pairs().len())
+            .collect();
+        assert_eq!(swept[..4], [1, 2, 4, 8]);
+        assert!(swept[4..].iter().all(|&k| k == 8));
     }
 
     #[test]
