@@ -1919,6 +1919,23 @@ mod tests {
     }
 
     #[test]
+    fn key_cache_holds_the_chunk_input_major_and_its_bound() {
+        // 3 lanes of 2 inputs, sample-major in, input-major out; the bound that lets rotation
+        // blocks skip sin_cos_lanes' range check, and none once an input is not finite.
+        let cache = KeyCache::new(vec![1.0f32, -2.0, 3.0, 4.5, -5.0, 6.0], 2, 3);
+        assert_eq!(cache.cin_t, [1.0, 3.0, -5.0, -2.0, 4.5, 6.0]);
+        assert_eq!(cache.in_abs_max, Some(6.0));
+        let cache = KeyCache::new(vec![1.0f32, f32::NAN, 0.5, 2.0], 2, 2);
+        assert_eq!(cache.in_abs_max, None);
+        // Told the lanes are in range, the f32 path gives what the checked call gives.
+        let x: Vec<f32> = (0..64).map(|i| -40.0 + 1.3 * i as f32).collect();
+        let (mut s0, mut c0, mut s1, mut c1) = (vec![], vec![], vec![], vec![]);
+        sin_cos_lanes(&x, &mut s0, &mut c0);
+        sin_cos_lanes_bounded(&x, &mut s1, &mut c1, true);
+        assert_eq!((s0, c0), (s1, c1));
+    }
+
+    #[test]
     fn rotation_lanes_match_the_gate_table() {
         // The cos/sin form of rx, ry, rz that KeyCache evaluates equals Gate::matrix.
         for g in [Gate::Rx, Gate::Ry, Gate::Rz] {

@@ -53,6 +53,19 @@ pub(super) struct Plan<T> {
 #[allow(clippy::ptr_arg)] // `Vec`s so that `Any` can tell f32 lanes apart
 #[inline(always)]
 pub(super) fn sin_cos_lanes<T: Scalar>(x: &Vec<T>, sn: &mut Vec<T>, cs: &mut Vec<T>) {
+    sin_cos_lanes_bounded(x, sn, cs, false);
+}
+
+/// [`sin_cos_lanes`], told whether every lane is already known to lie within
+/// [`SIN_COS_F32_MAX`] (`in_range`), which skips the check.
+#[allow(clippy::ptr_arg)]
+#[inline(always)]
+pub(super) fn sin_cos_lanes_bounded<T: Scalar>(
+    x: &Vec<T>,
+    sn: &mut Vec<T>,
+    cs: &mut Vec<T>,
+    in_range: bool,
+) {
     use std::any::Any;
     sn.resize(x.len(), T::zero());
     cs.resize(x.len(), T::zero());
@@ -64,7 +77,7 @@ pub(super) fn sin_cos_lanes<T: Scalar>(x: &Vec<T>, sn: &mut Vec<T>, cs: &mut Vec
     // its early exit, does not vectorise); NaN and infinities compare above the range.
     let abs_bits = |v: &[f32]| v.iter().fold(0u32, |m, x| m.max(x.to_bits() & 0x7fff_ffff));
     if let (Some(x32), Some(s32)) = f32s
-        && abs_bits(x32) <= SIN_COS_F32_MAX.to_bits()
+        && (in_range || abs_bits(x32) <= SIN_COS_F32_MAX.to_bits())
     {
         let c32 = (cs as &mut dyn Any)
             .downcast_mut::<Vec<f32>>()
@@ -244,6 +257,11 @@ impl<T: Scalar> Plan<T> {
 /// Per-chunk lanes of every key (and of its generators where they depend on the angle).
 pub(super) struct KeyCache<T> {
     pub(super) cin: Vec<T>,
+    /// `cin` input-major (`[i * c + b]`), so that a rotation block's angles are one
+    /// contiguous run of lanes.
+    pub(super) cin_t: Vec<T>,
+    /// The largest `|input|` of the chunk, `None` when one is not finite.
+    pub(super) in_abs_max: Option<f64>,
     pub(super) ni: usize,
     pub(super) c: usize,
     /// The keys of the block last loaded, with their lanes (`u`) and generator lanes (`g`):
@@ -274,8 +292,20 @@ impl<T: Scalar> LMRef<'_, T> {
 
 impl<T: Scalar> KeyCache<T> {
     pub(super) fn new(cin: Vec<T>, ni: usize, c: usize) -> Self {
+        let mut cin_t = vec![T::zero(); cin.len()];
+        for (b, row) in cin.chunks_exact(ni.max(1)).enumerate().take(c) {
+            for (i, &v) in row.iter().enumerate() {
+                cin_t[i * c + b] = v;
+            }
+        }
+        let in_abs_max = cin.iter().try_fold(0.0f64, |m, v| {
+            let a = Scalar::to_f64(*v).abs();
+            a.is_finite().then_some(m.max(a))
+        });
         KeyCache {
             cin,
+            cin_t,
+            in_abs_max,
             ni,
             c,
             ids: Vec::new(),
@@ -420,14 +450,26 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
     #[inline(always)]
     pub(super) fn rot_lanes(&self, rot: &RotFactor, cache: &mut KeyCache<T>, m: &mut [T]) {
         let KeyCache {
-            cin, ni, c, trig, ..
+            cin_t,
+            in_abs_max,
+            c,
+            trig,
+            ..
         } = cache;
-        let (c, ni) = (*c, *ni);
+        let c = *c;
         let [th, sn, cs] = trig;
         let cc = T::from_f64(rot.c);
         th.clear();
-        th.extend((0..c).map(|b| cc * cin[b * ni + rot.input]));
-        sin_cos_lanes(th, sn, cs);
+        th.extend(
+            cin_t[rot.input * c..(rot.input + 1) * c]
+                .iter()
+                .map(|&x| cc * x),
+        );
+        // c and c x each round by at most 2^-24 in f32: a margin of 1e-6 keeps every lane of
+        // fl(fl(c) x) within range when |c| max|x| is.
+        let in_range = in_abs_max
+            .is_some_and(|m| m * rot.c.abs() * (1.0 + 1e-6) <= f64::from(SIN_COS_F32_MAX));
+        sin_cos_lanes_bounded(th, sn, cs, in_range);
         let one: [T; 8] = std::array::from_fn(|e| {
             if e == 0 || e == 6 {
                 T::one()
