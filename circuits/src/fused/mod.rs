@@ -1890,7 +1890,7 @@ mod tests {
         x.extend((0..4000).map(|_| rng.random_range(-SIN_COS_F32_MAX..SIN_COS_F32_MAX)));
         x.extend([0.0, -0.0, SIN_COS_F32_MAX, -SIN_COS_F32_MAX, 1e-30]);
         let (mut s, mut c) = (Vec::new(), Vec::new());
-        sin_cos_lanes(&x, &mut s, &mut c);
+        sin_cos_lanes(&x, &mut s, &mut c, false);
         for ((v, s), c) in x.iter().zip(&s).zip(&c) {
             let (ws, wc) = (*v as f64).sin_cos();
             assert!(
@@ -1904,17 +1904,17 @@ mod tests {
         }
         // Beyond the range, and for non-finite lanes, the whole call takes libm.
         let big = vec![0.5f32, 1e6, -3e7];
-        sin_cos_lanes(&big, &mut s, &mut c);
+        sin_cos_lanes(&big, &mut s, &mut c, false);
         for ((v, s), c) in big.iter().zip(&s).zip(&c) {
             assert_eq!((*s, *c), v.sin_cos());
         }
         let nan = vec![f32::NAN, 0.25, f32::INFINITY];
-        sin_cos_lanes(&nan, &mut s, &mut c);
+        sin_cos_lanes(&nan, &mut s, &mut c, false);
         assert!(s[0].is_nan() && c[0].is_nan() && s[2].is_nan() && c[2].is_nan());
         assert_eq!((s[1], c[1]), 0.25f32.sin_cos());
         let x64: Vec<f64> = x.iter().map(|v| *v as f64).collect();
         let (mut s64, mut c64) = (Vec::new(), Vec::new());
-        sin_cos_lanes(&x64, &mut s64, &mut c64);
+        sin_cos_lanes(&x64, &mut s64, &mut c64, false);
         assert_eq!(s64[7], x64[7].sin());
     }
 
@@ -1930,8 +1930,8 @@ mod tests {
         // Told the lanes are in range, the f32 path gives what the checked call gives.
         let x: Vec<f32> = (0..64).map(|i| -40.0 + 1.3 * i as f32).collect();
         let (mut s0, mut c0, mut s1, mut c1) = (vec![], vec![], vec![], vec![]);
-        sin_cos_lanes(&x, &mut s0, &mut c0);
-        sin_cos_lanes_bounded(&x, &mut s1, &mut c1, true);
+        sin_cos_lanes(&x, &mut s0, &mut c0, false);
+        sin_cos_lanes(&x, &mut s1, &mut c1, true);
         assert_eq!((s0, c0), (s1, c1));
     }
 

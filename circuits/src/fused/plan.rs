@@ -50,17 +50,11 @@ pub(super) struct Plan<T> {
 /// precision) [`sin_cos_f32`], branch-free so that the loop vectorises inside dispatch (a libm
 /// call per lane had cost a third of a full-QSAC update, `wide`'s polynomials, compiled for
 /// SSE in a portable build, 5%); libm in `f64`. No allocation once the buffers have grown.
+/// `in_range`: every lane is already known to lie within [`SIN_COS_F32_MAX`], which skips the
+/// check that sends a call with a lane beyond it to libm.
 #[allow(clippy::ptr_arg)] // `Vec`s so that `Any` can tell f32 lanes apart
 #[inline(always)]
-pub(super) fn sin_cos_lanes<T: Scalar>(x: &Vec<T>, sn: &mut Vec<T>, cs: &mut Vec<T>) {
-    sin_cos_lanes_bounded(x, sn, cs, false);
-}
-
-/// [`sin_cos_lanes`], told whether every lane is already known to lie within
-/// [`SIN_COS_F32_MAX`] (`in_range`), which skips the check.
-#[allow(clippy::ptr_arg)]
-#[inline(always)]
-pub(super) fn sin_cos_lanes_bounded<T: Scalar>(
+pub(super) fn sin_cos_lanes<T: Scalar>(
     x: &Vec<T>,
     sn: &mut Vec<T>,
     cs: &mut Vec<T>,
@@ -330,23 +324,50 @@ impl<T: Scalar> KeyCache<T> {
         self.ids.extend_from_slice(keys);
     }
 
+    /// `sin(c x)` and `cos(c x)` of input `input` over the chunk's lanes, into `trig`'s
+    /// sines and cosines: the angles read as one contiguous run of `cin_t`, and the range
+    /// check skipped when the chunk's bound already settles it.
+    #[inline(always)]
+    pub(super) fn input_sin_cos(&mut self, input: usize, c: f64) {
+        let lanes = self.c;
+        let [th, sn, cs] = &mut self.trig;
+        let cc = T::from_f64(c);
+        th.clear();
+        th.extend(
+            self.cin_t[input * lanes..(input + 1) * lanes]
+                .iter()
+                .map(|&x| cc * x),
+        );
+        // c and c x each round by at most 2^-24 in f32: a margin of 1e-6 keeps every lane of
+        // fl(fl(c) x) within range when |c| max|x| is.
+        let in_range = self
+            .in_abs_max
+            .is_some_and(|m| m * c.abs() * (1.0 + 1e-6) <= f64::from(SIN_COS_F32_MAX));
+        sin_cos_lanes(th, sn, cs, in_range);
+    }
+
     /// Key `id`'s lanes into `u[slot]` (and its generators' into `g[slot]` for u3).
     #[inline(always)]
     pub(super) fn key_lanes(&mut self, plan: &Plan<T>, id: usize, slot: usize) {
-        let (c, ni, cin) = (self.c, self.ni, &self.cin);
+        let (c, ni) = (self.c, self.ni);
         let (gate, a) = &plan.layout.keys[id];
+        let rotation = match (plan.layout.rotations[id], a.as_slice()) {
+            (Some(r), [Angle::Input(i)]) => Some((r, *i)),
+            _ => None,
+        };
+        if let Some(((cc, _), i)) = rotation {
+            self.input_sin_cos(i, cc);
+        }
+        let cin = &self.cin;
         let lu = &mut self.u[slot];
         lu.clear();
         lu.resize(8 * c, T::zero());
         let lg = &mut self.g[slot];
         lg.clear();
-        if let (Some((cc, gm)), [Angle::Input(i)]) = (plan.layout.rotations[id], a.as_slice()) {
-            let (cc, gm) = (T::from_f64(cc), gm.map(T::from_f64));
+        if let Some(((_, gm), _)) = rotation {
+            let gm = gm.map(T::from_f64);
             // U = cos(cθ) I - i sin(cθ) G, entry by entry (re, im interleaved).
-            let [th, sn, cs] = &mut self.trig;
-            th.clear();
-            th.extend((0..c).map(|b| cc * cin[b * ni + i]));
-            sin_cos_lanes(th, sn, cs);
+            let [_, sn, cs] = &self.trig;
             for e in 0..4 {
                 let diag = if e == 0 || e == 3 {
                     T::one()
@@ -356,7 +377,7 @@ impl<T: Scalar> KeyCache<T> {
                 let (gr, gi) = (gm[2 * e], gm[2 * e + 1]);
                 let (re, im) = lu[2 * e * c..(2 * e + 2) * c].split_at_mut(c);
                 // Zipped slices: no bounds checks, no reloads through `self`, so it vectorises.
-                for (((r, i), &s), &co) in re.iter_mut().zip(im.iter_mut()).zip(&*sn).zip(&*cs) {
+                for (((r, i), &s), &co) in re.iter_mut().zip(im.iter_mut()).zip(sn).zip(cs) {
                     *r = diag * co + s * gi;
                     *i = -s * gr;
                 }
@@ -449,27 +470,9 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
     /// W`, entry by entry.
     #[inline(always)]
     pub(super) fn rot_lanes(&self, rot: &RotFactor, cache: &mut KeyCache<T>, m: &mut [T]) {
-        let KeyCache {
-            cin_t,
-            in_abs_max,
-            c,
-            trig,
-            ..
-        } = cache;
-        let c = *c;
-        let [th, sn, cs] = trig;
-        let cc = T::from_f64(rot.c);
-        th.clear();
-        th.extend(
-            cin_t[rot.input * c..(rot.input + 1) * c]
-                .iter()
-                .map(|&x| cc * x),
-        );
-        // c and c x each round by at most 2^-24 in f32: a margin of 1e-6 keeps every lane of
-        // fl(fl(c) x) within range when |c| max|x| is.
-        let in_range = in_abs_max
-            .is_some_and(|m| m * rot.c.abs() * (1.0 + 1e-6) <= f64::from(SIN_COS_F32_MAX));
-        sin_cos_lanes_bounded(th, sn, cs, in_range);
+        cache.input_sin_cos(rot.input, rot.c);
+        let c = cache.c;
+        let [_, sn, cs] = &cache.trig;
         let one: [T; 8] = std::array::from_fn(|e| {
             if e == 0 || e == 6 {
                 T::one()
