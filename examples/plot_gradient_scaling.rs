@@ -2,13 +2,17 @@
 //! criterion `grid` results (`cargo bench --bench circuits -- grid` first), as PNG:
 //! `target/criterion/grid/scaling_layers.png` (6 qubits, batch 1 and 256, time against layers)
 //! and `scaling_qubits.png` (5 layers, batch 1, time against qubits). The y axis is
-//! `log10(median ms)`: the methods differ by orders of magnitude.
+//! `log10(median ms)`: the methods differ by orders of magnitude. Every cell's median goes to
+//! `medians.csv` beside them (`qubits,layers,batch,method,median_ms`).
 //!
 //! Run: `cargo run --release --example plot_gradient_scaling [-- CRITERION_DIR]`.
 
 use anyhow::Context;
 use qsac::plot::{Labels, Series, ensure_fonts, line_chart};
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+
+const METHODS: [&str; 3] = ["forward", "adjoint", "parameter_shift"];
 
 /// Median of one criterion benchmark, in ms, if it ran.
 fn median_ms(dir: &Path, method: &str, id: &str) -> Option<f64> {
@@ -22,6 +26,23 @@ fn series(dir: &Path, method: &str, ids: &[(f64, String)]) -> (Vec<f64>, Vec<f64
     ids.iter()
         .filter_map(|(x, id)| median_ms(dir, method, id).map(|ms| (*x, ms.log10())))
         .unzip()
+}
+
+/// Every grid cell that ran, as CSV rows in the bench's order of qubits, layers, batch.
+fn medians_csv(dir: &Path) -> String {
+    let mut out = String::from("qubits,layers,batch,method,median_ms\n");
+    for n in [2usize, 4, 6, 8, 10, 12] {
+        for l in [1usize, 2, 5, 10, 20] {
+            for b in [1usize, 256] {
+                for m in METHODS {
+                    if let Some(ms) = median_ms(dir, m, &format!("q{n}_l{l}_b{b}")) {
+                        let _ = writeln!(out, "{n},{l},{b},{m},{ms:.6}");
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 fn main() -> anyhow::Result<()> {
@@ -101,6 +122,10 @@ fn main() -> anyhow::Result<()> {
         &s,
     )
     .with_context(|| format!("writing {}", out.display()))?;
+    println!("wrote {}", out.display());
+    let out = dir.join("medians.csv");
+    qsac::rl::train::write_atomic(&out, medians_csv(&dir).as_bytes())
+        .with_context(|| format!("writing {}", out.display()))?;
     println!("wrote {}", out.display());
     Ok(())
 }
