@@ -32,6 +32,9 @@ enum Command {
     Reproduce(cli::reproduce::ReproduceArgs),
     /// Finished reproduce directories on shared figures (learning curves, return distributions).
     Compare(cli::compare::CompareArgs),
+    /// The paper's protocol as resumable cells: status, run, cell, cells, slurm, report.
+    #[command(subcommand)]
+    Campaign(cli::campaign::CampaignCommand),
     /// The paper's two configuration tables: our parameter counts next to the paper's.
     Models(cli::models::ModelsArgs),
 }
@@ -53,6 +56,7 @@ fn main() {
         Command::Reproduce(args) => cli::reproduce::run(args),
         Command::Compare(args) => cli::compare::run(args),
         Command::Models(args) => cli::models::run(args),
+        Command::Campaign(cmd) => cli::campaign::run(cmd),
     };
     if let Err(err) = result {
         // Bad input (files, flags, configs) is the common failure: exit 2, never a panic.

@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod benchmark;
+pub mod campaign;
 pub mod circuit;
 pub mod compare;
 pub mod eval;

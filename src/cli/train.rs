@@ -1,6 +1,7 @@
 //! `qsac train`: one SAC run on the arm from a config file, with a progress bar, the CSV log,
 //! checkpoints and the paper's solved test; `--resume` continues a run bit-identically.
 
+use std::ops::ControlFlow;
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
@@ -124,21 +125,26 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new()
         .build()
         .context("starting the thread pool")?;
-    let outcome = pool.install(|| {
-        train_to_dir(
-            config,
-            &out,
-            resume,
-            episodes,
-            Some(&reference),
-            &mut |tr| {
-                let s0 = *steps0.get_or_insert(tr.total_steps);
-                let rate = (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-                pb.set_position(tr.episodes_done() as u64);
-                pb.set_message(bar_message(tr, rate));
-            },
-        )
-    })?;
+    let outcome = pool
+        .install(|| {
+            train_to_dir(
+                config,
+                &out,
+                resume,
+                episodes,
+                Some(&reference),
+                &mut |tr| {
+                    let s0 = *steps0.get_or_insert(tr.total_steps);
+                    let rate =
+                        (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
+                    pb.set_position(tr.episodes_done() as u64);
+                    pb.set_message(bar_message(tr, rate));
+                    ControlFlow::Continue(())
+                },
+            )
+        })?
+        .finished()
+        .context("the run stopped before its last episode")?;
     pb.finish_and_clear();
     println!(
         "{}: {} episodes, {} env steps in {:.1} s ({:.0} steps/s), {} parameters",

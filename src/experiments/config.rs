@@ -82,7 +82,7 @@ pub fn load_config(path: &Path) -> Result<RunConfig, ConfigError> {
 mod tests {
     use super::*;
 
-    const CONFIGS: [&str; 7] = [
+    const CONFIGS: [&str; 8] = [
         "sac",
         "qsac_actor",
         "qsac_actor_small_critic",
@@ -90,6 +90,7 @@ mod tests {
         "sac_3k",
         "sac_270k",
         "full_qsac",
+        "full_qsac_paper_count",
     ];
 
     #[test]

@@ -1,8 +1,11 @@
-//! The paper's experiments on top of `rl`: config files ([`config`]), the arm's deterministic
+//! The paper's experiments on top of `rl`: config files ([`config`]), campaigns of many
+//! resumable cells and their claims report ([`campaign`]), the arm's deterministic
 //! benchmark reference for the solved test ([`reference`]), independent runs in parallel and
 //! their figures and summary ([`reproduce`]), several reproduced configs on one figure
-//! ([`compare`]), and the learning-curve and return-distribution plots ([`plots`]).
+//! ([`compare`]), the learning-curve and return-distribution plots ([`plots`]), and the
+//! statistics behind a campaign report's verdicts ([`stats`]).
 
+pub mod campaign;
 pub mod compare;
 pub mod config;
 pub mod param_counts;
@@ -10,6 +13,7 @@ pub mod plots;
 pub mod reference;
 pub mod reproduce;
 pub mod run;
+pub mod stats;
 pub mod tables;
 
 pub use config::{ConfigError, load_config, parse_config};

@@ -76,7 +76,7 @@ pub const TABLE1: [PaperColumn; 4] = [
 ];
 
 /// `table:configurations2`: SAC of about the Full QSAC's size, SAC 100x larger, Full QSAC.
-pub const TABLE2: [PaperColumn; 3] = [
+pub const TABLE2: [PaperColumn; 4] = [
     column!(
         "sac_3k",
         "SAC 3000 parameters",
@@ -100,6 +100,15 @@ pub const TABLE2: [PaperColumn; 3] = [
         650,
         2712,
         "paper's actor 112 = 84 rotation angles + 28 head weights, i.e. without input scaling"
+    ),
+    column!(
+        "full_qsac_paper_count",
+        "Full QSAC without input scaling",
+        112,
+        650,
+        2712,
+        "full_qsac less its input-scaling weights; actor as the paper's; critic 72 + 472 rotation \
+         angles + 72 + 9 = 625 (paper 650); total 2612 is below sac_3k's 2961, as in the paper"
     ),
 ];
 
@@ -188,6 +197,7 @@ mod tests {
     fn counts_match_closed_forms_and_totals_follow_the_papers_rule() {
         let dense = |n: usize, m: usize| n * m + m;
         let vqc = |q: usize, l: usize| 3 * q * (l - 1) + 2 * q + q * l;
+        let vqc_unscaled = |q: usize, l: usize| 3 * q * (l - 1) + 2 * q;
         let sac_actor = dense(6, 7) + dense(7, 8) + dense(8, 4);
         assert_eq!(
             sac_actor, 149,
@@ -228,6 +238,11 @@ mod tests {
                 "full_qsac",
                 vqc(6, 5) + dense(6, 4),
                 dense(8, 8) + vqc(8, 20) + dense(8, 8) + dense(8, 1),
+            ),
+            (
+                "full_qsac_paper_count",
+                vqc_unscaled(6, 5) + dense(6, 4),
+                dense(8, 8) + vqc_unscaled(8, 20) + dense(8, 8) + dense(8, 1),
             ),
         ];
         for column in TABLE1.iter().chain(TABLE2.iter()) {

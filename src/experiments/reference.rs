@@ -4,7 +4,7 @@
 
 use std::sync::Mutex;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::env::{ArmConfig, EnvError};
@@ -14,7 +14,7 @@ use crate::rl::train::SolvedCriterion;
 pub const REFERENCE_EPISODES: usize = 8000;
 
 /// The benchmark's return statistics and how they were computed.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BenchmarkReference {
     pub episodes: usize,
     pub seed: u64,

@@ -8,6 +8,7 @@
 //! - `summary.json`: each run's outcome (solved episode or `null`), the benchmark reference;
 //! - `eval_returns.json`: the trained policies' evaluation returns (for `qsac compare`).
 
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -175,11 +176,17 @@ fn train_runs(
                     let mut c = config.clone();
                     c.train.seed = opts.seed + k as u64;
                     c.train.episodes = opts.episodes;
-                    let r = pool.install(|| {
-                        train_to_dir(c, dir, false, opts.episodes, Some(reference), &mut |_| {
-                            progress(done.fetch_add(1, Ordering::Relaxed) + 1)
+                    let r = pool
+                        .install(|| {
+                            train_to_dir(c, dir, false, opts.episodes, Some(reference), &mut |_| {
+                                progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+                                ControlFlow::Continue(())
+                            })
                         })
-                    });
+                        .map(|t| {
+                            t.finished()
+                                .expect("a run that is never asked to stop finishes")
+                        });
                     *results[k].lock().expect("no run panicked") = Some(r);
                 }
             });

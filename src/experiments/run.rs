@@ -5,6 +5,7 @@
 //! checkpoint, which is left untouched.
 
 use std::io::Write;
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use qsac_autodiff::nn::Module;
@@ -61,6 +62,8 @@ pub struct RunOutcome {
     pub episodes: usize,
     pub env_steps: u64,
     pub wall_s: f64,
+    /// CPU seconds of the episodes (see `Trainer::cpu_s`).
+    pub cpu_s: f64,
     pub env_steps_per_s: f64,
     /// First episode at which the paper's solved test held (by episode 5000).
     pub solved_at: Option<usize>,
@@ -82,6 +85,7 @@ impl RunOutcome {
             episodes: tr.log.len(),
             env_steps: tr.total_steps,
             wall_s: wall,
+            cpu_s: tr.cpu_s(),
             env_steps_per_s: tr.total_steps as f64 / wall.max(1e-9),
             solved_at: tr.solved_at(),
             last_window_mean_return: tail.iter().map(|e| e.ret).sum::<f64>() / w.max(1) as f64,
@@ -103,16 +107,36 @@ struct RunInfo<'a> {
 pub const CHECKPOINT: &str = "checkpoint.qsac";
 pub const LOG: &str = "log.csv";
 
+/// How [`train_to_dir`] ended.
+#[derive(Clone, Debug)]
+pub enum Trained {
+    /// All episodes played; `summary.json` written.
+    Finished(RunOutcome),
+    /// `on_episode` asked to stop: checkpointed after this many episodes, to be resumed.
+    Paused { episodes: usize },
+}
+
+impl Trained {
+    /// The outcome of a finished run (`None` if paused).
+    pub fn finished(self) -> Option<RunOutcome> {
+        match self {
+            Trained::Finished(o) => Some(o),
+            Trained::Paused { .. } => None,
+        }
+    }
+}
+
 /// Trains `config` (fresh) or continues the run in `out` (`resume`) up to `episodes`
-/// episodes. `on_episode` sees the trainer after every episode (progress bars).
+/// episodes. `on_episode` sees the trainer after every episode (progress bars) and may ask to
+/// stop early ([`ControlFlow::Break`]): the run is then checkpointed where it is.
 pub fn train_to_dir(
     config: RunConfig,
     out: &Path,
     resume: bool,
     episodes: usize,
     reference: Option<&BenchmarkReference>,
-    on_episode: &mut dyn FnMut(&ArmTrainer),
-) -> Result<RunOutcome, RunError> {
+    on_episode: &mut dyn FnMut(&ArmTrainer) -> ControlFlow<()>,
+) -> Result<Trained, RunError> {
     std::fs::create_dir_all(out).map_err(io(out))?;
     let ckpt = out.join(CHECKPOINT);
     let csv = out.join(LOG);
@@ -156,7 +180,13 @@ pub fn train_to_dir(
         }
         let row = tr.log.last().expect("an episode was logged").csv_row();
         writeln!(file, "{row}").map_err(io(&csv))?;
-        on_episode(&tr);
+        if on_episode(&tr).is_break() && tr.episodes_done() < episodes {
+            file.flush().map_err(io(&csv))?;
+            tr.save_checkpoint(&ckpt)?;
+            return Ok(Trained::Paused {
+                episodes: tr.episodes_done(),
+            });
+        }
         if every > 0 && tr.episodes_done() % every == 0 {
             tr.save_checkpoint(&ckpt)?;
             last_good = Some(tr.episodes_done());
@@ -167,7 +197,7 @@ pub fn train_to_dir(
     let outcome = RunOutcome::of(&tr, reference);
     let text = serde_json::to_string_pretty(&outcome).expect("serialisable");
     write_atomic(&out.join("summary.json"), text.as_bytes())?;
-    Ok(outcome)
+    Ok(Trained::Finished(outcome))
 }
 
 /// The actor and policy of a checkpoint, for evaluation.

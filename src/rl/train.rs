@@ -12,9 +12,11 @@
 //! generators' positions, the log), so a resumed run continues bit-identically.
 //!
 //! # Checkpoint file
-//! `QSACCKPT`, a little-endian `u32` format version, a `u64` length and that many bytes of JSON
-//! (everything but the replay rows; floats round-trip exactly), then the replay rows as
-//! little-endian `f32`. Written to a temporary file and renamed.
+//! In the [`crate::integrity`] envelope (`QSACCKPT`, format version 2, an XXH3-64 checksum at
+//! the end): a little-endian `u64` length and that many bytes of JSON (everything but the
+//! replay rows; floats round-trip exactly), then the replay rows as little-endian `f32`.
+//! Written to a temporary file and renamed. Version 1 (no checksum) is refused with a message
+//! that says so.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -27,6 +29,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::integrity::{FileKind, IntegrityError};
 use crate::models::{Model, ModelSpec};
 use crate::rl::benchmark::episode_seed;
 use crate::rl::env::{ArmConfig, Env, EnvError};
@@ -171,6 +174,17 @@ impl SolvedCriterion {
     pub fn first_solved(&self, log: &[EpisodeLog]) -> Option<usize> {
         (self.window..=log.len().min(self.deadline)).find(|&n| self.holds(&log[..n]))
     }
+
+    /// The paper's literal reading: [`holds`](Self::holds) with the mean also at most `mu`
+    /// (within `[mu - sigma, mu]`).
+    pub fn holds_strict(&self, log: &[EpisodeLog]) -> bool {
+        self.holds(log) && !self.above_benchmark(log)
+    }
+
+    /// The first episode at which [`holds_strict`](Self::holds_strict) held, by the deadline.
+    pub fn first_solved_strict(&self, log: &[EpisodeLog]) -> Option<usize> {
+        (self.window..=log.len().min(self.deadline)).find(|&n| self.holds_strict(&log[..n]))
+    }
 }
 
 /// Errors of training.
@@ -208,6 +222,8 @@ pub enum TrainError {
     },
     #[error("{path} is not a qsac checkpoint: {reason}")]
     BadCheckpoint { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Integrity(#[from] IntegrityError),
 }
 
 /// A ChaCha8 generator's position, for checkpoints.
@@ -257,10 +273,32 @@ struct CheckpointState {
     learn_rng: RngState,
     replay_len: usize,
     replay_head: usize,
+    /// CPU seconds spent in episodes so far (see [`Trainer::cpu_s`]).
+    #[serde(default)]
+    cpu_s: f64,
 }
 
-const MAGIC: &[u8; 8] = b"QSACCKPT";
-const FORMAT: u32 = 1;
+const CHECKPOINT_FILE: FileKind = FileKind {
+    what: "qsac checkpoint",
+    magic: b"QSACCKPT",
+    version: 2,
+    older: &[(1, "written by a qsac before checkpoints carried a checksum")],
+};
+
+/// CPU seconds used so far by the calling thread (`CLOCK_THREAD_CPUTIME_ID`): a run's cost
+/// that neither a paused process (`kill -STOP`) nor other load on the machine inflates.
+pub fn thread_cpu_s() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid, writable timespec; the clock id is a constant of the platform.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    if rc != 0 {
+        return 0.0;
+    }
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
 
 /// A SAC training run on an environment `E` with hybrid (or classical) [`Model`]s.
 pub struct Trainer<E: Env> {
@@ -275,6 +313,7 @@ pub struct Trainer<E: Env> {
     learn_rng: ChaCha8Rng,
     elapsed_before: f64,
     started: Instant,
+    cpu_s: f64,
     batch: Batch<f32>,
 }
 
@@ -348,6 +387,7 @@ impl<E: Env> Trainer<E> {
             solved: None,
             elapsed_before: 0.0,
             started: Instant::now(),
+            cpu_s: 0.0,
         })
     }
 
@@ -361,6 +401,12 @@ impl<E: Env> Trainer<E> {
         self.elapsed_before + self.started.elapsed().as_secs_f64()
     }
 
+    /// CPU seconds of the thread(s) that played the episodes so far, over every resume.
+    /// With a single-threaded run this is its cost, whatever else the machine does.
+    pub fn cpu_s(&self) -> f64 {
+        self.cpu_s
+    }
+
     /// The first episode at which the solved test held (if a criterion is set).
     pub fn solved_at(&self) -> Option<usize> {
         self.solved.and_then(|c| c.first_solved(&self.log))
@@ -368,6 +414,7 @@ impl<E: Env> Trainer<E> {
 
     /// Plays one episode, learning after every step once the warm-up is over.
     pub fn run_episode(&mut self) -> Result<&EpisodeLog, TrainError> {
+        let cpu0 = thread_cpu_s();
         let obs_dim = self.env.observation_space().dim();
         let space = self.env.action_space().clone();
         let act_dim = space.dim();
@@ -414,6 +461,7 @@ impl<E: Env> Trainer<E> {
             std::mem::swap(&mut obs, &mut next);
         };
         let mean = |x: f64| (n_updates > 0).then(|| x / n_updates as f64);
+        self.cpu_s += thread_cpu_s() - cpu0;
         self.log.push(EpisodeLog {
             episode: self.log.len() + 1,
             steps,
@@ -424,6 +472,69 @@ impl<E: Env> Trainer<E> {
             actor_loss: mean(aloss),
         });
         Ok(self.log.last().expect("just pushed"))
+    }
+
+    /// The numerics fingerprint of `config`: the XXH3-64 hash of a short, fixed computation
+    /// through every numeric path a run of this config uses. From a fixed seed, `batch_size`
+    /// environment steps with sampled actions (the actor at batch 1), three SAC updates on
+    /// those transitions (the training batch), then the actions, observations, rewards, losses
+    /// and every parameter of actor, critics and targets, as bits. A change to the simulator,
+    /// the tape, the environment or SAC that alters any arm's training numerics changes its
+    /// fingerprint; it takes well under a second.
+    ///
+    /// Rayon splits of a batch may change floating-point sums: compute it on the thread count
+    /// the runs use (campaign cells: one).
+    pub fn numerics_fingerprint(mut config: RunConfig, env: E) -> Result<u64, TrainError> {
+        const SEED: u64 = 0x5eed_f1e6;
+        const UPDATES: usize = 3;
+        config.train.seed = SEED;
+        let mut tr = Self::new(config, env)?;
+        let obs_dim = tr.env.observation_space().dim();
+        let act_dim = tr.env.action_space().dim();
+        let mut bits: Vec<u8> = Vec::new();
+        let put =
+            |bits: &mut Vec<u8>, xs: &[f32]| xs.iter().for_each(|x| bits.extend(x.to_le_bytes()));
+        let (mut obs, mut next) = (vec![0.0f32; obs_dim], vec![0.0f32; obs_dim]);
+        let mut episode = 0;
+        tr.env.reset_into(Some(episode_seed(SEED, 0)), &mut obs)?;
+        put(&mut bits, &obs);
+        for _ in 0..tr.config.sac.batch_size {
+            let s = Tensor::from_vec(1, obs_dim, obs.clone()).expect("1 x obs_dim");
+            let noise = standard_normal::<f32, _>(1, act_dim, &mut tr.act_rng);
+            let a = tr.sac.act(&s, Some(&noise));
+            let t = tr.env.step_into(a.data(), &mut next)?;
+            tr.replay
+                .push(&obs, a.data(), t.reward, &next, t.terminated)?;
+            put(&mut bits, a.data());
+            put(&mut bits, &next);
+            put(&mut bits, &[t.reward]);
+            if t.done() {
+                episode += 1;
+                tr.env
+                    .reset_into(Some(episode_seed(SEED, episode)), &mut next)?;
+            }
+            std::mem::swap(&mut obs, &mut next);
+        }
+        let mut losses = Vec::new();
+        for _ in 0..UPDATES {
+            tr.replay.sample_into(&mut tr.batch, &mut tr.learn_rng)?;
+            let s = tr.sac.update(&tr.batch, &mut tr.learn_rng)?;
+            losses.extend([s.critic_loss, s.actor_loss, s.alpha, s.log_pi]);
+        }
+        losses.iter().for_each(|x| bits.extend(x.to_le_bytes()));
+        let stores = [
+            tr.sac.actor.params(),
+            tr.sac.critics[0].params(),
+            tr.sac.critics[1].params(),
+            tr.sac.targets[0].params(),
+            tr.sac.targets[1].params(),
+        ];
+        for store in stores {
+            for (_, _, t) in store.iter() {
+                t.data().iter().for_each(|x| bits.extend(x.to_le_bytes()));
+            }
+        }
+        Ok(xxhash_rust::xxh3::xxh3_64(&bits))
     }
 
     /// The checkpoint as bytes (see the module docs for the format).
@@ -452,15 +563,14 @@ impl<E: Env> Trainer<E> {
             learn_rng: RngState::of(&self.learn_rng),
             replay_len,
             replay_head,
+            cpu_s: self.cpu_s,
         };
         let json = serde_json::to_vec(&state).expect("checkpoint state serialises");
-        let mut out = Vec::with_capacity(20 + json.len() + rows.len());
-        out.extend_from_slice(MAGIC);
-        out.extend_from_slice(&FORMAT.to_le_bytes());
-        out.extend_from_slice(&(json.len() as u64).to_le_bytes());
-        out.extend_from_slice(&json);
-        out.extend_from_slice(&rows);
-        out
+        let mut payload = Vec::with_capacity(8 + json.len() + rows.len());
+        payload.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        payload.extend_from_slice(&json);
+        payload.extend_from_slice(&rows);
+        CHECKPOINT_FILE.seal(&payload)
     }
 
     /// Writes the checkpoint atomically (temporary file, then rename).
@@ -494,6 +604,7 @@ impl<E: Env> Trainer<E> {
         t.solved = state.solved;
         t.elapsed_before = state.elapsed_s;
         t.started = Instant::now();
+        t.cpu_s = state.cpu_s;
         Ok(t)
     }
 }
@@ -506,26 +617,19 @@ fn parse_checkpoint<'a>(
         path: path.to_path_buf(),
         reason,
     };
-    if bytes.len() < 20 || &bytes[..8] != MAGIC {
-        return Err(bad("missing the QSACCKPT header".into()));
+    let payload = CHECKPOINT_FILE.open(path, bytes)?;
+    if payload.len() < 8 {
+        return Err(bad("no JSON length".into()));
     }
-    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-    if version != FORMAT {
-        return Err(bad(format!(
-            "format version {version}, this build reads {FORMAT}"
-        )));
-    }
-    let n = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
-    if bytes.len() < 20 + n {
-        return Err(bad(format!(
-            "truncated: {} bytes, header says {}",
-            bytes.len(),
-            20 + n
-        )));
-    }
+    let n = u64::from_le_bytes(payload[..8].try_into().expect("8 bytes"));
+    let rest = &payload[8..];
+    let n = usize::try_from(n)
+        .ok()
+        .filter(|&n| n <= rest.len())
+        .ok_or_else(|| bad(format!("JSON length {n} exceeds the file")))?;
     let state: CheckpointState =
-        serde_json::from_slice(&bytes[20..20 + n]).map_err(|e| bad(e.to_string()))?;
-    Ok((state, &bytes[20 + n..]))
+        serde_json::from_slice(&rest[..n]).map_err(|e| bad(e.to_string()))?;
+    Ok((state, &rest[n..]))
 }
 
 /// The run config stored in a checkpoint, and the actor's parameters (for evaluation).

@@ -1,0 +1,250 @@
+//! `qsac campaign`: the paper's protocol as resumable cells (see `experiments::campaign`):
+//! `status`, `run`, `cell`, `cells`, `slurm` and `report` on a campaign file.
+
+use std::path::{Path, PathBuf};
+use std::time::SystemTime;
+
+use anyhow::{Context, bail};
+use clap::{Args, Subcommand};
+
+use crate::experiments::campaign::cell::CampaignDirs;
+use crate::experiments::campaign::runner::{
+    RunOptions, fingerprints, format_status, run_campaign, run_one_cell, status,
+};
+use crate::experiments::campaign::{Campaign, CellRun};
+
+/// Where a campaign's files go (both relative to the working directory).
+#[derive(Args, Debug, Clone)]
+pub struct Roots {
+    /// Root of the committed cell directories and reports.
+    #[arg(long, default_value = "results/campaigns")]
+    pub results: PathBuf,
+    /// Root of the checkpoints, locks and Slurm scripts (not committed).
+    #[arg(long, default_value = "runs/campaigns")]
+    pub runs: PathBuf,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum CampaignCommand {
+    /// A table per arm: cells done / running / paused / stale / corrupt / to do, and the CPU
+    /// time still needed, projected from the measured cost of finished cells.
+    Status {
+        file: PathBuf,
+        /// Cores the projection divides by (default: this machine's).
+        #[arg(long)]
+        jobs: Option<usize>,
+        #[command(flatten)]
+        roots: Roots,
+    },
+    /// Run the cells that are not done, N at a time, each single-threaded, resuming
+    /// checkpointed ones; at --until every running cell checkpoints and the runner exits.
+    /// Safe to start twice: a cell another runner holds is skipped.
+    Run {
+        file: PathBuf,
+        /// Cells at a time (default: one per core).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Local time HH:MM (the next one from now) at which to checkpoint and stop.
+        #[arg(long, value_name = "HH:MM")]
+        until: Option<String>,
+        /// Only these arms (comma-separated names).
+        #[arg(long, value_delimiter = ',')]
+        arms: Vec<String>,
+        /// Train again the cells finished under other numerics or another config (the old
+        /// cell directory is kept beside the new one).
+        #[arg(long)]
+        rerun_stale: bool,
+        #[command(flatten)]
+        roots: Roots,
+    },
+    /// Run exactly cell K (what a cluster task runs); a finished cell is skipped.
+    Cell {
+        file: PathBuf,
+        #[arg(long)]
+        index: usize,
+        /// Local time HH:MM at which to checkpoint and stop.
+        #[arg(long, value_name = "HH:MM")]
+        until: Option<String>,
+        #[command(flatten)]
+        roots: Roots,
+    },
+    /// Print one `qsac campaign cell` command per cell, for GNU parallel, HTCondor or
+    /// Kubernetes indexed jobs.
+    Cells {
+        file: PathBuf,
+        /// Only the cells that are not done.
+        #[arg(long)]
+        todo: bool,
+        #[command(flatten)]
+        roots: Roots,
+    },
+}
+
+fn load(file: &Path) -> anyhow::Result<Campaign> {
+    Ok(Campaign::load(file)?)
+}
+
+/// The next local `HH:MM` from now, as a deadline.
+pub fn parse_until(text: &str) -> anyhow::Result<SystemTime> {
+    use chrono::{Local, NaiveTime, TimeDelta};
+    let t = NaiveTime::parse_from_str(text, "%H:%M")
+        .with_context(|| format!("--until {text:?}: expected local time as HH:MM"))?;
+    let now = Local::now();
+    let mut when = now
+        .date_naive()
+        .and_time(t)
+        .and_local_timezone(Local)
+        .earliest()
+        .context("--until: that time does not exist today in the local time zone")?;
+    if when <= now {
+        when += TimeDelta::days(1);
+    }
+    Ok(when.into())
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
+    match cmd {
+        CampaignCommand::Status { file, jobs, roots } => {
+            let c = load(&file)?;
+            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+            let prints = fingerprints(&c)?;
+            let (rows, states) = status(&c, &dirs, &prints);
+            print!("{}", format_status(&c, &rows, jobs.unwrap_or_else(cores)));
+            for (cell, s) in &states {
+                use crate::experiments::campaign::CellState;
+                let what = match s {
+                    CellState::Stale(_, why) => format!("stale: {why}"),
+                    CellState::Corrupt(why) => format!("corrupt: {why}"),
+                    _ => continue,
+                };
+                println!(
+                    "  cell {} ({} seed {}): {what}",
+                    cell.index, c.arms[cell.arm].name, cell.seed
+                );
+            }
+            Ok(())
+        }
+        CampaignCommand::Run {
+            file,
+            jobs,
+            until,
+            arms,
+            rerun_stale,
+            roots,
+        } => {
+            let c = load(&file)?;
+            let deadline = until.as_deref().map(parse_until).transpose()?;
+            let arms = arms
+                .iter()
+                .map(|a| {
+                    c.arm_index(a)
+                        .with_context(|| format!("--arms: {} has no arm {a:?}", file.display()))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let jobs = jobs.unwrap_or_else(cores);
+            if jobs == 0 {
+                bail!("--jobs must be at least 1");
+            }
+            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+            let report = run_campaign(
+                &c,
+                &dirs,
+                &RunOptions {
+                    jobs,
+                    deadline,
+                    arms,
+                    rerun_stale,
+                },
+            )?;
+            eprintln!(
+                "campaign {}: {} cells finished, {} paused, {} skipped, {} failed",
+                c.name,
+                report.finished.len(),
+                report.paused.len(),
+                report.skipped.len(),
+                report.failed.len()
+            );
+            if !report.failed.is_empty() {
+                bail!(
+                    "{} cells failed: {}",
+                    report.failed.len(),
+                    report
+                        .failed
+                        .iter()
+                        .map(|(k, e)| format!("cell {k}: {e}"))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                );
+            }
+            Ok(())
+        }
+        CampaignCommand::Cell {
+            file,
+            index,
+            until,
+            roots,
+        } => {
+            let c = load(&file)?;
+            let n = c.cells().len();
+            let cell = c.cell(index).with_context(|| {
+                format!(
+                    "--index {index}: {} has {n} cells (0..{})",
+                    file.display(),
+                    n.max(1) - 1
+                )
+            })?;
+            let deadline = until.as_deref().map(parse_until).transpose()?;
+            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+            let name = format!(
+                "cell {index} ({} seed {})",
+                c.arms[cell.arm].name, cell.seed
+            );
+            match run_one_cell(&c, &dirs, cell, deadline)? {
+                CellRun::Finished(s) => eprintln!(
+                    "{name}: finished, {} episodes in {:.0} CPU s",
+                    s.episodes, s.cpu_s
+                ),
+                CellRun::Paused(e) => eprintln!("{name}: paused at episode {e}"),
+                CellRun::AlreadyDone => eprintln!("{name}: already done"),
+                CellRun::Locked => eprintln!("{name}: another process runs it, skipped"),
+                CellRun::Stale(why) => bail!(
+                    "{name}: finished under {why}; `qsac campaign run --rerun-stale` replaces it"
+                ),
+            }
+            Ok(())
+        }
+        CampaignCommand::Cells { file, todo, roots } => {
+            let c = load(&file)?;
+            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+            let prints = if todo { fingerprints(&c)? } else { Vec::new() };
+            let exe = std::env::current_exe()
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|_| "qsac".into());
+            for cell in c.cells() {
+                if todo
+                    && crate::experiments::campaign::cell::cell_state(
+                        &c,
+                        &dirs,
+                        cell,
+                        &prints[cell.arm],
+                    )
+                    .is_done()
+                {
+                    continue;
+                }
+                println!(
+                    "{exe} campaign cell {} --index {} --results {} --runs {}",
+                    file.display(),
+                    cell.index,
+                    roots.results.display(),
+                    roots.runs.display()
+                );
+            }
+            Ok(())
+        }
+    }
+}

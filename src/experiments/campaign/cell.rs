@@ -1,0 +1,614 @@
+//! One campaign cell (an arm and a seed): training it resumably under a lock, and its two
+//! directories.
+//!
+//! - The work directory `runs/campaigns/<campaign>/<arm>/seed<k>/` (not committed): the
+//!   checkpoint with the replay memory, the running log, `progress.json`, `started.json` (the
+//!   fingerprint the run started under) and `lock`, an advisory lock held while a process
+//!   trains the cell (released by the kernel when the process dies, so no lock goes stale).
+//! - The cell directory `results/campaigns/<campaign>/<arm>/seed<k>/` (committed, small):
+//!   `summary.json`, `episodes.csv`, `policy.qsacp` (the final actor, sealed),
+//!   `eval_returns.json` and `checksums.txt` over the four. It is written as a temporary
+//!   directory and renamed into place, so it is either complete or absent; [`read_cell`]
+//!   verifies every checksum.
+
+use std::fs::{File, OpenOptions, TryLockError};
+use std::io::Write;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::time::SystemTime;
+
+use qsac_autodiff::ParamStore;
+use serde::{Deserialize, Serialize};
+
+use crate::experiments::campaign::spec::{Campaign, Cell, EVAL_SEED, Overrides};
+use crate::experiments::compare::EvalReturns;
+use crate::experiments::reference::{BenchmarkReference, benchmark_reference};
+use crate::experiments::run::{
+    ArmTrainer, CHECKPOINT, RunError, Trained, evaluate_checkpoint, train_to_dir,
+};
+use crate::experiments::stats::mean_std;
+use crate::integrity::{FileKind, IntegrityError, xxh3_hex};
+use crate::rl::train::{EpisodeLog, RunConfig, read_checkpoint_policy, write_atomic};
+
+pub const SUMMARY: &str = "summary.json";
+pub const EPISODES: &str = "episodes.csv";
+pub const POLICY: &str = "policy.qsacp";
+pub const EVAL: &str = "eval_returns.json";
+pub const CHECKSUMS: &str = "checksums.txt";
+const CELL_FILES: [&str; 4] = [SUMMARY, EPISODES, POLICY, EVAL];
+const PROGRESS: &str = "progress.json";
+const STARTED: &str = "started.json";
+const LOCK: &str = "lock";
+
+/// Format version of a cell directory's `summary.json`.
+pub const CELL_FORMAT: u32 = 1;
+
+/// The sealed final policy of a cell: its config and the actor's parameters.
+pub const POLICY_FILE: FileKind = FileKind {
+    what: "qsac policy",
+    magic: b"QSACPOLI",
+    version: 1,
+    older: &[],
+};
+
+/// Errors of a cell.
+#[derive(Debug, thiserror::Error)]
+pub enum CellError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {reason}")]
+    Damaged { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Integrity(#[from] IntegrityError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(
+        "{path} was written for another config than this cell's; move the work directory \
+         away to start the cell again"
+    )]
+    CheckpointMismatch { path: PathBuf },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CellError + '_ {
+    move |source| CellError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Where a campaign's cells live.
+#[derive(Clone, Debug)]
+pub struct CampaignDirs {
+    /// `results/campaigns/<campaign>`: the committed cells and the report.
+    pub results: PathBuf,
+    /// `runs/campaigns/<campaign>`: checkpoints, locks, Slurm scripts.
+    pub work: PathBuf,
+}
+
+impl CampaignDirs {
+    /// `results_root/<name>` and `work_root/<name>`.
+    pub fn new(campaign: &Campaign, results_root: &Path, work_root: &Path) -> Self {
+        Self {
+            results: results_root.join(&campaign.name),
+            work: work_root.join(&campaign.name),
+        }
+    }
+
+    pub fn cell(&self, campaign: &Campaign, cell: Cell) -> PathBuf {
+        self.results
+            .join(&campaign.arms[cell.arm].name)
+            .join(format!("seed{}", cell.seed))
+    }
+
+    pub fn work_cell(&self, campaign: &Campaign, cell: Cell) -> PathBuf {
+        self.work
+            .join(&campaign.arms[cell.arm].name)
+            .join(format!("seed{}", cell.seed))
+    }
+}
+
+/// The final policy's evaluation, as `summary.json` gives it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    pub episodes: usize,
+    pub seed: u64,
+    pub mean: f64,
+    pub std: f64,
+    pub failed: usize,
+}
+
+/// A finished cell's `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CellSummary {
+    pub format: u32,
+    pub campaign: String,
+    pub arm: String,
+    pub index: usize,
+    pub seed: u64,
+    pub config_file: PathBuf,
+    pub overrides: Overrides,
+    pub config: RunConfig,
+    pub episodes: usize,
+    pub env_steps: u64,
+    pub num_params: usize,
+    /// First episode at which the paper's test held (mean >= mu - sigma, <= 1% failed).
+    pub solved_at: Option<usize>,
+    /// The same with the paper's literal reading, mean within `[mu - sigma, mu]`.
+    pub solved_at_strict: Option<usize>,
+    pub last1000_mean_return: f64,
+    pub last1000_std_return: f64,
+    pub last1000_failed: usize,
+    pub failed_total: usize,
+    pub mean_return_all: f64,
+    pub eval: EvalSummary,
+    pub reference: BenchmarkReference,
+    pub wall_s: f64,
+    pub cpu_s: f64,
+    pub threads: usize,
+    pub cpu_model: String,
+    pub commit: String,
+    pub qsac_version: String,
+    pub fingerprint: String,
+    /// Seconds since the Unix epoch when the cell was written.
+    pub finished_unix_s: u64,
+}
+
+/// A finished cell read back: its summary and the per-episode and evaluation returns.
+#[derive(Clone, Debug)]
+pub struct CellRecord {
+    pub summary: CellSummary,
+    pub returns: Vec<f64>,
+    pub eval_returns: Vec<f64>,
+}
+
+/// Reads a cell directory and checks every file against `checksums.txt`.
+pub fn read_cell(dir: &Path) -> Result<CellRecord, CellError> {
+    let damaged = |file: &str, reason: String| CellError::Damaged {
+        path: dir.join(file),
+        reason,
+    };
+    let sums_path = dir.join(CHECKSUMS);
+    let sums = std::fs::read_to_string(&sums_path).map_err(io(&sums_path))?;
+    let mut listed = Vec::new();
+    for line in sums.lines() {
+        let (hash, name) = line
+            .split_once("  ")
+            .ok_or_else(|| damaged(CHECKSUMS, format!("malformed line {line:?}")))?;
+        listed.push((hash.to_string(), name.to_string()));
+    }
+    let mut bytes = std::collections::BTreeMap::new();
+    for file in CELL_FILES {
+        let Some((hash, _)) = listed.iter().find(|(_, n)| n == file) else {
+            return Err(damaged(CHECKSUMS, format!("does not list {file}")));
+        };
+        let path = dir.join(file);
+        let b = std::fs::read(&path).map_err(io(&path))?;
+        let got = xxh3_hex(&b);
+        if &got != hash {
+            return Err(damaged(
+                file,
+                format!("content hashes to {got}, checksums.txt says {hash} (damaged or edited)"),
+            ));
+        }
+        bytes.insert(file, b);
+    }
+    let summary: CellSummary =
+        serde_json::from_slice(&bytes[SUMMARY]).map_err(|e| damaged(SUMMARY, e.to_string()))?;
+    if summary.format != CELL_FORMAT {
+        return Err(damaged(
+            SUMMARY,
+            format!(
+                "cell format {}, this build reads {CELL_FORMAT}",
+                summary.format
+            ),
+        ));
+    }
+    POLICY_FILE.open(&dir.join(POLICY), &bytes[POLICY])?;
+    let eval: EvalReturns =
+        serde_json::from_slice(&bytes[EVAL]).map_err(|e| damaged(EVAL, e.to_string()))?;
+    let text =
+        std::str::from_utf8(&bytes[EPISODES]).map_err(|e| damaged(EPISODES, e.to_string()))?;
+    let mut returns = Vec::with_capacity(summary.episodes);
+    for (i, line) in text.lines().skip(1).enumerate() {
+        let ret = line
+            .split(',')
+            .nth(2)
+            .and_then(|r| r.parse::<f64>().ok())
+            .ok_or_else(|| damaged(EPISODES, format!("row {} is malformed: {line:?}", i + 1)))?;
+        returns.push(ret);
+    }
+    if returns.len() != summary.episodes || eval.returns.len() != summary.eval.episodes {
+        return Err(damaged(
+            SUMMARY,
+            format!(
+                "{} episodes and {} evaluation returns on disk, the summary says {} and {}",
+                returns.len(),
+                eval.returns.len(),
+                summary.episodes,
+                summary.eval.episodes
+            ),
+        ));
+    }
+    Ok(CellRecord {
+        summary,
+        returns,
+        eval_returns: eval.returns,
+    })
+}
+
+/// The final policy of a cell: its config and actor parameters.
+pub fn read_policy(path: &Path) -> Result<(RunConfig, ParamStore<f32>), CellError> {
+    let bytes = std::fs::read(path).map_err(io(path))?;
+    let payload = POLICY_FILE.open(path, &bytes)?;
+    let p: PolicyPayload = serde_json::from_slice(payload).map_err(|e| CellError::Damaged {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    Ok((p.config, p.actor))
+}
+
+#[derive(Serialize, Deserialize)]
+struct PolicyPayload {
+    config: RunConfig,
+    actor: ParamStore<f32>,
+}
+
+/// A running or paused cell's progress (`progress.json` in its work directory).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    pub episodes: usize,
+    pub env_steps: u64,
+    pub cpu_s: f64,
+    pub wall_s: f64,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Started {
+    fingerprint: String,
+}
+
+/// Where a cell stands.
+#[derive(Clone, Debug)]
+pub enum CellState {
+    /// Finished under the current numerics and config.
+    Done(Box<CellRecord>),
+    /// Finished, but under other numerics or another config: not counted.
+    Stale(Box<CellRecord>, String),
+    /// The cell directory exists but does not verify.
+    Corrupt(String),
+    /// A process holds its lock.
+    Running(Option<Progress>),
+    /// Started and checkpointed, nobody running it.
+    Paused(Progress),
+    ToDo,
+}
+
+impl CellState {
+    pub fn is_done(&self) -> bool {
+        matches!(self, CellState::Done(_))
+    }
+}
+
+/// Why a finished cell does not count under `fingerprint` and `config`, if it does not.
+pub fn staleness(summary: &CellSummary, fingerprint: &str, config: &RunConfig) -> Option<String> {
+    if summary.fingerprint != fingerprint {
+        return Some(format!(
+            "numerics fingerprint {} (current {fingerprint})",
+            summary.fingerprint
+        ));
+    }
+    if &summary.config != config {
+        return Some("its config differs from the campaign's".into());
+    }
+    None
+}
+
+fn lock_held(work: &Path) -> bool {
+    let Ok(f) = File::open(work.join(LOCK)) else {
+        return false;
+    };
+    matches!(f.try_lock_shared(), Err(TryLockError::WouldBlock))
+}
+
+fn read_progress(work: &Path) -> Option<Progress> {
+    let text = std::fs::read(work.join(PROGRESS)).ok()?;
+    serde_json::from_slice(&text).ok()
+}
+
+/// The state of `cell` (reads its directories; takes no lock).
+pub fn cell_state(
+    campaign: &Campaign,
+    dirs: &CampaignDirs,
+    cell: Cell,
+    fingerprint: &str,
+) -> CellState {
+    let dir = dirs.cell(campaign, cell);
+    let work = dirs.work_cell(campaign, cell);
+    if dir.exists() {
+        return match read_cell(&dir) {
+            Ok(rec) => match staleness(&rec.summary, fingerprint, &campaign.cell_config(cell)) {
+                None => CellState::Done(Box::new(rec)),
+                Some(why) => CellState::Stale(Box::new(rec), why),
+            },
+            Err(e) => CellState::Corrupt(e.to_string()),
+        };
+    }
+    if lock_held(&work) {
+        return CellState::Running(read_progress(&work));
+    }
+    match read_progress(&work) {
+        Some(p) if work.join(CHECKPOINT).exists() => CellState::Paused(p),
+        _ => CellState::ToDo,
+    }
+}
+
+/// What one call of [`run_cell`] did.
+#[derive(Clone, Debug)]
+pub enum CellRun {
+    Finished(Box<CellSummary>),
+    /// Stopped at the deadline after this many episodes, checkpointed.
+    Paused(usize),
+    AlreadyDone,
+    /// Another process holds the cell's lock.
+    Locked,
+    /// Finished under other numerics; left alone (`rerun_stale` replaces it).
+    Stale(String),
+}
+
+/// The machine facts a cell records.
+#[derive(Clone, Debug)]
+pub struct Provenance {
+    pub commit: String,
+    pub cpu_model: String,
+}
+
+impl Provenance {
+    /// The git commit of the working directory (`git describe --always --dirty`) and the
+    /// CPU's model name (`/proc/cpuinfo`); "unknown" where they cannot be read.
+    pub fn detect() -> Self {
+        let commit = std::process::Command::new("git")
+            .args(["describe", "--always", "--dirty", "--abbrev=12"])
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .and_then(|o| String::from_utf8(o.stdout).ok())
+            .map(|s| s.trim().to_string())
+            .unwrap_or_else(|| "unknown".into());
+        let cpu_model = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|t| {
+                t.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split_once(':'))
+                    .map(|(_, m)| m.trim().to_string())
+            })
+            .unwrap_or_else(|| "unknown".into());
+        Self { commit, cpu_model }
+    }
+}
+
+/// How [`run_cell`] runs.
+pub struct CellOptions<'a> {
+    pub fingerprint: &'a str,
+    pub deadline: Option<SystemTime>,
+    pub rerun_stale: bool,
+    pub provenance: &'a Provenance,
+    /// Threads of the pool the cell runs on (recorded; the caller installs the pool).
+    pub threads: usize,
+}
+
+/// Trains `cell` to its end (or to the deadline) on the current rayon pool and writes its
+/// cell directory. A finished cell is skipped; a checkpointed one resumes bit-identically;
+/// one whose lock another process holds is skipped. `on_episode` sees every episode.
+pub fn run_cell(
+    campaign: &Campaign,
+    dirs: &CampaignDirs,
+    cell: Cell,
+    opts: &CellOptions,
+    on_episode: &mut dyn FnMut(&ArmTrainer),
+) -> Result<CellRun, CellError> {
+    let work = dirs.work_cell(campaign, cell);
+    std::fs::create_dir_all(&work).map_err(io(&work))?;
+    let lock_path = work.join(LOCK);
+    let mut lock = OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&lock_path)
+        .map_err(io(&lock_path))?;
+    match lock.try_lock() {
+        Ok(()) => {}
+        Err(TryLockError::WouldBlock) => return Ok(CellRun::Locked),
+        Err(TryLockError::Error(e)) => return Err(io(&lock_path)(e)),
+    }
+    lock.set_len(0).map_err(io(&lock_path))?;
+    writeln!(lock, "pid {}", std::process::id()).map_err(io(&lock_path))?;
+
+    let config = campaign.cell_config(cell);
+    let dir = dirs.cell(campaign, cell);
+    if dir.exists() {
+        match read_cell(&dir) {
+            Ok(rec) => match staleness(&rec.summary, opts.fingerprint, &config) {
+                None => return Ok(CellRun::AlreadyDone),
+                Some(why) if !opts.rerun_stale => return Ok(CellRun::Stale(why)),
+                Some(_) => {}
+            },
+            // A damaged cell is trained again; the damaged files are kept beside it.
+            Err(_) => {}
+        }
+    }
+    let ckpt = work.join(CHECKPOINT);
+    let started = work.join(STARTED);
+    let mut resume = ckpt.exists();
+    if resume {
+        let (saved, _, _) = read_checkpoint_policy(&ckpt).map_err(RunError::from)?;
+        if saved != config {
+            return Err(CellError::CheckpointMismatch { path: ckpt });
+        }
+        let same_numerics = std::fs::read(&started)
+            .ok()
+            .and_then(|b| serde_json::from_slice::<Started>(&b).ok())
+            .is_some_and(|s| s.fingerprint == opts.fingerprint);
+        if !same_numerics {
+            // Begun under other numerics: a continuation would mix two codes. Start again,
+            // keeping the old checkpoint beside it.
+            let aside = work.join(format!("{CHECKPOINT}.other-numerics"));
+            std::fs::rename(&ckpt, &aside).map_err(io(&ckpt))?;
+            resume = false;
+        }
+    }
+    if !resume {
+        let s = serde_json::to_vec(&Started {
+            fingerprint: opts.fingerprint.to_string(),
+        })
+        .expect("serialisable");
+        write_atomic(&started, &s).map_err(RunError::from)?;
+    }
+    let reference =
+        benchmark_reference(&config.env, campaign.reference_episodes).map_err(RunError::from)?;
+    let progress_path = work.join(PROGRESS);
+    let write_progress = |tr: &ArmTrainer| {
+        let p = Progress {
+            episodes: tr.episodes_done(),
+            env_steps: tr.total_steps,
+            cpu_s: tr.cpu_s(),
+            wall_s: tr.elapsed_s(),
+        };
+        // Progress is advisory (status only): a failed write is not worth stopping a run.
+        let _ = write_atomic(
+            &progress_path,
+            &serde_json::to_vec(&p).expect("serialisable"),
+        );
+    };
+    let trained = train_to_dir(
+        config.clone(),
+        &work,
+        resume,
+        campaign.episodes,
+        Some(&reference),
+        &mut |tr| {
+            on_episode(tr);
+            let past = opts.deadline.is_some_and(|d| SystemTime::now() >= d);
+            if past || tr.episodes_done() % 25 == 0 {
+                write_progress(tr);
+            }
+            if past {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        },
+    )?;
+    let outcome = match trained {
+        Trained::Paused { episodes } => return Ok(CellRun::Paused(episodes)),
+        Trained::Finished(o) => o,
+    };
+    let (_, actor, log) = read_checkpoint_policy(&ckpt).map_err(RunError::from)?;
+    let eval = evaluate_checkpoint(&ckpt, campaign.eval_episodes, EVAL_SEED)?;
+    let eval_returns: Vec<f64> = eval.episodes.iter().map(|e| e.ret).collect();
+    let criterion = reference.criterion();
+    let n = log.len();
+    let tail = &log[n.saturating_sub(1000)..];
+    let all_returns: Vec<f64> = log.iter().map(|e| e.ret).collect();
+    let (mean_tail, std_tail) = mean_std(&all_returns[n.saturating_sub(1000)..]);
+    let (eval_mean, eval_std) = mean_std(&eval_returns);
+    let summary = CellSummary {
+        format: CELL_FORMAT,
+        campaign: campaign.name.clone(),
+        arm: campaign.arms[cell.arm].name.clone(),
+        index: cell.index,
+        seed: cell.seed,
+        config_file: campaign.arms[cell.arm].config_file.clone(),
+        overrides: campaign.arms[cell.arm].overrides.clone(),
+        config: config.clone(),
+        episodes: n,
+        env_steps: outcome.env_steps,
+        num_params: outcome.num_params,
+        solved_at: criterion.first_solved(&log),
+        solved_at_strict: criterion.first_solved_strict(&log),
+        last1000_mean_return: mean_tail,
+        last1000_std_return: std_tail,
+        last1000_failed: tail.iter().filter(|e| !e.reached).count(),
+        failed_total: log.iter().filter(|e| !e.reached).count(),
+        mean_return_all: mean_std(&all_returns).0,
+        eval: EvalSummary {
+            episodes: eval_returns.len(),
+            seed: EVAL_SEED,
+            mean: eval_mean,
+            std: eval_std,
+            failed: eval.failed,
+        },
+        reference: reference.clone(),
+        wall_s: outcome.wall_s,
+        cpu_s: outcome.cpu_s,
+        threads: opts.threads,
+        cpu_model: opts.provenance.cpu_model.clone(),
+        commit: opts.provenance.commit.clone(),
+        qsac_version: env!("CARGO_PKG_VERSION").into(),
+        fingerprint: opts.fingerprint.to_string(),
+        finished_unix_s: SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
+    };
+    let policy = serde_json::to_vec(&PolicyPayload { config, actor }).expect("serialisable");
+    let eval_file = EvalReturns {
+        config: summary.arm.clone(),
+        episodes_per_run: eval_returns.len(),
+        seed: EVAL_SEED,
+        returns: eval_returns,
+    };
+    let files: [(&str, Vec<u8>); 4] = [
+        (
+            SUMMARY,
+            serde_json::to_vec_pretty(&summary).expect("serialisable"),
+        ),
+        (EPISODES, episodes_csv(&log).into_bytes()),
+        (POLICY, POLICY_FILE.seal(&policy)),
+        (EVAL, serde_json::to_vec(&eval_file).expect("serialisable")),
+    ];
+    write_cell_dir(&dir, &files)?;
+    Ok(CellRun::Finished(Box::new(summary)))
+}
+
+/// `episode,steps,return,reached`, one row per episode.
+pub fn episodes_csv(log: &[EpisodeLog]) -> String {
+    let mut s = String::from("episode,steps,return,reached\n");
+    for e in log {
+        s += &format!("{},{},{},{}\n", e.episode, e.steps, e.ret, e.reached as u8);
+    }
+    s
+}
+
+/// Writes the files and their `checksums.txt` into a temporary sibling of `dir`, then renames
+/// it into place; a previous `dir` (stale or damaged) is moved aside first, not deleted.
+fn write_cell_dir(dir: &Path, files: &[(&str, Vec<u8>)]) -> Result<(), CellError> {
+    let parent = dir.parent().expect("a cell directory has a parent");
+    std::fs::create_dir_all(parent).map_err(io(parent))?;
+    let name = dir
+        .file_name()
+        .expect("seed<k>")
+        .to_string_lossy()
+        .into_owned();
+    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+    }
+    std::fs::create_dir(&tmp).map_err(io(&tmp))?;
+    let mut sums = String::new();
+    for (file, bytes) in files {
+        write_atomic(&tmp.join(file), bytes).map_err(RunError::from)?;
+        sums += &format!("{}  {file}\n", xxh3_hex(bytes));
+    }
+    write_atomic(&tmp.join(CHECKSUMS), sums.as_bytes()).map_err(RunError::from)?;
+    if dir.exists() {
+        let stamp = SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let aside = parent.join(format!(".{name}.replaced-{stamp}"));
+        std::fs::rename(dir, &aside).map_err(io(dir))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(io(dir))
+}

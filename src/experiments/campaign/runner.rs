@@ -1,0 +1,359 @@
+//! Running a campaign's cells on this machine (`qsac campaign run`): N cells at a time, each
+//! on a one-thread pool of its own, until every cell is done or the deadline; and where the
+//! campaign stands (`qsac campaign status`), with the remaining time projected from the
+//! measured CPU cost of finished cells.
+
+use std::io::IsTerminal;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::SystemTime;
+
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+
+use crate::experiments::campaign::cell::{
+    CampaignDirs, CellError, CellOptions, CellRun, CellState, Provenance, cell_state, run_cell,
+};
+use crate::experiments::campaign::spec::{Campaign, Cell};
+use crate::experiments::run::ArmTrainer;
+use crate::experiments::stats::median;
+use crate::rl::env::ArmEnv;
+use crate::rl::train::TrainError;
+
+/// A one-thread pool: cells train single-threaded, so a cell's numbers do not depend on how
+/// many run beside it.
+pub fn single_thread_pool() -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("a one-thread pool")
+}
+
+/// Every arm's numerics fingerprint (`xxh3:<16 hex digits>`), computed on one thread as the
+/// cells train.
+pub fn fingerprints(campaign: &Campaign) -> Result<Vec<String>, TrainError> {
+    let pool = single_thread_pool();
+    pool.install(|| {
+        campaign
+            .arms
+            .iter()
+            .map(|arm| {
+                let env = ArmEnv::new(arm.config.env.clone(), 0)?;
+                let h = ArmTrainer::numerics_fingerprint(arm.config.clone(), env)?;
+                Ok(format!("xxh3:{h:016x}"))
+            })
+            .collect()
+    })
+}
+
+/// How `run_campaign` runs.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    pub jobs: usize,
+    pub deadline: Option<SystemTime>,
+    /// Only these arms (indices); all when empty.
+    pub arms: Vec<usize>,
+    pub rerun_stale: bool,
+}
+
+/// What a `run_campaign` call did, cell by cell.
+#[derive(Debug, Default)]
+pub struct RunReport {
+    pub finished: Vec<usize>,
+    pub paused: Vec<usize>,
+    pub skipped: Vec<usize>,
+    pub failed: Vec<(usize, String)>,
+}
+
+fn label(campaign: &Campaign, cell: Cell) -> String {
+    format!(
+        "cell {} ({} seed {})",
+        cell.index, campaign.arms[cell.arm].name, cell.seed
+    )
+}
+
+/// Runs the campaign's unfinished cells, `jobs` at a time, in the seed-major order. A cell
+/// another process runs is skipped; a paused one resumes; at the deadline every running cell
+/// checkpoints and no new one starts.
+pub fn run_campaign(
+    campaign: &Campaign,
+    dirs: &CampaignDirs,
+    opts: &RunOptions,
+) -> Result<RunReport, TrainError> {
+    let prints = fingerprints(campaign)?;
+    let provenance = Provenance::detect();
+    let todo: Vec<Cell> = campaign
+        .cells()
+        .into_iter()
+        .filter(|c| opts.arms.is_empty() || opts.arms.contains(&c.arm))
+        .filter(|c| !cell_state(campaign, dirs, *c, &prints[c.arm]).is_done())
+        .collect();
+    let tty = std::io::stderr().is_terminal();
+    let multi = MultiProgress::new();
+    let say = |line: String| {
+        if tty {
+            multi.suspend(|| eprintln!("{line}"));
+        } else {
+            eprintln!("{line}");
+        }
+    };
+    say(format!(
+        "campaign {}: {} cells to run, {} at a time{}",
+        campaign.name,
+        todo.len(),
+        opts.jobs.min(todo.len()).max(1),
+        match opts.deadline {
+            Some(d) => format!(
+                ", until {}",
+                chrono::DateTime::<chrono::Local>::from(d).format("%Y-%m-%d %H:%M")
+            ),
+            None => String::new(),
+        }
+    ));
+    let next = AtomicUsize::new(0);
+    let report = Mutex::new(RunReport::default());
+    let style = ProgressStyle::with_template("{prefix:28} [{bar:25}] {pos}/{len} {msg}")
+        .expect("a valid template")
+        .progress_chars("=> ");
+    std::thread::scope(|scope| {
+        for _ in 0..opts.jobs.min(todo.len()).max(1) {
+            scope.spawn(|| {
+                let pool = single_thread_pool();
+                loop {
+                    if opts.deadline.is_some_and(|d| SystemTime::now() >= d) {
+                        break;
+                    }
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&cell) = todo.get(k) else { break };
+                    let name = label(campaign, cell);
+                    let bar = if tty {
+                        multi.add(ProgressBar::new(campaign.episodes as u64))
+                    } else {
+                        ProgressBar::hidden()
+                    };
+                    bar.set_style(style.clone());
+                    bar.set_prefix(name.clone());
+                    let cell_opts = CellOptions {
+                        fingerprint: &prints[cell.arm],
+                        deadline: opts.deadline,
+                        rerun_stale: opts.rerun_stale,
+                        provenance: &provenance,
+                        threads: 1,
+                    };
+                    let result = pool.install(|| {
+                        run_cell(campaign, dirs, cell, &cell_opts, &mut |tr| {
+                            bar.set_position(tr.episodes_done() as u64);
+                            let last = &tr.log[tr.log.len().saturating_sub(20)..];
+                            let mean =
+                                last.iter().map(|e| e.ret).sum::<f64>() / last.len().max(1) as f64;
+                            bar.set_message(format!("return(20) {mean:8.2}"));
+                        })
+                    });
+                    bar.finish_and_clear();
+                    multi.remove(&bar);
+                    let mut r = report.lock().unwrap_or_else(|p| p.into_inner());
+                    match result {
+                        Ok(CellRun::Finished(s)) => {
+                            say(format!(
+                                "{name}: finished, {} episodes in {:.0} CPU s, solved: {}",
+                                s.episodes,
+                                s.cpu_s,
+                                s.solved_at
+                                    .map_or("no".to_string(), |e| format!("at episode {e}"))
+                            ));
+                            r.finished.push(cell.index);
+                        }
+                        Ok(CellRun::Paused(e)) => {
+                            say(format!("{name}: paused at episode {e} (checkpointed)"));
+                            r.paused.push(cell.index);
+                        }
+                        Ok(CellRun::AlreadyDone) => r.skipped.push(cell.index),
+                        Ok(CellRun::Locked) => {
+                            say(format!("{name}: another process runs it, skipped"));
+                            r.skipped.push(cell.index);
+                        }
+                        Ok(CellRun::Stale(why)) => {
+                            say(format!(
+                                "{name}: finished under {why}; kept (--rerun-stale replaces it)"
+                            ));
+                            r.skipped.push(cell.index);
+                        }
+                        Err(e) => {
+                            say(format!("{name}: failed: {e}"));
+                            r.failed.push((cell.index, e.to_string()));
+                        }
+                    }
+                }
+            });
+        }
+    });
+    Ok(report.into_inner().unwrap_or_else(|p| p.into_inner()))
+}
+
+/// Runs exactly one cell (what a cluster task runs), on one thread.
+pub fn run_one_cell(
+    campaign: &Campaign,
+    dirs: &CampaignDirs,
+    cell: Cell,
+    deadline: Option<SystemTime>,
+) -> Result<CellRun, CellError> {
+    let prints = fingerprints(campaign).map_err(crate::experiments::run::RunError::from)?;
+    let provenance = Provenance::detect();
+    let opts = CellOptions {
+        fingerprint: &prints[cell.arm],
+        deadline,
+        rerun_stale: false,
+        provenance: &provenance,
+        threads: 1,
+    };
+    single_thread_pool().install(|| run_cell(campaign, dirs, cell, &opts, &mut |_| {}))
+}
+
+/// One arm's row of the status table.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ArmStatus {
+    pub arm: String,
+    pub cells: usize,
+    pub done: usize,
+    pub running: usize,
+    pub paused: usize,
+    pub stale: usize,
+    pub corrupt: usize,
+    pub todo: usize,
+    /// Median CPU seconds of a finished cell (or a partial cell's pace scaled up).
+    pub cell_cpu_s: Option<f64>,
+    /// CPU seconds still needed for the arm's unfinished cells.
+    pub remaining_cpu_s: Option<f64>,
+}
+
+/// The status of every arm, and every cell's state in the campaign's order.
+pub fn status(
+    campaign: &Campaign,
+    dirs: &CampaignDirs,
+    prints: &[String],
+) -> (Vec<ArmStatus>, Vec<(Cell, CellState)>) {
+    let states: Vec<(Cell, CellState)> = campaign
+        .cells()
+        .into_iter()
+        .map(|c| (c, cell_state(campaign, dirs, c, &prints[c.arm])))
+        .collect();
+    let rows = campaign
+        .arms
+        .iter()
+        .enumerate()
+        .map(|(a, arm)| {
+            let mine: Vec<&CellState> = states
+                .iter()
+                .filter(|(c, _)| c.arm == a)
+                .map(|(_, s)| s)
+                .collect();
+            let mut row = ArmStatus {
+                arm: arm.name.clone(),
+                cells: mine.len(),
+                ..Default::default()
+            };
+            let mut costs = Vec::new();
+            let mut partial_pace = Vec::new();
+            let mut spent_partial = 0.0;
+            for s in &mine {
+                match s {
+                    CellState::Done(r) => {
+                        row.done += 1;
+                        costs.push(r.summary.cpu_s);
+                    }
+                    CellState::Stale(..) => row.stale += 1,
+                    CellState::Corrupt(_) => row.corrupt += 1,
+                    CellState::Running(p) => {
+                        row.running += 1;
+                        if let Some(p) = p.as_ref().filter(|p| p.episodes > 0) {
+                            partial_pace.push(p.cpu_s / p.episodes as f64);
+                            spent_partial += p.cpu_s;
+                        }
+                    }
+                    CellState::Paused(p) => {
+                        row.paused += 1;
+                        if p.episodes > 0 {
+                            partial_pace.push(p.cpu_s / p.episodes as f64);
+                            spent_partial += p.cpu_s;
+                        }
+                    }
+                    CellState::ToDo => row.todo += 1,
+                }
+            }
+            row.cell_cpu_s = median(&costs)
+                .or_else(|| median(&partial_pace).map(|p| p * campaign.episodes as f64));
+            let unfinished = row.cells - row.done;
+            row.remaining_cpu_s = row
+                .cell_cpu_s
+                .map(|c| (c * unfinished as f64 - spent_partial).max(0.0));
+            row
+        })
+        .collect();
+    (rows, states)
+}
+
+fn hours(s: f64) -> String {
+    format!("{:.1} h", s / 3600.0)
+}
+
+/// The status table as text: one row per arm, then the totals and the projection on `jobs`
+/// cores.
+pub fn format_status(campaign: &Campaign, rows: &[ArmStatus], jobs: usize) -> String {
+    let mut out = format!(
+        "campaign {} ({}): {} arms x {} seeds = {} cells, {} episodes each\n\n",
+        campaign.name,
+        campaign.path.display(),
+        campaign.arms.len(),
+        campaign.seeds.len(),
+        campaign.arms.len() * campaign.seeds.len(),
+        campaign.episodes
+    );
+    out += &format!(
+        "{:<26} {:>5} {:>5} {:>7} {:>6} {:>5} {:>7} {:>5}  {:>12}  {:>12}\n",
+        "arm",
+        "cells",
+        "done",
+        "running",
+        "paused",
+        "stale",
+        "corrupt",
+        "to do",
+        "CPU per cell",
+        "CPU to go"
+    );
+    let (mut total, mut unknown) = (0.0, Vec::new());
+    for r in rows {
+        out += &format!(
+            "{:<26} {:>5} {:>5} {:>7} {:>6} {:>5} {:>7} {:>5}  {:>12}  {:>12}\n",
+            r.arm,
+            r.cells,
+            r.done,
+            r.running,
+            r.paused,
+            r.stale,
+            r.corrupt,
+            r.todo,
+            r.cell_cpu_s.map_or("?".to_string(), hours),
+            r.remaining_cpu_s.map_or("?".to_string(), hours),
+        );
+        match r.remaining_cpu_s {
+            Some(s) => total += s,
+            None if r.done < r.cells => unknown.push(r.arm.as_str()),
+            None => {}
+        }
+    }
+    let done: usize = rows.iter().map(|r| r.done).sum();
+    let cells: usize = rows.iter().map(|r| r.cells).sum();
+    out += &format!(
+        "\n{done}/{cells} cells done; measured CPU still to go {} (about {} on {jobs} cores)",
+        hours(total),
+        hours(total / jobs.max(1) as f64)
+    );
+    if !unknown.is_empty() {
+        out += &format!(
+            ", plus the arms with no measured cell yet: {}",
+            unknown.join(", ")
+        );
+    }
+    out.push('\n');
+    out
+}

@@ -1,0 +1,177 @@
+//! The envelope of every binary file qsac writes and later reads back (training checkpoints, a
+//! campaign cell's policy): an 8-byte magic naming the kind of file, a little-endian `u32`
+//! format version, the payload, and the XXH3-64 checksum of everything before it (`u64`, LE).
+//! A flipped bit, a truncation, another kind of file or another format version is an
+//! [`IntegrityError`] that names the file and what is wrong. Text files that are read back
+//! (a campaign cell's JSON and CSV) are covered by a `checksums.txt` of [`xxh3_hex`] digests.
+
+use std::path::{Path, PathBuf};
+
+use xxhash_rust::xxh3::xxh3_64;
+
+/// What can be wrong with a file read back.
+#[derive(Debug, thiserror::Error)]
+pub enum IntegrityError {
+    #[error("{path} is not a {what} (it does not start with {magic:?})")]
+    WrongKind {
+        path: PathBuf,
+        what: &'static str,
+        magic: String,
+    },
+    #[error("{path}: {what} format version {found}{}; this build reads version {expected}",
+        .written_by.map(|w| format!(" ({w})")).unwrap_or_default())]
+    Version {
+        path: PathBuf,
+        what: &'static str,
+        found: u32,
+        expected: u32,
+        written_by: Option<&'static str>,
+    },
+    #[error("{path}: {what} is truncated or damaged ({len} bytes, the smallest is {min})")]
+    Truncated {
+        path: PathBuf,
+        what: &'static str,
+        len: usize,
+        min: usize,
+    },
+    #[error(
+        "{path}: {what} is damaged: its checksum is {found:016x}, its content hashes to \
+         {computed:016x} (a flipped bit or a partial write)"
+    )]
+    Checksum {
+        path: PathBuf,
+        what: &'static str,
+        found: u64,
+        computed: u64,
+    },
+}
+
+/// The kind of a sealed file: its magic, the current format version, and what older versions
+/// were (for the error message).
+#[derive(Clone, Copy, Debug)]
+pub struct FileKind {
+    pub what: &'static str,
+    pub magic: &'static [u8; 8],
+    pub version: u32,
+    /// `(version, who wrote it)` of older formats this build no longer reads.
+    pub older: &'static [(u32, &'static str)],
+}
+
+const HEADER: usize = 12;
+const TRAILER: usize = 8;
+
+impl FileKind {
+    /// `payload` in its envelope: magic, version, payload, checksum.
+    pub fn seal(&self, payload: &[u8]) -> Vec<u8> {
+        let mut out = Vec::with_capacity(HEADER + payload.len() + TRAILER);
+        out.extend_from_slice(self.magic);
+        out.extend_from_slice(&self.version.to_le_bytes());
+        out.extend_from_slice(payload);
+        let sum = xxh3_64(&out);
+        out.extend_from_slice(&sum.to_le_bytes());
+        out
+    }
+
+    /// The payload of `bytes` (read from `path`, which only names the file in errors), after
+    /// checking magic, version and checksum.
+    pub fn open<'a>(&self, path: &Path, bytes: &'a [u8]) -> Result<&'a [u8], IntegrityError> {
+        let path = || path.to_path_buf();
+        if bytes.len() < 8 || &bytes[..8] != self.magic {
+            return Err(IntegrityError::WrongKind {
+                path: path(),
+                what: self.what,
+                magic: String::from_utf8_lossy(self.magic).into_owned(),
+            });
+        }
+        if bytes.len() < HEADER + TRAILER {
+            return Err(IntegrityError::Truncated {
+                path: path(),
+                what: self.what,
+                len: bytes.len(),
+                min: HEADER + TRAILER,
+            });
+        }
+        let found = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+        if found != self.version {
+            return Err(IntegrityError::Version {
+                path: path(),
+                what: self.what,
+                found,
+                expected: self.version,
+                written_by: self
+                    .older
+                    .iter()
+                    .find(|(v, _)| *v == found)
+                    .map(|(_, who)| *who),
+            });
+        }
+        let (body, trailer) = bytes.split_at(bytes.len() - TRAILER);
+        let found = u64::from_le_bytes(trailer.try_into().expect("8 bytes"));
+        let computed = xxh3_64(body);
+        if found != computed {
+            return Err(IntegrityError::Checksum {
+                path: path(),
+                what: self.what,
+                found,
+                computed,
+            });
+        }
+        Ok(&body[HEADER..])
+    }
+}
+
+/// The XXH3-64 digest of `bytes` as 16 hex digits (the form of `checksums.txt`).
+pub fn xxh3_hex(bytes: &[u8]) -> String {
+    format!("{:016x}", xxh3_64(bytes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const KIND: FileKind = FileKind {
+        what: "test file",
+        magic: b"QSACTEST",
+        version: 3,
+        older: &[(2, "written by an older qsac")],
+    };
+
+    #[test]
+    fn every_flipped_bit_and_every_truncation_is_caught() {
+        let sealed = KIND.seal(b"some payload bytes");
+        let p = Path::new("x.bin");
+        assert_eq!(KIND.open(p, &sealed).unwrap(), b"some payload bytes");
+        for i in 0..sealed.len() {
+            for bit in 0..8 {
+                let mut bad = sealed.clone();
+                bad[i] ^= 1 << bit;
+                assert!(KIND.open(p, &bad).is_err(), "byte {i} bit {bit}");
+            }
+        }
+        for n in 0..sealed.len() {
+            let e = KIND.open(p, &sealed[..n]).unwrap_err().to_string();
+            assert!(e.contains("x.bin"), "{e}");
+        }
+    }
+
+    #[test]
+    fn errors_say_what_is_wrong() {
+        let p = Path::new("dir/ckpt");
+        let e = KIND.open(p, b"NOTQSAC!....").unwrap_err().to_string();
+        assert!(
+            e.contains("dir/ckpt") && e.contains("not a test file"),
+            "{e}"
+        );
+        let mut old = KIND.seal(b"x");
+        old[8..12].copy_from_slice(&2u32.to_le_bytes());
+        let e = KIND.open(p, &old).unwrap_err().to_string();
+        assert!(
+            e.contains("version 2") && e.contains("older qsac") && e.contains("reads version 3"),
+            "{e}"
+        );
+        let mut flipped = KIND.seal(b"payload");
+        flipped[13] ^= 4;
+        let e = KIND.open(p, &flipped).unwrap_err().to_string();
+        assert!(e.contains("damaged") && e.contains("checksum"), "{e}");
+    }
+}
