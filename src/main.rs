@@ -60,7 +60,24 @@ fn main() {
     };
     if let Err(err) = result {
         // Bad input (files, flags, configs) is the common failure: exit 2, never a panic.
-        eprintln!("error: {err:#}");
+        eprintln!("error: {}", error_chain(&err));
         std::process::exit(2);
     }
+}
+
+/// The error and its causes joined by ": ", each cause left out when the message before it
+/// already says it (library errors such as "reading config x: {source}" name their source).
+fn error_chain(err: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in err.chain() {
+        let message = cause.to_string();
+        if out.contains(&message) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&message);
+    }
+    out
 }

@@ -8,9 +8,11 @@ use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 
 use crate::experiments::campaign::cell::CampaignDirs;
+use crate::experiments::campaign::report::{report_path, write_report};
 use crate::experiments::campaign::runner::{
     RunOptions, fingerprints, format_status, run_campaign, run_one_cell, status,
 };
+use crate::experiments::campaign::slurm::{SlurmOptions, submit, wait, write_scripts};
 use crate::experiments::campaign::{Campaign, CellRun};
 
 /// Where a campaign's files go (both relative to the working directory).
@@ -65,6 +67,31 @@ pub enum CampaignCommand {
         /// Local time HH:MM at which to checkpoint and stop.
         #[arg(long, value_name = "HH:MM")]
         until: Option<String>,
+        #[command(flatten)]
+        roots: Roots,
+    },
+    /// Write `README.md`, `claims.json` and the figures of the finished cells: solve counts
+    /// with Wilson intervals, each declared claim's verdict by the stated rule.
+    Report {
+        file: PathBuf,
+        #[command(flatten)]
+        roots: Roots,
+    },
+    /// Write a Slurm batch script (a job array over the cells not done, one CPU each) and an
+    /// aggregation job (`afterok`) that runs `report`; --submit calls sbatch, --wait waits
+    /// for both.
+    Slurm {
+        file: PathBuf,
+        #[arg(long)]
+        partition: Option<String>,
+        /// Per-task time limit (Slurm's D-HH:MM:SS; default: from the measured cell cost).
+        #[arg(long)]
+        time: Option<String>,
+        #[arg(long)]
+        submit: bool,
+        /// Wait until both jobs have finished and check they succeeded.
+        #[arg(long, requires = "submit")]
+        wait: bool,
         #[command(flatten)]
         roots: Roots,
     },
@@ -214,6 +241,77 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                 CellRun::Stale(why) => bail!(
                     "{name}: finished under {why}; `qsac campaign run --rerun-stale` replaces it"
                 ),
+            }
+            Ok(())
+        }
+        CampaignCommand::Report { file, roots } => {
+            let c = load(&file)?;
+            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+            let prints = fingerprints(&c)?;
+            let r = write_report(&c, &dirs, &prints)?;
+            for claim in &r.claims {
+                println!("{}: {}", claim.id, claim.verdict.word());
+            }
+            println!(
+                "{} of {} cells; report in {}",
+                r.cells_done,
+                r.cells_declared,
+                report_path(&dirs).display()
+            );
+            Ok(())
+        }
+        CampaignCommand::Slurm {
+            file,
+            partition,
+            time,
+            submit: do_submit,
+            wait: do_wait,
+            roots,
+        } => {
+            let c = load(&file)?;
+            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+            let prints = fingerprints(&c)?;
+            let cwd = std::env::current_dir().context("the working directory")?;
+            let abs = |p: &Path| {
+                if p.is_absolute() {
+                    p.to_path_buf()
+                } else {
+                    cwd.join(p)
+                }
+            };
+            let opts = SlurmOptions {
+                partition,
+                time,
+                exe: std::env::current_exe().context("the qsac binary's path")?,
+                workdir: cwd.clone(),
+                campaign_file: abs(&file),
+                results_root: abs(&roots.results),
+                runs_root: abs(&roots.runs),
+            };
+            let scripts = write_scripts(&c, &dirs, &prints, &opts)?;
+            println!(
+                "{}: array of {} cells, time limit {} ({})
+{}: the report after it",
+                scripts.cells.display(),
+                scripts.indices.len(),
+                scripts.time,
+                scripts.time_reason,
+                scripts.report.display()
+            );
+            if do_submit {
+                let sub = submit(&scripts)?;
+                println!(
+                    "submitted: cells job {}, report job {}",
+                    sub.cells.as_deref().unwrap_or("(none: every cell is done)"),
+                    sub.report
+                );
+                if do_wait {
+                    wait(&sub, &scripts.logs, std::time::Duration::from_secs(2))?;
+                    println!(
+                        "both jobs completed; report in {}",
+                        report_path(&dirs).display()
+                    );
+                }
             }
             Ok(())
         }

@@ -2,6 +2,7 @@
 //! area.
 mod autodiff;
 mod bench_cli;
+mod campaign;
 mod circuit_cli;
 mod env;
 mod hybrid;

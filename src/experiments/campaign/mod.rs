@@ -9,7 +9,9 @@
 //! - [`slurm`]: a Slurm job array over the cells and the aggregation job after it.
 
 pub mod cell;
+pub mod report;
 pub mod runner;
+pub mod slurm;
 pub mod spec;
 
 pub use cell::{CampaignDirs, CellRun, CellState};
