@@ -53,6 +53,8 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     if args.runs == 0 || episodes == 0 || args.eval_episodes == 0 {
         bail!("--runs, --episodes and --eval-episodes must be at least 1");
     }
+    // Fail before the benchmark and before any directory is made.
+    crate::experiments::run::check_config_builds(&config)?;
     let out = args
         .out
         .clone()

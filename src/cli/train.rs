@@ -11,14 +11,14 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::experiments::load_config;
 use crate::experiments::plots::{curve_over_runs, learning_curve};
 use crate::experiments::reference::{REFERENCE_EPISODES, benchmark_reference};
-use crate::experiments::run::{ArmTrainer, CHECKPOINT, train_to_dir};
+use crate::experiments::run::{ArmTrainer, CHECKPOINT, check_config_builds, train_to_dir};
 use crate::rl::train::read_checkpoint_policy;
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
-    /// Experiment config (TOML).
-    #[arg(long, default_value = "configs/full_qsac.toml")]
-    pub config: PathBuf,
+    /// Experiment config (TOML; default configs/full_qsac.toml).
+    #[arg(long, conflicts_with = "resume")]
+    pub config: Option<PathBuf>,
     /// Episodes to train (default: the config's `train.episodes`).
     #[arg(long)]
     pub episodes: Option<usize>,
@@ -67,7 +67,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             (c, dir.clone(), true)
         }
         None => {
-            let mut c = load_config(&args.config)?;
+            let path = args
+                .config
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("configs/full_qsac.toml"));
+            let mut c = load_config(&path)?;
             if let Some(s) = args.seed {
                 c.train.seed = s;
             }
@@ -92,6 +96,25 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
+    if resume {
+        let (_, _, log) = read_checkpoint_policy(&out.join(CHECKPOINT))?;
+        if log.len() >= episodes {
+            bail!(
+                "the run in {} is finished: it has {} episodes{}; pass --episodes with more to \
+                 train it further",
+                out.display(),
+                log.len(),
+                if log.len() > episodes {
+                    format!(", more than the {episodes} asked for")
+                } else {
+                    String::new()
+                }
+            );
+        }
+    }
+    // Everything that can fail before training fails here, before the benchmark runs and
+    // before any directory or file is made.
+    check_config_builds(&config)?;
     let reference = benchmark_reference(&config.env, args.benchmark_episodes)?;
     eprintln!(
         "{}: {} episodes, seed {}, into {}\nsolved test: deterministic benchmark over {} \

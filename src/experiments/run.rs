@@ -4,7 +4,8 @@
 //! (the outcome). A non-finite loss stops the run with an error that names the last good
 //! checkpoint, which is left untouched.
 
-use std::io::Write;
+use std::fs::{File, OpenOptions, TryLockError};
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
@@ -45,6 +46,9 @@ pub enum RunError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("{dir} is being trained into by {}; one process at a time",
+        .holder.map(|p| format!("process {p}")).unwrap_or_else(|| "another process".into()))]
+    Busy { dir: PathBuf, holder: Option<u32> },
 }
 
 pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -106,6 +110,72 @@ struct RunInfo<'a> {
 
 pub const CHECKPOINT: &str = "checkpoint.qsac";
 pub const LOG: &str = "log.csv";
+/// The advisory lock a process holds on a run directory while it trains into it.
+pub const RUN_LOCK: &str = "run.lock";
+
+/// Builds the config's environment, networks and agent without training: what fails late
+/// otherwise (a model that does not build, a wrong width) fails here, before any benchmark,
+/// directory or file.
+pub fn check_config_builds(config: &RunConfig) -> Result<(), RunError> {
+    ArmTrainer::new(config.clone(), ArmEnv::new(config.env.clone(), 0)?)?;
+    Ok(())
+}
+
+/// The lock of one run directory: one writer at a time. The kernel releases it when the
+/// holder exits, however it exits; the holder's pid in the file only names it in messages.
+pub struct RunDirLock {
+    file: File,
+}
+
+impl RunDirLock {
+    /// Takes the lock of `dir` (created if needed), or fails naming the process that holds it.
+    pub fn acquire(dir: &Path) -> Result<Self, RunError> {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let path = dir.join(RUN_LOCK);
+        let mut file = OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .read(true)
+            .write(true)
+            .open(&path)
+            .map_err(io(&path))?;
+        let mut holder = String::new();
+        // An unreadable holder only loses the pid in the message.
+        let _ = file.read_to_string(&mut holder);
+        let holder = holder
+            .trim()
+            .strip_prefix("pid ")
+            .and_then(|p| p.parse::<u32>().ok());
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(TryLockError::WouldBlock) => {
+                return Err(RunError::Busy {
+                    dir: dir.to_path_buf(),
+                    holder,
+                });
+            }
+            Err(TryLockError::Error(e)) => return Err(io(&path)(e)),
+        }
+        if let Some(pid) = holder.filter(|&p| p != std::process::id()) {
+            eprintln!(
+                "note: {}: taking over the lock of process {pid}, which is no longer running",
+                path.display()
+            );
+        }
+        file.set_len(0).map_err(io(&path))?;
+        file.seek(SeekFrom::Start(0)).map_err(io(&path))?;
+        write!(file, "pid {}", std::process::id()).map_err(io(&path))?;
+        file.flush().map_err(io(&path))?;
+        Ok(Self { file })
+    }
+}
+
+impl Drop for RunDirLock {
+    fn drop(&mut self) {
+        // A clean exit leaves no holder behind; the kernel drops the lock itself.
+        let _ = self.file.set_len(0);
+    }
+}
 
 /// How [`train_to_dir`] ended.
 #[derive(Clone, Debug)]
@@ -137,7 +207,7 @@ pub fn train_to_dir(
     reference: Option<&BenchmarkReference>,
     on_episode: &mut dyn FnMut(&ArmTrainer) -> ControlFlow<()>,
 ) -> Result<Trained, RunError> {
-    std::fs::create_dir_all(out).map_err(io(out))?;
+    let _lock = RunDirLock::acquire(out)?;
     let ckpt = out.join(CHECKPOINT);
     let csv = out.join(LOG);
     let mut tr = if resume {

@@ -632,6 +632,33 @@ fn parse_checkpoint<'a>(
     Ok((state, &rest[n..]))
 }
 
+/// Checks and parses checkpoint `bytes` (as read from `path`, which only names the file in
+/// errors) and returns the run config and the number of logged episodes: everything a reader
+/// checks, without a file (what the fuzz target and the corpus replay call).
+pub fn check_checkpoint_bytes(path: &Path, bytes: &[u8]) -> Result<(RunConfig, usize), TrainError> {
+    let (state, rows) = parse_checkpoint(path, bytes)?;
+    // A replay row: observation, action, reward, next observation, terminated.
+    let (obs, act) = (state.config.actor.input, state.config.env.n_links);
+    let width = 2 * obs + act + 2;
+    let expected = state.replay_len.checked_mul(width * 4);
+    let capacity = state.config.sac.buffer_capacity;
+    if expected != Some(rows.len())
+        || state.replay_len > capacity
+        || state.replay_head >= capacity.max(1)
+    {
+        return Err(TrainError::BadCheckpoint {
+            path: path.to_path_buf(),
+            reason: format!(
+                "{} replay rows (head {}, capacity {capacity}) of {width} floats, {} bytes of rows",
+                state.replay_len,
+                state.replay_head,
+                rows.len()
+            ),
+        });
+    }
+    Ok((state.config, state.log.len()))
+}
+
 /// The run config stored in a checkpoint, and the actor's parameters (for evaluation).
 pub fn read_checkpoint_policy(
     path: &Path,

@@ -5,5 +5,6 @@ mod bench_cli;
 mod campaign;
 mod circuit_cli;
 mod env;
+mod faults;
 mod hybrid;
 mod sac;

@@ -412,6 +412,92 @@ fn non_finite_loss_stops_before_any_step() {
     assert!(e.to_string().contains("outputs 1 columns"), "{e}");
 }
 
+/// An actor that gives NaN for observations whose first value is above 1000 (and is the
+/// wrapped MLP otherwise): poisons the actor loss (on `obs`) but not the target (`next_obs`)
+/// nor the critics' regression (which does not run the actor on `obs`).
+#[derive(Clone)]
+struct PoisonedActor(Model<f64>);
+
+impl Module<f64> for PoisonedActor {
+    fn params(&self) -> &qsac_autodiff::ParamStore<f64> {
+        self.0.params()
+    }
+    fn params_mut(&mut self) -> &mut qsac_autodiff::ParamStore<f64> {
+        self.0.params_mut()
+    }
+    fn forward(
+        &self,
+        tape: &mut qsac_autodiff::Tape<f64>,
+        x: qsac_autodiff::Var,
+    ) -> qsac_autodiff::Var {
+        let poisoned = tape.tensor(x).get(0, 0) > 1000.0;
+        let y = self.0.forward(tape, x);
+        if !poisoned {
+            return y;
+        }
+        let (r, c) = tape.shape(y);
+        let nan = tape.constant(Tensor::full(r, c, f64::NAN));
+        tape.add(y, nan)
+    }
+}
+
+fn small_sac(auto_alpha: bool) -> (Sac<f64, PoisonedActor, Model<f64>>, rand_chacha::ChaCha8Rng) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let dense = |units, activation| LayerSpec::Dense { units, activation };
+    let actor_spec = ModelSpec {
+        input: 2,
+        layers: vec![dense(4, Activation::Relu), dense(2, Activation::Identity)],
+    };
+    let critic_spec = ModelSpec {
+        input: 3,
+        layers: vec![dense(4, Activation::Relu), dense(1, Activation::Identity)],
+    };
+    let actor = PoisonedActor(actor_spec.build::<f64>(&mut rng).unwrap());
+    let critics = [0, 1].map(|_| critic_spec.build::<f64>(&mut rng).unwrap());
+    let config = SacConfig {
+        batch_size: 3,
+        auto_alpha,
+        ..SacConfig::default()
+    };
+    (
+        Sac::new(config, actor, critics, 2, &[-1.0], &[1.0]).unwrap(),
+        rng,
+    )
+}
+
+#[test]
+fn non_finite_actor_and_temperature_losses_stop_before_their_network_steps() {
+    // The actor loss: the critics have stepped (documented), the actor has not.
+    let (mut sac, mut rng) = small_sac(false);
+    let mut batch = Batch::<f64>::zeros(3, 2, 1);
+    batch.obs.set(0, 0, 5000.0);
+    let actor_before = sac.actor.params().to_json();
+    let critic_before = sac.critics[0].params().to_json();
+    let err = sac.update(&batch, &mut rng).unwrap_err();
+    assert!(err.to_string().contains("non-finite actor loss"), "{err}");
+    assert_eq!(sac.actor.params().to_json(), actor_before);
+    assert_ne!(sac.critics[0].params().to_json(), critic_before);
+    assert_eq!(sac.updates, 0);
+
+    // The temperature loss (a non-finite target entropy): log alpha has not stepped.
+    let (mut sac, mut rng) = small_sac(true);
+    sac.entropy.as_mut().unwrap().target_entropy = f64::INFINITY;
+    let alpha_before = sac.entropy.as_ref().unwrap().log_alpha.to_json();
+    let batch = Batch::<f64>::zeros(3, 2, 1);
+    let err = sac.update(&batch, &mut rng).unwrap_err();
+    assert!(err.to_string().contains("non-finite alpha loss"), "{err}");
+    assert_eq!(
+        sac.entropy.as_ref().unwrap().log_alpha.to_json(),
+        alpha_before
+    );
+    assert_eq!(sac.updates, 0);
+
+    // Finite values everywhere: the same agent steps normally.
+    let (mut sac, mut rng) = small_sac(true);
+    sac.update(&batch, &mut rng).unwrap();
+    assert_eq!(sac.updates, 1);
+}
+
 #[test]
 fn train_then_eval_cli_writes_log_checkpoint_table_and_histogram() {
     let dir = std::env::temp_dir().join(format!("qsac-train-eval-{}", std::process::id()));

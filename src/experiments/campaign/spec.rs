@@ -26,8 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::experiments::config::{ConfigError, load_config};
 use crate::experiments::reference::REFERENCE_EPISODES;
-use crate::experiments::run::ArmTrainer;
-use crate::rl::env::ArmEnv;
+use crate::experiments::run::check_config_builds;
 use crate::rl::train::RunConfig;
 
 /// Errors of reading a campaign file.
@@ -347,10 +346,8 @@ impl Campaign {
                 .map_err(|e| invalid(format!("arms.{} overrides", a.name), e.to_string()))?;
             // Build the networks and the agent once: a config that does not build fails here,
             // not hours later in a cell.
-            ArmEnv::new(config.env.clone(), 0)
-                .map_err(|e| e.to_string())
-                .and_then(|env| ArmTrainer::new(config.clone(), env).map_err(|e| e.to_string()))
-                .map_err(|e| invalid(format!("arms.{}.config", a.name), e))?;
+            check_config_builds(&config)
+                .map_err(|e| invalid(format!("arms.{}.config", a.name), e.to_string()))?;
             arms.push(Arm {
                 name: a.name.clone(),
                 description: a.description.clone(),

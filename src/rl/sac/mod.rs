@@ -106,6 +106,14 @@ pub enum SacError {
         value: f64,
         update: u64,
     },
+    #[error(
+        "non-finite gradient of the {which} loss in parameter {param} at update {update}: training stopped"
+    )]
+    NonFiniteGradient {
+        which: &'static str,
+        param: String,
+        update: u64,
+    },
     #[error("action bounds: low has {low} components, high {high}")]
     Bounds { low: usize, high: usize },
     #[error(transparent)]
@@ -278,6 +286,13 @@ fn validate(c: &SacConfig) -> Result<(), SacError> {
             "buffer_capacity",
             c.buffer_capacity.to_string(),
             "must hold at least one batch",
+        );
+    }
+    if c.target_entropy.is_some_and(|t| !t.is_finite()) {
+        return bad(
+            "target_entropy",
+            format!("{:?}", c.target_entropy),
+            "must be a finite number",
         );
     }
     if c.log_std_min.is_nan() || c.log_std_max.is_nan() || c.log_std_min >= c.log_std_max {

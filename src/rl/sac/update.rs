@@ -17,12 +17,22 @@
 //!
 //! (c) uses the critics updated in (b); the gradient of (c) flows through the critics into the
 //! action, with the critics' parameters held fixed. `alpha` is the value at the start
-//! of the step throughout (as Stable-Baselines3). Losses are checked before any optimiser
-//! step: a non-finite loss leaves the agent unchanged and returns an error.
+//! of the step throughout (as Stable-Baselines3).
+//!
+//! # Non-finite values
+//! Each loss, and the gradients it gives, is checked before the network it trains steps; a
+//! non-finite one returns [`SacError::NonFiniteLoss`] or [`SacError::NonFiniteGradient`] at
+//! once, so no non-finite value ever reaches a parameter or an Adam state. Both critics'
+//! losses and gradients are checked before either critic steps. Networks that stepped
+//! earlier in the same update keep their step (the critics, when the actor's or the
+//! temperature's loss is the one that fails; the actor too, for the temperature's): the agent
+//! is not rolled back. The training loop stops on the error without writing a checkpoint, so
+//! the last checkpoint holds the finite parameters from before the failing episode. The checks
+//! only read values: a run whose values stay finite is unchanged bit for bit.
 
 use qsac_autodiff::nn::Module;
 use qsac_autodiff::optim::polyak_update;
-use qsac_autodiff::{ParamId, Scalar, Tape, Tensor, Var};
+use qsac_autodiff::{Gradients, ParamId, ParamStore, Scalar, Tape, Tensor, Var};
 use rand::RngExt;
 use rand_distr::StandardNormal;
 
@@ -67,6 +77,28 @@ pub struct UpdateStats {
     pub alpha: f64,
     /// Mean `log pi(a~|s)` over the batch.
     pub log_pi: f64,
+}
+
+/// `Err` naming the first parameter of `store` whose gradient in `grads` is not finite.
+fn finite_grads<T: Scalar>(
+    which: &'static str,
+    store: &ParamStore<T>,
+    grads: &Gradients<T>,
+    update: u64,
+) -> Result<(), SacError> {
+    let bad = store.ids().find(|&id| {
+        grads
+            .param(store, id)
+            .is_some_and(|g| g.data().iter().any(|v| !v.is_finite()))
+    });
+    match bad {
+        None => Ok(()),
+        Some(id) => Err(SacError::NonFiniteGradient {
+            which,
+            param: store.name(id).to_string(),
+            update,
+        }),
+    }
 }
 
 impl<T, A, C> Sac<T, A, C>
@@ -135,6 +167,8 @@ where
         let (r1, r2) = rayon::join(|| regress(&self.critics[0]), || regress(&self.critics[1]));
         let ((l1, g1), (l2, g2)) = (r1?, r2?);
         let critic_loss = finite("critic", l1 + l2)? / 2.0;
+        finite_grads("critic 1", self.critics[0].params(), &g1, update)?;
+        finite_grads("critic 2", self.critics[1].params(), &g2, update)?;
         let [o1, o2] = &mut self.critic_opts;
         let [c1, c2] = &mut self.critics;
         rayon::join(
@@ -162,6 +196,7 @@ where
                 .sum::<f64>()
                 / batch.len() as f64;
             let g = tape.backward(loss)?;
+            finite_grads("actor", self.actor.params(), &g, update)?;
             self.actor_opt.step(self.actor.params_mut(), &g);
             (value, log_pi)
         };
@@ -174,6 +209,7 @@ where
             let loss = tape.mul(la, c);
             finite("alpha", tape.tensor(loss).item())?;
             let g = tape.backward(loss)?;
+            finite_grads("alpha", &e.log_alpha, &g, update)?;
             e.opt.step(&mut e.log_alpha, &g);
         }
 

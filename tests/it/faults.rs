@@ -1,0 +1,283 @@
+//! Faults injected into training: `qsac train` killed with SIGKILL at many moments (the
+//! checkpoint is written after every episode, so kills land in writes too) and resumed each
+//! time, against an uninterrupted run; a crash's half-written temporary file; a disk that is
+//! full when the checkpoint is written; two processes on one run directory; a damaged
+//! checkpoint; and what `--resume` refuses.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+use qsac::experiments::load_config;
+use qsac::experiments::run::{CHECKPOINT, LOG, RunDirLock, train_to_dir};
+use qsac::rl::train::read_checkpoint_policy;
+
+fn qsac() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_qsac"))
+}
+
+fn run(args: &[&str]) -> Output {
+    qsac().args(args).output().unwrap()
+}
+
+fn fresh_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("qsac-faults-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Classical SAC with a short warm-up and a small batch, so that updates (and their Adam
+/// states) are part of what a checkpoint must carry; a checkpoint after every episode.
+fn tiny_config(dir: &Path, episodes: usize) -> PathBuf {
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/sac.toml"))
+            .unwrap()
+            .replace("batch_size = 256", "batch_size = 16")
+            .replace("warmup_steps = 1000", "warmup_steps = 100")
+            .replace("episodes = 5000", &format!("episodes = {episodes}"))
+            .replace("checkpoint_every = 250", "checkpoint_every = 1");
+    let path = dir.join("tiny.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// The log without its wall-clock column.
+fn log_rows(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join(LOG))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f.remove(4);
+            f.join(",")
+        })
+        .collect()
+}
+
+fn final_state(dir: &Path) -> (String, usize) {
+    let (_, actor, log) = read_checkpoint_policy(&dir.join(CHECKPOINT)).unwrap();
+    (actor.to_json(), log.len())
+}
+
+#[test]
+fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
+    let dir = fresh_dir("kill");
+    let episodes = 30;
+    let cfg = tiny_config(&dir, episodes);
+    let cfg = cfg.to_str().unwrap();
+    let straight = dir.join("straight");
+    let out = run(&[
+        "train",
+        "--quiet",
+        "--config",
+        cfg,
+        "--out",
+        straight.to_str().unwrap(),
+        "--benchmark-episodes",
+        "20",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let killed = dir.join("killed");
+    let k = killed.to_str().unwrap();
+    // A fixed sequence of kill delays (an LCG), 20-600 ms: some land before the first
+    // checkpoint, some in the middle of writes.
+    let mut x: u64 = 12345;
+    let (mut kills, mut finished) = (0, false);
+    for _ in 0..40 {
+        let mut cmd = qsac();
+        if killed.join(CHECKPOINT).exists() {
+            cmd.args([
+                "train",
+                "--quiet",
+                "--resume",
+                k,
+                "--benchmark-episodes",
+                "20",
+            ]);
+        } else {
+            cmd.args([
+                "train",
+                "--quiet",
+                "--config",
+                cfg,
+                "--out",
+                k,
+                "--benchmark-episodes",
+                "20",
+            ]);
+        }
+        let mut child = cmd
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        std::thread::sleep(Duration::from_millis(20 + (x >> 33) % 580));
+        if child.try_wait().unwrap().is_some() {
+            finished = true;
+            break;
+        }
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        kills += 1;
+        // Whatever the moment, the checkpoint in place is whole (or not yet written).
+        if killed.join(CHECKPOINT).exists() {
+            read_checkpoint_policy(&killed.join(CHECKPOINT)).expect("a whole checkpoint");
+        }
+    }
+    if !finished {
+        let out = run(&[
+            "train",
+            "--quiet",
+            "--resume",
+            k,
+            "--benchmark-episodes",
+            "20",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert!(
+        kills >= 3,
+        "only {kills} kills: the run is too short to test anything"
+    );
+    assert_eq!(
+        log_rows(&killed),
+        log_rows(&straight),
+        "after {kills} kills"
+    );
+    assert_eq!(final_state(&killed), final_state(&straight));
+    assert_eq!(final_state(&killed).1, episodes);
+    // A finished run is not resumed silently.
+    let out = run(&["train", "--quiet", "--resume", k]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.code() == Some(2) && err.contains("is finished"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_full_disk_at_checkpoint_time_is_a_clear_error_and_the_last_checkpoint_survives() {
+    let dir = fresh_dir("full");
+    let cfg = load_config(&tiny_config(&dir, 2)).unwrap();
+    let run_dir = dir.join("run");
+    train_to_dir(cfg.clone(), &run_dir, false, 2, None, &mut |_| {
+        std::ops::ControlFlow::Continue(())
+    })
+    .unwrap();
+    let before = std::fs::read(run_dir.join(CHECKPOINT)).unwrap();
+    // What a crash in the middle of a write leaves: a partial temporary file of another
+    // process. It is never read.
+    std::fs::write(
+        run_dir.join(format!("{CHECKPOINT}.tmp-999999")),
+        &before[..100],
+    )
+    .unwrap();
+    // The next checkpoint's temporary file goes to a full disk.
+    let tmp = run_dir.join(format!("{CHECKPOINT}.tmp-{}", std::process::id()));
+    std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+    let err = train_to_dir(cfg.clone(), &run_dir, true, 4, None, &mut |_| {
+        std::ops::ControlFlow::Continue(())
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("No space left") && err.contains(CHECKPOINT),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(run_dir.join(CHECKPOINT)).unwrap(), before);
+    // With space again, the run resumes from the surviving checkpoint to the end.
+    std::fs::remove_file(&tmp).unwrap();
+    train_to_dir(cfg, &run_dir, true, 4, None, &mut |_| {
+        std::ops::ControlFlow::Continue(())
+    })
+    .unwrap();
+    assert_eq!(final_state(&run_dir).1, 4);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn one_writer_per_run_directory_and_damaged_checkpoints_are_refused() {
+    let dir = fresh_dir("lock");
+    let cfg_path = tiny_config(&dir, 2);
+    let run_dir = dir.join("run");
+    let held = RunDirLock::acquire(&run_dir).unwrap();
+    let out = run(&[
+        "train",
+        "--quiet",
+        "--config",
+        cfg_path.to_str().unwrap(),
+        "--out",
+        run_dir.to_str().unwrap(),
+        "--benchmark-episodes",
+        "20",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!("process {}", std::process::id())),
+        "{err}"
+    );
+    drop(held);
+    let out = run(&[
+        "train",
+        "--quiet",
+        "--config",
+        cfg_path.to_str().unwrap(),
+        "--out",
+        run_dir.to_str().unwrap(),
+        "--benchmark-episodes",
+        "20",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    // One flipped byte in the middle of the checkpoint: refused, named, exit 2.
+    let ckpt = run_dir.join(CHECKPOINT);
+    let mut bytes = std::fs::read(&ckpt).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x10;
+    std::fs::write(&ckpt, &bytes).unwrap();
+    let r = run_dir.to_str().unwrap();
+    let out = run(&["train", "--quiet", "--resume", r, "--episodes", "4"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("checkpoint.qsac") && err.contains("damaged"),
+        "{err}"
+    );
+    let out = run(&[
+        "eval",
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+        "--episodes",
+        "2",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    // --resume with a config is a contradiction.
+    let out = run(&[
+        "train",
+        "--resume",
+        r,
+        "--config",
+        cfg_path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
