@@ -19,10 +19,15 @@ enum Command {
     /// Evaluate circuits from JSON files (expectations and gradients).
     #[command(subcommand)]
     Circuit(cli::circuit::CircuitCommand),
-    /// Time the simulator's forward pass and gradients (`qsac bench gradients`).
+    /// Timings: the simulator's forward pass and gradients, one SAC update (`qsac bench
+    /// gradients`, `qsac bench update`).
     #[command(subcommand)]
     Bench(cli::bench::BenchCommand),
-    /// Run the deterministic inverse-kinematics benchmark on the arm.
+    /// The paper's deterministic inverse-kinematics policy on the arm: its statistics table,
+    /// figures and the gain grid search (not a timing: timings are `qsac bench`).
+    IkBenchmark(cli::benchmark::BenchmarkArgs),
+    /// The old name of `ik-benchmark` (still works, with a note).
+    #[command(hide = true)]
     Benchmark(cli::benchmark::BenchmarkArgs),
     /// Train SAC / QSAC on the arm from a config (default: configs/full_qsac.toml).
     Train(cli::train::TrainArgs),
@@ -50,7 +55,14 @@ fn main() {
     let result = match cli.command {
         Command::Circuit(cmd) => cli::circuit::run(cmd),
         Command::Bench(cmd) => cli::bench::run(cmd),
-        Command::Benchmark(args) => cli::benchmark::run(args),
+        Command::IkBenchmark(args) => cli::benchmark::run(args),
+        Command::Benchmark(args) => {
+            eprintln!(
+                "note: `qsac benchmark` is now `qsac ik-benchmark` (the IK policy's statistics; \
+                 timings are `qsac bench`); the old name will be removed"
+            );
+            cli::benchmark::run(args)
+        }
         Command::Train(args) => cli::train::run(args),
         Command::Eval(args) => cli::eval::run(args),
         Command::Reproduce(args) => cli::reproduce::run(args),

@@ -1,4 +1,4 @@
-//! `qsac benchmark`: runs the paper's deterministic inverse-kinematics policy on the two-link
+//! `qsac ik-benchmark`: runs the paper's deterministic inverse-kinematics policy on the two-link
 //! arm and prints its statistics table (the paper's table 2), optionally as JSON, with the
 //! paper's two figures, or after a grid search over the gains.
 

@@ -69,7 +69,7 @@ use serde::Serialize;
 
 use super::env::{ArmConfig, ArmEnv, Env, EnvError};
 
-/// The `c1` values of the grid search (`qsac benchmark --grid`): proportional gains up to 1,
+/// The `c1` values of the grid search (`qsac ik-benchmark --grid`): proportional gains up to 1,
 /// i.e. link 1's action saturates beyond one radian of error.
 pub const GRID_C1: [f64; 4] = [0.25, 0.5, 0.75, 1.0];
 /// The `c2` values of the grid search.

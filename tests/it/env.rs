@@ -67,7 +67,7 @@ fn cli_benchmark_json_shape() {
     let dir = tmp_dir("cli");
     let out = Command::new(env!("CARGO_BIN_EXE_qsac"))
         .args([
-            "benchmark",
+            "ik-benchmark",
             "--episodes",
             "40",
             "--seed",
@@ -100,7 +100,8 @@ fn cli_benchmark_json_shape() {
 #[test]
 fn cli_benchmark_rejects_bad_arguments() {
     for args in [
-        &["benchmark", "--episodes", "0"][..],
+        &["ik-benchmark", "--episodes", "0"][..],
+        &["ik-benchmark", "--c1", "-1"],
         &["benchmark", "--c1", "-1"],
         &["benchmark", "--c2", "nan"],
     ] {
@@ -109,10 +110,13 @@ fn cli_benchmark_rejects_bad_arguments() {
             .output()
             .unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
-        assert!(
-            String::from_utf8_lossy(&out.stderr).contains("error"),
-            "{args:?}"
-        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("error"), "{args:?}");
+        // The old name still works and says what it is called now (once its flags parse).
+        if args[2] != "-1" {
+            let note = err.contains("now `qsac ik-benchmark`");
+            assert_eq!(args[0] == "benchmark", note, "{err}");
+        }
     }
 }
 

@@ -429,15 +429,12 @@ pub fn run_cell(
 
     let config = campaign.cell_config(cell);
     let dir = dirs.cell(campaign, cell);
-    if dir.exists() {
-        match read_cell(&dir) {
-            Ok(rec) => match staleness(&rec.summary, opts.fingerprint, &config) {
-                None => return Ok(CellRun::AlreadyDone),
-                Some(why) if !opts.rerun_stale => return Ok(CellRun::Stale(why)),
-                Some(_) => {}
-            },
-            // A damaged cell is trained again; the damaged files are kept beside it.
-            Err(_) => {}
+    // A damaged cell directory is trained again; its files are kept beside the new one.
+    if let Ok(rec) = read_cell(&dir) {
+        match staleness(&rec.summary, opts.fingerprint, &config) {
+            None => return Ok(CellRun::AlreadyDone),
+            Some(why) if !opts.rerun_stale => return Ok(CellRun::Stale(why)),
+            Some(_) => {}
         }
     }
     let ckpt = work.join(CHECKPOINT);

@@ -291,8 +291,13 @@ pub fn status(
     (rows, states)
 }
 
+/// CPU seconds as minutes below two hours, as hours above.
 fn hours(s: f64) -> String {
-    format!("{:.1} h", s / 3600.0)
+    if s < 7200.0 {
+        format!("{:.0} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
 }
 
 /// The status table as text: one row per arm, then the totals and the projection on `jobs`

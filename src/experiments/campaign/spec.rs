@@ -49,7 +49,7 @@ pub enum SpecError {
     Config {
         path: PathBuf,
         arm: String,
-        source: ConfigError,
+        source: Box<ConfigError>,
     },
 }
 
@@ -333,7 +333,7 @@ impl Campaign {
             let base = load_config(&config_path).map_err(|source| SpecError::Config {
                 path: path.to_path_buf(),
                 arm: a.name.clone(),
-                source,
+                source: Box::new(source),
             })?;
             let overrides = merged(&file.overrides, a);
             let mut config = apply(&base, &overrides)
