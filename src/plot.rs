@@ -1,7 +1,9 @@
 //! Shared plotting helpers on plotters' bitmap backend: registration of the shipped font
 //! (`assets/DejaVuSans.ttf`; plotters is built without system font libraries, so every text
-//! draw fails with `FontUnavailable` until [`ensure_fonts`] ran), and small line, scatter and
-//! histogram charts written atomically as PNG.
+//! draw fails with `FontUnavailable` until [`ensure_fonts`] ran), the house style every figure
+//! shares (one palette, a light grid, tick labels without spurious decimals, the legend beside
+//! the data rather than over it), and small line, scatter and histogram charts written
+//! atomically as PNG (line charts and histograms also as SVG).
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -112,14 +114,147 @@ pub struct Labels<'a> {
     pub y: &'a str,
 }
 
-const PALETTE: [RGBColor; 6] = [
+/// The one palette of every qsac figure (Tableau 10 without its red, which is reserved for
+/// the deterministic benchmark).
+pub const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
 ];
+
+/// The deterministic benchmark's colour, in every figure.
+pub const BENCHMARK_COLOR: RGBColor = RGBColor(214, 39, 40);
+
+/// Width of the legend column to the right of the data.
+pub const LEGEND_WIDTH: u32 = 250;
+
+/// A tick label: integers without decimals (episodes, counts), others with at most three
+/// significant decimals and no trailing zeros.
+pub fn tick(v: f64) -> String {
+    if (v - v.round()).abs() < 1e-9 * v.abs().max(1.0) {
+        return format!("{:.0}", v.round());
+    }
+    let s = format!("{v:.3}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// The mark a legend entry shows.
+#[derive(Clone, Copy, Debug)]
+pub enum Mark {
+    Line,
+    Block,
+}
+
+/// Draws a legend into `area` (the column beside the chart): one entry per line, its mark in
+/// its colour, wrapped labels.
+pub fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    entries: &[(&str, RGBColor, Mark)],
+) -> Result<(), String> {
+    let font = (FONT_FAMILY, 15).into_font().color(&BLACK);
+    let mut y = 60;
+    for (label, color, mark) in entries {
+        match mark {
+            Mark::Line => area
+                .draw(&PathElement::new(
+                    vec![(8, y + 8), (32, y + 8)],
+                    color.stroke_width(3),
+                ))
+                .map_err(err)?,
+            Mark::Block => area
+                .draw(&Rectangle::new(
+                    [(10, y + 2), (30, y + 14)],
+                    color.mix(0.6).filled(),
+                ))
+                .map_err(err)?,
+        }
+        for (k, line) in wrap(label, 26).iter().enumerate() {
+            area.draw(&Text::new(
+                line.clone(),
+                (40, y + 18 * k as i32),
+                font.clone(),
+            ))
+            .map_err(err)?;
+        }
+        y += 18 * wrap(label, 26).len() as i32 + 10;
+    }
+    Ok(())
+}
+
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = vec![String::new()];
+    for word in text.split_whitespace() {
+        let last = lines.last_mut().expect("one line");
+        if !last.is_empty() && last.len() + 1 + word.len() > width {
+            lines.push(word.to_string());
+        } else {
+            if !last.is_empty() {
+                last.push(' ');
+            }
+            last.push_str(word);
+        }
+    }
+    lines
+}
+
+/// The house mesh: a light grid, the axis descriptions, tick labels by [`tick`].
+pub fn styled_mesh<'a, 'b, DB, X, Y>(
+    chart: &'b mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    x_desc: &str,
+    y_desc: &str,
+) -> Result<(), String>
+where
+    DB: DrawingBackend,
+    X: plotters::coord::ranged1d::Ranged<ValueType = f64>
+        + plotters::coord::ranged1d::ValueFormatter<f64>,
+    Y: plotters::coord::ranged1d::Ranged<ValueType = f64>
+        + plotters::coord::ranged1d::ValueFormatter<f64>,
+{
+    chart
+        .configure_mesh()
+        .light_line_style(TRANSPARENT)
+        .bold_line_style(BLACK.mix(0.08))
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .label_style((FONT_FAMILY, 14))
+        .axis_desc_style((FONT_FAMILY, 16))
+        .draw()
+        .map_err(err)
+}
+
+/// Draws with `draw` into `<stem>.png` and `<stem>.svg`, both atomically.
+pub fn write_png_svg_atomic(
+    stem: &Path,
+    size: (u32, u32),
+    draw_png: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
+    draw_svg: impl FnOnce(&DrawingArea<SVGBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
+) -> Result<(), PlotError> {
+    write_png_atomic(&stem.with_extension("png"), size, draw_png)?;
+    ensure_fonts();
+    let svg = stem.with_extension("svg");
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+        draw_svg(&root)
+            .and_then(|_| root.present().map_err(err))
+            .map_err(|message| PlotError::Draw {
+                path: svg.clone(),
+                message,
+            })?;
+    }
+    let tmp = tmp_path(&svg, "svg");
+    let io = |source| PlotError::Io {
+        path: svg.clone(),
+        source,
+    };
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, &svg).map_err(io)
+}
 
 /// Line chart of several series (with optional bands) and a legend, as PNG.
 pub fn line_chart(path: &Path, labels: &Labels, series: &[Series]) -> Result<(), PlotError> {
@@ -136,29 +271,12 @@ pub fn line_chart_png_svg(
     series: &[Series],
 ) -> Result<(), PlotError> {
     let ranges = line_chart_ranges(series)?;
-    let size = (1000, 600);
-    write_png_atomic(&stem.with_extension("png"), size, |root| {
-        draw_line_chart(root, labels, series, ranges)
-    })?;
-    ensure_fonts();
-    let svg = stem.with_extension("svg");
-    let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-        draw_line_chart(&root, labels, series, ranges)
-            .and_then(|_| root.present().map_err(err))
-            .map_err(|message| PlotError::Draw {
-                path: svg.clone(),
-                message,
-            })?;
-    }
-    let tmp = tmp_path(&svg, "svg");
-    let io = |source| PlotError::Io {
-        path: svg.clone(),
-        source,
-    };
-    std::fs::write(&tmp, text).map_err(io)?;
-    std::fs::rename(&tmp, &svg).map_err(io)
+    write_png_svg_atomic(
+        stem,
+        (1100, 600),
+        |root| draw_line_chart(root, labels, series, ranges),
+        |root| draw_line_chart(root, labels, series, ranges),
+    )
 }
 
 type Ranges = ((f64, f64), (f64, f64));
@@ -200,21 +318,26 @@ fn draw_line_chart<DB: DrawingBackend>(
     ((x0, x1), (y0, y1)): Ranges,
 ) -> Result<(), String> {
     root.fill(&WHITE).map_err(err)?;
-    let mut chart = ChartBuilder::on(root)
-        .caption(labels.title, (FONT_FAMILY, 24))
+    let (w, _) = root.dim_in_pixel();
+    let (main, legend) = root.split_horizontally(w.saturating_sub(LEGEND_WIDTH));
+    let mut chart = ChartBuilder::on(&main)
+        .caption(labels.title, (FONT_FAMILY, 22))
         .margin(12)
         .x_label_area_size(44)
         .y_label_area_size(64)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc(labels.x)
-        .y_desc(labels.y)
-        .draw()
-        .map_err(err)?;
-    for (i, s) in series.iter().enumerate() {
-        let color = PALETTE[i % PALETTE.len()];
+    styled_mesh(&mut chart, labels.x, labels.y)?;
+    let mut entries = Vec::new();
+    let mut k = 0;
+    for s in series {
+        // The deterministic benchmark has its own colour in every figure.
+        let color = if s.label.contains("benchmark") {
+            BENCHMARK_COLOR
+        } else {
+            k += 1;
+            PALETTE[(k - 1) % PALETTE.len()]
+        };
         if let Some((lo, hi)) = s.band {
             let poly: Vec<(f64, f64)> =
                 s.x.iter()
@@ -223,7 +346,7 @@ fn draw_line_chart<DB: DrawingBackend>(
                     .chain(s.x.iter().rev().copied().zip(lo.iter().rev().copied()))
                     .collect();
             chart
-                .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2))))
+                .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.18))))
                 .map_err(err)?;
         }
         chart
@@ -231,20 +354,10 @@ fn draw_line_chart<DB: DrawingBackend>(
                 s.x.iter().copied().zip(s.y.iter().copied()),
                 color.stroke_width(2),
             ))
-            .map_err(err)?
-            .label(s.label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+            .map_err(err)?;
+        entries.push((s.label, color, Mark::Line));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font((FONT_FAMILY, 16))
-        .draw()
-        .map_err(err)
+    draw_legend(&legend, &entries)
 }
 
 /// A colour for `t` in `[0, 1]` on a viridis-like ramp (dark blue, teal, green, yellow).
@@ -310,12 +423,7 @@ pub fn scatter_colored(
             .y_label_area_size(56)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc(labels.x)
-            .y_desc(labels.y)
-            .draw()
-            .map_err(err)?;
+        styled_mesh(&mut chart, labels.x, labels.y)?;
         chart
             .draw_series(x.iter().zip(y).zip(value).map(|((&px, &py), &v)| {
                 Circle::new((px, py), 2, colormap((v - vmin) / span).filled())
@@ -379,12 +487,7 @@ pub fn histogram(
             .y_label_area_size(64)
             .build_cartesian_2d(lo..hi, 0.0..top)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc(labels.x)
-            .y_desc(labels.y)
-            .draw()
-            .map_err(err)?;
+        styled_mesh(&mut chart, labels.x, labels.y)?;
         chart
             .draw_series(counts.iter().enumerate().map(|(i, &c)| {
                 let a = lo + width * i as f64;

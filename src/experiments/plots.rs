@@ -1,13 +1,20 @@
 //! The paper's figures for trained runs: the learning curve of `fig:hybridplot` (mean over runs
 //! of the 20-episode average return, a one-standard-deviation band, the deterministic
-//! benchmark's mean as a line) as PNG and SVG, and the return distribution of
-//! `fig:qsac_distr` (overlaid histograms).
+//! benchmark's mean as a line) and the return distribution of `fig:qsac_distr` (overlaid
+//! histograms), both as PNG and SVG in the house style of [`crate::plot`].
 
 use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::plot::{FONT_FAMILY, Labels, PlotError, Series, line_chart_png_svg, write_png_atomic};
+fn err<E: std::fmt::Display>(e: E) -> String {
+    e.to_string()
+}
+
+use crate::plot::{
+    BENCHMARK_COLOR, FONT_FAMILY, LEGEND_WIDTH, Labels, Mark, PALETTE, PlotError, Series,
+    draw_legend, line_chart_png_svg, styled_mesh, write_png_svg_atomic,
+};
 
 /// Trailing mean over the last `window` values (fewer at the start).
 pub fn moving_average(values: &[f64], window: usize) -> Vec<f64> {
@@ -104,19 +111,9 @@ pub fn learning_curve(
     line_chart_png_svg(stem, &labels, &series)
 }
 
-const COLORS: [RGBColor; 4] = [
-    RGBColor(31, 119, 180),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-];
-const BENCH: RGBColor = RGBColor(214, 39, 40);
-
-fn err<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
-}
-
-/// Overlaid return histograms (`(label, returns)` each), PNG.
+/// Overlaid return histograms (`(label, returns)` each; a set whose label names the benchmark
+/// gets the benchmark's colour), each normalised to a fraction of its episodes; written as
+/// `path` (PNG) and the same name with `.svg`.
 pub fn return_distribution(
     path: &Path,
     title: &str,
@@ -155,46 +152,80 @@ pub fn return_distribution(
         })
         .collect();
     let top = counts.iter().flatten().fold(0.0f64, |a, &b| a.max(b)) * 1.1 + 1e-9;
-    write_png_atomic(path, (900, 600), |root| {
+    let mut k = 0;
+    let colors: Vec<RGBColor> = sets
+        .iter()
+        .map(|(label, _)| {
+            if label.contains("benchmark") {
+                BENCHMARK_COLOR
+            } else {
+                k += 1;
+                PALETTE[(k - 1) % PALETTE.len()]
+            }
+        })
+        .collect();
+    let hist = Hist {
+        title,
+        lo,
+        hi,
+        top,
+        width,
+        counts: &counts,
+        labels: sets.iter().map(|(l, _)| *l).collect(),
+        colors,
+    };
+    write_png_svg_atomic(
+        &path.with_extension(""),
+        (1100, 600),
+        |root| hist.draw(root),
+        |root| hist.draw(root),
+    )
+}
+
+/// What [`return_distribution`] draws, on either backend.
+struct Hist<'a> {
+    title: &'a str,
+    lo: f64,
+    hi: f64,
+    top: f64,
+    width: f64,
+    counts: &'a [Vec<f64>],
+    labels: Vec<&'a str>,
+    colors: Vec<RGBColor>,
+}
+
+impl Hist<'_> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FONT_FAMILY, 24))
+        let (w, _) = root.dim_in_pixel();
+        let (main, legend) = root.split_horizontally(w.saturating_sub(LEGEND_WIDTH));
+        let mut chart = ChartBuilder::on(&main)
+            .caption(self.title, (FONT_FAMILY, 22))
             .margin(12)
             .x_label_area_size(44)
             .y_label_area_size(64)
-            .build_cartesian_2d(lo..hi, 0.0..top)
+            .build_cartesian_2d(self.lo..self.hi, 0.0..self.top)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("return")
-            .y_desc("fraction of episodes")
-            .draw()
-            .map_err(err)?;
-        for (k, ((label, _), c)) in sets.iter().zip(&counts).enumerate() {
-            let color = if k == 0 {
-                BENCH
-            } else {
-                COLORS[(k - 1) % COLORS.len()]
-            };
+        styled_mesh(&mut chart, "return", "fraction of episodes")?;
+        for (c, color) in self.counts.iter().zip(&self.colors) {
             chart
                 .draw_series(c.iter().enumerate().map(|(i, &h)| {
-                    let a = lo + width * i as f64;
-                    Rectangle::new([(a, 0.0), (a + width, h)], color.mix(0.45).filled())
+                    let a = self.lo + self.width * i as f64;
+                    Rectangle::new([(a, 0.0), (a + self.width, h)], color.mix(0.45).filled())
                 }))
-                .map_err(err)?
-                .label(*label)
-                .legend(move |(x, y)| {
-                    Rectangle::new([(x, y - 5), (x + 15, y + 5)], color.filled())
-                });
+                .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font((FONT_FAMILY, 16))
-            .draw()
-            .map_err(err)
-    })
+        let entries: Vec<(&str, RGBColor, Mark)> = self
+            .labels
+            .iter()
+            .zip(&self.colors)
+            .map(|(l, c)| (*l, *c, Mark::Block))
+            .collect();
+        draw_legend(&legend, &entries)
+    }
 }
 
 #[cfg(test)]
