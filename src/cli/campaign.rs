@@ -35,6 +35,10 @@ pub enum CampaignCommand {
         /// Cores the projection divides by (default: this machine's).
         #[arg(long)]
         jobs: Option<usize>,
+        /// Also print every arm's numerics fingerprint (compare before and after a change
+        /// that must not alter training numerics).
+        #[arg(long)]
+        fingerprints: bool,
         #[command(flatten)]
         roots: Roots,
     },
@@ -135,12 +139,23 @@ fn cores() -> usize {
 
 pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
     match cmd {
-        CampaignCommand::Status { file, jobs, roots } => {
+        CampaignCommand::Status {
+            file,
+            jobs,
+            fingerprints: show,
+            roots,
+        } => {
             let c = load(&file)?;
             let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
             let prints = fingerprints(&c)?;
             let (rows, states) = status(&c, &dirs, &prints);
             print!("{}", format_status(&c, &rows, jobs.unwrap_or_else(cores)));
+            if show {
+                println!();
+                for (arm, p) in c.arms.iter().zip(&prints) {
+                    println!("fingerprint {:<26} {p}", arm.name);
+                }
+            }
             for (cell, s) in &states {
                 use crate::experiments::campaign::CellState;
                 let what = match s {
