@@ -20,6 +20,25 @@ fn run(args: &[&str]) -> Output {
     qsac().args(args).output().unwrap()
 }
 
+/// `qsac train --quiet --config CONFIG --out OUT` with a short benchmark, expected to succeed.
+fn train_ok(config: &str, out: &Path) {
+    let out = run(&[
+        "train",
+        "--quiet",
+        "--config",
+        config,
+        "--out",
+        out.to_str().unwrap(),
+        "--benchmark-episodes",
+        "20",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn fresh_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("qsac-faults-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -67,21 +86,7 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
     let cfg = tiny_config(&dir, episodes);
     let cfg = cfg.to_str().unwrap();
     let straight = dir.join("straight");
-    let out = run(&[
-        "train",
-        "--quiet",
-        "--config",
-        cfg,
-        "--out",
-        straight.to_str().unwrap(),
-        "--benchmark-episodes",
-        "20",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    train_ok(cfg, &straight);
 
     let killed = dir.join("killed");
     let k = killed.to_str().unwrap();
@@ -232,21 +237,7 @@ fn one_writer_per_run_directory_and_damaged_checkpoints_are_refused() {
         "{err}"
     );
     drop(held);
-    let out = run(&[
-        "train",
-        "--quiet",
-        "--config",
-        cfg_path.to_str().unwrap(),
-        "--out",
-        run_dir.to_str().unwrap(),
-        "--benchmark-episodes",
-        "20",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    train_ok(cfg_path.to_str().unwrap(), &run_dir);
 
     // One flipped byte in the middle of the checkpoint: refused, named, exit 2.
     let ckpt = run_dir.join(CHECKPOINT);

@@ -379,18 +379,24 @@ fn train_cli_rejects_unknown_config_keys_naming_key_and_file() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-#[test]
-fn non_finite_loss_stops_before_any_step() {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+/// A 2-observation, 1-action actor (2 -> 4 relu -> 2) and its critic (3 -> 4 relu -> 1).
+fn tiny_specs() -> (ModelSpec, ModelSpec) {
     let dense = |units, activation| LayerSpec::Dense { units, activation };
-    let actor_spec = ModelSpec {
+    let actor = ModelSpec {
         input: 2,
         layers: vec![dense(4, Activation::Relu), dense(2, Activation::Identity)],
     };
-    let critic_spec = ModelSpec {
+    let critic = ModelSpec {
         input: 3,
         layers: vec![dense(4, Activation::Relu), dense(1, Activation::Identity)],
     };
+    (actor, critic)
+}
+
+#[test]
+fn non_finite_loss_stops_before_any_step() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let (actor_spec, critic_spec) = tiny_specs();
     let actor = actor_spec.build::<f64>(&mut rng).unwrap();
     let critics = [0, 1].map(|_| critic_spec.build::<f64>(&mut rng).unwrap());
     let config = SacConfig {
@@ -443,15 +449,7 @@ impl Module<f64> for PoisonedActor {
 
 fn small_sac(auto_alpha: bool) -> (Sac<f64, PoisonedActor, Model<f64>>, rand_chacha::ChaCha8Rng) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let dense = |units, activation| LayerSpec::Dense { units, activation };
-    let actor_spec = ModelSpec {
-        input: 2,
-        layers: vec![dense(4, Activation::Relu), dense(2, Activation::Identity)],
-    };
-    let critic_spec = ModelSpec {
-        input: 3,
-        layers: vec![dense(4, Activation::Relu), dense(1, Activation::Identity)],
-    };
+    let (actor_spec, critic_spec) = tiny_specs();
     let actor = PoisonedActor(actor_spec.build::<f64>(&mut rng).unwrap());
     let critics = [0, 1].map(|_| critic_spec.build::<f64>(&mut rng).unwrap());
     let config = SacConfig {
