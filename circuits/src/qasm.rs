@@ -62,7 +62,8 @@ pub fn import(text: &str) -> Result<Circuit, QasmError> {
     let mut circ: Option<Circuit> = None;
     let mut reg = String::new();
     let mut pos = 0;
-    let line_of = |p: usize| text[..p].matches('\n').count() + 1;
+    // The line of each statement, counted on from the previous one (linear, not quadratic).
+    let (mut line, mut counted) = (1, 0);
     while pos < text.len() {
         let rest = &text[pos..];
         let trimmed = rest.trim_start();
@@ -70,7 +71,8 @@ pub fn import(text: &str) -> Result<Circuit, QasmError> {
             break;
         }
         let start = pos + (rest.len() - trimmed.len());
-        let line = line_of(start);
+        line += text[counted..start].matches('\n').count();
+        counted = start;
         let err = |m: String| QasmError::Parse { line, message: m };
         if trimmed.starts_with("gate ") || trimmed.starts_with("opaque ") {
             let end = trimmed
@@ -180,11 +182,19 @@ fn split_top(s: &str) -> Vec<String> {
     out
 }
 
+/// Nesting (parentheses and signs) an angle expression may have: the recursion is bounded,
+/// so a hostile file is an error, not a stack overflow.
+const MAX_DEPTH: usize = 256;
+
 /// A tiny recursive-descent evaluator: `expr = term (('+'|'-') term)*`,
 /// `term = unary (('*'|'/') unary)*`, `unary = '-' unary | atom`, `atom = number | pi | (expr)`.
 fn eval(s: &str) -> Result<f64, String> {
     let toks: Vec<char> = s.chars().filter(|c| !c.is_whitespace()).collect();
-    let mut p = Parser { t: &toks, i: 0 };
+    let mut p = Parser {
+        t: &toks,
+        i: 0,
+        depth: 0,
+    };
     let v = p.expr()?;
     if p.i != toks.len() {
         return Err(format!(
@@ -201,6 +211,7 @@ fn eval(s: &str) -> Result<f64, String> {
 struct Parser<'a> {
     t: &'a [char],
     i: usize,
+    depth: usize,
 }
 
 impl Parser<'_> {
@@ -226,17 +237,24 @@ impl Parser<'_> {
         Ok(v)
     }
     fn unary(&mut self) -> Result<f64, String> {
-        match self.peek() {
+        // Every level of nesting passes through here.
+        if self.depth == MAX_DEPTH {
+            return Err(format!("nested deeper than {MAX_DEPTH} levels"));
+        }
+        self.depth += 1;
+        let v = match self.peek() {
             Some('-') => {
                 self.i += 1;
-                Ok(-self.unary()?)
+                self.unary().map(|v| -v)
             }
             Some('+') => {
                 self.i += 1;
                 self.unary()
             }
             _ => self.atom(),
-        }
+        };
+        self.depth -= 1;
+        v
     }
     fn atom(&mut self) -> Result<f64, String> {
         match self.peek() {
@@ -332,5 +350,32 @@ mod tests {
                 .starts_with("qasm line 2: op 0: wire 2 out of range"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn deep_nesting_is_an_error_and_long_files_import_in_linear_time() {
+        // Found with oversized inputs while fuzzing (fuzz/README.md): the recursion had no bound
+        // and overflowed the stack.
+        for expr in [
+            format!("{}1{}", "(".repeat(100_000), ")".repeat(100_000)),
+            format!("{}1", "-".repeat(100_000)),
+        ] {
+            let e = import(&format!("qreg q[1];\nrx({expr}) q[0];\n")).unwrap_err();
+            assert!(
+                e.to_string().starts_with("qasm line 2: angle `")
+                    && e.to_string().ends_with("nested deeper than 256 levels"),
+                "{e}"
+            );
+        }
+        let ok = format!("{}pi{}", "(-".repeat(100), ")".repeat(100));
+        let c = import(&format!("qreg q[1];\nrx({ok}) q[0];\n")).unwrap();
+        assert_eq!(c.ops()[0].angles, vec![Angle::Const(std::f64::consts::PI)]);
+        // 200k statements: the line of each was counted from the top of the file (quadratic,
+        // minutes); now counted on from the previous statement.
+        let long = format!("qreg q[1];\n{}x q[1];\n", "h q[0];\n".repeat(200_000));
+        let t = std::time::Instant::now();
+        let e = import(&long).unwrap_err();
+        assert!(e.to_string().starts_with("qasm line 200002: "), "{e}");
+        assert!(t.elapsed().as_secs_f64() < 10.0, "{:?}", t.elapsed());
     }
 }

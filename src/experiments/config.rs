@@ -33,6 +33,11 @@ pub fn parse_config(text: &str, path: &Path) -> Result<RunConfig, ConfigError> {
         // the line.
         message: e.to_string(),
     })?;
+    // The SAC ranges (and the replay memory's size bound) before anything is built.
+    config.sac.validate().map_err(|e| ConfigError::Parse {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     let n = config.env.n_links;
     let (obs, act) = (4 + n, n);
     let invalid = |key, value: usize, reason: String| ConfigError::Invalid {

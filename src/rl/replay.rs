@@ -25,6 +25,15 @@ pub enum ReplayError {
     },
     #[error("replay buffer: capacity must be at least 1")]
     ZeroCapacity,
+    #[error(
+        "replay buffer: {capacity} transitions of {width} floats is more than the {max} floats \
+         (4 GiB) qsac allocates for one"
+    )]
+    TooLarge {
+        capacity: usize,
+        width: usize,
+        max: usize,
+    },
     #[error("replay buffer holds {len} transitions, a batch of {batch} needs at least one")]
     Empty { len: usize, batch: usize },
     #[error("replay buffer data: {reason}")]
@@ -74,18 +83,33 @@ pub struct ReplayBuffer {
     head: usize,
 }
 
+/// The most floats one replay memory may hold (4 GiB): a size read from a file is checked
+/// against it before anything is allocated.
+pub const MAX_FLOATS: usize = 1 << 30;
+
 impl ReplayBuffer {
     /// Preallocates `capacity` transitions (`capacity * (2 obs_dim + act_dim + 2)` floats).
     pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Result<Self, ReplayError> {
         if capacity == 0 {
             return Err(ReplayError::ZeroCapacity);
         }
-        let width = 2 * obs_dim + act_dim + 2;
+        let width = obs_dim
+            .checked_mul(2)
+            .and_then(|w| w.checked_add(act_dim))
+            .and_then(|w| w.checked_add(2));
+        let floats = width.and_then(|w| w.checked_mul(capacity));
+        let Some(floats) = floats.filter(|&n| n <= MAX_FLOATS) else {
+            return Err(ReplayError::TooLarge {
+                capacity,
+                width: width.unwrap_or(usize::MAX),
+                max: MAX_FLOATS,
+            });
+        };
         Ok(Self {
             obs_dim,
             act_dim,
             capacity,
-            data: vec![0.0; capacity * width],
+            data: vec![0.0; floats],
             len: 0,
             head: 0,
         })
@@ -238,6 +262,15 @@ impl ReplayBuffer {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    #[test]
+    fn sizes_beyond_the_bound_are_an_error_not_an_allocation() {
+        for capacity in [100_000_000_000, usize::MAX / 2, usize::MAX] {
+            let e = ReplayBuffer::new(capacity, 6, 2).err().expect("too large");
+            assert!(e.to_string().contains("more than"), "{e}");
+        }
+        assert!(ReplayBuffer::new(1000, usize::MAX, 2).is_err());
+    }
 
     #[test]
     fn ring_overwrites_oldest_and_samples_stored_rows() {

@@ -639,8 +639,14 @@ pub fn check_checkpoint_bytes(path: &Path, bytes: &[u8]) -> Result<(RunConfig, u
     let (state, rows) = parse_checkpoint(path, bytes)?;
     // A replay row: observation, action, reward, next observation, terminated.
     let (obs, act) = (state.config.actor.input, state.config.env.n_links);
-    let width = 2 * obs + act + 2;
-    let expected = state.replay_len.checked_mul(width * 4);
+    let width = obs
+        .checked_mul(2)
+        .and_then(|w| w.checked_add(act))
+        .and_then(|w| w.checked_add(2))
+        .unwrap_or(usize::MAX);
+    let expected = width
+        .checked_mul(4)
+        .and_then(|b| state.replay_len.checked_mul(b));
     let capacity = state.config.sac.buffer_capacity;
     if expected != Some(rows.len())
         || state.replay_len > capacity

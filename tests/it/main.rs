@@ -6,5 +6,6 @@ mod campaign;
 mod circuit_cli;
 mod env;
 mod faults;
+mod fuzz_corpus;
 mod hybrid;
 mod sac;

@@ -258,6 +258,10 @@ impl SacConfig {
     }
 }
 
+/// The largest replay memory a config may ask for (50 million transitions; about 3 GiB for
+/// the arm), checked before anything is allocated.
+pub const MAX_BUFFER_CAPACITY: usize = 50_000_000;
+
 fn validate(c: &SacConfig) -> Result<(), SacError> {
     let bad = |field, value: String, reason| {
         Err(SacError::InvalidConfig {
@@ -286,6 +290,13 @@ fn validate(c: &SacConfig) -> Result<(), SacError> {
             "buffer_capacity",
             c.buffer_capacity.to_string(),
             "must hold at least one batch",
+        );
+    }
+    if c.buffer_capacity > MAX_BUFFER_CAPACITY {
+        return bad(
+            "buffer_capacity",
+            c.buffer_capacity.to_string(),
+            "must be at most 50000000 transitions (the paper uses 1000000)",
         );
     }
     if c.target_entropy.is_some_and(|t| !t.is_finite()) {
