@@ -266,7 +266,9 @@ mod tests {
     #[test]
     fn sizes_beyond_the_bound_are_an_error_not_an_allocation() {
         for capacity in [100_000_000_000, usize::MAX / 2, usize::MAX] {
-            let e = ReplayBuffer::new(capacity, 6, 2).err().expect("too large");
+            let Err(e) = ReplayBuffer::new(capacity, 6, 2) else {
+                panic!("{capacity} transitions were accepted");
+            };
             assert!(e.to_string().contains("more than"), "{e}");
         }
         assert!(ReplayBuffer::new(1000, usize::MAX, 2).is_err());

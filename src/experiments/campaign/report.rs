@@ -23,7 +23,7 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use crate::experiments::campaign::cell::{CampaignDirs, CellRecord, CellState};
-use crate::experiments::campaign::runner::status;
+use crate::experiments::campaign::runner::{cpu_time, status};
 use crate::experiments::campaign::spec::{Campaign, ClaimTest, EVAL_SEED, Metric};
 use crate::experiments::plots::{curve_over_runs, learning_curve, return_distribution};
 use crate::experiments::reference::{BenchmarkReference, benchmark_reference};
@@ -556,8 +556,7 @@ pub fn markdown(campaign: &Campaign, r: &Report) -> String {
             pm(a.final_mean_return),
             100.0 * a.final_failure_rate,
             pm(a.eval_mean_return),
-            a.median_cell_cpu_s
-                .map_or("-".to_string(), |c| format!("{:.1} h", c / 3600.0)),
+            a.median_cell_cpu_s.map_or("-".to_string(), cpu_time),
             a.stale,
             a.corrupt
         );

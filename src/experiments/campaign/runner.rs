@@ -292,7 +292,7 @@ pub fn status(
 }
 
 /// CPU seconds as minutes below two hours, as hours above.
-fn hours(s: f64) -> String {
+pub fn cpu_time(s: f64) -> String {
     if s < 7200.0 {
         format!("{:.0} min", s / 60.0)
     } else {
@@ -337,8 +337,8 @@ pub fn format_status(campaign: &Campaign, rows: &[ArmStatus], jobs: usize) -> St
             r.stale,
             r.corrupt,
             r.todo,
-            r.cell_cpu_s.map_or("?".to_string(), hours),
-            r.remaining_cpu_s.map_or("?".to_string(), hours),
+            r.cell_cpu_s.map_or("?".to_string(), cpu_time),
+            r.remaining_cpu_s.map_or("?".to_string(), cpu_time),
         );
         match r.remaining_cpu_s {
             Some(s) => total += s,
@@ -350,8 +350,8 @@ pub fn format_status(campaign: &Campaign, rows: &[ArmStatus], jobs: usize) -> St
     let cells: usize = rows.iter().map(|r| r.cells).sum();
     out += &format!(
         "\n{done}/{cells} cells done; measured CPU still to go {} (about {} on {jobs} cores)",
-        hours(total),
-        hours(total / jobs.max(1) as f64)
+        cpu_time(total),
+        cpu_time(total / jobs.max(1) as f64)
     );
     if !unknown.is_empty() {
         out += &format!(
