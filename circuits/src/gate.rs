@@ -1,6 +1,8 @@
-//! The gate set, defined once: every property of a gate is one arm of a `match` on [`Gate`]
-//! in this file, and everything else (kernels, inverse, adjoint, parameter shift, QASM, JSON)
-//! reads these definitions.
+//! The gate set, defined once: every gate is one row of the table at the [`gate_set!`] call
+//! below ([`GateRow`]: names, arity, matrix structure, angles with their generator and shift
+//! rule, `matrix(θ)`, inverse), and everything else (kernels, inverse, adjoint, parameter
+//! shift, QASM, JSON) reads those rows. A row is a struct literal, so a new gate without one
+//! of its properties does not compile, and [`Gate::ALL`] is built from the same list.
 //!
 //! Conventions (pinned by tests):
 //! - A gate on wires `[a, b]` has its 4x4 matrix in the local basis `|q_a q_b>` with index
@@ -11,8 +13,9 @@
 //!   (Qiskit's and PennyLane's `U3`), which factors exactly as `p(φ) · ry(θ) · p(λ)`.
 //! - Generators: for angle `k`, `dU/dθ_k = -i c_k G_k U` with `G_k` Hermitian
 //!   ([`Gate::generator`]). For single-angle gates `G` is a constant Pauli-like matrix and
-//!   `U = exp(-i c θ G)`. For `u3`, each angle sits in one factor of `p(φ) ry(θ) p(λ)`, so its
-//!   generator is that factor's generator conjugated to the left of `U` (angle dependent).
+//!   `U = exp(-i c θ G)` ([`Angles::Rotation`]). For `u3`, each angle sits in one factor of
+//!   `p(φ) ry(θ) p(λ)`, so its generator is that factor's generator conjugated to the left of
+//!   `U` (angle dependent, [`Angles::General`]).
 //! - Shift rules: every angle of every gate has an exact rule
 //!   `df/dθ = Σ_j a_j [f(θ + s_j) - f(θ - s_j)]` ([`ShiftRule`]): two-term `(1/2, π/2)` for
 //!   rx, ry, rz, p, rxx, ryy, rzz and each angle of u3 (per-angle rule from the factorisation,
@@ -22,37 +25,6 @@
 use num_complex::Complex64 as C64;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_1_SQRT_2, FRAC_PI_2, FRAC_PI_4, SQRT_2};
-
-/// Every gate of the set. The serde / JSON name is the lowercase name (`"cx"`, `"u3"`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Gate {
-    Id,
-    X,
-    Y,
-    Z,
-    H,
-    S,
-    Sdg,
-    T,
-    Tdg,
-    Sx,
-    Rx,
-    Ry,
-    Rz,
-    P,
-    U3,
-    Cx,
-    Cy,
-    Cz,
-    Swap,
-    Crx,
-    Cry,
-    Crz,
-    Rxx,
-    Ryy,
-    Rzz,
-}
 
 /// The matrix structure, which picks the kernel core (never the gate name).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -93,13 +65,296 @@ impl ShiftRule {
     }
 }
 
+/// A gate's angles: how many, their generators and their shift rule.
+#[derive(Clone, Copy, Debug)]
+pub enum Angles {
+    /// No angles: a fixed gate.
+    Fixed,
+    /// One angle with `U(θ) = exp(-i c θ G)`: the generator `(c, G)` does not depend on `θ`.
+    Rotation {
+        c: f64,
+        generator: fn() -> Matrix,
+        shift: ShiftRule,
+    },
+    /// `n` angles whose generators depend on the angles: `generator(θ, k) = (c_k, G_k(θ))`;
+    /// `shift` is every angle's rule.
+    General {
+        n: usize,
+        generator: fn(&[f64], usize) -> (f64, Matrix),
+        shift: ShiftRule,
+    },
+}
+
+/// A sequence of gates of the set with their angles, applied left to right.
+pub type GateSequence = Vec<(Gate, Vec<f64>)>;
+
+/// A gate's inverse as gates of the set, exact including the global phase.
+#[derive(Clone, Copy, Debug)]
+pub enum Inverse {
+    /// The gate is its own inverse.
+    Itself,
+    /// Another fixed gate (`s` and `sdg`, `t` and `tdg`).
+    Other(Gate),
+    /// The same gate at the negated angle (`U(θ)^{-1} = U(-θ)`).
+    Negated,
+    /// A sequence of gates (applied left to right) from the angles.
+    Sequence(fn(&[f64]) -> GateSequence),
+}
+
+/// Everything about one gate: one row of the table in [`gate_set!`].
+#[derive(Clone, Copy, Debug)]
+pub struct GateRow {
+    /// The lowercase name used by JSON and serde (`"cx"`).
+    pub name: &'static str,
+    /// The OpenQASM 2.0 name.
+    pub qasm_name: &'static str,
+    /// A `gate` definition for an exported file's header when the original qelib1.inc (as
+    /// shipped by Qiskit's `qasm2` loader) lacks the gate.
+    pub qasm_definition: Option<&'static str>,
+    /// Number of wires.
+    pub arity: usize,
+    /// Matrix structure, which picks the kernel core.
+    pub structure: Structure,
+    pub angles: Angles,
+    /// The matrix as a function of the angles (`2^arity` square).
+    pub matrix: fn(&[f64]) -> Matrix,
+    pub inverse: Inverse,
+}
+
+/// The gate set: `Variant => GateRow { .. }` per gate. Makes the [`Gate`] enum (serde name =
+/// the lowercase variant name), [`Gate::ALL`] in table order and [`Gate::row`].
+macro_rules! gate_set {
+    ($($gate:ident => $row:expr,)*) => {
+        /// Every gate of the set. The serde / JSON name is the lowercase name (`"cx"`, `"u3"`).
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+        #[serde(rename_all = "lowercase")]
+        pub enum Gate {
+            $($gate,)*
+        }
+
+        impl Gate {
+            /// Every gate, in the order of the table (for table tests).
+            pub const ALL: [Gate; 0 $(+ gate_set!(@one $gate))*] = [$(Gate::$gate,)*];
+
+            /// This gate's row of the table.
+            pub fn row(self) -> &'static GateRow {
+                match self {
+                    $(Gate::$gate => {
+                        const ROW: GateRow = $row;
+                        &ROW
+                    })*
+                }
+            }
+        }
+    };
+    (@one $gate:ident) => {
+        1
+    };
+}
+
+// The rows. Columns: names, wires and structure, angles (generator `(c, G)` and shift rule),
+// matrix, inverse. `sx` is exported as `sdg h sdg`, which is `sx` up to the global phase
+// `e^{iπ/4}` (invisible to expectations); every other definition is exact. `p` is written
+// `u1` (same matrix), the name in the original qelib1.inc. `sx^{-1} = sx^3 = sx · x` (there
+// is no `sxdg` in the set), `u3(θ,φ,λ)^{-1} = u3(-θ,-λ,-φ)`.
+gate_set! {
+    Id => GateRow {
+        name: "id", qasm_name: "id", qasm_definition: None,
+        arity: 1, structure: Structure::Identity, angles: Angles::Fixed,
+        matrix: |_| Matrix::identity(2),
+        inverse: Inverse::Itself,
+    },
+    X => GateRow {
+        name: "x", qasm_name: "x", qasm_definition: None,
+        arity: 1, structure: Structure::Monomial, angles: Angles::Fixed,
+        matrix: |_| pauli_x(),
+        inverse: Inverse::Itself,
+    },
+    Y => GateRow {
+        name: "y", qasm_name: "y", qasm_definition: None,
+        arity: 1, structure: Structure::Monomial, angles: Angles::Fixed,
+        matrix: |_| pauli_y(),
+        inverse: Inverse::Itself,
+    },
+    Z => GateRow {
+        name: "z", qasm_name: "z", qasm_definition: None,
+        arity: 1, structure: Structure::Diagonal, angles: Angles::Fixed,
+        matrix: |_| pauli_z(),
+        inverse: Inverse::Itself,
+    },
+    H => GateRow {
+        name: "h", qasm_name: "h", qasm_definition: None,
+        arity: 1, structure: Structure::Dense, angles: Angles::Fixed,
+        matrix: |_| {
+            let r = FRAC_1_SQRT_2;
+            Matrix::from_rows([[c(r, 0.0), c(r, 0.0)], [c(r, 0.0), c(-r, 0.0)]])
+        },
+        inverse: Inverse::Itself,
+    },
+    S => GateRow {
+        name: "s", qasm_name: "s", qasm_definition: None,
+        arity: 1, structure: Structure::Diagonal, angles: Angles::Fixed,
+        matrix: |_| Matrix::diag(&[ONE, I1]),
+        inverse: Inverse::Other(Gate::Sdg),
+    },
+    Sdg => GateRow {
+        name: "sdg", qasm_name: "sdg", qasm_definition: None,
+        arity: 1, structure: Structure::Diagonal, angles: Angles::Fixed,
+        matrix: |_| Matrix::diag(&[ONE, -I1]),
+        inverse: Inverse::Other(Gate::S),
+    },
+    T => GateRow {
+        name: "t", qasm_name: "t", qasm_definition: None,
+        arity: 1, structure: Structure::Diagonal, angles: Angles::Fixed,
+        matrix: |_| Matrix::diag(&[ONE, eix(FRAC_PI_4)]),
+        inverse: Inverse::Other(Gate::Tdg),
+    },
+    Tdg => GateRow {
+        name: "tdg", qasm_name: "tdg", qasm_definition: None,
+        arity: 1, structure: Structure::Diagonal, angles: Angles::Fixed,
+        matrix: |_| Matrix::diag(&[ONE, eix(-FRAC_PI_4)]),
+        inverse: Inverse::Other(Gate::T),
+    },
+    Sx => GateRow {
+        name: "sx", qasm_name: "sx",
+        qasm_definition: Some("gate sx a { sdg a; h a; sdg a; }"),
+        arity: 1, structure: Structure::Dense, angles: Angles::Fixed,
+        matrix: |_| {
+            Matrix::from_rows([[c(0.5, 0.5), c(0.5, -0.5)], [c(0.5, -0.5), c(0.5, 0.5)]])
+        },
+        inverse: Inverse::Sequence(|_| vec![(Gate::Sx, vec![]), (Gate::X, vec![])]),
+    },
+    Rx => GateRow {
+        name: "rx", qasm_name: "rx", qasm_definition: None,
+        arity: 1, structure: Structure::Dense,
+        angles: Angles::Rotation { c: 0.5, generator: pauli_x, shift: ShiftRule::TWO_TERM },
+        matrix: |a| rx(a[0]),
+        inverse: Inverse::Negated,
+    },
+    Ry => GateRow {
+        name: "ry", qasm_name: "ry", qasm_definition: None,
+        arity: 1, structure: Structure::Dense,
+        angles: Angles::Rotation { c: 0.5, generator: pauli_y, shift: ShiftRule::TWO_TERM },
+        matrix: |a| ry(a[0]),
+        inverse: Inverse::Negated,
+    },
+    Rz => GateRow {
+        name: "rz", qasm_name: "rz", qasm_definition: None,
+        arity: 1, structure: Structure::Diagonal,
+        angles: Angles::Rotation { c: 0.5, generator: pauli_z, shift: ShiftRule::TWO_TERM },
+        matrix: |a| rz(a[0]),
+        inverse: Inverse::Negated,
+    },
+    P => GateRow {
+        name: "p", qasm_name: "u1", qasm_definition: None,
+        arity: 1, structure: Structure::Diagonal,
+        // p(θ) = exp(-i θ (-|1><1|)).
+        angles: Angles::Rotation { c: 1.0, generator: minus_proj1, shift: ShiftRule::TWO_TERM },
+        matrix: |a| phase(a[0]),
+        inverse: Inverse::Negated,
+    },
+    U3 => GateRow {
+        name: "u3", qasm_name: "u3", qasm_definition: None,
+        arity: 1, structure: Structure::Dense,
+        angles: Angles::General { n: 3, generator: u3_generator, shift: ShiftRule::TWO_TERM },
+        matrix: |a| {
+            let (t, p, l) = (a[0], a[1], a[2]);
+            let (ct, st) = ((t / 2.0).cos(), (t / 2.0).sin());
+            Matrix::from_rows([[c(ct, 0.0), -eix(l) * st], [eix(p) * st, eix(p + l) * ct]])
+        },
+        inverse: Inverse::Sequence(|a| vec![(Gate::U3, vec![-a[0], -a[2], -a[1]])]),
+    },
+    Cx => GateRow {
+        name: "cx", qasm_name: "cx", qasm_definition: None,
+        arity: 2, structure: Structure::Controlled, angles: Angles::Fixed,
+        matrix: |_| Matrix::controlled(&pauli_x()),
+        inverse: Inverse::Itself,
+    },
+    Cy => GateRow {
+        name: "cy", qasm_name: "cy", qasm_definition: None,
+        arity: 2, structure: Structure::Controlled, angles: Angles::Fixed,
+        matrix: |_| Matrix::controlled(&pauli_y()),
+        inverse: Inverse::Itself,
+    },
+    Cz => GateRow {
+        name: "cz", qasm_name: "cz", qasm_definition: None,
+        arity: 2, structure: Structure::Diagonal, angles: Angles::Fixed,
+        matrix: |_| Matrix::controlled(&pauli_z()),
+        inverse: Inverse::Itself,
+    },
+    Swap => GateRow {
+        name: "swap", qasm_name: "swap",
+        qasm_definition: Some("gate swap a,b { cx a,b; cx b,a; cx a,b; }"),
+        arity: 2, structure: Structure::Monomial, angles: Angles::Fixed,
+        matrix: |_| {
+            let mut m = Matrix::zeros(4);
+            m.m[0] = ONE;
+            m.m[4 + 2] = ONE;
+            m.m[2 * 4 + 1] = ONE;
+            m.m[15] = ONE;
+            m
+        },
+        inverse: Inverse::Itself,
+    },
+    Crx => GateRow {
+        name: "crx", qasm_name: "crx",
+        qasm_definition: Some(
+            "gate crx(theta) a,b { u1(pi/2) b; cx a,b; u3(-theta/2,0,0) b; cx a,b; u3(theta/2,-pi/2,0) b; }",
+        ),
+        arity: 2, structure: Structure::Controlled,
+        angles: Angles::Rotation { c: 0.5, generator: || controlled_generator(pauli_x()), shift: ShiftRule::FOUR_TERM },
+        matrix: |a| Matrix::controlled(&rx(a[0])),
+        inverse: Inverse::Negated,
+    },
+    Cry => GateRow {
+        name: "cry", qasm_name: "cry",
+        qasm_definition: Some("gate cry(theta) a,b { ry(theta/2) b; cx a,b; ry(-theta/2) b; cx a,b; }"),
+        arity: 2, structure: Structure::Controlled,
+        angles: Angles::Rotation { c: 0.5, generator: || controlled_generator(pauli_y()), shift: ShiftRule::FOUR_TERM },
+        matrix: |a| Matrix::controlled(&ry(a[0])),
+        inverse: Inverse::Negated,
+    },
+    Crz => GateRow {
+        name: "crz", qasm_name: "crz", qasm_definition: None,
+        arity: 2, structure: Structure::Diagonal,
+        angles: Angles::Rotation { c: 0.5, generator: || controlled_generator(pauli_z()), shift: ShiftRule::FOUR_TERM },
+        matrix: |a| Matrix::controlled(&rz(a[0])),
+        inverse: Inverse::Negated,
+    },
+    Rxx => GateRow {
+        name: "rxx", qasm_name: "rxx",
+        qasm_definition: Some("gate rxx(theta) a,b { h a; h b; cx a,b; rz(theta) b; cx a,b; h a; h b; }"),
+        arity: 2, structure: Structure::Dense,
+        angles: Angles::Rotation { c: 0.5, generator: || Matrix::kron(&pauli_x(), &pauli_x()), shift: ShiftRule::TWO_TERM },
+        matrix: |a| pauli_pair_rotation(pauli_x(), a[0]),
+        inverse: Inverse::Negated,
+    },
+    Ryy => GateRow {
+        name: "ryy", qasm_name: "ryy",
+        qasm_definition: Some(
+            "gate ryy(theta) a,b { rx(pi/2) a; rx(pi/2) b; cx a,b; rz(theta) b; cx a,b; rx(-pi/2) a; rx(-pi/2) b; }",
+        ),
+        arity: 2, structure: Structure::Dense,
+        angles: Angles::Rotation { c: 0.5, generator: || Matrix::kron(&pauli_y(), &pauli_y()), shift: ShiftRule::TWO_TERM },
+        matrix: |a| pauli_pair_rotation(pauli_y(), a[0]),
+        inverse: Inverse::Negated,
+    },
+    Rzz => GateRow {
+        name: "rzz", qasm_name: "rzz",
+        qasm_definition: Some("gate rzz(theta) a,b { cx a,b; rz(theta) b; cx a,b; }"),
+        arity: 2, structure: Structure::Diagonal,
+        angles: Angles::Rotation { c: 0.5, generator: || Matrix::kron(&pauli_z(), &pauli_z()), shift: ShiftRule::TWO_TERM },
+        matrix: |a| pauli_pair_rotation(pauli_z(), a[0]),
+        inverse: Inverse::Negated,
+    },
+}
+
 /// A 2x2 or 4x4 complex matrix, row-major in `m[r * dim + c]` (entries past `dim*dim` are zero).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Matrix {
     pub dim: usize,
     pub m: [C64; 16],
 }
-
 const Z0: C64 = C64::new(0.0, 0.0);
 const ONE: C64 = C64::new(1.0, 0.0);
 const I1: C64 = C64::new(0.0, 1.0);
@@ -224,66 +479,75 @@ fn proj1() -> Matrix {
     Matrix::diag(&[Z0, ONE])
 }
 
-impl Gate {
-    /// Every gate, in the order of the enum (for table tests).
-    pub const ALL: [Gate; 25] = [
-        Gate::Id,
-        Gate::X,
-        Gate::Y,
-        Gate::Z,
-        Gate::H,
-        Gate::S,
-        Gate::Sdg,
-        Gate::T,
-        Gate::Tdg,
-        Gate::Sx,
-        Gate::Rx,
-        Gate::Ry,
-        Gate::Rz,
-        Gate::P,
-        Gate::U3,
-        Gate::Cx,
-        Gate::Cy,
-        Gate::Cz,
-        Gate::Swap,
-        Gate::Crx,
-        Gate::Cry,
-        Gate::Crz,
-        Gate::Rxx,
-        Gate::Ryy,
-        Gate::Rzz,
-    ];
+/// `-|1><1|`, the generator of `p(θ) = exp(-i θ (-|1><1|))`.
+fn minus_proj1() -> Matrix {
+    proj1().scale(c(-1.0, 0.0))
+}
 
+/// `(cos θ/2, sin θ/2)`.
+fn half_angle(theta: f64) -> (f64, f64) {
+    ((theta / 2.0).cos(), (theta / 2.0).sin())
+}
+
+fn rx(theta: f64) -> Matrix {
+    let (ch, sh) = half_angle(theta);
+    Matrix::from_rows([[c(ch, 0.0), c(0.0, -sh)], [c(0.0, -sh), c(ch, 0.0)]])
+}
+
+fn ry(theta: f64) -> Matrix {
+    let (ch, sh) = half_angle(theta);
+    Matrix::from_rows([[c(ch, 0.0), c(-sh, 0.0)], [c(sh, 0.0), c(ch, 0.0)]])
+}
+
+fn rz(theta: f64) -> Matrix {
+    let (ch, sh) = half_angle(theta);
+    Matrix::diag(&[c(ch, -sh), c(ch, sh)])
+}
+
+fn phase(theta: f64) -> Matrix {
+    Matrix::diag(&[ONE, eix(theta)])
+}
+
+/// `exp(-iθ/2 PP) = cos(θ/2) I - i sin(θ/2) PP`, since `(PP)^2 = I`.
+fn pauli_pair_rotation(p: Matrix, theta: f64) -> Matrix {
+    let (ch, sh) = half_angle(theta);
+    let pp = Matrix::kron(&p, &p);
+    let mut m = Matrix::identity(4).scale(c(ch, 0.0));
+    for i in 0..16 {
+        m.m[i] += pp.m[i] * c(0.0, -sh);
+    }
+    m
+}
+
+/// The generator `|1><1| ⊗ P` of a controlled rotation about `P`: the controlled
+/// `|0><0| ⊗ I + |1><1| ⊗ P` without its identity block.
+fn controlled_generator(p: Matrix) -> Matrix {
+    let mut g = Matrix::controlled(&p);
+    g.m[0] = Z0;
+    g.m[5] = Z0;
+    g
+}
+
+/// `u3`'s generators: `U3(θ, φ, λ) = p(φ) ry(θ) p(λ)`, each factor's generator conjugated to
+/// the left of `U`.
+fn u3_generator(angles: &[f64], k: usize) -> (f64, Matrix) {
+    let (t, p) = (angles[0], angles[1]);
+    let pf = Gate::P.matrix(&[p]);
+    match k {
+        1 => (1.0, minus_proj1()),
+        0 => (0.5, pf.mul(&pauli_y()).mul(&pf.dagger())),
+        _ => {
+            let a = pf.mul(&Gate::Ry.matrix(&[t]));
+            (1.0, a.mul(&minus_proj1()).mul(&a.dagger()))
+        }
+    }
+}
+
+/// Every property of a gate, read from its [`GateRow`].
+impl Gate {
     /// The lowercase name used by JSON and serde (`"cx"`).
     pub fn name(self) -> &'static str {
-        use Gate::*;
-        match self {
-            Id => "id",
-            X => "x",
-            Y => "y",
-            Z => "z",
-            H => "h",
-            S => "s",
-            Sdg => "sdg",
-            T => "t",
-            Tdg => "tdg",
-            Sx => "sx",
-            Rx => "rx",
-            Ry => "ry",
-            Rz => "rz",
-            P => "p",
-            U3 => "u3",
-            Cx => "cx",
-            Cy => "cy",
-            Cz => "cz",
-            Swap => "swap",
-            Crx => "crx",
-            Cry => "cry",
-            Crz => "crz",
-            Rxx => "rxx",
-            Ryy => "ryy",
-            Rzz => "rzz",
-        }
+        self.row().name
     }
 
     /// Parse a lowercase name (the inverse of [`Gate::name`]).
@@ -291,170 +555,61 @@ impl Gate {
         Gate::ALL.into_iter().find(|g| g.name() == name)
     }
 
-    /// The OpenQASM 2.0 name. `p` is written `u1` (same matrix), the name in the original
-    /// qelib1.inc that Qiskit's `qasm2` loader ships.
+    /// The OpenQASM 2.0 name ([`GateRow::qasm_name`]).
     pub fn qasm_name(self) -> &'static str {
-        match self {
-            Gate::P => "u1",
-            g => g.name(),
-        }
+        self.row().qasm_name
     }
 
-    /// A `gate` definition for the exported file's header when qelib1.inc (the original,
-    /// as shipped by Qiskit's `qasm2` loader) lacks the gate. Exact, except `sx` which is
-    /// `sdg h sdg` up to the global phase `e^{iπ/4}` (invisible to expectations).
+    /// A `gate` definition for the exported file's header ([`GateRow::qasm_definition`]).
     pub fn qasm_definition(self) -> Option<&'static str> {
-        use Gate::*;
-        match self {
-            Sx => Some("gate sx a { sdg a; h a; sdg a; }"),
-            Swap => Some("gate swap a,b { cx a,b; cx b,a; cx a,b; }"),
-            Crx => Some(
-                "gate crx(theta) a,b { u1(pi/2) b; cx a,b; u3(-theta/2,0,0) b; cx a,b; u3(theta/2,-pi/2,0) b; }",
-            ),
-            Cry => Some("gate cry(theta) a,b { ry(theta/2) b; cx a,b; ry(-theta/2) b; cx a,b; }"),
-            Rxx => Some("gate rxx(theta) a,b { h a; h b; cx a,b; rz(theta) b; cx a,b; h a; h b; }"),
-            Ryy => Some(
-                "gate ryy(theta) a,b { rx(pi/2) a; rx(pi/2) b; cx a,b; rz(theta) b; cx a,b; rx(-pi/2) a; rx(-pi/2) b; }",
-            ),
-            Rzz => Some("gate rzz(theta) a,b { cx a,b; rz(theta) b; cx a,b; }"),
-            _ => None,
-        }
+        self.row().qasm_definition
     }
 
     /// Number of wires.
     pub fn arity(self) -> usize {
-        use Gate::*;
-        match self {
-            Cx | Cy | Cz | Swap | Crx | Cry | Crz | Rxx | Ryy | Rzz => 2,
-            _ => 1,
-        }
+        self.row().arity
     }
 
     /// Number of angles.
     pub fn n_angles(self) -> usize {
-        use Gate::*;
-        match self {
-            Rx | Ry | Rz | P | Crx | Cry | Crz | Rxx | Ryy | Rzz => 1,
-            U3 => 3,
-            _ => 0,
+        match self.row().angles {
+            Angles::Fixed => 0,
+            Angles::Rotation { .. } => 1,
+            Angles::General { n, .. } => n,
         }
+    }
+
+    /// Whether every angle's generator is the same for all angles ([`Angles::Rotation`] and
+    /// fixed gates), so that it can be evaluated once per circuit.
+    pub fn has_constant_generator(self) -> bool {
+        !matches!(self.row().angles, Angles::General { .. })
     }
 
     /// Matrix structure, used to pick a kernel core.
     pub fn structure(self) -> Structure {
-        use Gate::*;
-        match self {
-            Id => Structure::Identity,
-            Z | S | Sdg | T | Tdg | Rz | P | Cz | Crz | Rzz => Structure::Diagonal,
-            X | Y | Swap => Structure::Monomial,
-            Cx | Cy | Crx | Cry => Structure::Controlled,
-            H | Sx | Rx | Ry | U3 | Rxx | Ryy => Structure::Dense,
-        }
+        self.row().structure
     }
 
     /// The matrix as a function of the angles (`angles.len() == self.n_angles()`).
     pub fn matrix(self, angles: &[f64]) -> Matrix {
-        use Gate::*;
         assert_eq!(
             angles.len(),
             self.n_angles(),
             "{}: wrong number of angles",
             self.name()
         );
-        let a = |i: usize| angles[i];
-        let (ch, sh) = if angles.is_empty() {
-            (1.0, 0.0)
-        } else {
-            ((a(0) / 2.0).cos(), (a(0) / 2.0).sin())
-        };
-        let rx = || Matrix::from_rows([[c(ch, 0.0), c(0.0, -sh)], [c(0.0, -sh), c(ch, 0.0)]]);
-        let ry = || Matrix::from_rows([[c(ch, 0.0), c(-sh, 0.0)], [c(sh, 0.0), c(ch, 0.0)]]);
-        let rz = || Matrix::diag(&[c(ch, -sh), c(ch, sh)]);
-        let r = FRAC_1_SQRT_2;
-        match self {
-            Id => Matrix::identity(2),
-            X => pauli_x(),
-            Y => pauli_y(),
-            Z => pauli_z(),
-            H => Matrix::from_rows([[c(r, 0.0), c(r, 0.0)], [c(r, 0.0), c(-r, 0.0)]]),
-            S => Matrix::diag(&[ONE, I1]),
-            Sdg => Matrix::diag(&[ONE, -I1]),
-            T => Matrix::diag(&[ONE, eix(FRAC_PI_4)]),
-            Tdg => Matrix::diag(&[ONE, eix(-FRAC_PI_4)]),
-            Sx => Matrix::from_rows([[c(0.5, 0.5), c(0.5, -0.5)], [c(0.5, -0.5), c(0.5, 0.5)]]),
-            Rx => rx(),
-            Ry => ry(),
-            Rz => rz(),
-            P => Matrix::diag(&[ONE, eix(a(0))]),
-            U3 => {
-                let (t, p, l) = (a(0), a(1), a(2));
-                let (ct, st) = ((t / 2.0).cos(), (t / 2.0).sin());
-                Matrix::from_rows([[c(ct, 0.0), -eix(l) * st], [eix(p) * st, eix(p + l) * ct]])
-            }
-            Cx => Matrix::controlled(&pauli_x()),
-            Cy => Matrix::controlled(&pauli_y()),
-            Cz => Matrix::controlled(&pauli_z()),
-            Swap => {
-                let mut m = Matrix::zeros(4);
-                m.m[0] = ONE;
-                m.m[4 + 2] = ONE;
-                m.m[2 * 4 + 1] = ONE;
-                m.m[15] = ONE;
-                m
-            }
-            Crx => Matrix::controlled(&rx()),
-            Cry => Matrix::controlled(&ry()),
-            Crz => Matrix::controlled(&rz()),
-            Rxx | Ryy | Rzz => {
-                // exp(-iθ/2 PP) = cos(θ/2) I - i sin(θ/2) PP, since (PP)^2 = I.
-                let p = match self {
-                    Rxx => pauli_x(),
-                    Ryy => pauli_y(),
-                    _ => pauli_z(),
-                };
-                let pp = Matrix::kron(&p, &p);
-                let mut m = Matrix::identity(4).scale(c(ch, 0.0));
-                for i in 0..16 {
-                    m.m[i] += pp.m[i] * c(0.0, -sh);
-                }
-                m
-            }
-        }
+        (self.row().matrix)(angles)
     }
 
     /// Generator of angle `k`: `(c_k, G_k)` with `dU/dθ_k = -i c_k G_k U(θ)` and `G_k`
     /// Hermitian. Constant for single-angle gates (`U = exp(-i c θ G)`); for `u3` it is the
     /// factor's generator moved to the left of `U` (see the module docs).
     pub fn generator(self, angles: &[f64], k: usize) -> (f64, Matrix) {
-        use Gate::*;
         assert!(k < self.n_angles(), "{} has no angle {k}", self.name());
-        // p(θ) = exp(-i θ (-|1><1|)).
-        let minus_proj1 = proj1().scale(c(-1.0, 0.0));
-        match self {
-            Rx => (0.5, pauli_x()),
-            Ry => (0.5, pauli_y()),
-            Rz => (0.5, pauli_z()),
-            P => (1.0, minus_proj1),
-            Crx => (0.5, Matrix::controlled(&pauli_x()).sub_identity_block()),
-            Cry => (0.5, Matrix::controlled(&pauli_y()).sub_identity_block()),
-            Crz => (0.5, Matrix::controlled(&pauli_z()).sub_identity_block()),
-            Rxx => (0.5, Matrix::kron(&pauli_x(), &pauli_x())),
-            Ryy => (0.5, Matrix::kron(&pauli_y(), &pauli_y())),
-            Rzz => (0.5, Matrix::kron(&pauli_z(), &pauli_z())),
-            U3 => {
-                // U3(θ, φ, λ) = p(φ) ry(θ) p(λ): conjugate each factor's generator to the left.
-                let (t, p, _) = (angles[0], angles[1], angles[2]);
-                let pf = P.matrix(&[p]);
-                match k {
-                    1 => (1.0, minus_proj1),
-                    0 => (0.5, pf.mul(&pauli_y()).mul(&pf.dagger())),
-                    _ => {
-                        let a = pf.mul(&Ry.matrix(&[t]));
-                        (1.0, a.mul(&minus_proj1).mul(&a.dagger()))
-                    }
-                }
-            }
-            _ => unreachable!("gate without angles"),
+        match self.row().angles {
+            Angles::Rotation { c, generator, .. } => (c, generator()),
+            Angles::General { generator, .. } => generator(angles, k),
+            Angles::Fixed => unreachable!("a fixed gate has no angle {k}"),
         }
     }
 
@@ -466,40 +621,23 @@ impl Gate {
 
     /// The exact shift rule of angle `k` (see the module docs).
     pub fn shift_rule(self, k: usize) -> ShiftRule {
-        use Gate::*;
         assert!(k < self.n_angles(), "{} has no angle {k}", self.name());
-        match self {
-            Crx | Cry | Crz => ShiftRule::FOUR_TERM,
-            _ => ShiftRule::TWO_TERM,
+        match self.row().angles {
+            Angles::Rotation { shift, .. } | Angles::General { shift, .. } => shift,
+            Angles::Fixed => unreachable!("a fixed gate has no angle {k}"),
         }
     }
 
     /// The inverse as a sequence of gates of the set (applied left to right), exact including
-    /// the global phase: rotations negate their angles, `s`/`t` swap with their daggers,
-    /// self-inverse gates return themselves, `u3(θ,φ,λ)^{-1} = u3(-θ,-λ,-φ)`, and
-    /// `sx^{-1} = sx^3 = sx · x` (there is no `sxdg` in the set). Kernels never need this:
-    /// they apply `U^†` directly ([`crate::kernels::apply_gate_inverse`]).
-    pub fn inverse(self, angles: &[f64]) -> Vec<(Gate, Vec<f64>)> {
-        use Gate::*;
-        match self {
-            Id | X | Y | Z | H | Cx | Cy | Cz | Swap => vec![(self, vec![])],
-            S => vec![(Sdg, vec![])],
-            Sdg => vec![(S, vec![])],
-            T => vec![(Tdg, vec![])],
-            Tdg => vec![(T, vec![])],
-            Sx => vec![(Sx, vec![]), (X, vec![])],
-            U3 => vec![(U3, vec![-angles[0], -angles[2], -angles[1]])],
-            Rx | Ry | Rz | P | Crx | Cry | Crz | Rxx | Ryy | Rzz => vec![(self, vec![-angles[0]])],
+    /// the global phase ([`GateRow::inverse`]). Kernels never need this: they apply `U^†`
+    /// directly ([`crate::kernels::apply_gate_inverse`]).
+    pub fn inverse(self, angles: &[f64]) -> GateSequence {
+        match self.row().inverse {
+            Inverse::Itself => vec![(self, vec![])],
+            Inverse::Other(g) => vec![(g, vec![])],
+            Inverse::Negated => vec![(self, angles.iter().map(|a| -a).collect())],
+            Inverse::Sequence(f) => f(angles),
         }
-    }
-}
-
-impl Matrix {
-    /// For a controlled generator `|0><0| ⊗ I + |1><1| ⊗ P`, return `|1><1| ⊗ P`.
-    fn sub_identity_block(mut self) -> Self {
-        self.m[0] = Z0;
-        self.m[5] = Z0;
-        self
     }
 }
 
@@ -565,6 +703,23 @@ mod tests {
                     Structure::Dense => {}
                 }
             }
+        }
+    }
+
+    #[test]
+    fn every_row_names_its_gate() {
+        // The serde name (made from the variant by `gate_set!`) is the row's name, and the
+        // names are distinct; the QASM name is the name except for p (qelib1.inc's u1).
+        let mut names = std::collections::HashSet::new();
+        for g in Gate::ALL {
+            assert_eq!(
+                serde_json::to_string(&g).unwrap(),
+                format!("\"{}\"", g.name())
+            );
+            assert!(names.insert(g.name()), "{g:?}: duplicate name");
+            let qasm = if g == Gate::P { "u1" } else { g.name() };
+            assert_eq!(g.qasm_name(), qasm, "{g:?}");
+            assert_eq!(g.has_constant_generator(), g != Gate::U3, "{g:?}");
         }
     }
 

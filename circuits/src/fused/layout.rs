@@ -347,9 +347,9 @@ impl BlockLayout {
                     continue;
                 }
                 let src = match key_of[j] {
-                    Some(id) if *g == Gate::U3 => Src::KeyGen(id, k),
-                    None if *g == Gate::U3 => evaluated(CallMat::Gen(j, k)),
-                    // Single-angle generators do not depend on the angle.
+                    Some(id) if !g.has_constant_generator() => Src::KeyGen(id, k),
+                    None if !g.has_constant_generator() => evaluated(CallMat::Gen(j, k)),
+                    // A constant generator is evaluated once for the circuit.
                     _ => {
                         let (c, gm) = g.generator(&[0.0], k);
                         let e = entries(&gm.scale(num_complex::Complex64::new(c, 0.0)));

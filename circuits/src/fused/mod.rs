@@ -486,7 +486,7 @@ impl FusedCircuit {
             };
         for (i, op) in circ.ops().iter().enumerate() {
             if op.gate.arity() == 1 {
-                if op.gate == Gate::Id {
+                if op.gate.structure() == crate::gate::Structure::Identity {
                     continue;
                 }
                 pending[op.wires[0]].push((op.gate, op.angles.clone()));

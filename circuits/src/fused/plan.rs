@@ -384,7 +384,7 @@ impl<T: Scalar> KeyCache<T> {
             }
             return;
         }
-        if *gate == Gate::U3 {
+        if !gate.has_constant_generator() {
             lg.resize(a.len(), vec![T::zero(); 8 * c]);
         }
         for b in 0..c {
