@@ -14,7 +14,7 @@
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use qsac_autodiff::Scalar;
-use qsac_circuits::{Circuit, Observable, Parallelism, adjoint, shift, simulate, templates};
+use qsac_circuits::{Circuit, Observable, Parallelism, evaluate, templates};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -63,7 +63,7 @@ fn bench_forward_adjoint<T: Scalar>(cr: &mut Criterion) {
             let id = format!("{}/b{batch}", case.name);
             g.bench_function(BenchmarkId::new("forward", &id), |b| {
                 b.iter(|| {
-                    simulate::z_expectations(
+                    evaluate::z_expectations(
                         black_box(&case.circ),
                         &p,
                         &x,
@@ -75,7 +75,7 @@ fn bench_forward_adjoint<T: Scalar>(cr: &mut Criterion) {
             });
             g.bench_function(BenchmarkId::new("adjoint", &id), |b| {
                 b.iter(|| {
-                    adjoint::vjp_z(
+                    evaluate::vjp_z(
                         black_box(&case.circ),
                         &p,
                         &x,
@@ -107,7 +107,7 @@ fn bench_shift(cr: &mut Criterion) {
             let id = format!("{}/b{batch}", case.name);
             g.bench_function(BenchmarkId::new("parameter_shift", &id), |b| {
                 b.iter(|| {
-                    shift::expectation_gradient(black_box(&case.circ), &obs, &p, &x, batch, None)
+                    evaluate::shift_gradient(black_box(&case.circ), &obs, &p, &x, batch, None)
                         .unwrap()
                 })
             });
@@ -131,7 +131,7 @@ fn bench_grid(cr: &mut Criterion) {
                 let id = format!("q{n}_l{l}_b{batch}");
                 g.bench_function(BenchmarkId::new("forward", &id), |b| {
                     b.iter(|| {
-                        simulate::z_expectations(
+                        evaluate::z_expectations(
                             black_box(&circ),
                             &p,
                             &x,
@@ -143,7 +143,7 @@ fn bench_grid(cr: &mut Criterion) {
                 });
                 g.bench_function(BenchmarkId::new("adjoint", &id), |b| {
                     b.iter(|| {
-                        adjoint::vjp_z(black_box(&circ), &p, &x, batch, &up, Parallelism::Serial)
+                        evaluate::vjp_z(black_box(&circ), &p, &x, batch, &up, Parallelism::Serial)
                             .unwrap()
                     })
                 });
@@ -153,7 +153,7 @@ fn bench_grid(cr: &mut Criterion) {
                     let obs = Observable::sum_z(n);
                     g.bench_function(BenchmarkId::new("parameter_shift", &id), |b| {
                         b.iter(|| {
-                            shift::expectation_gradient(black_box(&circ), &obs, &p, &x, batch, None)
+                            evaluate::shift_gradient(black_box(&circ), &obs, &p, &x, batch, None)
                                 .unwrap()
                         })
                     });

@@ -7,7 +7,7 @@
 //!   [2, 2] (mean and log-std of the 2 joint actions; the hidden layer of 8 follows the
 //!   paper's hybrid critic, since its actor table gives the VQC and the heads only);
 //! - `vqc_tape` vs `vqc_adjoint`: the critic's circuit alone, recorded gate by gate on the
-//!   tape with `<Z>` readout and backward, against `qsac_circuits::adjoint::vjp_z` (the
+//!   tape with `<Z>` readout and backward, against `qsac_circuits::evaluate::vjp_z` (the
 //!   standalone forward + adjoint sweep) on the same circuit, batch and upstream weights.
 //!   Their ratio is the tape's overhead.
 //!
@@ -18,7 +18,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use qsac::models::{Model, Vqc};
 use qsac_autodiff::nn::{Activation, Module};
 use qsac_autodiff::{Tape, Tensor};
-use qsac_circuits::{Parallelism, adjoint, tape_ops, templates};
+use qsac_circuits::{Parallelism, evaluate, tape_ops, templates};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -105,7 +105,9 @@ fn all(c: &mut Criterion) {
     });
     g.bench_function("vqc_adjoint_8q_20l_b256_f32", |b| {
         b.iter(|| {
-            black_box(adjoint::vjp_z(&circ, &params, inputs.data(), BATCH, up.data(), PAR).unwrap())
+            black_box(
+                evaluate::vjp_z(&circ, &params, inputs.data(), BATCH, up.data(), PAR).unwrap(),
+            )
         })
     });
     g.finish();

@@ -1,5 +1,5 @@
 //! Quick before/after timing of the paper's circuits in one run: the per-gate reference path
-//! (`forward_unfused`, `vjp_z_unfused`) against the fused path (`forward` via
+//! (`reference::simulate::forward`, `reference::adjoint::vjp_z`) against the fused path (`forward` via
 //! `z_expectations`, `vjp_z`), f32 and f64, batch 256, with GFLOP/s of the fused kernels
 //! (flops counted by `FusedCircuit::{forward,backward}_flops`).
 //!
@@ -16,8 +16,9 @@ use qsac_autodiff::Scalar;
 use qsac_circuits::circuit::Circuit;
 use qsac_circuits::fused::{FusedCircuit, Wanted};
 use qsac_circuits::gate::Gate;
+use qsac_circuits::reference::{adjoint, simulate};
 use qsac_circuits::templates::{Entangler, entangle};
-use qsac_circuits::{Parallelism, adjoint, observable, simulate, templates};
+use qsac_circuits::{Parallelism, observable, templates};
 use std::time::Instant;
 
 fn median_ms(mut f: impl FnMut(), reps: usize) -> f64 {
@@ -47,14 +48,14 @@ fn run<T: Scalar>(name: &str, n: usize, l: usize, batch: usize, par: Parallelism
     let reps = if n >= 8 { 9 } else { 31 };
     let f0 = median_ms(
         || {
-            let s = simulate::forward_unfused(&circ, &p, &x, batch, par).unwrap();
+            let s = simulate::forward(&circ, &p, &x, batch, par).unwrap();
             std::hint::black_box(observable::expect_z(&s));
         },
         reps,
     );
     let a0 = median_ms(
         || {
-            std::hint::black_box(adjoint::vjp_z_unfused(&circ, &p, &x, batch, &g, par).unwrap());
+            std::hint::black_box(adjoint::vjp_z(&circ, &p, &x, batch, &g, par).unwrap());
         },
         reps,
     );
@@ -72,7 +73,7 @@ fn run<T: Scalar>(name: &str, n: usize, l: usize, batch: usize, par: Parallelism
         reps,
     );
     // The backward sweep alone from kept final states, with every gradient and with the
-    // inputs' only (the actor loss's critics).
+    // inputs' only (parameters held fixed).
     let from = |wanted: Wanted| {
         let mut v: Vec<f64> = (0..reps)
             .map(|_| {
@@ -140,10 +141,10 @@ fn main() {
         Parallelism::Serial
     };
     for batch in [256usize, 1] {
-        run::<f32>("critic", 8, 20, batch, par);
-        run::<f64>("critic", 8, 20, batch, par);
-        run::<f32>("actor", 6, 5, batch, par);
-        run::<f64>("actor", 6, 5, batch, par);
+        run::<f32>("8x20", 8, 20, batch, par);
+        run::<f64>("8x20", 8, 20, batch, par);
+        run::<f32>("6x5", 6, 5, batch, par);
+        run::<f64>("6x5", 6, 5, batch, par);
     }
     sweep::<f32>(8, 40, 256, par);
     sweep::<f64>(8, 40, 256, par);

@@ -6,14 +6,26 @@
 //! `RX(θ) = exp(-iθX/2)` (see [`gate`] for all gate conventions). States are
 //! [`qsac_autodiff::StateBatch`]: amplitude-major, batch innermost, separate re/im.
 //!
+//! The layers, each depending only on those above it:
+//! - [`gate`] (the gate table), [`circuit`] (the IR), [`observable`], [`error`];
+//! - [`kernels`]: the per-gate statevector kernels;
+//! - [`gradient`]: the result types every gradient method returns;
+//! - [`reference`]: the per-gate simulator, adjoint sweep, parameter shift and finite
+//!   differences, the oracle of the tests;
+//! - [`fused`]: the compiled engine ([`FusedCircuit`]: build once, keep, run);
+//! - [`evaluate`]: the front door, one-shot calls that pick the engine;
+//! - [`tape_ops`] (circuits on the autodiff tape), [`templates`], [`qasm`], [`json`],
+//!   [`sampling`].
+//!
 //! ```
-//! use qsac_circuits::{templates, observable::Observable, adjoint};
-//! // The paper's actor circuit: 6 qubits, 5 layers of data re-uploading.
+//! use qsac_circuits::{Parallelism, evaluate, observable::Observable, templates};
+//! // The paper's re-uploading circuit on 6 qubits with 5 layers.
 //! let circ = templates::reuploading(6, 5);
 //! let params = vec![0.1f64; circ.n_params()];
 //! let inputs = vec![0.3f64; circ.n_inputs()]; // one sample
 //! let obs = Observable::z(0);
-//! let g = adjoint::expectation_gradient(&circ, &obs, &params, &inputs, 1).unwrap();
+//! let g = evaluate::adjoint_gradient(&circ, &obs, &params, &inputs, 1, Parallelism::Serial)
+//!     .unwrap();
 //! assert_eq!(g.d_params.len(), circ.n_params());
 //! ```
 
@@ -21,19 +33,18 @@
 // and easy to vectorise); iterator zips of six arrays would read worse.
 #![allow(clippy::needless_range_loop)]
 
-pub mod adjoint;
 pub mod circuit;
 pub mod error;
-pub mod finite_diff;
+pub mod evaluate;
 pub mod fused;
 pub mod gate;
+pub mod gradient;
 pub mod json;
 pub mod kernels;
 pub mod observable;
 pub mod qasm;
+pub mod reference;
 pub mod sampling;
-pub mod shift;
-pub mod simulate;
 pub mod tape_ops;
 pub mod templates;
 
@@ -42,6 +53,8 @@ mod tests;
 
 pub use circuit::{Angle, Circuit, Op};
 pub use error::CircuitError;
+pub use fused::FusedCircuit;
 pub use gate::{Gate, Matrix, ShiftRule, Structure};
+pub use gradient::{ExpectationGradient, ZVjp};
 pub use kernels::{GateAngles, Parallelism};
 pub use observable::{Observable, Pauli, PauliTerm};

@@ -298,7 +298,7 @@ impl Parser<'_> {
 mod tests {
     use super::*;
     use crate::kernels::Parallelism;
-    use crate::simulate;
+    use crate::{evaluate, reference};
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -317,11 +317,11 @@ mod tests {
             // groups shared and per-sample factors differently once inputs are bound, so
             // there the two agree to rounding.
             let run = |c: &Circuit, p: &[f64], x: &[f64]| {
-                simulate::forward_unfused(c, p, x, 1, Parallelism::Serial).unwrap()
+                reference::simulate::forward(c, p, x, 1, Parallelism::Serial).unwrap()
             };
             assert_eq!(run(&circ, &params, &inputs), run(&back, &[], &[]));
-            let s0 = simulate::forward(&circ, &params, &inputs, 1, Parallelism::Serial).unwrap();
-            let s1 = simulate::forward::<f64>(&back, &[], &[], 1, Parallelism::Serial).unwrap();
+            let s0 = evaluate::forward(&circ, &params, &inputs, 1, Parallelism::Serial).unwrap();
+            let s1 = evaluate::forward::<f64>(&back, &[], &[], 1, Parallelism::Serial).unwrap();
             assert!(s0.max_abs_diff(&s1) < 1e-13);
         }
     }

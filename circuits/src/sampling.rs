@@ -125,7 +125,7 @@ pub fn sampled_expectation<T: Scalar, R: Rng + ?Sized>(
 mod tests {
     use super::*;
     use crate::circuit::{Angle, Circuit};
-    use crate::simulate;
+    use crate::evaluate;
 
     #[test]
     fn sampled_expectations_converge_and_are_deterministic() {
@@ -134,7 +134,7 @@ mod tests {
         c.fixed(Gate::H, &[1]).unwrap();
         c.rot(Gate::Rx, &[2], Angle::Const(1.1)).unwrap();
         c.fixed(Gate::Cx, &[0, 2]).unwrap();
-        let s = simulate::forward::<f64>(&c, &[], &[], 1, Parallelism::Serial).unwrap();
+        let s = evaluate::forward::<f64>(&c, &[], &[], 1, Parallelism::Serial).unwrap();
         let mut obs = Observable::z(0);
         obs.add_term(0.5, "XY", &[1, 2]).unwrap();
         obs.add_term(-0.25, "YZ", &[2, 0]).unwrap();

@@ -148,7 +148,7 @@ pub fn zero_state<T: Scalar>(
 
 /// Where a gate angle's gradient goes: input index on the node and position in its tensor.
 #[derive(Clone, Copy, Debug)]
-enum Src {
+enum AngleInput {
     Const,
     Shared {
         input: usize,
@@ -170,7 +170,7 @@ struct GateNode {
     gate: Gate,
     wires: [usize; 2],
     angles: GateAngles,
-    srcs: [Src; 3],
+    angle_inputs: [AngleInput; 3],
     par: Parallelism,
 }
 
@@ -194,7 +194,7 @@ pub fn gate<T: Scalar>(
     let na = gate.n_angles();
     let mut inputs = [state; 4];
     let mut n_inputs = 1;
-    let mut srcs = [Src::Const; 3];
+    let mut angle_inputs = [AngleInput::Const; 3];
     let per_sample = angles
         .iter()
         .any(|a| matches!(a, TapeAngle::PerSample { .. }));
@@ -231,7 +231,7 @@ pub fn gate<T: Scalar>(
                     vals[slot] = v;
                 }
                 inputs[n_inputs] = var;
-                srcs[slot] = Src::Shared {
+                angle_inputs[slot] = AngleInput::Shared {
                     input: n_inputs,
                     index,
                     rows,
@@ -258,7 +258,7 @@ pub fn gate<T: Scalar>(
                     vals[b * na + slot] = d[b * cols + col].to_f64();
                 }
                 inputs[n_inputs] = var;
-                srcs[slot] = Src::PerSample {
+                angle_inputs[slot] = AngleInput::PerSample {
                     input: n_inputs,
                     col,
                     cols,
@@ -283,7 +283,7 @@ pub fn gate<T: Scalar>(
             gate,
             wires: w2,
             angles,
-            srcs,
+            angle_inputs,
             par,
         },
     ))
@@ -303,10 +303,10 @@ impl<T: Scalar> Op<T> for GateNode {
         let mut lam = ctx.take_output_grad().into_state();
         let half = T::from_f64(0.5);
         let mut tmp: Vec<T> = Vec::new();
-        for (k, src) in self.srcs[..self.gate.n_angles()].iter().enumerate() {
+        for (k, src) in self.angle_inputs[..self.gate.n_angles()].iter().enumerate() {
             let input = match *src {
-                Src::Const => continue,
-                Src::Shared { input, .. } | Src::PerSample { input, .. } => input,
+                AngleInput::Const => continue,
+                AngleInput::Shared { input, .. } | AngleInput::PerSample { input, .. } => input,
             };
             if !ctx.needs_grad(input) {
                 continue;
@@ -315,14 +315,14 @@ impl<T: Scalar> Op<T> for GateNode {
             tmp.resize(batch, T::zero());
             kernels::gate_angle_derivative(&lam, &psi, self.gate, wires, &self.angles, k, &mut tmp);
             let grad = match *src {
-                Src::Shared {
+                AngleInput::Shared {
                     index, rows, cols, ..
                 } => {
                     let mut g = Tensor::zeros(rows, cols);
                     g.data_mut()[index] = half * tmp.iter().copied().sum::<T>();
                     g
                 }
-                Src::PerSample { col, cols, .. } => {
+                AngleInput::PerSample { col, cols, .. } => {
                     let mut g = Tensor::zeros(batch, cols);
                     let d = g.data_mut();
                     for (b, &v) in tmp.iter().enumerate() {
@@ -330,7 +330,7 @@ impl<T: Scalar> Op<T> for GateNode {
                     }
                     g
                 }
-                Src::Const => unreachable!(),
+                AngleInput::Const => unreachable!(),
             };
             ctx.accumulate(input, grad);
         }
@@ -606,8 +606,9 @@ impl<T: Scalar> Op<T> for FusedExpectZ<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::evaluate;
+    use crate::reference::shift;
     use crate::tests::{random_circuit, random_observable};
-    use crate::{adjoint, shift};
     use qsac_autodiff::gradcheck::{GradcheckOptions, gradcheck, uniform_tensor};
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
@@ -670,7 +671,7 @@ mod tests {
                 .map(|_| rng.random_range(-1.0..1.0))
                 .collect();
             let (z, dp, dx) = tape_vjp_z(&circ, &params, &inputs, batch, &g);
-            let r = adjoint::vjp_z(&circ, &params, &inputs, batch, &g, PAR).unwrap();
+            let r = evaluate::vjp_z(&circ, &params, &inputs, batch, &g, PAR).unwrap();
             assert!(max_diff(&z, &r.z) < 1e-12, "trial {trial}");
             // Same sweep, same arithmetic up to summation order: far below 1e-10.
             assert!(max_diff(&dp, &r.d_params) < 1e-10, "trial {trial} params");
@@ -923,7 +924,7 @@ mod tests {
         let zg = tape.mul(z, gv);
         let l = tape.sum(zg);
         let grads = tape.backward(l).unwrap();
-        let r = adjoint::vjp_z(&circ, &params, &inputs, batch, &g, PAR).unwrap();
+        let r = evaluate::vjp_z(&circ, &params, &inputs, batch, &g, PAR).unwrap();
         let dp = grads.tensor(p).unwrap().data();
         for (a, b) in dp.iter().zip(&r.d_params) {
             assert!((a - b).abs() < 1e-4, "{a} vs {b}");

@@ -1,11 +1,13 @@
 //! Cross-module tests: kernels against the dense reference for every gate in both angle
-//! modes, qubit order, norm preservation, and agreement of the three gradient methods.
+//! modes, qubit order, norm preservation, and agreement of the three gradient methods (the
+//! front door's and the per-gate reference's); the seeded helpers the other test modules use.
 
 use crate::circuit::{Angle, Circuit};
+use crate::evaluate;
 use crate::gate::Gate;
-use crate::kernels::{self, GateAngles, Parallelism, reference};
+use crate::kernels::{self, GateAngles, Parallelism, dense};
 use crate::observable::{self, Observable};
-use crate::{adjoint, finite_diff, shift, simulate};
+use crate::reference::{self, finite_diff, shift};
 use num_complex::Complex64 as C64;
 use qsac_autodiff::{Scalar, StateBatch};
 use rand::{RngExt, SeedableRng};
@@ -161,8 +163,7 @@ fn kernels_match_dense_reference_for_every_gate_and_angle_mode() {
                         for b in 0..batch {
                             let m = g.matrix(&ang(b));
                             let m = if inverse { m.dagger() } else { m };
-                            let want =
-                                reference::apply(&reference::embed(n, &m, &wires), &column(&s0, b));
+                            let want = dense::apply(&dense::embed(n, &m, &wires), &column(&s0, b));
                             for (k, w) in want.iter().enumerate() {
                                 let (r, i) = s.amp(k, b);
                                 assert!(
@@ -210,8 +211,8 @@ fn derivative_contraction_matches_dense_reference() {
                     } else {
                         per[b * na..(b + 1) * na].to_vec()
                     };
-                    let dpsi = reference::apply(
-                        &reference::embed(n, &g.derivative(&a, k), &wires),
+                    let dpsi = dense::apply(
+                        &dense::embed(n, &g.derivative(&a, k), &wires),
                         &column(&psi, b),
                     );
                     let want: f64 = 2.0
@@ -257,7 +258,7 @@ fn norm_is_preserved_after_ten_thousand_random_gates() {
     let inputs: Vec<f64> = (0..batch * 2)
         .map(|_| rng.random_range(-3.0..3.0))
         .collect();
-    let s = simulate::forward(&circ, &params, &inputs, batch, Parallelism::Serial).unwrap();
+    let s = evaluate::forward(&circ, &params, &inputs, batch, Parallelism::Serial).unwrap();
     for b in 0..batch {
         assert!(
             (s.norm_sqr(b) - 1.0).abs() < 1e-12,
@@ -273,6 +274,16 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
         .zip(b)
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f64::max)
+}
+
+/// `n` seeded values in `[-2, 2)`.
+pub(crate) fn vals(rng: &mut ChaCha8Rng, n: usize) -> Vec<f64> {
+    (0..n).map(|_| rng.random_range(-2.0..2.0)).collect()
+}
+
+/// The largest `|a_i - b_i|` (same lengths).
+pub(crate) fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    max_abs_diff(a, b)
 }
 
 #[test]
@@ -293,17 +304,21 @@ fn adjoint_parameter_shift_and_finite_differences_agree() {
         let inputs: Vec<f64> = (0..batch * ni)
             .map(|_| rng.random_range(-3.0..3.0))
             .collect();
-        let a = adjoint::expectation_gradient(&circ, &obs, &params, &inputs, batch).unwrap();
+        let par = Parallelism::Serial;
+        let a = evaluate::adjoint_gradient(&circ, &obs, &params, &inputs, batch, par).unwrap();
         let s = shift::expectation_gradient(&circ, &obs, &params, &inputs, batch, None).unwrap();
-        let f = finite_diff::expectation_gradient(
-            &circ,
-            &obs,
-            &params,
-            &inputs,
-            batch,
-            finite_diff::DEFAULT_STEP,
-        )
-        .unwrap();
+        let h = finite_diff::DEFAULT_STEP;
+        let f = evaluate::finite_diff_gradient(&circ, &obs, &params, &inputs, batch, h).unwrap();
+        // The per-gate reference of each (forward pass included) agrees with the front door's.
+        let ra =
+            reference::adjoint::expectation_gradient(&circ, &obs, &params, &inputs, batch, par)
+                .unwrap();
+        assert!(max_abs_diff(&ra.d_params, &a.d_params) < 1e-11, "n={n}");
+        assert!(max_abs_diff(&ra.d_inputs, &a.d_inputs) < 1e-11, "n={n}");
+        let rf =
+            finite_diff::expectation_gradient(&circ, &obs, &params, &inputs, batch, h).unwrap();
+        assert!(max_abs_diff(&rf.d_params, &f.d_params) < 1e-8, "n={n}");
+        assert!(max_abs_diff(&rf.d_inputs, &f.d_inputs) < 1e-8, "n={n}");
         assert!(max_abs_diff(&a.values, &s.values) < 1e-12);
         let tol = 1e-8;
         assert!(
@@ -342,12 +357,14 @@ fn vjp_equals_weighted_sum_of_z_gradients() {
     let g: Vec<f64> = (0..batch * n)
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
-    let v = adjoint::vjp_z(&circ, &params, &inputs, batch, &g, Parallelism::Serial).unwrap();
+    let v = evaluate::vjp_z(&circ, &params, &inputs, batch, &g, Parallelism::Serial).unwrap();
     let mut want_p = vec![0.0; circ.n_params()];
     let mut want_x = vec![0.0; batch * n];
     for q in 0..n {
-        let e = adjoint::expectation_gradient(&circ, &Observable::z(q), &params, &inputs, batch)
-            .unwrap();
+        let obs = Observable::z(q);
+        let e =
+            evaluate::adjoint_gradient(&circ, &obs, &params, &inputs, batch, Parallelism::Serial)
+                .unwrap();
         for b in 0..batch {
             assert!((e.values[b] - v.z[b * n + q]).abs() < 1e-14);
             for k in 0..circ.n_params() {
@@ -362,7 +379,7 @@ fn vjp_equals_weighted_sum_of_z_gradients() {
     assert!(max_abs_diff(&v.d_inputs, &want_x) < 1e-12);
     // f32 VJP close to f64.
     let f = |x: &[f64]| x.iter().map(|&v| v as f32).collect::<Vec<f32>>();
-    let v32 = adjoint::vjp_z(
+    let v32 = evaluate::vjp_z(
         &circ,
         &f(&params),
         &f(&inputs),
@@ -426,7 +443,7 @@ fn pennylane_vectors_match_within_1e_10() {
             gates_seen.insert(o.gate);
         });
         let obs = f.observable.clone().unwrap();
-        let s = simulate::forward(&f.circuit, &f.params, &[], 1, Parallelism::Serial).unwrap();
+        let s = evaluate::forward(&f.circuit, &f.params, &[], 1, Parallelism::Serial).unwrap();
         let (re, im) = (nums(&case["state_re"]), nums(&case["state_im"]));
         assert!(max_abs_diff(&s.re, &re) < 1e-10, "case {ci}: state re");
         assert!(max_abs_diff(&s.im, &im) < 1e-10, "case {ci}: state im");
@@ -436,7 +453,9 @@ fn pennylane_vectors_match_within_1e_10() {
         );
         let want_e = case["expectation"].as_f64().unwrap();
         let grad = nums(&case["gradient"]);
-        let a = adjoint::expectation_gradient(&f.circuit, &obs, &f.params, &[], 1).unwrap();
+        let a =
+            evaluate::adjoint_gradient(&f.circuit, &obs, &f.params, &[], 1, Parallelism::Serial)
+                .unwrap();
         assert!(
             (a.values[0] - want_e).abs() < 1e-10,
             "case {ci}: expectation"

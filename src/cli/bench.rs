@@ -12,9 +12,8 @@
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use qsac_autodiff::{Scalar, Tape, Tensor};
-use qsac_circuits::{
-    Circuit, Observable, Parallelism, adjoint, finite_diff, shift, simulate, tape_ops, templates,
-};
+use qsac_circuits::reference::finite_diff;
+use qsac_circuits::{Circuit, Observable, Parallelism, evaluate, tape_ops, templates};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
@@ -272,7 +271,7 @@ fn measure<T: Scalar>(
     let obs = Observable::sum_z(circ.n_qubits());
     let fused = std::sync::Arc::new(qsac_circuits::fused::FusedCircuit::new(circ));
     let forward_once = || -> anyhow::Result<()> {
-        std::hint::black_box(simulate::z_expectations(circ, &p, &x, a.batch, par)?);
+        std::hint::black_box(evaluate::z_expectations(circ, &p, &x, a.batch, par)?);
         Ok(())
     };
     let gradient_once = || -> anyhow::Result<()> {
@@ -292,12 +291,10 @@ fn measure<T: Scalar>(
                 std::hint::black_box(tape.backward(loss)?);
             }
             Method::Adjoint => {
-                std::hint::black_box(adjoint::vjp_z(circ, &p, &x, a.batch, &g, par)?);
+                std::hint::black_box(evaluate::vjp_z(circ, &p, &x, a.batch, &g, par)?);
             }
             Method::ParameterShift => {
-                std::hint::black_box(shift::expectation_gradient(
-                    circ, &obs, &p, &x, a.batch, None,
-                )?);
+                std::hint::black_box(evaluate::shift_gradient(circ, &obs, &p, &x, a.batch, None)?);
             }
             Method::FiniteDiff => {
                 let h = if T::NAME == "f32" {
@@ -305,7 +302,7 @@ fn measure<T: Scalar>(
                 } else {
                     finite_diff::DEFAULT_STEP
                 };
-                std::hint::black_box(finite_diff::expectation_gradient(
+                std::hint::black_box(evaluate::finite_diff_gradient(
                     circ, &obs, &p, &x, a.batch, h,
                 )?);
             }

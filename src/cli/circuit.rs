@@ -4,10 +4,9 @@
 use anyhow::{Context, bail};
 use clap::{Subcommand, ValueEnum};
 use qsac_circuits::json::{self, CircuitFile};
+use qsac_circuits::reference::finite_diff;
 use qsac_circuits::sampling::{self, Shots};
-use qsac_circuits::{
-    Observable, Parallelism, adjoint, finite_diff, observable, qasm, shift, simulate,
-};
+use qsac_circuits::{Observable, Parallelism, evaluate, observable, qasm};
 use std::path::{Path, PathBuf};
 
 #[derive(Subcommand)]
@@ -104,7 +103,7 @@ fn eval(f: &CircuitFile, method: Method, shots: Option<Shots>) -> anyhow::Result
         .observable
         .clone()
         .unwrap_or_else(|| Observable::sum_z(c.n_qubits()));
-    let state = simulate::forward(c, p, &[], 1, Parallelism::Serial)?;
+    let state = evaluate::forward(c, p, &[], 1, Parallelism::Serial)?;
     let (z, expectation) = match shots {
         None => (
             observable::expect_z(&state),
@@ -122,10 +121,10 @@ fn eval(f: &CircuitFile, method: Method, shots: Option<Shots>) -> anyhow::Result
         }
     };
     let g = match method {
-        Method::Adjoint => adjoint::expectation_gradient(c, &target, p, &[], 1)?,
-        Method::ParameterShift => shift::expectation_gradient(c, &target, p, &[], 1, shots)?,
+        Method::Adjoint => evaluate::adjoint_gradient(c, &target, p, &[], 1, Parallelism::Serial)?,
+        Method::ParameterShift => evaluate::shift_gradient(c, &target, p, &[], 1, shots)?,
         Method::FiniteDiff => {
-            finite_diff::expectation_gradient(c, &target, p, &[], 1, finite_diff::DEFAULT_STEP)?
+            evaluate::finite_diff_gradient(c, &target, p, &[], 1, finite_diff::DEFAULT_STEP)?
         }
     };
     let out = EvalOutput {

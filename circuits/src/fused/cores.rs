@@ -1,7 +1,12 @@
-//! The 2x2 kernels of the fused path: lane algebra (one 2x2 per sample, entry-major) and the
-//! state cores that sweep a chunk's row pairs, row by row or one register block at a time.
+//! The 2x2 kernels of the compiled engine: lane algebra (one 2x2 per sample, entry-major, and
+//! its register blocks), the state cores that sweep a chunk's row pairs (row by row or one
+//! register block at a time), the `pulp`-dispatched passes that run them ([`ApplyPass`],
+//! [`BackPass`], [`PairPass`], [`AccPass`]), and the row moves of CNOTs and relabellings.
 
-use super::*;
+use crate::gate::Matrix;
+use crate::kernels::cores::{Coef, Lane, Shared};
+use crate::kernels::drivers::{bit_of, insert_zero_bit};
+use qsac_autodiff::{Scalar, StateBatch};
 
 // ---------------------------------------------------------------------------------------------
 // Lane algebra: 2x2 complex matrices with one value per sample ("lanes").
@@ -38,7 +43,7 @@ pub(super) fn broadcast<T: Scalar>(m: &[T; 8], n: usize, out: &mut [T]) {
 
 /// `out = a · b` lane-wise.
 #[inline(always)]
-pub(super) fn lm_mul<T: Scalar>(a: &[T], b: &[T], out: &mut [T], n: usize) {
+pub(super) fn mul_lanes<T: Scalar>(a: &[T], b: &[T], out: &mut [T], n: usize) {
     let a: [&[T]; 8] = std::array::from_fn(|e| &a[e * n..(e + 1) * n]);
     let b: [&[T]; 8] = std::array::from_fn(|e| &b[e * n..(e + 1) * n]);
     let (o0, rest) = out.split_at_mut(2 * n);
@@ -68,7 +73,7 @@ pub(super) fn lm_mul<T: Scalar>(a: &[T], b: &[T], out: &mut [T], n: usize) {
 
 /// `out = a^†` lane-wise.
 #[inline(always)]
-pub(super) fn lm_dagger<T: Scalar>(a: &[T], out: &mut [T], n: usize) {
+pub(super) fn dagger_lanes<T: Scalar>(a: &[T], out: &mut [T], n: usize) {
     // (a^†)_{rc} = conj(a_{cr})
     for (dst, src) in [(0usize, 0usize), (1, 2), (2, 1), (3, 3)] {
         for j in 0..n {
@@ -156,27 +161,27 @@ pub(super) enum Accum {
     Anti,
     /// `Im Tr(P R)` at the block's input, one lane: the gradient of a first constituent
     /// `exp(-i c θ P)` (it commutes with `P`, so its output and input give the same trace).
-    Probe(Pauli),
+    Probe(Axis),
     /// Nothing: no wanted gradient reads the block.
     Skip,
 }
 
-/// A Pauli generator of a probed rotation.
+/// The Pauli axis (`X`, `Y` or `Z`) of a probed rotation's generator.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(super) enum Pauli {
+pub(super) enum Axis {
     X,
     Y,
     Z,
 }
 
-impl Pauli {
-    /// The Pauli whose 2x2 entries (re, im, entry-major) are `g`, if any.
+impl Axis {
+    /// The Pauli matrix whose 2x2 entries (re, im, entry-major) are `g`, if any.
     pub(super) fn of(g: &[f64; 8]) -> Option<Self> {
         let is = |e: [f64; 8]| g.iter().zip(e).all(|(a, b)| (a - b).abs() < 1e-14);
         [
-            (Pauli::X, [0., 0., 1., 0., 1., 0., 0., 0.]),
-            (Pauli::Y, [0., 0., 0., -1., 0., 1., 0., 0.]),
-            (Pauli::Z, [1., 0., 0., 0., 0., 0., -1., 0.]),
+            (Axis::X, [0., 0., 1., 0., 1., 0., 0., 0.]),
+            (Axis::Y, [0., 0., 0., -1., 0., 1., 0., 0.]),
+            (Axis::Z, [1., 0., 0., 0., 0., 0., -1., 0.]),
         ]
         .into_iter()
         .find_map(|(p, e)| is(e).then_some(p))
@@ -207,16 +212,16 @@ pub(super) fn anti_terms<T: Scalar>(acc: [&mut T; 4], x: [(T, T); 2], y: [(T, T)
 
 /// A pair's `Im Tr(P ψ λ^†)`: 4 FMAs.
 #[inline(always)]
-pub(super) fn probe_term<T: Scalar>(p: Pauli, acc: T, x: [(T, T); 2], y: [(T, T); 2]) -> T {
+pub(super) fn probe_term<T: Scalar>(p: Axis, acc: T, x: [(T, T); 2], y: [(T, T); 2]) -> T {
     let [(x0r, x0i), (x1r, x1i)] = x;
     let [(y0r, y0i), (y1r, y1i)] = y;
     match p {
         // Im(R01 + R10)
-        Pauli::X => fma(x0i, y1r, fma(-x0r, y1i, fma(x1i, y0r, fma(-x1r, y0i, acc)))),
+        Axis::X => fma(x0i, y1r, fma(-x0r, y1i, fma(x1i, y0r, fma(-x1r, y0i, acc)))),
         // Re R01 - Re R10
-        Pauli::Y => fma(x0r, y1r, fma(x0i, y1i, fma(-x1r, y0r, fma(-x1i, y0i, acc)))),
+        Axis::Y => fma(x0r, y1r, fma(x0i, y1i, fma(-x1r, y0r, fma(-x1i, y0i, acc)))),
         // Im R00 - Im R11
-        Pauli::Z => fma(x0i, y0r, fma(-x0r, y0i, fma(-x1i, y1r, fma(x1r, y1i, acc)))),
+        Axis::Z => fma(x0i, y0r, fma(-x0r, y0i, fma(-x1i, y1r, fma(x1r, y1i, acc)))),
     }
 }
 
@@ -361,9 +366,9 @@ pub(super) fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize, const ACC: u8>
     let ([pr, pi], [lr, li]) = (psi, lam);
     let d = each8(&d, |x| x.fit(c));
     let probe = match ACC {
-        ACC_PROBE_X => Some(Pauli::X),
-        ACC_PROBE_Y => Some(Pauli::Y),
-        ACC_PROBE_Z => Some(Pauli::Z),
+        ACC_PROBE_X => Some(Axis::X),
+        ACC_PROBE_Y => Some(Axis::Y),
+        ACC_PROBE_Z => Some(Axis::Z),
         _ => None,
     };
     for o in (0..c).step_by(W) {
@@ -428,9 +433,378 @@ pub(super) const ACC_SKIP: u8 = 4;
 pub(super) fn accum_code(a: Accum) -> u8 {
     match a {
         Accum::Anti => ACC_ANTI,
-        Accum::Probe(Pauli::X) => ACC_PROBE_X,
-        Accum::Probe(Pauli::Y) => ACC_PROBE_Y,
-        Accum::Probe(Pauli::Z) => ACC_PROBE_Z,
+        Accum::Probe(Axis::X) => ACC_PROBE_X,
+        Accum::Probe(Axis::Y) => ACC_PROBE_Y,
+        Accum::Probe(Axis::Z) => ACC_PROBE_Z,
         Accum::Skip => ACC_SKIP,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Chunk matrices: one 2x2 for the chunk, or its lanes, and register blocks of lanes.
+
+/// A 2x2 operand over a chunk: one matrix for every sample, or one per sample as `8 n` lanes
+/// (entry-major).
+#[derive(Clone, Copy)]
+pub(super) enum ChunkMat<'a, T> {
+    Uniform([T; 8]),
+    Lanes(&'a [T]),
+}
+
+impl<T: Scalar> ChunkMat<'_, T> {
+    /// Entry `e` of sample `j` (of `n`).
+    #[inline(always)]
+    pub(super) fn at(&self, e: usize, j: usize, n: usize) -> T {
+        match self {
+            ChunkMat::Uniform(a) => a[e],
+            ChunkMat::Lanes(v) => v[e * n + j],
+        }
+    }
+}
+
+/// Sample `b`'s entries of a lane matrix (`8 c` lanes).
+#[inline(always)]
+pub(super) fn entries_at<T: Scalar>(m: &[T], c: usize, b: usize) -> [T; 8] {
+    std::array::from_fn(|e| m[e * c + b])
+}
+
+/// `m^†` of one matrix's entries.
+pub(super) fn dagger8<T: Scalar>(e: [T; 8]) -> [T; 8] {
+    [e[0], -e[1], e[4], -e[5], e[2], -e[3], e[6], -e[7]]
+}
+
+/// Run `$body` with `$co` bound to the entries of a [`ChunkMat`] as `[Shared; 8]` or
+/// `[Lane; 8]` coefficients, so the lane loops are monomorphised per operand kind.
+macro_rules! with_coefs {
+    ($r:expr, $n:expr, |$co:ident| $body:expr) => {
+        match $r {
+            ChunkMat::Uniform(e) => {
+                let $co = e.map(Shared);
+                $body
+            }
+            ChunkMat::Lanes(v) => {
+                let $co: [Lane<'_, T>; 8] = std::array::from_fn(|e| Lane(&v[e * $n..(e + 1) * $n]));
+                $body
+            }
+        }
+    };
+}
+
+/// `out = a · b` lane-wise, `a` as 8 coefficients.
+#[inline(always)]
+pub(super) fn mul_coefs_lanes<T: Scalar, C: Coef<T>>(a: [C; 8], b: &[T], out: &mut [T], n: usize) {
+    for r in 0..2 {
+        for c in 0..2 {
+            let (o, oi) = ((2 * r + c) * 2, (2 * r + c) * 2 + 1);
+            for j in 0..n {
+                let (xr, xi) = (a[4 * r].at(j), a[4 * r + 1].at(j));
+                let (yr, yi) = (a[4 * r + 2].at(j), a[4 * r + 3].at(j));
+                let (ur, ui) = (b[(2 * c) * n + j], b[(2 * c + 1) * n + j]);
+                let (vr, vi) = (b[(4 + 2 * c) * n + j], b[(5 + 2 * c) * n + j]);
+                out[o * n + j] = xr * ur - xi * ui + yr * vr - yi * vi;
+                out[oi * n + j] = xr * ui + xi * ur + yr * vi + yi * vr;
+            }
+        }
+    }
+}
+
+/// `out = a · b` lane-wise, for either kind of `a`.
+#[inline(always)]
+pub(super) fn mul_chunk_lanes<T: Scalar>(a: ChunkMat<'_, T>, b: &[T], out: &mut [T], n: usize) {
+    with_coefs!(a, n, |co| mul_coefs_lanes(co, b, out, n))
+}
+
+/// A 2x2 lane matrix held in registers: entries `[re, im]` row-major, `W` samples each.
+pub(super) type RegMat<T, const W: usize> = [[T; W]; 8];
+
+/// `W` samples of `m` from sample `o` (chunk of `c`) as a register block.
+#[inline(always)]
+pub(super) fn reg_mat<T: Scalar, const W: usize>(
+    m: ChunkMat<'_, T>,
+    c: usize,
+    o: usize,
+) -> RegMat<T, W> {
+    match m {
+        ChunkMat::Uniform(e) => e.map(|v| [v; W]),
+        ChunkMat::Lanes(v) => {
+            std::array::from_fn(|e| v[e * c + o..e * c + o + W].try_into().expect("W samples"))
+        }
+    }
+}
+
+/// `a b` on register blocks.
+#[inline(always)]
+pub(super) fn mul_reg<T: Scalar, const W: usize>(
+    a: &RegMat<T, W>,
+    b: &RegMat<T, W>,
+) -> RegMat<T, W> {
+    let mut out = [[T::zero(); W]; 8];
+    for r in 0..2 {
+        for c in 0..2 {
+            for l in 0..W {
+                let (mut sr, mut si) = (T::zero(), T::zero());
+                for k in 0..2 {
+                    let e = 2 * r + k;
+                    let (xr, xi) = (a[2 * e][l], a[2 * e + 1][l]);
+                    let (yr, yi) = (b[2 * (2 * k + c)][l], b[2 * (2 * k + c) + 1][l]);
+                    sr = fma(xr, yr, fma(-xi, yi, sr));
+                    si = fma(xr, yi, fma(xi, yr, si));
+                }
+                out[2 * (2 * r + c)][l] = sr;
+                out[2 * (2 * r + c) + 1][l] = si;
+            }
+        }
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------------------------
+// The passes: the cores inside `pulp` dispatch.
+
+/// `M` on `wire` of a chunk state, run inside `pulp` dispatch. A struct with an
+/// `#[inline(always)]` `with_simd` (not a closure) so that the whole pass, FMAs included, is
+/// compiled with the dispatched target features.
+pub(super) struct ApplyPass<'a, T: Scalar, Co> {
+    pub(super) s: &'a mut StateBatch<T>,
+    pub(super) pairs: &'a [(usize, usize)],
+    pub(super) m: [Co; 8],
+}
+
+impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for ApplyPass<'_, T, Co> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let c = self.s.batch;
+        let (re, im) = (&mut self.s.re[..], &mut self.s.im[..]);
+        match lane_width::<S, T>(c) {
+            Some(16) => rot2_lanes::<T, Co, 16>(self.m, re, im, self.pairs, c),
+            Some(8) => rot2_lanes::<T, Co, 8>(self.m, re, im, self.pairs, c),
+            Some(_) => rot2_lanes::<T, Co, 4>(self.m, re, im, self.pairs, c),
+            None => {
+                for &(a, b) in self.pairs {
+                    let (r0, r1) = two_rows(re, a, b, c);
+                    let (i0, i1) = two_rows(im, a, b, c);
+                    rot2(self.m, r0, i0, r1, i1);
+                }
+            }
+        }
+    }
+}
+
+/// The fused backward pass of one block over two chunk states (see [`back2`]).
+pub(super) struct BackPass<'a, T: Scalar, Co> {
+    pub(super) psi: &'a mut StateBatch<T>,
+    pub(super) lam: &'a mut StateBatch<T>,
+    pub(super) pairs: &'a [(usize, usize)],
+    pub(super) d: [Co; 8],
+    pub(super) accum: Accum,
+    pub(super) a: &'a mut [T],
+}
+
+/// [`back2_lanes`] with `accum` as its const code.
+#[inline(always)]
+pub(super) fn back2_lanes_for<T: Scalar, Co: Coef<T>, const W: usize>(
+    accum: Accum,
+    d: [Co; 8],
+    psi: [&mut [T]; 2],
+    lam: [&mut [T]; 2],
+    a: &mut [T],
+    pairs: &[(usize, usize)],
+    c: usize,
+) {
+    match accum_code(accum) {
+        ACC_ANTI => back2_lanes::<T, Co, W, ACC_ANTI>(d, psi, lam, a, pairs, c),
+        ACC_PROBE_X => back2_lanes::<T, Co, W, ACC_PROBE_X>(d, psi, lam, a, pairs, c),
+        ACC_PROBE_Y => back2_lanes::<T, Co, W, ACC_PROBE_Y>(d, psi, lam, a, pairs, c),
+        ACC_PROBE_Z => back2_lanes::<T, Co, W, ACC_PROBE_Z>(d, psi, lam, a, pairs, c),
+        _ => back2_lanes::<T, Co, W, ACC_SKIP>(d, psi, lam, a, pairs, c),
+    }
+}
+
+impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let c = self.psi.batch;
+        let psi = [&mut self.psi.re[..], &mut self.psi.im[..]];
+        let lam = [&mut self.lam.re[..], &mut self.lam.im[..]];
+        match lane_width::<S, T>(c) {
+            Some(16) => {
+                back2_lanes_for::<T, Co, 16>(self.accum, self.d, psi, lam, self.a, self.pairs, c)
+            }
+            Some(8) => {
+                back2_lanes_for::<T, Co, 8>(self.accum, self.d, psi, lam, self.a, self.pairs, c)
+            }
+            Some(_) => {
+                back2_lanes_for::<T, Co, 4>(self.accum, self.d, psi, lam, self.a, self.pairs, c)
+            }
+            None => {
+                let ([pr, pi], [lr, li]) = (psi, lam);
+                for &(a, b) in self.pairs {
+                    let (pr0, pr1) = two_rows(pr, a, b, c);
+                    let (pi0, pi1) = two_rows(pi, a, b, c);
+                    let (lr0, lr1) = two_rows(lr, a, b, c);
+                    let (li0, li1) = two_rows(li, a, b, c);
+                    let (d, accum) = (self.d, self.accum);
+                    back2(d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], accum, self.a);
+                }
+            }
+        }
+    }
+}
+
+/// One amplitude pair of a full batch (the public block primitive's apply).
+pub(super) struct PairPass<'a, T: Scalar> {
+    pub(super) m: [&'a [T]; 8],
+    pub(super) rows: [&'a mut [T]; 4],
+}
+
+impl<T: Scalar> pulp::WithSimd for PairPass<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let [a, b, c, d] = self.rows;
+        rot2(self.m.map(Lane), a, b, c, d);
+    }
+}
+
+/// `A += anti(ψ λ^†)` on one pair of a full batch (the public block primitive's gradients).
+pub(super) struct AccPass<'a, T: Scalar> {
+    pub(super) psi: [&'a [T]; 4],
+    pub(super) lam: [&'a [T]; 4],
+    pub(super) a4: &'a mut [T],
+}
+
+impl<T: Scalar> pulp::WithSimd for AccPass<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        acc_anti(self.psi, self.lam, self.a4);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Row moves.
+
+/// Rows `a != b` of a row-major buffer with rows of `c`, both mutable.
+#[inline(always)]
+pub(super) fn two_rows<T>(v: &mut [T], a: usize, b: usize, c: usize) -> (&mut [T], &mut [T]) {
+    if a < b {
+        let (x, y) = v.split_at_mut(b * c);
+        (&mut x[a * c..(a + 1) * c], &mut y[..c])
+    } else {
+        let (x, y) = v.split_at_mut(a * c);
+        (&mut y[..c], &mut x[b * c..(b + 1) * c])
+    }
+}
+
+/// Gather the rows of `s`: row `t` of the result is row `from[t]` (one pass over the state).
+pub(super) fn permute_rows<T: Scalar>(s: &mut StateBatch<T>, from: &[usize]) {
+    let c = s.batch;
+    for v in [&mut s.re, &mut s.im] {
+        let mut out = Vec::with_capacity(v.len());
+        for &f in from {
+            out.extend_from_slice(&v[f * c..(f + 1) * c]);
+        }
+        *v = out;
+    }
+}
+
+/// CNOT on a chunk state: swap the rows with control = 1, target = 0 and target = 1.
+pub(super) fn cx_swap<T: Scalar>(s: &mut StateBatch<T>, control: usize, target: usize) {
+    let (n, c) = (s.n_qubits, s.batch);
+    let (pc, pt) = (bit_of(n, control), bit_of(n, target));
+    let (lo, hi) = (pc.min(pt), pc.max(pt));
+    for k in 0..(1usize << n) / 4 {
+        let base = insert_zero_bit(insert_zero_bit(k, lo), hi) | 1 << pc;
+        let (i, j) = (base, base | 1 << pt);
+        for v in [&mut s.re, &mut s.im] {
+            let (a, b) = v.split_at_mut(j * c);
+            a[i * c..(i + 1) * c].swap_with_slice(&mut b[..c]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tests::{max_diff, vals};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn lane_blocked_cores_match_the_row_cores_at_every_width() {
+        // Each width runs on some machine (4: f64 under AVX2, 8, 16: f32 under AVX2 and
+        // AVX-512); here all three run through the same generic code, outside dispatch.
+        fn check<const W: usize>(rng: &mut ChaCha8Rng) {
+            let (n, c) = (3usize, 2 * W);
+            let pairs: Vec<(usize, usize)> = vec![(0, 4), (1, 5), (2, 6), (3, 7)];
+            let d = 1usize << n;
+            let m = vals(rng, 8 * c);
+            let co: [Lane<'_, f64>; 8] = std::array::from_fn(|e| Lane(&m[e * c..(e + 1) * c]));
+            let (re, im) = (vals(rng, d * c), vals(rng, d * c));
+            let (lr, li) = (vals(rng, d * c), vals(rng, d * c));
+            // Forward: all pairs at once against one pair at a time.
+            let (mut a, mut b) = (re.clone(), im.clone());
+            rot2_lanes::<f64, _, W>(co, &mut a, &mut b, &pairs, c);
+            let (mut x, mut y) = (re.clone(), im.clone());
+            for &(p, q) in &pairs {
+                let (r0, r1) = two_rows(&mut x, p, q, c);
+                let (i0, i1) = two_rows(&mut y, p, q, c);
+                rot2(co, r0, i0, r1, i1);
+            }
+            assert!(
+                max_diff(&a, &x) < 1e-14 && max_diff(&b, &y) < 1e-14,
+                "W={W}"
+            );
+            // Backward, for every accumulation: in registers against row by row.
+            for accum in [
+                Accum::Anti,
+                Accum::Probe(Axis::X),
+                Accum::Probe(Axis::Y),
+                Accum::Probe(Axis::Z),
+                Accum::Skip,
+            ] {
+                let lanes = accum_lanes(accum) * c;
+                let (mut pa, mut pb) = (re.clone(), im.clone());
+                let (mut la, mut lb) = (lr.clone(), li.clone());
+                let mut r1 = vec![0.0; lanes];
+                back2_lanes_for::<f64, _, W>(
+                    accum,
+                    co,
+                    [&mut pa, &mut pb],
+                    [&mut la, &mut lb],
+                    &mut r1,
+                    &pairs,
+                    c,
+                );
+                let (mut px, mut py) = (re.clone(), im.clone());
+                let (mut lx, mut ly) = (lr.clone(), li.clone());
+                let mut r2 = vec![0.0; lanes];
+                for &(p, q) in &pairs {
+                    let (pr0, pr1) = two_rows(&mut px, p, q, c);
+                    let (pi0, pi1) = two_rows(&mut py, p, q, c);
+                    let (lr0, lr1) = two_rows(&mut lx, p, q, c);
+                    let (li0, li1) = two_rows(&mut ly, p, q, c);
+                    back2(
+                        co,
+                        [pr0, pi0, pr1, pi1],
+                        [lr0, li0, lr1, li1],
+                        accum,
+                        &mut r2,
+                    );
+                }
+                assert!(max_diff(&r1, &r2) < 1e-13, "W={W}: {accum:?}");
+                assert!(
+                    max_diff(&pa, &px) < 1e-14 && max_diff(&lb, &ly) < 1e-14,
+                    "W={W}"
+                );
+                assert_eq!(r1.iter().any(|v| v.abs() > 1e-3), lanes > 0);
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(74);
+        check::<4>(&mut rng);
+        check::<8>(&mut rng);
+        check::<16>(&mut rng);
     }
 }

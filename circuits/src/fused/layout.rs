@@ -1,23 +1,79 @@
-//! What a fused circuit's evaluation takes from its structure alone, worked out once per
-//! circuit: the per-sample keys, each block's factors, gradient slots and row pairs, and the
-//! CNOT relabelling ([`Relabel`]).
+//! What the compiled engine works out once per circuit: the fusion of the ops into steps
+//! ([`fuse`]: blocks, CNOTs, other ops), and from the steps' structure alone the per-sample
+//! keys, each block's factors, gradient slots and row pairs, and the CNOT relabelling
+//! ([`Relabel`]).
 
-use super::*;
+use super::block::FusedBlock;
+use super::cores::{Axis, entries};
+use crate::circuit::{Angle, Circuit};
+use crate::gate::{Gate, Matrix, Structure};
+use crate::kernels::drivers::bit_of;
+use qsac_autodiff::Scalar;
 
-/// Where a lane matrix comes from: this call's matrix `k` of the block (evaluated from the
+/// One step of a compiled circuit.
+pub(super) enum Step {
+    Block(FusedBlock),
+    Cx {
+        control: usize,
+        target: usize,
+    },
+    /// Any other op, by index into the circuit, through the per-gate kernels.
+    Op(usize),
+}
+
+/// The steps of `circ`: every maximal run of one-qubit ops on a wire becomes one block (ops on
+/// other wires may sit in between: they commute with it), identities are dropped, and every
+/// two-qubit op is a step of its own.
+pub(super) fn fuse(circ: &Circuit) -> Vec<Step> {
+    let n = circ.n_qubits();
+    let mut pending: Vec<Vec<(Gate, Vec<Angle>)>> = vec![Vec::new(); n];
+    let mut steps = Vec::new();
+    let flush = |w: usize, pending: &mut Vec<Vec<(Gate, Vec<Angle>)>>, steps: &mut Vec<Step>| {
+        if !pending[w].is_empty() {
+            let g = std::mem::take(&mut pending[w]);
+            steps.push(Step::Block(FusedBlock::from_parts(w, g)));
+        }
+    };
+    for (i, op) in circ.ops().iter().enumerate() {
+        if op.gate.arity() == 1 {
+            if op.gate.structure() == Structure::Identity {
+                continue;
+            }
+            pending[op.wires[0]].push((op.gate, op.angles.clone()));
+            continue;
+        }
+        for &w in &op.wires {
+            flush(w, &mut pending, &mut steps);
+        }
+        if op.gate == Gate::Cx {
+            steps.push(Step::Cx {
+                control: op.wires[0],
+                target: op.wires[1],
+            });
+        } else {
+            steps.push(Step::Op(i));
+        }
+    }
+    for w in 0..n {
+        flush(w, &mut pending, &mut steps);
+    }
+    steps
+}
+
+/// Where a block's 2x2 comes from: this call's matrix `k` of the block (evaluated from the
 /// parameters once per call, see [`CallMat`]), matrix `k` of those fixed by the circuit
 /// ([`Layout::fixed`]: the one-angle gates' `c G`), the chunk's lanes of per-sample key `id`
 /// (its `U`), or of key `id`'s generator `k` (`c G`, for gates whose generator depends on the
 /// angles).
 #[derive(Clone, Copy)]
-pub(super) enum Src {
-    Call(usize),
+pub(super) enum MatSource {
+    PerCall(usize),
     Fixed(usize),
     Key(usize),
-    KeyGen(usize, usize),
+    KeyGenerator(usize, usize),
 }
 
-/// A matrix a block needs per call, from the parameters (the block's [`Src::Call`] entries,
+/// A matrix a block needs per call, from the parameters (the block's [`MatSource::PerCall`] entries,
 /// in this order).
 #[derive(Clone)]
 pub(super) enum CallMat {
@@ -87,30 +143,6 @@ impl Pairing {
         }
         debug_assert_eq!(k, half);
         out.truncate(half);
-    }
-}
-
-/// Rows `a != b` of a row-major buffer with rows of `c`, both mutable.
-#[inline(always)]
-pub(super) fn two_rows<T>(v: &mut [T], a: usize, b: usize, c: usize) -> (&mut [T], &mut [T]) {
-    if a < b {
-        let (x, y) = v.split_at_mut(b * c);
-        (&mut x[a * c..(a + 1) * c], &mut y[..c])
-    } else {
-        let (x, y) = v.split_at_mut(a * c);
-        (&mut y[..c], &mut x[b * c..(b + 1) * c])
-    }
-}
-
-/// Gather the rows of `s`: row `t` of the result is row `from[t]` (one pass over the state).
-pub(super) fn permute_rows<T: Scalar>(s: &mut StateBatch<T>, from: &[usize]) {
-    let c = s.batch;
-    for v in [&mut s.re, &mut s.im] {
-        let mut out = Vec::with_capacity(v.len());
-        for &f in from {
-            out.extend_from_slice(&v[f * c..(f + 1) * c]);
-        }
-        *v = out;
     }
 }
 
@@ -235,8 +267,8 @@ pub(super) fn pauli_rotation<T: Scalar>(gate: Gate) -> Option<(T, [T; 8])> {
     involutory.then(|| (T::from_f64(c), entries(&g)))
 }
 
-/// What a [`Plan`] takes from the circuit's structure alone, worked out once in
-/// [`FusedCircuit::new`]: the per-sample keys, each block's key ids and row pairs, and the
+/// What a [`super::plan::Plan`] takes from the circuit's structure alone, worked out once in
+/// [`super::FusedCircuit::new`]: the per-sample keys, each block's key ids and row pairs, and the
 /// CNOT relabelling. (Per call, this search over 160 keys and the pair tables had cost more
 /// than the batch-32 simulation itself.)
 pub(super) struct Layout {
@@ -244,7 +276,7 @@ pub(super) struct Layout {
     /// Per key: `(c, G)` when the gate is `exp(-i c θ G)` with `G² = I` (rx, ry, rz), so its
     /// lanes are `cos(cθ) I - i sin(cθ) G`, evaluated in `T` without building matrices.
     pub(super) rotations: Vec<Option<(f64, [f64; 8])>>,
-    /// Per step of [`FusedCircuit`]: for a block, its constituents' keys and its row pairs.
+    /// Per step of the compiled circuit: for a block, its constituents' keys and its row pairs.
     pub(super) blocks: Vec<Option<BlockLayout>>,
     /// The distinct matrices fixed by the circuit (the one-angle gates' `c G`).
     pub(super) fixed: Vec<[f64; 8]>,
@@ -272,15 +304,16 @@ pub(super) struct BlockLayout {
     /// No constituent reads an input: the block is one matrix per call, `factors[0]`.
     pub(super) shared: bool,
     /// Factors in application order (consecutive shared constituents pre-multiplied).
-    pub(super) factors: Vec<Src>,
+    pub(super) factors: Vec<MatSource>,
     /// Each non-constant slot: (constituent, `c G`, where the gradient goes), in order.
-    pub(super) slots: Vec<(usize, Src, Angle)>,
-    /// The matrices a call evaluates for the block (its `Src::Call` entries).
+    pub(super) slots: Vec<(usize, MatSource, Angle)>,
+    /// The matrices a call evaluates for the block (its `MatSource::PerCall` entries).
     pub(super) call: Vec<CallMat>,
     /// Some slot's angle is an input.
     pub(super) reads_inputs: bool,
     /// The block's only input angle is its first constituent's, a Pauli rotation: the
-    /// inputs' gradient needs one trace at the block's input (see [`Accum::Probe`]).
+    /// inputs' gradient needs one trace at the block's input
+    /// (see [`super::cores::Accum::Probe`]).
     pub(super) probe: Option<Probe>,
     pub(super) rot: Option<RotFactor>,
 }
@@ -288,24 +321,24 @@ pub(super) struct BlockLayout {
 /// The gradient of a block's first constituent `exp(-i c θ P)`, `θ` = input `input`.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Probe {
-    pub(super) pauli: Pauli,
+    pub(super) axis: Axis,
     pub(super) c: f64,
     pub(super) input: usize,
 }
 
 impl Probe {
-    fn of(b: &FusedBlock, slots: &[(usize, Src, Angle)]) -> Option<Self> {
+    fn of(b: &FusedBlock, slots: &[(usize, MatSource, Angle)]) -> Option<Self> {
         let mut inputs = slots.iter().filter(|s| matches!(s.2, Angle::Input(_)));
         let (Some(&(0, _, Angle::Input(input))), None) = (inputs.next(), inputs.next()) else {
             return None;
         };
-        let gate = b.gates[0].0;
+        let gate = b.gates()[0].0;
         if gate.arity() != 1 || gate.n_angles() != 1 {
             return None;
         }
         let (c, g) = gate.generator(&[0.0], 0);
-        let pauli = Pauli::of(&entries::<f64>(&g))?;
-        Some(Probe { pauli, c, input })
+        let axis = Axis::of(&entries::<f64>(&g))?;
+        Some(Probe { axis, c, input })
     }
 }
 
@@ -327,16 +360,16 @@ impl BlockLayout {
         let (mut factors, mut slots, mut call) = (vec![], vec![], vec![]);
         let mut evaluated = |m: CallMat| {
             call.push(m);
-            Src::Call(call.len() - 1)
+            MatSource::PerCall(call.len() - 1)
         };
         let mut run_start: Option<usize> = None;
-        for (j, (g, a)) in b.gates.iter().enumerate() {
+        for (j, (g, a)) in b.gates().iter().enumerate() {
             match key_of[j] {
                 Some(id) => {
                     if let Some(s) = run_start.take() {
                         factors.push(evaluated(CallMat::Run(s..j)));
                     }
-                    factors.push(Src::Key(id));
+                    factors.push(MatSource::Key(id));
                 }
                 None => {
                     run_start.get_or_insert(j);
@@ -347,13 +380,13 @@ impl BlockLayout {
                     continue;
                 }
                 let src = match key_of[j] {
-                    Some(id) if !g.has_constant_generator() => Src::KeyGen(id, k),
+                    Some(id) if !g.has_constant_generator() => MatSource::KeyGenerator(id, k),
                     None if !g.has_constant_generator() => evaluated(CallMat::Gen(j, k)),
                     // A constant generator is evaluated once for the circuit.
                     _ => {
                         let (c, gm) = g.generator(&[0.0], k);
                         let e = entries(&gm.scale(num_complex::Complex64::new(c, 0.0)));
-                        Src::Fixed(match fixed.iter().position(|f| *f == e) {
+                        MatSource::Fixed(match fixed.iter().position(|f| *f == e) {
                             Some(k) => k,
                             None => {
                                 fixed.push(e);
@@ -368,16 +401,16 @@ impl BlockLayout {
         let shared = key_of.iter().all(Option::is_none);
         if shared || run_start.is_some() {
             let s = run_start.unwrap_or(0);
-            factors.push(evaluated(CallMat::Run(s..b.gates.len())));
+            factors.push(evaluated(CallMat::Run(s..b.gates().len())));
         }
         let reads_inputs = slots.iter().any(|s| matches!(s.2, Angle::Input(_)));
         let probe = Probe::of(b, &slots);
-        let rot = match (factors.as_slice(), b.gates[0].1.as_slice()) {
-            ([Src::Key(_)], [Angle::Input(i)])
-            | ([Src::Key(_), Src::Call(_)], [Angle::Input(i)]) => {
-                pauli_rotation::<f64>(b.gates[0].0).map(|(c, _)| {
+        let rot = match (factors.as_slice(), b.gates()[0].1.as_slice()) {
+            ([MatSource::Key(_)], [Angle::Input(i)])
+            | ([MatSource::Key(_), MatSource::PerCall(_)], [Angle::Input(i)]) => {
+                pauli_rotation::<f64>(b.gates()[0].0).map(|(c, _)| {
                     let v = match factors[..] {
-                        [_, Src::Call(k)] => Some(k),
+                        [_, MatSource::PerCall(k)] => Some(k),
                         _ => None,
                     };
                     call.push(CallMat::TimesGen(v, 0));
@@ -426,10 +459,7 @@ impl Layout {
                         support.clear();
                     }
                     if let Some(f) = &mut map {
-                        f.cnot(
-                            kernels::drivers::bit_of(n, *control),
-                            kernels::drivers::bit_of(n, *target),
-                        );
+                        f.cnot(bit_of(n, *control), bit_of(n, *target));
                     }
                     blocks.push(None);
                 }
@@ -438,9 +468,9 @@ impl Layout {
                     blocks.push(None);
                 }
                 Step::Block(b) => {
-                    let mut key_of = Vec::with_capacity(b.gates.len());
+                    let mut key_of = Vec::with_capacity(b.gates().len());
                     let mut block_keys = Vec::new();
-                    for (g, a) in &b.gates {
+                    for (g, a) in b.gates() {
                         let per = a.iter().any(|x| matches!(x, Angle::Input(_)));
                         let id =
                             per.then(|| match keys.iter().position(|k| k.0 == *g && k.1 == *a) {
@@ -457,7 +487,7 @@ impl Layout {
                         }
                         key_of.push(id);
                     }
-                    let bit = kernels::drivers::bit_of(n, b.wire);
+                    let bit = bit_of(n, b.wire());
                     let pairing = map.as_ref().map_or(Pairing::bit(bit), |f| f.pairing(bit));
                     // Blocks with the same pairing share one table, so that the tables do not
                     // grow with depth (the ring's relabellings repeat).
@@ -486,5 +516,29 @@ impl Layout {
             relabel,
             final_map: map.map(|f| FinalMap::new(f.table())),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_lanes_match_the_gate_table() {
+        // The cos/sin form of rx, ry, rz that KeyCache evaluates equals Gate::matrix.
+        for g in [Gate::Rx, Gate::Ry, Gate::Rz] {
+            let (c, gm) = pauli_rotation::<f64>(g).expect("a Pauli rotation");
+            for th in [-2.3, 0.0, 0.7, 5.9] {
+                let (sn, cs) = (c * th).sin_cos();
+                let want: [f64; 8] = entries(&g.matrix(&[th]));
+                for e in 0..4 {
+                    let diag = if e == 0 || e == 3 { cs } else { 0.0 };
+                    assert!((diag + sn * gm[2 * e + 1] - want[2 * e]).abs() < 1e-15);
+                    assert!((-sn * gm[2 * e] - want[2 * e + 1]).abs() < 1e-15);
+                }
+            }
+        }
+        assert!(pauli_rotation::<f64>(Gate::P).is_none());
+        assert!(pauli_rotation::<f64>(Gate::U3).is_none());
     }
 }

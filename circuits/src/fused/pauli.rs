@@ -1,31 +1,26 @@
-//! A block's gradient walk in Pauli form.
+//! The algebra of a block's gradient walk in Pauli form.
 //!
 //! The backward sweep leaves, per sample, the anti-Hermitian part `A = iH` of `R` at the
-//! block's output (4 lanes, [`acc_anti`]). Every gradient the block returns is
+//! block's output (4 lanes, [`super::cores::acc_anti`]). Every gradient the block returns is
 //! `2 Im Tr(G R_j) = 2 Tr(G H_j)` for a constituent's Hermitian generator `G` (the Hermitian
 //! part of `R` adds only a real trace), and a step back through constituent `U` maps `H` to
 //! `U^† H U`. Written in the Pauli basis, `H = h0 I + h·σ` (stored doubled, `s = 2 (h0, h)`)
 //! and `G = g0 I + g·σ`, a gradient is `2 (g0 s0 + g·s)` and a step back keeps `s0` and
 //! turns `(sx, sy, sz)` by `U`'s 3x3 rotation. With the shared constituents' rotations
-//! worked out once per backward call ([`Plan::with_walk`]) and a generator's Pauli vector
-//! read off its entries (a few adds, per chunk), a constituent costs a sample 4 + 9 FMAs; as
-//! 2x2 complex products the walk had cost 8 + 64.
+//! worked out once per backward call ([`super::plan::Plan::with_walk`]) and a generator's
+//! Pauli vector read off its entries (a few adds, per chunk), a constituent costs a sample
+//! 4 + 9 FMAs; as 2x2 complex products the walk had cost 8 + 64.
 
-use super::*;
+use super::cores::fma;
+use qsac_autodiff::Scalar;
 
 /// A constituent's rotation (`N = 9`) or a generator's Pauli vector (`N = 4`): one for the
-/// chunk, or, for a per-sample matrix, its lanes (`8 c`, see [`KeyCache`]) to compute it from
-/// per sample.
+/// chunk, or, for a per-sample matrix, its lanes (`8 c`, see [`super::plan::KeyCache`]) to
+/// compute it from per sample.
 #[derive(Clone, Copy)]
-pub(super) enum PRef<'a, T, const N: usize> {
-    S([T; N]),
-    L(&'a [T]),
-}
-
-/// Sample `b`'s entries of a lane matrix (`8 c` lanes).
-#[inline(always)]
-pub(super) fn entries_at<T: Scalar>(m: &[T], c: usize, b: usize) -> [T; 8] {
-    std::array::from_fn(|e| m[e * c + b])
+pub(super) enum ChunkPauli<'a, T, const N: usize> {
+    Uniform([T; N]),
+    Lanes(&'a [T]),
 }
 
 /// `s` from the sweep's lanes `[Im R00, Im R11, Re R01 - Re R10, Im R01 + Im R10]`:
@@ -87,4 +82,75 @@ pub(super) fn trace<T: Scalar>(g: &[T; 4], s: [T; 4]) -> T {
 #[inline(always)]
 pub(super) fn turn<T: Scalar>(m: &[T; 9], [x, y, z]: [T; 3]) -> [T; 3] {
     std::array::from_fn(|i| fma(m[3 * i], x, fma(m[3 * i + 1], y, m[3 * i + 2] * z)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::cores::{acc_anti, entries};
+    use super::*;
+    use crate::gate::Gate;
+    use crate::tests::vals;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn pauli_walk_gives_the_traces_of_the_whole_r() {
+        // 2 Im Tr(G U_1^† U_2^† R U_2 U_1) for Hermitian G and unitary U_1, U_2, from the
+        // whole R = Σ ψ λ^† in complex 2x2 algebra, and from the 4 lanes of R's
+        // anti-Hermitian part walked back in Pauli form.
+        use num_complex::Complex64 as C;
+        type M2 = [[C; 2]; 2];
+        let mul = |a: &M2, b: &M2| -> M2 {
+            std::array::from_fn(|r| std::array::from_fn(|c| a[r][0] * b[0][c] + a[r][1] * b[1][c]))
+        };
+        let dag =
+            |a: &M2| -> M2 { std::array::from_fn(|r| std::array::from_fn(|c| a[c][r].conj())) };
+        let of = |e: &[f64; 8]| -> M2 {
+            [
+                [C::new(e[0], e[1]), C::new(e[2], e[3])],
+                [C::new(e[4], e[5]), C::new(e[6], e[7])],
+            ]
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(75);
+        let (n, pairs) = (5usize, 6usize);
+        let mut r = vec![[[C::new(0.0, 0.0); 2]; 2]; n];
+        let mut a4 = vec![0.0; 4 * n];
+        for _ in 0..pairs {
+            let (psi, lam) = (vals(&mut rng, 4 * n), vals(&mut rng, 4 * n));
+            for (j, rj) in r.iter_mut().enumerate() {
+                let z = |v: &[f64], a: usize| C::new(v[2 * a * n + j], v[(2 * a + 1) * n + j]);
+                for a in 0..2 {
+                    for b in 0..2 {
+                        rj[a][b] += z(&psi, a) * z(&lam, b).conj();
+                    }
+                }
+            }
+            let pr: [&[f64]; 4] = std::array::from_fn(|k| &psi[k * n..(k + 1) * n]);
+            let lr: [&[f64]; 4] = std::array::from_fn(|k| &lam[k * n..(k + 1) * n]);
+            acc_anti(pr, lr, &mut a4);
+        }
+        for _ in 0..4 {
+            let h = vals(&mut rng, 4);
+            let g = [h[0], 0.0, h[1], h[2], h[1], -h[2], h[3], 0.0];
+            let u1 = entries::<f64>(&Gate::U3.matrix(&vals(&mut rng, 3)));
+            let u2 = entries::<f64>(&Gate::U3.matrix(&vals(&mut rng, 3)));
+            let want = |x: &M2| {
+                let t = mul(&of(&g), x);
+                2.0 * (t[0][0] + t[1][1]).im
+            };
+            let got = |s: [f64; 4]| trace(&pauli_of(&g), s);
+            let back = |u: &[f64; 8], x: &M2| mul(&dag(&of(u)), &mul(x, &of(u)));
+            for (j, rj) in r.iter().enumerate() {
+                let [s0, sx, sy, sz] = from_anti(std::array::from_fn(|k| a4[k * n + j]));
+                assert!((got([s0, sx, sy, sz]) - want(rj)).abs() < 1e-12);
+                let [sx, sy, sz] = turn(&rotation_of(&u2), [sx, sy, sz]);
+                let r2 = back(&u2, rj);
+                assert!((got([s0, sx, sy, sz]) - want(&r2)).abs() < 1e-12);
+                let [sx, sy, sz] = turn(&rotation_of(&u1), [sx, sy, sz]);
+                let r1 = back(&u1, &r2);
+                assert!((got([s0, sx, sy, sz]) - want(&r1)).abs() < 1e-12);
+                assert!(want(&r1).abs() > 1e-3);
+            }
+        }
+    }
 }

@@ -1,7 +1,15 @@
-//! A fused circuit evaluated for one parameter vector ([`Plan`]: the blocks' matrices, once
-//! per call) and for one chunk of samples ([`KeyCache`]: the per-sample keys' lanes).
+//! A compiled circuit evaluated for one parameter vector ([`Plan`]: the blocks' matrices,
+//! once per call) and for one chunk of samples ([`KeyCache`]: the per-sample keys' lanes,
+//! and a block's matrix from them, [`LanesPass`]).
 
-use super::*;
+use super::cores::{ChunkMat, RegMat, entries, lane_width, mul_chunk_lanes, mul_reg, reg_mat};
+use super::layout::{BlockLayout, CallMat, Layout, MatSource, RotFactor, Step};
+use super::pauli::{ChunkPauli, pauli_of, rotation_of};
+use super::trig::{SIN_COS_F32_MAX, sin_cos_lanes};
+use crate::circuit::Angle;
+use crate::gate::Matrix;
+use qsac_autodiff::Scalar;
+use std::sync::Arc;
 
 /// A fused block of a [`Plan`]: its step in the circuit's [`Layout`] and where this call's
 /// matrices for it start in [`Plan::mats`]. The structure (factors, slots, row pairs) is the
@@ -20,18 +28,20 @@ pub(super) struct BlockRef<'a, T> {
     pub(super) layout: &'a BlockLayout,
     pub(super) mats: &'a [[T; 8]],
     pub(super) fixed: &'a [[T; 8]],
-    /// Each constituent's rotation for the gradient walk ([`pauli`]; zero for per-sample
-    /// ones, empty unless the plan is [`Plan::with_walk`]'s).
+    /// Each constituent's rotation for the gradient walk ([`super::pauli`]; zero for
+    /// per-sample ones, empty unless the plan is [`Plan::with_walk`]'s).
     pub(super) rots: &'a [[T; 9]],
 }
 
-pub(super) enum PStep {
+/// A step of a [`Plan`]: a block with this call's matrices, a CNOT that moves rows (not one
+/// composed into the relabelling), or another op.
+pub(super) enum PlanStep {
     Block(BlockPlan),
     Cx { control: usize, target: usize },
     Op(usize),
 }
 
-/// A [`FusedCircuit`] evaluated for one parameter vector: every shared matrix computed once
+/// A compiled circuit evaluated for one parameter vector: every shared matrix computed once
 /// per call, per-sample constituents deduplicated into keys (the re-uploading ansatz has one
 /// key per qubit, `RX(x_q)`, reused by every layer).
 pub(super) struct Plan<T> {
@@ -42,83 +52,8 @@ pub(super) struct Plan<T> {
     pub(super) rots: Vec<[T; 9]>,
     /// [`Layout::fixed`] in `T`.
     pub(super) fixed: Vec<[T; 8]>,
-    pub(super) steps: Vec<PStep>,
-    pub(super) layout: std::sync::Arc<Layout>,
-}
-
-/// `(sin x, cos x)` of every lane into `(sn, cs)` (resized to `x`): in `f32` (the training
-/// precision) [`sin_cos_f32`], branch-free so that the loop vectorises inside dispatch (a libm
-/// call per lane had cost a third of a full-QSAC update, `wide`'s polynomials, compiled for
-/// SSE in a portable build, 5%); libm in `f64`. No allocation once the buffers have grown.
-/// `in_range`: every lane is already known to lie within [`SIN_COS_F32_MAX`], which skips the
-/// check that sends a call with a lane beyond it to libm.
-#[allow(clippy::ptr_arg)] // `Vec`s so that `Any` can tell f32 lanes apart
-#[inline(always)]
-pub(super) fn sin_cos_lanes<T: Scalar>(
-    x: &Vec<T>,
-    sn: &mut Vec<T>,
-    cs: &mut Vec<T>,
-    in_range: bool,
-) {
-    use std::any::Any;
-    sn.resize(x.len(), T::zero());
-    cs.resize(x.len(), T::zero());
-    let f32s = (
-        (x as &dyn Any).downcast_ref::<Vec<f32>>(),
-        (sn as &mut dyn Any).downcast_mut::<Vec<f32>>(),
-    );
-    // The largest |x| as an integer maximum of the bits (a float `max` fold, or `all` with
-    // its early exit, does not vectorise); NaN and infinities compare above the range.
-    let abs_bits = |v: &[f32]| v.iter().fold(0u32, |m, x| m.max(x.to_bits() & 0x7fff_ffff));
-    if let (Some(x32), Some(s32)) = f32s
-        && (in_range || abs_bits(x32) <= SIN_COS_F32_MAX.to_bits())
-    {
-        let c32 = (cs as &mut dyn Any)
-            .downcast_mut::<Vec<f32>>()
-            .expect("T is f32 here");
-        for ((v, s), c) in x32.iter().zip(s32.iter_mut()).zip(c32.iter_mut()) {
-            (*s, *c) = sin_cos_f32(*v);
-        }
-        return;
-    }
-    for ((v, s), c) in x.iter().zip(sn.iter_mut()).zip(cs.iter_mut()) {
-        (*s, *c) = v.sin_cos();
-    }
-}
-
-/// Where [`sin_cos_f32`]'s two-constant reduction keeps its error at an ulp of 1; larger
-/// arguments (and NaN) take libm.
-pub(super) const SIN_COS_F32_MAX: f32 = 65536.0;
-
-/// `(sin x, cos x)` in `f32` for `|x| <= SIN_COS_F32_MAX`: `x = j π/2 + r` with `|r| <= π/4`
-/// (Cody-Waite with FMA, two constants), Cephes' `sinf`/`cosf` minimax polynomials in `r`,
-/// and `j mod 4` picks and signs them. No branches, so a loop of it vectorises.
-#[inline(always)]
-pub(super) fn sin_cos_f32(x: f32) -> (f32, f32) {
-    // Adding and subtracting 1.5 * 2^23 rounds to the nearest integer.
-    const ROUND: f32 = 12_582_912.0;
-    const PIO2_HI: f32 = 1.570_796_4;
-    const PIO2_LO: f32 = -4.371_139e-8;
-    let t = x.mul_add(std::f32::consts::FRAC_2_PI, ROUND);
-    let j = t - ROUND;
-    let r = (-j).mul_add(PIO2_LO, (-j).mul_add(PIO2_HI, x));
-    let z = r * r;
-    let s = ((-1.951_529_6e-4f32)
-        .mul_add(z, 8.332_161e-3)
-        .mul_add(z, -1.666_665_5e-1)
-        * z)
-        .mul_add(r, r);
-    let c = (2.443_315_7e-5f32
-        .mul_add(z, -1.388_731_6e-3)
-        .mul_add(z, 4.166_664_6e-2)
-        * z)
-        .mul_add(z, (-0.5f32).mul_add(z, 1.0));
-    // `j mod 4` from `t`'s low mantissa bits (`j as i32` saturates, which does not vectorise).
-    let q = t.to_bits();
-    let (sv, cv) = if q & 1 != 0 { (c, s) } else { (s, c) };
-    let sin = if q & 2 != 0 { -sv } else { sv };
-    let cos = if q.wrapping_add(1) & 2 != 0 { -cv } else { cv };
-    (sin, cos)
+    pub(super) steps: Vec<PlanStep>,
+    pub(super) layout: Arc<Layout>,
 }
 
 /// The angles of a constituent that reads no input, from the call's parameters.
@@ -149,45 +84,45 @@ impl<T: Scalar> Plan<T> {
         }
     }
 
-    /// The blocks' matrices for one call with `params` (what a forward pass reads).
-    pub(super) fn new(fc: &FusedCircuit, params: &[T]) -> Self {
-        Self::build(fc, params, false)
+    /// The blocks' matrices of `steps` (laid out as `layout`) for one call with `params`
+    /// (what a forward pass reads).
+    pub(super) fn new(steps: &[Step], layout: &Arc<Layout>, params: &[T]) -> Self {
+        Self::build(steps, layout, params, false)
     }
 
-    /// [`Plan::new`] with what the gradient walk reads besides ([`pauli`]): each shared
+    /// [`Plan::new`] with what the gradient walk reads besides ([`super::pauli`]): each shared
     /// constituent's rotation. Only a backward sweep needs them.
-    pub(super) fn with_walk(fc: &FusedCircuit, params: &[T]) -> Self {
-        Self::build(fc, params, true)
+    pub(super) fn with_walk(steps: &[Step], layout: &Arc<Layout>, params: &[T]) -> Self {
+        Self::build(steps, layout, params, true)
     }
 
-    fn build(fc: &FusedCircuit, params: &[T], walk: bool) -> Self {
-        let layout = &fc.layout;
-        let mut steps = Vec::with_capacity(fc.steps.len());
+    fn build(circuit_steps: &[Step], layout: &Arc<Layout>, params: &[T], walk: bool) -> Self {
+        let mut steps = Vec::with_capacity(circuit_steps.len());
         let mut mats = Vec::new();
         // The block's constituent matrices in f64 (`None`: per-sample), and its call
         // matrices in f64 (a `TimesGen` reads an earlier one).
         let mut us: Vec<Option<Matrix>> = Vec::new();
         let mut evald: Vec<Matrix> = Vec::new();
         // Exactly one rotation per constituent: a call's memory is what it needs.
-        let n_walk = fc.steps.iter().map(|st| match st {
-            Step::Block(b) if walk => b.gates.len(),
+        let n_walk = circuit_steps.iter().map(|st| match st {
+            Step::Block(b) if walk => b.gates().len(),
             _ => 0,
         });
         let mut rots = Vec::with_capacity(n_walk.sum());
-        for (step, (st, bl)) in fc.steps.iter().zip(&layout.blocks).enumerate() {
+        for (step, (st, bl)) in circuit_steps.iter().zip(&layout.blocks).enumerate() {
             steps.push(match st {
                 Step::Cx { .. } if layout.relabel => continue,
-                Step::Cx { control, target } => PStep::Cx {
+                Step::Cx { control, target } => PlanStep::Cx {
                     control: *control,
                     target: *target,
                 },
-                Step::Op(i) => PStep::Op(*i),
+                Step::Op(i) => PlanStep::Op(*i),
                 Step::Block(b) => {
                     let bl = bl.as_ref().expect("a block has its layout");
                     let angles = |a: &[Angle]| shared_angles(a, params);
                     us.clear();
                     us.extend(
-                        b.gates
+                        b.gates()
                             .iter()
                             .zip(&bl.key_of)
                             .map(|((g, a), key)| key.is_none().then(|| g.matrix(&angles(a)))),
@@ -215,12 +150,12 @@ impl<T: Scalar> Plan<T> {
                                 run.unwrap_or_else(|| Matrix::identity(2))
                             }
                             CallMat::Gen(j, k) => {
-                                let (g, a) = &b.gates[*j];
+                                let (g, a) = &b.gates()[*j];
                                 let (c, gm) = g.generator(&angles(a), *k);
                                 gm.scale(num_complex::Complex64::new(c, 0.0))
                             }
                             CallMat::TimesGen(v, j) => {
-                                let (g, a) = &b.gates[*j];
+                                let (g, a) = &b.gates()[*j];
                                 let (_, gm) = g.generator(&angles(a), 0);
                                 let v = v.map_or_else(|| Matrix::identity(2), |k| evald[k]);
                                 v.mul(&gm).scale(num_complex::Complex64::new(0.0, -1.0))
@@ -229,7 +164,7 @@ impl<T: Scalar> Plan<T> {
                         mats.push(entries(&e));
                         evald.push(e);
                     }
-                    PStep::Block(BlockPlan {
+                    PlanStep::Block(BlockPlan {
                         step,
                         base,
                         walk: walk_base,
@@ -243,21 +178,23 @@ impl<T: Scalar> Plan<T> {
             rots,
             fixed: layout.fixed.iter().map(|e| e.map(T::from_f64)).collect(),
             steps,
-            layout: layout.clone(),
+            layout: Arc::clone(layout),
         }
     }
 }
 
 /// Per-chunk lanes of every key (and of its generators where they depend on the angle).
 pub(super) struct KeyCache<T> {
-    pub(super) cin: Vec<T>,
-    /// `cin` input-major (`[i * c + b]`), so that a rotation block's angles are one
+    /// The chunk's inputs, sample-major (`[b * n_inputs + i]`).
+    pub(super) inputs: Vec<T>,
+    /// `inputs` input-major (`[i * chunk + b]`), so that a rotation block's angles are one
     /// contiguous run of lanes.
-    pub(super) cin_t: Vec<T>,
+    pub(super) inputs_by_feature: Vec<T>,
     /// The largest `|input|` of the chunk, `None` when one is not finite.
-    pub(super) in_abs_max: Option<f64>,
-    pub(super) ni: usize,
-    pub(super) c: usize,
+    pub(super) inputs_abs_max: Option<f64>,
+    pub(super) n_inputs: usize,
+    /// Samples in the chunk (lanes per entry).
+    pub(super) chunk: usize,
     /// The keys of the block last loaded, with their lanes (`u`) and generator lanes (`g`):
     /// only one block's keys are held at a time, so memory does not grow with depth.
     pub(super) ids: Vec<usize>,
@@ -267,41 +204,25 @@ pub(super) struct KeyCache<T> {
     pub(super) trig: [Vec<T>; 3],
 }
 
-/// A lane matrix operand: shared entries or `8 n` lanes.
-#[derive(Clone, Copy)]
-pub(super) enum LMRef<'a, T> {
-    S([T; 8]),
-    L(&'a [T]),
-}
-
-impl<T: Scalar> LMRef<'_, T> {
-    #[inline(always)]
-    pub(super) fn at(&self, e: usize, j: usize, n: usize) -> T {
-        match self {
-            LMRef::S(a) => a[e],
-            LMRef::L(v) => v[e * n + j],
-        }
-    }
-}
-
 impl<T: Scalar> KeyCache<T> {
-    pub(super) fn new(cin: Vec<T>, ni: usize, c: usize) -> Self {
-        let mut cin_t = vec![T::zero(); cin.len()];
-        for (b, row) in cin.chunks_exact(ni.max(1)).enumerate().take(c) {
+    /// The cache of a chunk of `chunk` samples with `inputs` sample-major (`chunk x n_inputs`).
+    pub(super) fn new(inputs: Vec<T>, n_inputs: usize, chunk: usize) -> Self {
+        let mut inputs_by_feature = vec![T::zero(); inputs.len()];
+        for (b, row) in inputs.chunks_exact(n_inputs.max(1)).enumerate().take(chunk) {
             for (i, &v) in row.iter().enumerate() {
-                cin_t[i * c + b] = v;
+                inputs_by_feature[i * chunk + b] = v;
             }
         }
-        let in_abs_max = cin.iter().try_fold(0.0f64, |m, v| {
+        let inputs_abs_max = inputs.iter().try_fold(0.0f64, |m, v| {
             let a = Scalar::to_f64(*v).abs();
             a.is_finite().then_some(m.max(a))
         });
         KeyCache {
-            cin,
-            cin_t,
-            in_abs_max,
-            ni,
-            c,
+            inputs,
+            inputs_by_feature,
+            inputs_abs_max,
+            n_inputs,
+            chunk,
             ids: Vec::new(),
             u: Vec::new(),
             g: Vec::new(),
@@ -325,23 +246,23 @@ impl<T: Scalar> KeyCache<T> {
     }
 
     /// `sin(c x)` and `cos(c x)` of input `input` over the chunk's lanes, into `trig`'s
-    /// sines and cosines: the angles read as one contiguous run of `cin_t`, and the range
-    /// check skipped when the chunk's bound already settles it.
+    /// sines and cosines: the angles read as one contiguous run of `inputs_by_feature`, and
+    /// the range check skipped when the chunk's bound already settles it.
     #[inline(always)]
     pub(super) fn input_sin_cos(&mut self, input: usize, c: f64) {
-        let lanes = self.c;
+        let lanes = self.chunk;
         let [th, sn, cs] = &mut self.trig;
         let cc = T::from_f64(c);
         th.clear();
         th.extend(
-            self.cin_t[input * lanes..(input + 1) * lanes]
+            self.inputs_by_feature[input * lanes..(input + 1) * lanes]
                 .iter()
                 .map(|&x| cc * x),
         );
         // c and c x each round by at most 2^-24 in f32: a margin of 1e-6 keeps every lane of
         // fl(fl(c) x) within range when |c| max|x| is.
         let in_range = self
-            .in_abs_max
+            .inputs_abs_max
             .is_some_and(|m| m * c.abs() * (1.0 + 1e-6) <= f64::from(SIN_COS_F32_MAX));
         sin_cos_lanes(th, sn, cs, in_range);
     }
@@ -349,7 +270,7 @@ impl<T: Scalar> KeyCache<T> {
     /// Key `id`'s lanes into `u[slot]` (and its generators' into `g[slot]` for u3).
     #[inline(always)]
     pub(super) fn key_lanes(&mut self, plan: &Plan<T>, id: usize, slot: usize) {
-        let (c, ni) = (self.c, self.ni);
+        let (c, ni) = (self.chunk, self.n_inputs);
         let (gate, a) = &plan.layout.keys[id];
         let rotation = match (plan.layout.rotations[id], a.as_slice()) {
             (Some(r), [Angle::Input(i)]) => Some((r, *i)),
@@ -358,7 +279,7 @@ impl<T: Scalar> KeyCache<T> {
         if let Some(((cc, _), i)) = rotation {
             self.input_sin_cos(i, cc);
         }
-        let cin = &self.cin;
+        let inputs = &self.inputs;
         let lu = &mut self.u[slot];
         lu.clear();
         lu.resize(8 * c, T::zero());
@@ -393,7 +314,7 @@ impl<T: Scalar> KeyCache<T> {
                 .map(|x| match *x {
                     Angle::Const(v) => v,
                     Angle::Param(p) => plan.params[p].to_f64(),
-                    Angle::Input(i) => cin[b * ni + i].to_f64(),
+                    Angle::Input(i) => inputs[b * ni + i].to_f64(),
                 })
                 .collect();
             let m: [T; 8] = entries(&gate.matrix(&ang));
@@ -422,47 +343,51 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
     /// The whole block's matrix when it is one for the batch.
     pub(super) fn shared(&self) -> Option<[T; 8]> {
         self.layout.shared.then(|| match self.layout.factors[0] {
-            Src::Call(k) => self.mats[k],
+            MatSource::PerCall(k) => self.mats[k],
             _ => unreachable!("a shared block's factor is evaluated per call"),
         })
     }
 
-    /// Constituent `j`'s rotation for the walk ([`pauli`]): the call's, or for a per-sample
-    /// constituent its key's lanes.
+    /// Constituent `j`'s rotation for the walk ([`super::pauli`]): the call's, or for a
+    /// per-sample constituent its key's lanes.
     #[inline(always)]
-    pub(super) fn rotation<'c>(&self, cache: &'c KeyCache<T>, j: usize) -> PRef<'c, T, 9>
+    pub(super) fn rotation<'c>(&self, cache: &'c KeyCache<T>, j: usize) -> ChunkPauli<'c, T, 9>
     where
         'a: 'c,
     {
         match self.layout.key_of[j] {
-            Some(id) => PRef::L(&cache.u[cache.slot(id)]),
-            None => PRef::S(self.rots[j]),
+            Some(id) => ChunkPauli::Lanes(&cache.u[cache.slot(id)]),
+            None => ChunkPauli::Uniform(self.rots[j]),
         }
     }
 
-    /// Generator `s`'s Pauli vector for the walk ([`pauli`]).
+    /// Generator `s`'s Pauli vector for the walk ([`super::pauli`]).
     #[inline(always)]
-    pub(super) fn generator<'c>(&self, cache: &'c KeyCache<T>, s: &Src) -> PRef<'c, T, 4>
+    pub(super) fn generator<'c>(
+        &self,
+        cache: &'c KeyCache<T>,
+        s: &MatSource,
+    ) -> ChunkPauli<'c, T, 4>
     where
         'a: 'c,
     {
         match self.get(cache, s) {
-            LMRef::S(e) => PRef::S(pauli_of(&e)),
-            LMRef::L(v) => PRef::L(v),
+            ChunkMat::Uniform(e) => ChunkPauli::Uniform(pauli_of(&e)),
+            ChunkMat::Lanes(v) => ChunkPauli::Lanes(v),
         }
     }
 
     /// The lane matrix `s` names, for the chunk whose keys `cache` holds.
     #[inline(always)]
-    pub(super) fn get<'c>(&self, cache: &'c KeyCache<T>, s: &Src) -> LMRef<'c, T>
+    pub(super) fn get<'c>(&self, cache: &'c KeyCache<T>, s: &MatSource) -> ChunkMat<'c, T>
     where
         'a: 'c,
     {
         match *s {
-            Src::Call(k) => LMRef::S(self.mats[k]),
-            Src::Fixed(k) => LMRef::S(self.fixed[k]),
-            Src::Key(id) => LMRef::L(&cache.u[cache.slot(id)]),
-            Src::KeyGen(id, k) => LMRef::L(&cache.g[cache.slot(id)][k]),
+            MatSource::PerCall(k) => ChunkMat::Uniform(self.mats[k]),
+            MatSource::Fixed(k) => ChunkMat::Uniform(self.fixed[k]),
+            MatSource::Key(id) => ChunkMat::Lanes(&cache.u[cache.slot(id)]),
+            MatSource::KeyGenerator(id, k) => ChunkMat::Lanes(&cache.g[cache.slot(id)][k]),
         }
     }
 
@@ -471,7 +396,7 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
     #[inline(always)]
     pub(super) fn rot_lanes(&self, rot: &RotFactor, cache: &mut KeyCache<T>, m: &mut [T]) {
         cache.input_sin_cos(rot.input, rot.c);
-        let c = cache.c;
+        let c = cache.chunk;
         let [_, sn, cs] = &cache.trig;
         let one: [T; 8] = std::array::from_fn(|e| {
             if e == 0 || e == 6 {
@@ -512,7 +437,7 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
                     }
                 }
             } else {
-                lm_mul_src(f, m, tmp, n);
+                mul_chunk_lanes(f, m, tmp, n);
                 std::mem::swap(m, tmp);
             }
         }
@@ -522,12 +447,12 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
     #[inline(always)]
     pub(super) fn matrix_blocks<const W: usize>(&self, cache: &KeyCache<T>, m: &mut [T], c: usize) {
         for o in (0..c).step_by(W) {
-            let mut acc: Option<LaneMat<T, W>> = None;
+            let mut acc: Option<RegMat<T, W>> = None;
             for f in &self.layout.factors {
-                let f = lane_mat(self.get(cache, f), c, o);
+                let f = reg_mat(self.get(cache, f), c, o);
                 acc = Some(match acc {
                     None => f,
-                    Some(a) => lane_mul(&f, &a),
+                    Some(a) => mul_reg(&f, &a),
                 });
             }
             if let Some(a) = acc {
@@ -536,5 +461,76 @@ impl<'a, T: Scalar> BlockRef<'a, T> {
                 }
             }
         }
+    }
+}
+
+/// A block's per-sample lanes for one chunk, inside `pulp` dispatch: its keys' lanes into
+/// the cache and, for a per-sample block, its matrix into `m`.
+pub(super) struct LanesPass<'a, T: Scalar> {
+    plan: &'a Plan<T>,
+    bp: BlockRef<'a, T>,
+    cache: &'a mut KeyCache<T>,
+    m: &'a mut Vec<T>,
+    tmp: &'a mut Vec<T>,
+}
+
+impl<'a, T: Scalar> LanesPass<'a, T> {
+    pub(super) fn run(
+        plan: &'a Plan<T>,
+        bp: BlockRef<'a, T>,
+        cache: &'a mut KeyCache<T>,
+        m: &'a mut Vec<T>,
+        tmp: &'a mut Vec<T>,
+    ) {
+        pulp::Arch::new().dispatch(LanesPass {
+            plan,
+            bp,
+            cache,
+            m,
+            tmp,
+        })
+    }
+}
+
+impl<T: Scalar> pulp::WithSimd for LanesPass<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        if let Some(rot) = &self.bp.layout.rot {
+            self.bp.rot_lanes(rot, self.cache, self.m);
+            return;
+        }
+        self.cache.load(self.plan, &self.bp.layout.keys);
+        if !self.bp.layout.shared {
+            let c = self.cache.chunk;
+            match lane_width::<S, T>(c) {
+                Some(16) => self.bp.matrix_blocks::<16>(self.cache, self.m, c),
+                Some(8) => self.bp.matrix_blocks::<8>(self.cache, self.m, c),
+                Some(_) => self.bp.matrix_blocks::<4>(self.cache, self.m, c),
+                None => self.bp.matrix_lanes(self.cache, self.m, self.tmp, c),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn key_cache_holds_the_chunk_input_major_and_its_bound() {
+        // 3 lanes of 2 inputs, sample-major in, input-major out; the bound that lets rotation
+        // blocks skip sin_cos_lanes' range check, and none once an input is not finite.
+        let cache = KeyCache::new(vec![1.0f32, -2.0, 3.0, 4.5, -5.0, 6.0], 2, 3);
+        assert_eq!(cache.inputs_by_feature, [1.0, 3.0, -5.0, -2.0, 4.5, 6.0]);
+        assert_eq!(cache.inputs_abs_max, Some(6.0));
+        let cache = KeyCache::new(vec![1.0f32, f32::NAN, 0.5, 2.0], 2, 2);
+        assert_eq!(cache.inputs_abs_max, None);
+        // Told the lanes are in range, the f32 path gives what the checked call gives.
+        let x: Vec<f32> = (0..64).map(|i| -40.0 + 1.3 * i as f32).collect();
+        let (mut s0, mut c0, mut s1, mut c1) = (vec![], vec![], vec![], vec![]);
+        sin_cos_lanes(&x, &mut s0, &mut c0, false);
+        sin_cos_lanes(&x, &mut s1, &mut c1, true);
+        assert_eq!((s0, c0), (s1, c1));
     }
 }

@@ -11,9 +11,9 @@
 //! No `2^n x 2^n` matrix is ever built here (the dense oracle lives in the tests).
 
 pub mod cores;
-pub mod drivers;
 #[cfg(test)]
-pub(crate) mod reference;
+pub(crate) mod dense;
+pub mod drivers;
 
 use crate::gate::{Gate, Matrix, Structure};
 use cores::{Coef, Lane, Mat, Shared};

@@ -3,18 +3,23 @@
 //! `h = 1e-5` both terms stay near 1e-10 for the circuits tested here. Meant for `f64`.
 //! Shifting a parameter shifts every slot that uses it; shifting input feature `i` shifts it
 //! for all samples at once, which is exact per sample because samples are independent.
+//!
+//! [`central_differences`] differentiates any evaluator of `<O>` per sample (the front door
+//! hands it the compiled engine); [`expectation_gradient`] is it on the per-gate simulator.
 
 use crate::circuit::Circuit;
 use crate::error::CircuitError;
+use crate::gradient::ExpectationGradient;
 use crate::kernels::Parallelism;
 use crate::observable::Observable;
-use crate::simulate::{self, ExpectationGradient};
+use crate::reference::simulate;
 use qsac_autodiff::Scalar;
 
 /// Default step for `f64`.
 pub const DEFAULT_STEP: f64 = 1e-5;
 
-/// `<O>` per sample and its gradient by central differences with step `h`.
+/// `<O>` per sample and its gradient by central differences with step `h`, on the per-gate
+/// simulator.
 pub fn expectation_gradient<T: Scalar>(
     circ: &Circuit,
     obs: &Observable,
@@ -24,7 +29,23 @@ pub fn expectation_gradient<T: Scalar>(
     h: f64,
 ) -> Result<ExpectationGradient<T>, CircuitError> {
     let par = Parallelism::Serial;
-    let values = simulate::expectation(circ, obs, params, inputs, batch, par)?;
+    central_differences(circ, params, inputs, batch, h, |p, x| {
+        simulate::expectation(circ, obs, p, x, batch, par)
+    })
+}
+
+/// Central differences of `eval(params, inputs)` (one value per sample of the batch) with
+/// respect to every parameter and input feature of `circ`: `2 (n_params + n_inputs) + 1`
+/// evaluations, the unshifted one first.
+pub fn central_differences<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    h: f64,
+    mut eval: impl FnMut(&[T], &[T]) -> Result<Vec<T>, CircuitError>,
+) -> Result<ExpectationGradient<T>, CircuitError> {
+    let values = eval(params, inputs)?;
     let (np, ni) = (circ.n_params(), circ.n_inputs());
     let two_h = T::from_f64(2.0 * h);
     let hh = T::from_f64(h);
@@ -32,9 +53,9 @@ pub fn expectation_gradient<T: Scalar>(
     let mut p = params.to_vec();
     for k in 0..np {
         p[k] = params[k] + hh;
-        let plus = simulate::expectation(circ, obs, &p, inputs, batch, par)?;
+        let plus = eval(&p, inputs)?;
         p[k] = params[k] - hh;
-        let minus = simulate::expectation(circ, obs, &p, inputs, batch, par)?;
+        let minus = eval(&p, inputs)?;
         p[k] = params[k];
         for b in 0..batch {
             d_params[b * np + k] = (plus[b] - minus[b]) / two_h;
@@ -46,11 +67,11 @@ pub fn expectation_gradient<T: Scalar>(
         for b in 0..batch {
             x[b * ni + i] = inputs[b * ni + i] + hh;
         }
-        let plus = simulate::expectation(circ, obs, params, &x, batch, par)?;
+        let plus = eval(params, &x)?;
         for b in 0..batch {
             x[b * ni + i] = inputs[b * ni + i] - hh;
         }
-        let minus = simulate::expectation(circ, obs, params, &x, batch, par)?;
+        let minus = eval(params, &x)?;
         for b in 0..batch {
             x[b * ni + i] = inputs[b * ni + i];
             d_inputs[b * ni + i] = (plus[b] - minus[b]) / two_h;

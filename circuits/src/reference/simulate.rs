@@ -1,38 +1,11 @@
-//! The batched forward simulator: run a [`Circuit`] on a batch of inputs, in place, gate by
-//! gate through the [`crate::kernels`] primitives, and the result type shared by the three
-//! gradient methods.
+//! The per-gate forward simulator: run a [`Circuit`] on a batch of inputs, in place, one
+//! [`kernels::apply_gate`] per op.
 
 use crate::circuit::Circuit;
 use crate::error::CircuitError;
-use crate::fused::FusedCircuit;
 use crate::kernels::{self, GateAngles, Parallelism};
-use crate::observable::Observable;
+use crate::observable::{self, Observable};
 use qsac_autodiff::{Scalar, StateBatch};
-
-/// Expectation values and their gradients for a batch (every method returns this).
-#[derive(Clone, Debug, PartialEq)]
-pub struct ExpectationGradient<T> {
-    /// `<O>` for each sample.
-    pub values: Vec<T>,
-    /// `d<O>_b / d params[k]` at `[b * n_params + k]` (per sample; with batch 1 simply the
-    /// gradient).
-    pub d_params: Vec<T>,
-    /// `d<O>_b / d inputs[b, i]` at `[b * n_inputs + i]`.
-    pub d_inputs: Vec<T>,
-}
-
-impl<T: Scalar> ExpectationGradient<T> {
-    /// `Σ_b d<O>_b / d params[k]`.
-    pub fn d_params_summed(&self, n_params: usize) -> Vec<T> {
-        let mut s = vec![T::zero(); n_params];
-        for row in self.d_params.chunks(n_params.max(1)) {
-            for (a, &v) in s.iter_mut().zip(row) {
-                *a += v;
-            }
-        }
-        s
-    }
-}
 
 /// A shift of one angle slot of one op, for parameter shift (`(op, slot, delta)`).
 pub(crate) type SlotShift = Option<(usize, usize, f64)>;
@@ -49,7 +22,8 @@ fn shifted(mut a: GateAngles, slot: usize, delta: f64, n_angles: usize) -> GateA
     a
 }
 
-/// Apply every op of `circ` to `state` in place (arguments already checked).
+/// Apply every op of `circ` to `state` in place (arguments already checked), with one angle
+/// slot shifted if `shift` says so.
 pub(crate) fn run_ops<T: Scalar>(
     circ: &Circuit,
     state: &mut StateBatch<T>,
@@ -71,20 +45,8 @@ pub(crate) fn run_ops<T: Scalar>(
 }
 
 /// Run `circ` from `|0...0>` for a batch: `params` (length `n_params`), `inputs` sample-major
-/// (`batch x n_inputs`). Runs the fused, chunked fast path ([`crate::fused::FusedCircuit`]);
-/// [`forward_unfused`] is the one-op-per-gate reference it is tested against.
+/// (`batch x n_inputs`).
 pub fn forward<T: Scalar>(
-    circ: &Circuit,
-    params: &[T],
-    inputs: &[T],
-    batch: usize,
-    par: Parallelism,
-) -> Result<StateBatch<T>, CircuitError> {
-    FusedCircuit::new(circ).forward(params, inputs, batch, par)
-}
-
-/// [`forward`] gate by gate through [`kernels::apply_gate`] (the reference path).
-pub fn forward_unfused<T: Scalar>(
     circ: &Circuit,
     params: &[T],
     inputs: &[T],
@@ -125,7 +87,9 @@ pub fn z_expectations<T: Scalar>(
     batch: usize,
     par: Parallelism,
 ) -> Result<Vec<T>, CircuitError> {
-    FusedCircuit::new(circ).z_expectations(params, inputs, batch, par)
+    Ok(observable::expect_z(&forward(
+        circ, params, inputs, batch, par,
+    )?))
 }
 
 /// `<O>` for every sample.

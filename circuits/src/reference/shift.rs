@@ -7,10 +7,11 @@
 
 use crate::circuit::{Angle, Circuit};
 use crate::error::CircuitError;
+use crate::gradient::ExpectationGradient;
 use crate::kernels::Parallelism;
 use crate::observable::Observable;
+use crate::reference::simulate::{self, SlotShift};
 use crate::sampling::{self, Shots};
-use crate::simulate::{self, ExpectationGradient, SlotShift};
 use qsac_autodiff::{Scalar, StateBatch};
 use rand_chacha::ChaCha8Rng;
 

@@ -1,4 +1,4 @@
-//! The dense reference kernel, the test oracle: embeds a gate into the full `2^n x 2^n`
+//! The dense kernel, the kernels' test oracle: embeds a gate into the full `2^n x 2^n`
 //! matrix (small `n` only) and multiplies each sample's vector by it. Tests only.
 
 use crate::gate::Matrix;

@@ -1,0 +1,112 @@
+//! The front door: one-shot evaluations of a [`Circuit`], each on the engine that has the
+//! pass: the compiled [`FusedCircuit`] for forward passes and the `<Z_q>` VJP, the per-gate
+//! [`crate::reference`] for the rest (the backward sweep of a general observable, parameter
+//! shift). Each call compiles the circuit at most once and drops it; a caller that evaluates
+//! one circuit many times builds a [`FusedCircuit`] once and keeps it.
+
+use crate::circuit::Circuit;
+use crate::error::CircuitError;
+use crate::fused::FusedCircuit;
+use crate::gradient::{ExpectationGradient, ZVjp};
+use crate::kernels::Parallelism;
+use crate::observable::Observable;
+use crate::reference::{adjoint, finite_diff, shift};
+use crate::sampling::Shots;
+use qsac_autodiff::{Scalar, StateBatch};
+
+/// The final states of `circ` from `|0...0>` for a batch: `params` (length `n_params`),
+/// `inputs` sample-major (`batch x n_inputs`). Compiled engine.
+pub fn forward<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    par: Parallelism,
+) -> Result<StateBatch<T>, CircuitError> {
+    FusedCircuit::new(circ).forward(params, inputs, batch, par)
+}
+
+/// `<Z_q>` for every sample and qubit (`[b * n_qubits + q]`). Compiled engine.
+pub fn z_expectations<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    par: Parallelism,
+) -> Result<Vec<T>, CircuitError> {
+    FusedCircuit::new(circ).z_expectations(params, inputs, batch, par)
+}
+
+/// `<O>` for every sample. Compiled engine.
+pub fn expectation<T: Scalar>(
+    circ: &Circuit,
+    obs: &Observable,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    par: Parallelism,
+) -> Result<Vec<T>, CircuitError> {
+    obs.validate(circ.n_qubits())?;
+    Ok(obs.expectation(&forward(circ, params, inputs, batch, par)?))
+}
+
+/// One forward pass and one adjoint sweep for the gradient of `Σ_b Σ_q g[b, q] <Z_q>_b`,
+/// `g` sample-major `batch x n_qubits`. Compiled engine ([`FusedCircuit::vjp_z`]).
+pub fn vjp_z<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    g: &[T],
+    par: Parallelism,
+) -> Result<ZVjp<T>, CircuitError> {
+    FusedCircuit::new(circ).vjp_z(params, inputs, batch, g, par)
+}
+
+/// `<O>` per sample and its gradient w.r.t. parameters (per sample) and inputs by the adjoint
+/// method: the forward pass on the compiled engine, the backward sweep per gate
+/// ([`adjoint::expectation_gradient_from`]).
+pub fn adjoint_gradient<T: Scalar>(
+    circ: &Circuit,
+    obs: &Observable,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    par: Parallelism,
+) -> Result<ExpectationGradient<T>, CircuitError> {
+    obs.validate(circ.n_qubits())?;
+    let psi = forward(circ, params, inputs, batch, par)?;
+    Ok(adjoint::expectation_gradient_from(
+        circ, obs, params, inputs, psi, par,
+    ))
+}
+
+/// `<O>` per sample and its gradient by parameter shift (exact, or sampled with `shots`): per
+/// gate ([`shift::expectation_gradient`]), since every term shifts one angle slot.
+pub fn shift_gradient<T: Scalar>(
+    circ: &Circuit,
+    obs: &Observable,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    shots: Option<Shots>,
+) -> Result<ExpectationGradient<T>, CircuitError> {
+    shift::expectation_gradient(circ, obs, params, inputs, batch, shots)
+}
+
+/// `<O>` per sample and its gradient by central differences with step `h`
+/// ([`finite_diff::central_differences`]), every evaluation on one compiled circuit.
+pub fn finite_diff_gradient<T: Scalar>(
+    circ: &Circuit,
+    obs: &Observable,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    h: f64,
+) -> Result<ExpectationGradient<T>, CircuitError> {
+    obs.validate(circ.n_qubits())?;
+    let fc = FusedCircuit::new(circ);
+    finite_diff::central_differences(circ, params, inputs, batch, h, |p, x| {
+        Ok(obs.expectation(&fc.forward(p, x, batch, Parallelism::Serial)?))
+    })
+}

@@ -1,0 +1,141 @@
+//! Adjoint differentiation (Jones & Gacon 2020), op by op: one forward pass, then one
+//! backward sweep that uncomputes the state with inverse gates while pulling the adjoint state
+//! back, so memory is two statevectors per sample whatever the depth.
+//!
+//! With `ψ_N` the final state and `λ_N = O ψ_N` (or `(Σ_q g_q Z_q) ψ_N` for the VJP), the
+//! sweep over ops `i = N..1` does ([`step`]): `ψ_{i-1} = U_i^† ψ_i`; for each angle slot `k`
+//! of op `i`, `∂E/∂θ_{i,k} += 2 Re <λ_i| ∂U_i/∂θ_k |ψ_{i-1}>`
+//! ([`kernels::gate_angle_derivative`]); `λ_{i-1} = U_i^† λ_i`. A slot's value is added to its
+//! parameter (chain rule over shared parameters, summed over the batch for the VJP) or to its
+//! sample's input feature. The uncomputation accumulates rounding of order `depth * ε` (f64:
+//! far below 1e-10 here).
+
+use crate::circuit::{Angle, Circuit, Op};
+use crate::error::CircuitError;
+use crate::gradient::{self, ExpectationGradient, ZVjp};
+use crate::kernels::{self, GateAngles, Parallelism, PreparedGate};
+use crate::observable::{self, Observable};
+use crate::reference::simulate;
+use qsac_autodiff::{Scalar, StateBatch};
+
+/// One op of the sweep, run backwards: `ψ ← U^†ψ` (the op's input state), then for every
+/// non-constant angle slot `k` of `op`, `gradient(angle, g)` with
+/// `g[b] = 2 Re <λ_b| ∂U/∂θ_k |ψ_b>` (held in `scratch`, one value per sample), then
+/// `λ ← U^†λ`. `angles` are `op`'s, resolved for the batch. The compiled engine runs the ops
+/// it does not fuse through this same step.
+pub fn step<T: Scalar>(
+    op: &Op,
+    angles: &GateAngles,
+    psi: &mut StateBatch<T>,
+    lam: &mut StateBatch<T>,
+    scratch: &mut [T],
+    par: Parallelism,
+    mut gradient: impl FnMut(Angle, &[T]),
+) {
+    let inv = PreparedGate::inverse(op.gate, angles, psi.batch);
+    inv.apply(psi, &op.wires, par);
+    for (k, &angle) in op.angles.iter().enumerate() {
+        if matches!(angle, Angle::Const(_)) {
+            continue;
+        }
+        scratch.fill(T::zero());
+        kernels::gate_angle_derivative(lam, psi, op.gate, &op.wires, angles, k, scratch);
+        gradient(angle, scratch);
+    }
+    inv.apply(lam, &op.wires, par);
+}
+
+/// The backward sweep: returns per-sample `(d_params [b * n_params + k], d_inputs)`.
+/// `psi` is the final state (consumed), `lam` the adjoint at the output.
+pub fn sweep<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    mut psi: StateBatch<T>,
+    mut lam: StateBatch<T>,
+    par: Parallelism,
+) -> (Vec<T>, Vec<T>) {
+    let batch = psi.batch;
+    let (np, ni) = (circ.n_params(), circ.n_inputs());
+    let mut d_params = vec![T::zero(); batch * np];
+    let mut d_inputs = vec![T::zero(); batch * ni];
+    let mut tmp = vec![T::zero(); batch];
+    for op in circ.ops().iter().rev() {
+        let a = op.resolve(params, inputs, ni, batch);
+        step(op, &a, &mut psi, &mut lam, &mut tmp, par, |angle, g| {
+            let (target, stride, offset) = match angle {
+                Angle::Const(_) => return,
+                Angle::Param(p) => (&mut d_params, np, p),
+                Angle::Input(i) => (&mut d_inputs, ni, i),
+            };
+            for (b, &v) in g.iter().enumerate() {
+                target[b * stride + offset] += v;
+            }
+        });
+    }
+    (d_params, d_inputs)
+}
+
+/// `<O>` per sample and its gradient w.r.t. parameters (per sample) and inputs, from the
+/// final state `psi` of `circ` (consumed).
+pub fn expectation_gradient_from<T: Scalar>(
+    circ: &Circuit,
+    obs: &Observable,
+    params: &[T],
+    inputs: &[T],
+    psi: StateBatch<T>,
+    par: Parallelism,
+) -> ExpectationGradient<T> {
+    let values = obs.expectation(&psi);
+    let lam = obs.apply(&psi);
+    let (d_params, d_inputs) = sweep(circ, params, inputs, psi, lam, par);
+    ExpectationGradient {
+        values,
+        d_params,
+        d_inputs,
+    }
+}
+
+/// `<O>` per sample and its gradient w.r.t. parameters (per sample) and inputs.
+pub fn expectation_gradient<T: Scalar>(
+    circ: &Circuit,
+    obs: &Observable,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    par: Parallelism,
+) -> Result<ExpectationGradient<T>, CircuitError> {
+    obs.validate(circ.n_qubits())?;
+    let psi = simulate::forward(circ, params, inputs, batch, par)?;
+    Ok(expectation_gradient_from(
+        circ, obs, params, inputs, psi, par,
+    ))
+}
+
+/// One forward and one adjoint sweep for the gradient of `Σ_b Σ_q g[b, q] <Z_q>_b`,
+/// `g` sample-major `batch x n_qubits`.
+pub fn vjp_z<T: Scalar>(
+    circ: &Circuit,
+    params: &[T],
+    inputs: &[T],
+    batch: usize,
+    g: &[T],
+    par: Parallelism,
+) -> Result<ZVjp<T>, CircuitError> {
+    let n = circ.n_qubits();
+    if g.len() != batch * n {
+        return Err(CircuitError::UpstreamShape {
+            expected: batch * n,
+            got: g.len(),
+        });
+    }
+    let psi = simulate::forward(circ, params, inputs, batch, par)?;
+    let z = observable::expect_z(&psi);
+    let lam = observable::apply_weighted_z(&psi, g);
+    let (per_sample, d_inputs) = sweep(circ, params, inputs, psi, lam, par);
+    Ok(ZVjp {
+        z,
+        d_params: gradient::sum_rows(&per_sample, circ.n_params()),
+        d_inputs,
+    })
+}
