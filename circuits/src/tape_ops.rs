@@ -462,11 +462,11 @@ pub fn circuit<T: Scalar>(
         tape,
         circ,
         state,
-        |k| TapeAngle::Shared {
+        |_, k| TapeAngle::Shared {
             var: p.expect("checked above"),
             index: k,
         },
-        |i| TapeAngle::PerSample {
+        |_, i| TapeAngle::PerSample {
             var: x.expect("checked above"),
             col: i,
         },
@@ -474,24 +474,28 @@ pub fn circuit<T: Scalar>(
     )
 }
 
-/// [`circuit`] with the caller mapping parameter `k` and input `i` to tape angles (several
-/// angle tensors, e.g. one per re-uploading layer). Each gate is checked as it is recorded.
+/// [`circuit`] with the caller mapping parameter `k` and input `i` to tape angles, op by op
+/// in circuit order: the maps get the tape, so that they can record what an angle reads just
+/// before its first gate (several angle tensors, e.g. one per re-uploading layer, each built
+/// when its layer starts). Each gate is checked as it is recorded.
 pub fn circuit_with<T: Scalar>(
     tape: &mut Tape<T>,
     circ: &Circuit,
     mut state: Var,
-    param: impl Fn(usize) -> TapeAngle,
-    input: impl Fn(usize) -> TapeAngle,
+    mut param: impl FnMut(&mut Tape<T>, usize) -> TapeAngle,
+    mut input: impl FnMut(&mut Tape<T>, usize) -> TapeAngle,
     par: Parallelism,
 ) -> Result<Var, TapeOpError> {
     let mut angles: Vec<TapeAngle> = Vec::with_capacity(3);
     for op in circ.ops() {
         angles.clear();
-        angles.extend(op.angles.iter().map(|a| match *a {
-            Angle::Const(v) => TapeAngle::Const(v),
-            Angle::Param(k) => param(k),
-            Angle::Input(i) => input(i),
-        }));
+        for a in &op.angles {
+            angles.push(match *a {
+                Angle::Const(v) => TapeAngle::Const(v),
+                Angle::Param(k) => param(tape, k),
+                Angle::Input(i) => input(tape, i),
+            });
+        }
         state = gate(tape, state, op.gate, &op.wires, &angles, par)?;
     }
     Ok(state)

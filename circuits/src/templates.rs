@@ -6,13 +6,17 @@
 
 use crate::circuit::{Angle, Circuit};
 use crate::gate::Gate;
+use serde::{Deserialize, Serialize};
 
-/// Which wire pairs an entangler connects (CNOT from the first wire to the second).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which wire pairs an entangler connects (CNOT from the first wire to the second). The serde
+/// names are `"linear"`, `"ring"` (the default) and `"all_to_all"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Entangler {
     /// `(0,1), (1,2), ..., (n-2, n-1)`.
     Linear,
     /// Linear plus `(n-1, 0)`; on 2 wires just `(0,1)` (PennyLane's ring convention), none on 1.
+    #[default]
     Ring,
     /// Every `(i, j)` with `i < j`, in lexicographic order.
     AllToAll,
@@ -79,14 +83,21 @@ pub fn angle_embedding(c: &mut Circuit, rotation: Gate, first_input: usize) {
 /// feature per qubit (`n_inputs = n_qubits`, the raw value: any trainable input scaling is on
 /// the classical side). Parameters: layer `l < L-1` uses `params[3 n l + 3 q + r]`
 /// (`r` = 0, 1, 2 for x, y, z), the last layer `params[3 n (L-1) + 2 q + r]` (`r` = 0, 1 for
-/// y, z); `3 n (L-1) + 2 n` in all. [`reuploading_with`] with `encode_last = false` drops the
-/// last layer's encoding (the reading "each of the first L-1 layers re-encodes").
+/// y, z); `3 n (L-1) + 2 n` in all. [`reuploading_with`] takes another entangler, or with
+/// `encode_last = false` drops the last layer's encoding (the reading "each of the first L-1
+/// layers re-encodes").
 pub fn reuploading(n_qubits: usize, n_layers: usize) -> Circuit {
-    reuploading_with(n_qubits, n_layers, true)
+    reuploading_with(n_qubits, n_layers, Entangler::Ring, true)
 }
 
-/// [`reuploading`], choosing whether the last layer starts with an encoding.
-pub fn reuploading_with(n_qubits: usize, n_layers: usize, encode_last: bool) -> Circuit {
+/// [`reuploading`] with CNOTs on the pairs of `entangler` after every layer, choosing whether
+/// the last layer starts with an encoding.
+pub fn reuploading_with(
+    n_qubits: usize,
+    n_layers: usize,
+    entangler: Entangler,
+    encode_last: bool,
+) -> Circuit {
     assert!(n_layers >= 1, "at least one layer");
     let mut c = Circuit::new(n_qubits).expect("1..=30 qubits");
     c.reserve_inputs(n_qubits);
@@ -106,7 +117,7 @@ pub fn reuploading_with(n_qubits: usize, n_layers: usize, encode_last: bool) -> 
                 push(&mut c, g, &[q], &[p]);
             }
         }
-        entangle(&mut c, Entangler::Ring, Gate::Cx);
+        entangle(&mut c, entangler, Gate::Cx);
     }
     c
 }
@@ -144,12 +155,22 @@ mod tests {
         assert_eq!(c.n_inputs(), 6);
         // 5 encodings, 4*18 + 12 rotations, 5 rings of 6 CNOTs.
         assert_eq!(c.ops().len(), 5 * 6 + 84 + 5 * 6);
-        let c = reuploading_with(8, 20, false);
+        let c = reuploading_with(8, 20, Entangler::Ring, false);
         assert_eq!(c.n_params(), 3 * 8 * 19 + 16);
         assert_eq!(c.ops().iter().filter(|o| o.is_per_sample()).count(), 19 * 8);
         assert_eq!(Entangler::Ring.pairs(3), vec![(0, 1), (1, 2), (2, 0)]);
         assert_eq!(Entangler::AllToAll.pairs(3), vec![(0, 1), (0, 2), (1, 2)]);
         assert_eq!(Entangler::Linear.pairs(1), vec![]);
+        // Another entangler changes only the CNOTs.
+        let lin = reuploading_with(3, 2, Entangler::Linear, true);
+        let cx = |c: &Circuit| c.ops().iter().filter(|o| o.gate == Gate::Cx).count();
+        assert_eq!((cx(&lin), cx(&reuploading(3, 2))), (2 * 2, 2 * 3));
+        assert_eq!(lin.n_params(), reuploading(3, 2).n_params());
+        assert_eq!(
+            serde_json::to_string(&Entangler::AllToAll).unwrap(),
+            "\"all_to_all\""
+        );
+        assert_eq!(Entangler::default(), Entangler::Ring);
         let s = strongly_entangling_layers(4, 3);
         assert_eq!(s.n_params(), 36);
         assert_eq!(s.ops()[12].wires, vec![0, 1]);

@@ -14,17 +14,15 @@
 //! from `[0, 2π)`, as PennyLane's `TorchLayer` / `KerasLayer` default initialise weights.
 //!
 //! # Templates
-//! - `reuploading`: [`qsac_circuits::templates::reuploading`]'s reading of the paper (an
-//!   encoding before every rotation block, the last one included), with the chosen entangler
-//!   (ring = the template itself, pinned by a test).
+//! - `reuploading`: [`qsac_circuits::templates::reuploading_with`], the paper's reading of
+//!   [`qsac_circuits::templates::reuploading`] (an encoding before every rotation block, the
+//!   last one included) with the chosen entangler.
 //! - `strongly_entangling`: RX angle embedding once, then PennyLane's strongly entangling
 //!   layers (their CNOT ranges are part of the template; the entangler option is unused).
 //! - `custom`: any [`Circuit`]; its `Input(i)` reads feature `i` of the layer input.
 
 use crate::models::error::{MAX_VQC_QUBITS, ModelError};
-use crate::models::spec::{
-    Encoding, Entangler, LayerSpec, ModelSpec, Readout, VqcSpec, VqcTemplate,
-};
+use crate::models::spec::{Encoding, LayerSpec, ModelSpec, Readout, VqcSpec, VqcTemplate};
 use qsac_autodiff::nn::{Activation, Dense, Module};
 use qsac_autodiff::{ParamId, ParamStore, Scalar, Tape, Tensor, Value, Var};
 use qsac_circuits::circuit::{Angle, Circuit};
@@ -98,41 +96,6 @@ fn template_name(t: VqcTemplate) -> &'static str {
         VqcTemplate::StronglyEntangling => "strongly_entangling",
         VqcTemplate::Custom => "custom",
     }
-}
-
-fn circuits_entangler(e: Entangler) -> templates::Entangler {
-    match e {
-        Entangler::Ring => templates::Entangler::Ring,
-        Entangler::Linear => templates::Entangler::Linear,
-        Entangler::AllToAll => templates::Entangler::AllToAll,
-    }
-}
-
-/// The re-uploading ansatz of [`templates::reuploading`] with any entangler.
-fn reuploading_circuit(
-    n: usize,
-    layers: usize,
-    ent: Entangler,
-) -> Result<Circuit, qsac_circuits::CircuitError> {
-    let mut c = Circuit::new(n)?;
-    c.reserve_inputs(n);
-    for l in 0..layers {
-        let last = l + 1 == layers;
-        templates::angle_embedding(&mut c, Gate::Rx, 0);
-        let rots: &[Gate] = if last {
-            &[Gate::Ry, Gate::Rz]
-        } else {
-            &[Gate::Rx, Gate::Ry, Gate::Rz]
-        };
-        for q in 0..n {
-            for &g in rots {
-                let p = c.new_param();
-                c.rot(g, &[q], p)?;
-            }
-        }
-        templates::entangle(&mut c, circuits_entangler(ent), Gate::Cx);
-    }
-    Ok(c)
 }
 
 /// Give the `r`-th use of feature `i` its own input column `r * m + i`; returns the rounds.
@@ -313,7 +276,7 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
                 });
             }
             if template == VqcTemplate::Reuploading {
-                reuploading_circuit(v.qubits, v.layers, v.entangler).map_err(circ_err)?
+                templates::reuploading_with(v.qubits, v.layers, v.entangler, true)
             } else {
                 let mut c = Circuit::new(v.qubits).map_err(circ_err)?;
                 templates::angle_embedding(&mut c, Gate::Rx, 0);
@@ -432,39 +395,32 @@ impl VqcLayer {
         // Upload round r's angles `e ⊙ w_r` are recorded just before its first gate, so in
         // backward their gradient is consumed right after that round's gates (not held
         // through the whole circuit).
-        let mut rounds: Vec<Option<Var>> = vec![None; self.rounds];
-        let mut s = tape_ops::zero_state(tape, self.circuit.n_qubits(), batch).map_err(op_err)?;
-        let mut angles: Vec<TapeAngle> = Vec::with_capacity(3);
-        for op in self.circuit.ops() {
-            angles.clear();
-            for a in &op.angles {
-                angles.push(match *a {
-                    Angle::Const(v) => TapeAngle::Const(v),
-                    Angle::Param(k) => TapeAngle::Shared {
-                        var: theta.expect("a circuit with parameters has a theta tensor"),
-                        index: k,
-                    },
-                    Angle::Input(i) => {
-                        let r = i / m;
-                        let var = match (rounds[r], w) {
-                            (Some(v), _) => v,
-                            (None, None) => e,
-                            (None, Some(w)) => {
-                                let wr = if self.rounds == 1 {
-                                    w
-                                } else {
-                                    tape.slice_cols(w, r * m, (r + 1) * m)
-                                };
-                                tape.mul(e, wr)
-                            }
-                        };
-                        rounds[r] = Some(var);
-                        TapeAngle::PerSample { var, col: i % m }
-                    }
-                });
-            }
-            s = tape_ops::gate(tape, s, op.gate, &op.wires, &angles, par).map_err(op_err)?;
-        }
+        let n_rounds = self.rounds;
+        let mut rounds: Vec<Option<Var>> = vec![None; n_rounds];
+        let s0 = tape_ops::zero_state(tape, self.circuit.n_qubits(), batch).map_err(op_err)?;
+        let param = |_: &mut Tape<T>, k| TapeAngle::Shared {
+            var: theta.expect("a circuit with parameters has a theta tensor"),
+            index: k,
+        };
+        let input = |tape: &mut Tape<T>, i: usize| {
+            let r = i / m;
+            let var = match (rounds[r], w) {
+                (Some(v), _) => v,
+                (None, None) => e,
+                (None, Some(w)) => {
+                    let wr = if n_rounds == 1 {
+                        w
+                    } else {
+                        tape.slice_cols(w, r * m, (r + 1) * m)
+                    };
+                    tape.mul(e, wr)
+                }
+            };
+            rounds[r] = Some(var);
+            TapeAngle::PerSample { var, col: i % m }
+        };
+        let s =
+            tape_ops::circuit_with(tape, &self.circuit, s0, param, input, par).map_err(op_err)?;
         tape_ops::expect_z(tape, s).map_err(op_err)
     }
 
@@ -749,16 +705,17 @@ mod tests {
     }
 
     #[test]
-    fn ring_reuploading_is_the_circuits_template() {
-        for (n, l) in [(8, 20), (6, 5), (2, 1)] {
-            let c = reuploading_circuit(n, l, Entangler::Ring).unwrap();
-            assert_eq!(c, templates::reuploading(n, l));
+    fn reuploading_layers_build_the_circuits_template_with_their_entangler() {
+        use crate::models::{Entangler, Vqc};
+        for ent in [Entangler::Ring, Entangler::Linear, Entangler::AllToAll] {
+            let vqc = Vqc::reuploading(4, 3).entangle(ent).input_scaling(false);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+            let model = Model::<f64>::builder(4).vqc(vqc).build(&mut rng).unwrap();
+            let Layer::Vqc(v) = &model.layers[0] else {
+                panic!("a vqc layer")
+            };
+            assert_eq!(v.circuit, templates::reuploading_with(4, 3, ent, true));
         }
-        let lin = reuploading_circuit(3, 2, Entangler::Linear).unwrap();
-        assert_eq!(
-            lin.ops().iter().filter(|o| o.gate == Gate::Cx).count(),
-            2 * 2
-        );
     }
 
     #[test]

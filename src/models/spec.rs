@@ -92,15 +92,9 @@ pub enum VqcTemplate {
     Custom,
 }
 
-/// Two-qubit entangling pattern between layers.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Entangler {
-    #[default]
-    Ring,
-    Linear,
-    AllToAll,
-}
+/// Two-qubit entangling pattern between layers: the circuits' own (`"ring"`, the default,
+/// `"linear"`, `"all_to_all"`).
+pub use qsac_circuits::templates::Entangler;
 
 /// Map from an input feature to its encoding angle, applied before the input scaling.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
