@@ -1,4 +1,4 @@
-//! The gate set, defined once: every gate is one row of the table at the [`gate_set!`] call
+//! The gate set, defined once: every gate is one row of the table at the `gate_set!` call
 //! below ([`GateRow`]: names, arity, matrix structure, angles with their generator and shift
 //! rule, `matrix(θ)`, inverse), and everything else (kernels, inverse, adjoint, parameter
 //! shift, QASM, JSON) reads those rows. A row is a struct literal, so a new gate without one
@@ -101,7 +101,7 @@ pub enum Inverse {
     Sequence(fn(&[f64]) -> GateSequence),
 }
 
-/// Everything about one gate: one row of the table in [`gate_set!`].
+/// Everything about one gate: one row of the table in `gate_set!`.
 #[derive(Clone, Copy, Debug)]
 pub struct GateRow {
     /// The lowercase name used by JSON and serde (`"cx"`).

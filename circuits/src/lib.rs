@@ -10,7 +10,7 @@
 //! - [`gate`] (the gate table), [`circuit`] (the IR), [`observable`], [`error`];
 //! - [`kernels`]: the per-gate statevector kernels;
 //! - [`gradient`]: the result types every gradient method returns;
-//! - [`reference`]: the per-gate simulator, adjoint sweep, parameter shift and finite
+//! - [`reference`](mod@reference): the per-gate simulator, adjoint sweep, parameter shift and finite
 //!   differences, the oracle of the tests;
 //! - [`fused`]: the compiled engine ([`FusedCircuit`]: build once, keep, run);
 //! - [`evaluate`]: the front door, one-shot calls that pick the engine;

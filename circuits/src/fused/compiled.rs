@@ -67,7 +67,7 @@ fn apply_flops(arity: usize, dim: f64, batch: f64) -> f64 {
 
 impl FusedCircuit {
     /// Compile `circ`: fuse every maximal run of one-qubit ops on each wire into a block
-    /// ([`super::layout::fuse`]) and work out the layout of the steps. Done once per
+    /// (`layout::fuse`) and work out the layout of the steps. Done once per
     /// circuit; the result serves any parameters and batch.
     pub fn new(circ: &Circuit) -> Self {
         let steps = fuse(circ);
