@@ -23,9 +23,10 @@ use pyo3::prelude::*;
 use qsac_autodiff::Scalar;
 use qsac_circuits::fused::{FinalStates, FusedCircuit, Wanted};
 use qsac_circuits::json::{self, CircuitFile};
-use qsac_circuits::simulate::ExpectationGradient;
+use qsac_circuits::reference::finite_diff;
+use qsac_circuits::templates::Entangler;
 use qsac_circuits::{
-    Angle, Circuit, CircuitError, Observable, Parallelism, adjoint, finite_diff, qasm, shift,
+    Angle, Circuit, CircuitError, ExpectationGradient, Observable, Parallelism, evaluate, qasm,
     templates,
 };
 
@@ -256,15 +257,15 @@ impl PyCircuit {
         let c = &self.circuit;
         match method {
             Method::Adjoint => {
-                adjoint::expectation_gradient_par(c, obs, &a.params, &a.inputs, a.batch, parallel)
+                evaluate::adjoint_gradient(c, obs, &a.params, &a.inputs, a.batch, parallel)
             }
             Method::ParameterShift => {
-                shift::expectation_gradient(c, obs, &a.params, &a.inputs, a.batch, None)
+                evaluate::shift_gradient(c, obs, &a.params, &a.inputs, a.batch, None)
             }
             Method::FiniteDiff => {
                 let p: Vec<f64> = a.params.iter().map(|&v| Scalar::to_f64(v)).collect();
                 let x: Vec<f64> = a.inputs.iter().map(|&v| Scalar::to_f64(v)).collect();
-                let g = finite_diff::expectation_gradient(c, obs, &p, &x, a.batch, step)?;
+                let g = evaluate::finite_diff_gradient(c, obs, &p, &x, a.batch, step)?;
                 let back = |v: Vec<f64>| v.into_iter().map(T::from_f64).collect();
                 Ok(ExpectationGradient {
                     values: back(g.values),
@@ -364,11 +365,28 @@ impl PyCircuit {
 
     /// The paper's data re-uploading ansatz (`qsac_circuits::templates::reuploading`):
     /// `qubits` inputs, `3 qubits (layers - 1) + 2 qubits` parameters (defaults zero).
+    /// `entangler` is the CNOT pattern of every layer: "ring" (the paper's), "linear" or
+    /// "all-to-all".
     #[staticmethod]
-    #[pyo3(signature = (qubits, layers, encode_last = true))]
-    fn reuploading(qubits: usize, layers: usize, encode_last: bool) -> PyResult<Self> {
+    #[pyo3(signature = (qubits, layers, encode_last = true, entangler = "ring"))]
+    fn reuploading(
+        qubits: usize,
+        layers: usize,
+        encode_last: bool,
+        entangler: &str,
+    ) -> PyResult<Self> {
         check_template(qubits, layers)?;
-        let c = templates::reuploading_with(qubits, layers, encode_last);
+        let entangler = match entangler {
+            "ring" => Entangler::Ring,
+            "linear" => Entangler::Linear,
+            "all-to-all" => Entangler::AllToAll,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "entangler must be \"ring\", \"linear\" or \"all-to-all\", not {other:?}"
+                )));
+            }
+        };
+        let c = templates::reuploading_with(qubits, layers, entangler, encode_last);
         let p = vec![0.0; c.n_params()];
         Ok(Self::build(c, p, None))
     }

@@ -49,8 +49,9 @@ def test_circuit_files_agree_with_the_cli(cli, path, method):
         Circuit.reuploading(3, 3),
         Circuit.strongly_entangling(4, 2),
         Circuit.reuploading(2, 2, encode_last=False),
+        Circuit.reuploading(4, 2, entangler="all-to-all"),
     ],
-    ids=["reuploading", "strongly_entangling", "reuploading_no_last"],
+    ids=["reuploading", "strongly_entangling", "reuploading_no_last", "reuploading_all_to_all"],
 )
 def test_the_three_methods_agree(circ):
     p, x, g = random_problem(circ, batch=4, seed=1)
@@ -184,6 +185,16 @@ def test_shape_errors_name_the_argument_and_the_expected_shape():
     bad[3] = np.nan
     with pytest.raises(ValueError, match="parameter 3 is not finite"):
         circ.expectations(bad, x)
+
+
+def test_reuploading_entanglers():
+    # On 4 qubits per layer: the ring has 4 CNOTs, the linear chain 3, all-to-all 6.
+    kinds = ["ring", "linear", "all-to-all"]
+    n_ops = {e: Circuit.reuploading(4, 2, entangler=e).n_ops for e in kinds}
+    assert n_ops["ring"] == Circuit.reuploading(4, 2).n_ops
+    assert n_ops["ring"] - n_ops["linear"] == 2 and n_ops["all-to-all"] - n_ops["ring"] == 4
+    with pytest.raises(ValueError, match='entangler must be "ring", "linear" or "all-to-all", not'):
+        Circuit.reuploading(4, 2, entangler="star")
 
 
 def test_dtype_errors():
