@@ -11,7 +11,7 @@ use std::path::Path;
 
 use qsac_circuits::circuit::MAX_QUBITS;
 use qsac_circuits::kernels::Parallelism;
-use qsac_circuits::{Observable, adjoint, json, qasm, simulate};
+use qsac_circuits::{Observable, evaluate, json, qasm};
 
 /// What one call of a reader returned.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -73,10 +73,10 @@ pub fn circuit_json(data: &[u8]) -> Outcome {
             .observable
             .clone()
             .unwrap_or_else(|| Observable::sum_z(c.n_qubits()));
-        let state = simulate::forward(c, &f.params, &[], 1, Parallelism::Serial)
+        let state = evaluate::forward(c, &f.params, &[], 1, Parallelism::Serial)
             .expect("an accepted circuit simulates");
         let _ = obs.expectation(&state);
-        let g = adjoint::expectation_gradient(c, &obs, &f.params, &[], 1)
+        let g = evaluate::adjoint_gradient(c, &obs, &f.params, &[], 1, Parallelism::Serial)
             .expect("an accepted circuit differentiates");
         assert_eq!(
             g.d_params.len(),
