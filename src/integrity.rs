@@ -4,9 +4,13 @@
 //! A flipped bit, a truncation, another kind of file or another format version is an
 //! [`IntegrityError`] that names the file and what is wrong. Text files that are read back
 //! (a campaign cell's JSON and CSV) are covered by a `checksums.txt` of [`xxh3_hex`] digests.
+//! A JSON file meant to stay readable (a saved model) is sealed by [`JsonKind`]: an object
+//! `{"format", "version", "xxh3", "body"}` whose `xxh3` is the digest of the body's exact text.
 
 use std::path::{Path, PathBuf};
 
+use serde::Deserialize;
+use serde_json::value::RawValue;
 use xxhash_rust::xxh3::xxh3_64;
 
 /// What can be wrong with a file read back.
@@ -43,6 +47,12 @@ pub enum IntegrityError {
         what: &'static str,
         found: u64,
         computed: u64,
+    },
+    #[error("{path} is not a {what}, or is damaged: {detail}")]
+    NotJsonKind {
+        path: PathBuf,
+        what: &'static str,
+        detail: String,
     },
 }
 
@@ -120,6 +130,90 @@ impl FileKind {
     }
 }
 
+/// The kind of a sealed JSON file: the `format` string it names, the current version, and
+/// what older versions were (for the error message).
+#[derive(Clone, Copy, Debug)]
+pub struct JsonKind {
+    pub what: &'static str,
+    pub format: &'static str,
+    pub version: u32,
+    /// `(version, who wrote it)` of older formats this build no longer reads.
+    pub older: &'static [(u32, &'static str)],
+}
+
+/// The fields of a sealed JSON file, the body kept as the exact text the file holds.
+/// Unknown fields are allowed so that an older version's file reaches the version check.
+#[derive(Deserialize)]
+struct JsonEnvelope<'a> {
+    format: String,
+    version: u32,
+    #[serde(default)]
+    xxh3: Option<String>,
+    #[serde(default, borrow)]
+    body: Option<&'a RawValue>,
+}
+
+impl JsonKind {
+    /// The text of a file holding `body` (a JSON value's text) under this kind.
+    pub fn seal(&self, body: &str) -> String {
+        format!(
+            "{{\"format\":{},\"version\":{},\"xxh3\":\"{}\",\"body\":{body}}}",
+            serde_json::Value::from(self.format),
+            self.version,
+            xxh3_hex(body.as_bytes())
+        )
+    }
+
+    /// The body's text of `text` (read from `path`, which only names the file in errors),
+    /// after checking format, version and checksum.
+    pub fn open<'a>(&self, path: &Path, text: &'a str) -> Result<&'a str, IntegrityError> {
+        let not_kind = |detail: String| IntegrityError::NotJsonKind {
+            path: path.to_path_buf(),
+            what: self.what,
+            detail,
+        };
+        let env: JsonEnvelope<'a> =
+            serde_json::from_str(text).map_err(|e| not_kind(e.to_string()))?;
+        if env.format != self.format {
+            return Err(not_kind(format!(
+                "its format is {:?}, expected {:?}",
+                env.format, self.format
+            )));
+        }
+        if env.version != self.version {
+            return Err(IntegrityError::Version {
+                path: path.to_path_buf(),
+                what: self.what,
+                found: env.version,
+                expected: self.version,
+                written_by: self
+                    .older
+                    .iter()
+                    .find(|(v, _)| *v == env.version)
+                    .map(|(_, who)| *who),
+            });
+        }
+        let (Some(found), Some(body)) = (env.xxh3, env.body) else {
+            return Err(not_kind("it has no `xxh3` or no `body`".into()));
+        };
+        let body = body.get();
+        let computed = xxh3_64(body.as_bytes());
+        // Compared as text, so that a flipped case bit in the digest is caught too.
+        if found == format!("{computed:016x}") {
+            return Ok(body);
+        }
+        match u64::from_str_radix(&found, 16) {
+            Ok(found) => Err(IntegrityError::Checksum {
+                path: path.to_path_buf(),
+                what: self.what,
+                found,
+                computed,
+            }),
+            Err(_) => Err(not_kind(format!("its xxh3 {found:?} is not 16 hex digits"))),
+        }
+    }
+}
+
 /// The XXH3-64 digest of `bytes` as 16 hex digits (the form of `checksums.txt`).
 pub fn xxh3_hex(bytes: &[u8]) -> String {
     format!("{:016x}", xxh3_64(bytes))
@@ -152,6 +246,55 @@ mod tests {
             let e = KIND.open(p, &sealed[..n]).unwrap_err().to_string();
             assert!(e.contains("x.bin"), "{e}");
         }
+    }
+
+    const JSON_KIND: JsonKind = JsonKind {
+        what: "test model",
+        format: "qsac-test",
+        version: 2,
+        older: &[(1, "written by a qsac from before checksums")],
+    };
+
+    #[test]
+    fn sealed_json_catches_every_flipped_bit_and_truncation() {
+        let body = r#"{"a":[1.5,-2e-7],"b":"text"}"#;
+        let sealed = JSON_KIND.seal(body);
+        let p = Path::new("m.json");
+        assert_eq!(JSON_KIND.open(p, &sealed).unwrap(), body);
+        serde_json::from_str::<serde_json::Value>(&sealed).expect("the sealed file is JSON");
+        let bytes = sealed.as_bytes();
+        for i in 0..bytes.len() {
+            for bit in 0..8 {
+                let mut bad = bytes.to_vec();
+                bad[i] ^= 1 << bit;
+                if let Ok(text) = std::str::from_utf8(&bad) {
+                    assert!(
+                        JSON_KIND.open(p, text).is_err(),
+                        "byte {i} bit {bit}: {text}"
+                    );
+                }
+            }
+        }
+        for n in 0..sealed.len() {
+            let e = JSON_KIND.open(p, &sealed[..n]).unwrap_err().to_string();
+            assert!(e.contains("m.json"), "{e}");
+        }
+        let old = r#"{"format":"qsac-test","version":1,"body":{}}"#;
+        let e = JSON_KIND.open(p, old).unwrap_err().to_string();
+        assert!(
+            e.contains("version 1") && e.contains("before checksums"),
+            "{e}"
+        );
+        let other = JsonKind {
+            format: "qsac-other",
+            ..JSON_KIND
+        }
+        .seal(body);
+        let e = JSON_KIND.open(p, &other).unwrap_err().to_string();
+        assert!(
+            e.contains("not a test model") && e.contains("qsac-other"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -34,16 +34,6 @@ pub enum ParamError {
         got: (usize, usize),
         expected: (usize, usize),
     },
-    #[error("reading or writing {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("parsing parameters from {path}: {source}")]
-    Json {
-        path: String,
-        source: serde_json::Error,
-    },
 }
 
 /// Named parameter tensors. `Clone` gives an independent copy with a new identity (a target
@@ -178,35 +168,10 @@ impl<T: Scalar> ParamStore<T> {
         serde_json::to_string(self).expect("serialising f32/f64 tensors cannot fail")
     }
 
-    /// Parse from JSON text (a fresh identity).
+    /// Parse from JSON text (a fresh identity). Files of parameters are written by the `qsac`
+    /// crate's `Model::save`, which seals them with a checksum; this crate does no file I/O.
     pub fn from_json(text: &str) -> Result<Self, serde_json::Error> {
         serde_json::from_str(text)
-    }
-
-    /// Write JSON atomically: a temporary file next to `path`, then rename.
-    pub fn save_json(&self, path: impl AsRef<std::path::Path>) -> Result<(), ParamError> {
-        let path = path.as_ref();
-        let io = |source| ParamError::Io {
-            path: path.display().to_string(),
-            source,
-        };
-        let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".tmp");
-        std::fs::write(&tmp, self.to_json()).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
-    }
-
-    /// Read a file written by [`ParamStore::save_json`].
-    pub fn load_json(path: impl AsRef<std::path::Path>) -> Result<Self, ParamError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ParamError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_json(&text).map_err(|source| ParamError::Json {
-            path: path.display().to_string(),
-            source,
-        })
     }
 }
 
@@ -279,12 +244,6 @@ mod tests {
         let back = ParamStore::<f64>::from_json(&s.to_json()).unwrap();
         assert_eq!(back.names, s.names);
         assert_eq!(back.values, s.values);
-        let dir = std::env::temp_dir().join(format!("qsac-params-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("p.json");
-        s.save_json(&p).unwrap();
-        assert_eq!(ParamStore::<f64>::load_json(&p).unwrap().values, s.values);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

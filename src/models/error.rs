@@ -84,12 +84,6 @@ pub enum ModelError {
         path: String,
         source: serde_json::Error,
     },
-    #[error(
-        "model file {path}: format {found:?} version {version}, expected \"qsac-model\" version 1"
-    )]
-    Format {
-        path: String,
-        found: String,
-        version: u32,
-    },
+    #[error(transparent)]
+    Integrity(#[from] crate::integrity::IntegrityError),
 }

@@ -21,6 +21,7 @@
 //!   layers (their CNOT ranges are part of the template; the entangler option is unused).
 //! - `custom`: any [`Circuit`]; its `Input(i)` reads feature `i` of the layer input.
 
+use crate::integrity::JsonKind;
 use crate::models::error::{MAX_VQC_QUBITS, ModelError};
 use crate::models::spec::{Encoding, LayerSpec, ModelSpec, Readout, VqcSpec, VqcTemplate};
 use qsac_autodiff::nn::{Activation, Dense, Module};
@@ -451,16 +452,22 @@ impl VqcLayer {
     }
 }
 
-/// The on-disk form of [`Model::save`].
+/// The body of a [`Model::save`] file, sealed by [`MODEL_FILE`].
 #[derive(Serialize, Deserialize)]
 #[serde(bound = "")]
 struct ModelFile<T: Scalar> {
-    format: String,
-    version: u32,
     scalar: String,
     spec: ModelSpec,
     params: ParamStore<T>,
 }
+
+/// The envelope of a saved model: readable JSON with an XXH3 checksum of its body.
+pub const MODEL_FILE: JsonKind = JsonKind {
+    what: "qsac model file",
+    format: "qsac-model",
+    version: 2,
+    older: &[(1, "written by a qsac from before model files had checksums")],
+};
 
 impl<T: Scalar> Model<T> {
     /// Start a [`crate::models::ModelBuilder`] for inputs of width `input_dim`.
@@ -612,17 +619,16 @@ impl<T: Scalar> Model<T> {
         s
     }
 
-    /// Write spec and parameters as JSON, atomically (temporary file, then rename).
+    /// Write spec and parameters as JSON sealed with a checksum ([`MODEL_FILE`]), atomically
+    /// (temporary file, then rename).
     pub fn save(&self, path: impl AsRef<std::path::Path>) -> Result<(), ModelError> {
         let path = path.as_ref();
-        let file = ModelFile {
-            format: "qsac-model".into(),
-            version: 1,
+        let body = ModelFile {
             scalar: T::NAME.into(),
             spec: self.spec.clone(),
             params: self.store.clone(),
         };
-        let text = serde_json::to_string(&file).map_err(|source| ModelError::Json {
+        let body = serde_json::to_string(&body).map_err(|source| ModelError::Json {
             path: path.display().to_string(),
             source,
         })?;
@@ -632,11 +638,12 @@ impl<T: Scalar> Model<T> {
         };
         let mut tmp = path.as_os_str().to_owned();
         tmp.push(".tmp");
-        std::fs::write(&tmp, text).map_err(io)?;
+        std::fs::write(&tmp, MODEL_FILE.seal(&body)).map_err(io)?;
         std::fs::rename(&tmp, path).map_err(io)
     }
 
-    /// Read a file written by [`Model::save`] (either scalar type; values are converted).
+    /// Read a file written by [`Model::save`] (either scalar type; values are converted),
+    /// checking its checksum first.
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, ModelError> {
         let path = path.as_ref();
         let p = path.display().to_string();
@@ -644,18 +651,9 @@ impl<T: Scalar> Model<T> {
             path: p.clone(),
             source,
         })?;
+        let body = MODEL_FILE.open(path, &text)?;
         let file: ModelFile<T> =
-            serde_json::from_str(&text).map_err(|source| ModelError::Json {
-                path: p.clone(),
-                source,
-            })?;
-        if file.format != "qsac-model" || file.version != 1 {
-            return Err(ModelError::Format {
-                path: p,
-                found: file.format,
-                version: file.version,
-            });
-        }
+            serde_json::from_str(body).map_err(|source| ModelError::Json { path: p, source })?;
         // The rng only fills values that are overwritten at once.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let mut model = file.spec.build::<T>(&mut rng)?;

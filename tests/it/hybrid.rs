@@ -410,11 +410,25 @@ fn save_load_clone_and_inference() {
     let back = Model::<f64>::load(&path).unwrap();
     assert_eq!(back.spec(), m.spec());
     assert_eq!(back.infer(&x).unwrap(), m.infer(&x).unwrap());
+    // The file is JSON with a checksum of its body: a changed digit is caught.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let digit = text.rfind('7').expect("some digit 7 among the parameters");
+    let mut damaged = text.clone();
+    damaged.replace_range(digit..digit + 1, "8");
+    std::fs::write(&path, damaged).unwrap();
+    let e = Model::<f64>::load(&path).unwrap_err();
+    assert!(matches!(e, ModelError::Integrity(_)), "{e}");
+    assert!(e.to_string().contains("damaged"), "{e}");
     std::fs::write(&path, "{\"format\": 1}").unwrap();
-    assert!(matches!(
-        Model::<f64>::load(&path),
-        Err(ModelError::Json { .. })
-    ));
+    let e = Model::<f64>::load(&path).unwrap_err().to_string();
+    assert!(e.contains("not a qsac model file"), "{e}");
+    let v1 = r#"{"format":"qsac-model","version":1,"scalar":"f64","spec":{},"params":{}}"#;
+    std::fs::write(&path, v1).unwrap();
+    let e = Model::<f64>::load(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("version 1") && e.contains("before model files had checksums"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 
     // A clone is an independent target network: its store has its own identity and values.
