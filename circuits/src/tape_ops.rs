@@ -13,6 +13,9 @@
 //!    writes its column;
 //! 3. hands on `G = U† G'` (computed in `G'`'s buffer).
 //!
+//! Steps 1-3 are the adjoint method's step ([`adjoint::gate_step`]), shared with the reference
+//! sweep and the compiled engine.
+//!
 //! # Gradient convention
 //! A state's gradient holds `(dL/dRe ψ, dL/dIm ψ)` per amplitude (see `qsac_autodiff::value`);
 //! read as one complex number `G = dL/dRe + i dL/dIm`, the chain rule through a unitary is
@@ -24,8 +27,9 @@ use crate::circuit::{Angle, Circuit, MAX_QUBITS};
 use crate::error::CircuitError;
 use crate::fused::{FinalStates, FusedCircuit, Wanted};
 use crate::gate::Gate;
-use crate::kernels::{self, GateAngles, Parallelism, PreparedGate};
+use crate::kernels::{self, GateAngles, Parallelism};
 use crate::observable::{self, Observable};
+use crate::reference::adjoint;
 use qsac_autodiff::{BackwardCtx, Op, Scalar, StateBatch, Tape, TapeError, Tensor, Value, Var};
 
 /// Where one angle of a gate comes from on the tape.
@@ -297,46 +301,59 @@ impl<T: Scalar> Op<T> for GateNode {
     fn backward(&mut self, ctx: &mut BackwardCtx<'_, T>) {
         let wires = &self.wires[..self.gate.arity()];
         let mut psi = ctx.take_output_value().into_state();
-        let batch = psi.batch;
-        let inv = PreparedGate::inverse(self.gate, &self.angles, batch);
-        inv.apply(&mut psi, wires, self.par);
         let mut lam = ctx.take_output_grad().into_state();
-        let half = T::from_f64(0.5);
-        let mut tmp: Vec<T> = Vec::new();
-        for (k, src) in self.angle_inputs[..self.gate.n_angles()].iter().enumerate() {
-            let input = match *src {
-                AngleInput::Const => continue,
-                AngleInput::Shared { input, .. } | AngleInput::PerSample { input, .. } => input,
-            };
-            if !ctx.needs_grad(input) {
-                continue;
-            }
-            tmp.clear();
-            tmp.resize(batch, T::zero());
-            kernels::gate_angle_derivative(&lam, &psi, self.gate, wires, &self.angles, k, &mut tmp);
-            let grad = match *src {
-                AngleInput::Shared {
-                    index, rows, cols, ..
-                } => {
-                    let mut g = Tensor::zeros(rows, cols);
-                    g.data_mut()[index] = half * tmp.iter().copied().sum::<T>();
-                    g
+        let batch = psi.batch;
+        let sources = &self.angle_inputs[..self.gate.n_angles()];
+        let wanted: Vec<bool> = sources
+            .iter()
+            .map(|src| match *src {
+                AngleInput::Const => false,
+                AngleInput::Shared { input, .. } | AngleInput::PerSample { input, .. } => {
+                    ctx.needs_grad(input)
                 }
-                AngleInput::PerSample { col, cols, .. } => {
-                    let mut g = Tensor::zeros(batch, cols);
-                    let d = g.data_mut();
-                    for (b, &v) in tmp.iter().enumerate() {
+            })
+            .collect();
+        let pull_back_lam = ctx.needs_grad(0);
+        let half = T::from_f64(0.5);
+        let mut scratch = vec![T::zero(); batch];
+        let mut grads: Vec<(usize, Tensor<T>)> = Vec::new();
+        adjoint::gate_step(
+            self.gate,
+            wires,
+            &self.angles,
+            &mut psi,
+            &mut lam,
+            &mut scratch,
+            self.par,
+            pull_back_lam,
+            |k| wanted[k],
+            |k, g| match sources[k] {
+                AngleInput::Shared {
+                    input,
+                    index,
+                    rows,
+                    cols,
+                } => {
+                    let mut t = Tensor::zeros(rows, cols);
+                    t.data_mut()[index] = half * g.iter().copied().sum::<T>();
+                    grads.push((input, t));
+                }
+                AngleInput::PerSample { input, col, cols } => {
+                    let mut t = Tensor::zeros(batch, cols);
+                    let d = t.data_mut();
+                    for (b, &v) in g.iter().enumerate() {
                         d[b * cols + col] = half * v;
                     }
-                    g
+                    grads.push((input, t));
                 }
-                AngleInput::Const => unreachable!(),
-            };
-            ctx.accumulate(input, grad);
+                AngleInput::Const => {}
+            },
+        );
+        for (input, t) in grads {
+            ctx.accumulate(input, t);
         }
         ctx.restore_input(0, Value::State(psi));
-        if ctx.needs_grad(0) {
-            inv.apply(&mut lam, wires, self.par);
+        if pull_back_lam {
             ctx.accumulate(0, Value::State(lam));
         }
     }

@@ -12,17 +12,16 @@
 
 use crate::circuit::{Angle, Circuit, Op};
 use crate::error::CircuitError;
+use crate::gate::Gate;
 use crate::gradient::{self, ExpectationGradient, ZVjp};
 use crate::kernels::{self, GateAngles, Parallelism, PreparedGate};
 use crate::observable::{self, Observable};
 use crate::reference::simulate;
 use qsac_autodiff::{Scalar, StateBatch};
 
-/// One op of the sweep, run backwards: `ψ ← U^†ψ` (the op's input state), then for every
-/// non-constant angle slot `k` of `op`, `gradient(angle, g)` with
-/// `g[b] = 2 Re <λ_b| ∂U/∂θ_k |ψ_b>` (held in `scratch`, one value per sample), then
-/// `λ ← U^†λ`. `angles` are `op`'s, resolved for the batch. The compiled engine runs the ops
-/// it does not fuse through this same step.
+/// One op of the sweep, run backwards: [`gate_step`] over every non-constant angle slot of
+/// `op`, the gradient handed on with the slot's [`Angle`]. `angles` are `op`'s, resolved for
+/// the batch. The compiled engine runs the ops it does not fuse through this same step.
 pub fn step<T: Scalar>(
     op: &Op,
     angles: &GateAngles,
@@ -32,17 +31,50 @@ pub fn step<T: Scalar>(
     par: Parallelism,
     mut gradient: impl FnMut(Angle, &[T]),
 ) {
-    let inv = PreparedGate::inverse(op.gate, angles, psi.batch);
-    inv.apply(psi, &op.wires, par);
-    for (k, &angle) in op.angles.iter().enumerate() {
-        if matches!(angle, Angle::Const(_)) {
-            continue;
-        }
+    let wanted = |k: usize| !matches!(op.angles[k], Angle::Const(_));
+    gate_step(
+        op.gate,
+        &op.wires,
+        angles,
+        psi,
+        lam,
+        scratch,
+        par,
+        true,
+        wanted,
+        |k, g| gradient(op.angles[k], g),
+    );
+}
+
+/// One gate of the sweep, run backwards: `ψ ← U^†ψ` (the gate's input state), then for every
+/// angle slot `k` with `wanted(k)`, `gradient(k, g)` with `g[b] = 2 Re <λ_b| ∂U/∂θ_k |ψ_b>`
+/// (held in `scratch`, one value per sample), then `λ ← U^†λ` if `pull_back_lam` (the tape
+/// skips it when nothing before the gate needs the state's gradient). The one adjoint step of
+/// the crate: the reference sweep, the compiled engine's unfused ops and the tape's gate
+/// nodes all run it.
+#[allow(clippy::too_many_arguments)]
+pub fn gate_step<T: Scalar>(
+    gate: Gate,
+    wires: &[usize],
+    angles: &GateAngles,
+    psi: &mut StateBatch<T>,
+    lam: &mut StateBatch<T>,
+    scratch: &mut [T],
+    par: Parallelism,
+    pull_back_lam: bool,
+    wanted: impl Fn(usize) -> bool,
+    mut gradient: impl FnMut(usize, &[T]),
+) {
+    let inv = PreparedGate::inverse(gate, angles, psi.batch);
+    inv.apply(psi, wires, par);
+    for k in (0..gate.n_angles()).filter(|&k| wanted(k)) {
         scratch.fill(T::zero());
-        kernels::gate_angle_derivative(lam, psi, op.gate, &op.wires, angles, k, scratch);
-        gradient(angle, scratch);
+        kernels::gate_angle_derivative(lam, psi, gate, wires, angles, k, scratch);
+        gradient(k, scratch);
     }
-    inv.apply(lam, &op.wires, par);
+    if pull_back_lam {
+        inv.apply(lam, wires, par);
+    }
 }
 
 /// The backward sweep: returns per-sample `(d_params [b * n_params + k], d_inputs)`.
