@@ -47,7 +47,7 @@
 //!
 //! The per-gate path of [`crate::reference`] is the oracle the tests hold this engine to; the
 //! ops the engine does not fuse run through the reference's own adjoint step
-//! ([`crate::reference::adjoint::step`]).
+//! ([`crate::reference::adjoint::step`]), as the tape's gate nodes do.
 //!
 //! **Where things are**, in the order of the dependencies:
 //! - `trig`: `sin`/`cos` over lanes;
@@ -61,6 +61,10 @@
 //!   constituents' rotations) and per chunk (the keys' lanes);
 //! - `sweep`: one chunk's forward pass and backward sweep;
 //! - `compiled`: [`FusedCircuit`], the batch in chunks and threads.
+//!
+//! Two `pulp` passes run on what a call evaluated rather than on the state, and so sit with
+//! what they read instead of in `cores`, which is below both: the keys' lanes and per-sample
+//! block matrices (`LanesPass`, in `plan`) and the gradient walk (`WalkPass`, in `sweep`).
 
 mod block;
 mod compiled;
