@@ -42,6 +42,9 @@ enum Command {
     Campaign(cli::campaign::CampaignCommand),
     /// The paper's two configuration tables: our parameter counts next to the paper's.
     Models(cli::models::ModelsArgs),
+    /// Figures redrawn from finished files (`qsac plot curve LOG.csv...`).
+    #[command(subcommand)]
+    Plot(cli::plot::PlotCommand),
 }
 
 /// Counts heap bytes only inside `bench gradients --memory`'s measured call.
@@ -69,6 +72,7 @@ fn main() {
         Command::Compare(args) => cli::compare::run(args),
         Command::Models(args) => cli::models::run(args),
         Command::Campaign(cmd) => cli::campaign::run(cmd),
+        Command::Plot(cmd) => cli::plot::run(cmd),
     };
     if let Err(err) = result {
         // Bad input (files, flags, configs) is the common failure: exit 2, never a panic.

@@ -311,6 +311,18 @@ fn line_chart_ranges(series: &[Series]) -> Result<Ranges, PlotError> {
     }
 }
 
+/// The most points a line is drawn through: about one per pixel of the plot's width. Wide
+/// strokes are drawn segment by segment, and segments far shorter than a pixel come out as
+/// a broken line, so a long series (5000 episodes) is drawn through every k-th point.
+const MAX_DRAWN_POINTS: usize = 800;
+
+/// The indices of a series of `n` points that are drawn: every k-th, and the last.
+fn drawn_points(n: usize) -> impl DoubleEndedIterator<Item = usize> + Clone {
+    let step = n.div_ceil(MAX_DRAWN_POINTS).max(1);
+    let last = n.checked_sub(1).filter(|l| l % step != 0);
+    (0..n).step_by(step).chain(last)
+}
+
 fn draw_line_chart<DB: DrawingBackend>(
     root: &DrawingArea<DB, plotters::coord::Shift>,
     labels: &Labels,
@@ -338,20 +350,18 @@ fn draw_line_chart<DB: DrawingBackend>(
             k += 1;
             PALETTE[(k - 1) % PALETTE.len()]
         };
+        let keep = drawn_points(s.x.len());
         if let Some((lo, hi)) = s.band {
-            let poly: Vec<(f64, f64)> =
-                s.x.iter()
-                    .copied()
-                    .zip(hi.iter().copied())
-                    .chain(s.x.iter().rev().copied().zip(lo.iter().rev().copied()))
-                    .collect();
+            let upper = keep.clone().map(|i| (s.x[i], hi[i]));
+            let lower = keep.clone().rev().map(|i| (s.x[i], lo[i]));
+            let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
             chart
                 .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.18))))
                 .map_err(err)?;
         }
         chart
             .draw_series(LineSeries::new(
-                s.x.iter().copied().zip(s.y.iter().copied()),
+                keep.map(|i| (s.x[i], s.y[i])),
                 color.stroke_width(2),
             ))
             .map_err(err)?;

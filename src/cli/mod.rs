@@ -9,5 +9,6 @@ pub mod compare;
 pub mod eval;
 pub mod heap;
 pub mod models;
+pub mod plot;
 pub mod reproduce;
 pub mod train;

@@ -1,0 +1,127 @@
+//! `qsac plot curve LOG.csv...`: learning curves redrawn from training logs (`log.csv` of
+//! `qsac train`, `episodes.csv` of a campaign cell), without rerunning anything. Logs that
+//! share a label are runs of one curve (mean and one-std band over them); the deterministic
+//! benchmark's mean is the reference line, as in the figures `train` and `reproduce` draw.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use clap::{Args, Subcommand};
+
+use crate::experiments::plots::{curve_over_runs, learning_curve};
+use crate::experiments::reference::{REFERENCE_EPISODES, benchmark_reference};
+use crate::rl::env::ArmConfig;
+
+#[derive(Subcommand, Debug)]
+pub enum PlotCommand {
+    /// Learning curves (20-episode average return) from training logs, as PNG and SVG.
+    Curve(CurveArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct CurveArgs {
+    /// Training logs: CSV files with a `return` column, one row per episode.
+    #[arg(required = true)]
+    pub logs: Vec<PathBuf>,
+    /// One label per log (logs with the same label are averaged as runs of one curve);
+    /// default: each log's directory name.
+    #[arg(long = "label")]
+    pub labels: Vec<String>,
+    /// Output path without extension: writes `<out>.png` and `<out>.svg`.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value = "learning curve")]
+    pub title: String,
+    /// Moving-average window in episodes.
+    #[arg(long, default_value_t = 20)]
+    pub window: usize,
+}
+
+pub fn run(cmd: PlotCommand) -> anyhow::Result<()> {
+    match cmd {
+        PlotCommand::Curve(args) => curve(args),
+    }
+}
+
+fn curve(args: CurveArgs) -> anyhow::Result<()> {
+    if args.window == 0 {
+        bail!("--window must be at least 1");
+    }
+    if !args.labels.is_empty() && args.labels.len() != args.logs.len() {
+        bail!(
+            "{} --label values for {} logs: give one per log or none",
+            args.labels.len(),
+            args.logs.len()
+        );
+    }
+    // Every log is read and checked before anything is drawn.
+    let mut runs: BTreeMap<String, Vec<Vec<f64>>> = BTreeMap::new();
+    let mut order: Vec<String> = Vec::new();
+    for (i, log) in args.logs.iter().enumerate() {
+        let label = match args.labels.get(i) {
+            Some(l) => l.clone(),
+            None => default_label(log),
+        };
+        let returns = read_returns(log)?;
+        if !runs.contains_key(&label) {
+            order.push(label.clone());
+        }
+        runs.entry(label).or_default().push(returns);
+    }
+    let curves: Vec<_> = order
+        .iter()
+        .map(|label| curve_over_runs(label, &runs[label], args.window))
+        .collect();
+    let reference = benchmark_reference(&ArmConfig::default(), REFERENCE_EPISODES)
+        .context("the deterministic benchmark's reference")?;
+    learning_curve(&args.out, &args.title, &curves, reference.mu)
+        .with_context(|| format!("writing {}.png/.svg", args.out.display()))?;
+    for label in &order {
+        println!("{label}: {} run(s)", runs[label].len());
+    }
+    println!("{}.png and {}.svg", args.out.display(), args.out.display());
+    Ok(())
+}
+
+/// The name of the directory holding `log` (or the file's stem at the top level).
+fn default_label(log: &Path) -> String {
+    log.parent()
+        .and_then(Path::file_name)
+        .or_else(|| log.file_stem())
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "run".into())
+}
+
+/// The `return` column of a CSV training log; every row must have a finite value.
+fn read_returns(log: &Path) -> anyhow::Result<Vec<f64>> {
+    let mut reader =
+        csv::Reader::from_path(log).with_context(|| format!("reading {}", log.display()))?;
+    let headers = reader
+        .headers()
+        .with_context(|| format!("reading {}", log.display()))?
+        .clone();
+    let Some(col) = headers.iter().position(|h| h == "return") else {
+        bail!(
+            "{}: no `return` column (columns: {headers:?})",
+            log.display()
+        );
+    };
+    let mut returns = Vec::new();
+    for (i, row) in reader.records().enumerate() {
+        let row = row.with_context(|| format!("{}: row {}", log.display(), i + 2))?;
+        let cell = row.get(col).unwrap_or("");
+        match cell.parse::<f64>() {
+            Ok(v) if v.is_finite() => returns.push(v),
+            _ => bail!(
+                "{}: row {}: `return` is {cell:?}, not a finite number",
+                log.display(),
+                i + 2
+            ),
+        }
+    }
+    if returns.is_empty() {
+        bail!("{}: no episodes", log.display());
+    }
+    Ok(returns)
+}
