@@ -115,6 +115,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     // Everything that can fail before training fails here, before the benchmark runs and
     // before any directory or file is made.
     check_config_builds(&config)?;
+    // An output that cannot be made (a file in the way, a read-only place) fails now, not
+    // after the benchmark; the directory is the first thing the run leaves on disk.
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("creating the run directory {}", out.display()))?;
     let reference = benchmark_reference(&config.env, args.benchmark_episodes)?;
     eprintln!(
         "{}: {} episodes, seed {}, into {}\nsolved test: deterministic benchmark over {} \

@@ -215,6 +215,46 @@ fn a_full_disk_at_checkpoint_time_is_a_clear_error_and_the_last_checkpoint_survi
 }
 
 #[test]
+fn an_output_that_cannot_be_made_fails_before_the_benchmark() {
+    // Root ignores permission bits, so the unwritable places are a regular file in the way and
+    // sysfs, which refuses new directories to everyone.
+    let dir = fresh_dir("unwritable");
+    let cfg = tiny_config(&dir, 2);
+    let blocker = dir.join("a-file");
+    std::fs::write(&blocker, "not a directory").unwrap();
+    let mut places = vec![blocker.join("run")];
+    if Path::new("/sys/kernel").is_dir() {
+        places.push(PathBuf::from("/sys/qsac-faults-run"));
+    }
+    for out in &places {
+        let o = run(&[
+            "train",
+            "--quiet",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains(&format!("creating the run directory {}", out.display())),
+            "{err}"
+        );
+        assert!(
+            !err.contains("deterministic benchmark"),
+            "the benchmark ran first: {err}"
+        );
+        assert!(!out.exists());
+    }
+    assert_eq!(
+        std::fs::read_to_string(&blocker).unwrap(),
+        "not a directory"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn one_writer_per_run_directory_and_damaged_checkpoints_are_refused() {
     let dir = fresh_dir("lock");
     let cfg_path = tiny_config(&dir, 2);
