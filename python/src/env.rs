@@ -277,7 +277,7 @@ impl ArmVectorCore {
                 slot.env.reset_into(seeds[i], o).map_err(env_err)?;
                 slot.done = false;
             } else {
-                write_current_obs(&slot.env, o);
+                slot.env.observe_into(o);
             }
         }
         PyArray1::from_vec(py, obs).reshape([n, dim])
@@ -394,19 +394,6 @@ impl ArmVectorCore {
             .detach(|| slot.env.render(width, height))
             .map_err(env_err)?;
         PyArray1::from_vec(py, f.rgb).reshape([f.height as usize, f.width as usize, 3])
-    }
-}
-
-/// The observation of an arm as it stands (for arms a masked reset leaves alone).
-fn write_current_obs(env: &ArmEnv, obs: &mut [f32]) {
-    let t = env.target();
-    let e = env.end_effector();
-    obs[0] = t[0];
-    obs[1] = t[1];
-    obs[2] = e[0];
-    obs[3] = e[1];
-    for (o, a) in obs[4..].iter_mut().zip(env.angles()) {
-        *o = a;
     }
 }
 

@@ -315,7 +315,9 @@ impl ArmEnv {
         }
     }
 
-    fn write_obs(&self, obs: &mut [f32]) {
+    /// The observation of the arm as it stands (`[target, end effector, joint angles]`) into
+    /// `obs` (of the observation space's length), as `reset_into` and `step_into` write it.
+    pub fn observe_into(&self, obs: &mut [f32]) {
         let e = self.end_effector();
         obs[0] = self.target[0];
         obs[1] = self.target[1];
@@ -438,7 +440,7 @@ impl Env for ArmEnv {
             });
         }
         self.reset_episode(seed);
-        self.write_obs(obs);
+        self.observe_into(obs);
         Ok(())
     }
 
@@ -493,7 +495,7 @@ impl Env for ArmEnv {
         self.done = terminated || truncated;
         self.last_reward = reward;
         self.episode_return += reward as f64;
-        self.write_obs(obs);
+        self.observe_into(obs);
         Ok(Transition {
             reward,
             terminated,
