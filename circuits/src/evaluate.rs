@@ -1,7 +1,7 @@
 //! The front door: one-shot evaluations of a [`Circuit`], each on the engine that has the
 //! pass: the compiled [`FusedCircuit`] for forward passes and the `<Z_q>` VJP, the per-gate
-//! [`crate::reference`] for the rest (the backward sweep of a general observable, parameter
-//! shift). Each call compiles the circuit at most once and drops it; a caller that evaluates
+//! [`crate::reference`] for the rest (the backward sweep of a general observable, sampled
+//! parameter shift), [`crate::shifted`] for exact parameter shift and finite differences. Each call compiles the circuit at most once and drops it; a caller that evaluates
 //! one circuit many times builds a [`FusedCircuit`] once and keeps it.
 
 use crate::circuit::Circuit;
@@ -10,8 +10,9 @@ use crate::fused::FusedCircuit;
 use crate::gradient::{ExpectationGradient, ZVjp};
 use crate::kernels::Parallelism;
 use crate::observable::Observable;
-use crate::reference::{adjoint, finite_diff, shift};
+use crate::reference::{adjoint, shift};
 use crate::sampling::Shots;
+use crate::shifted;
 use qsac_autodiff::{Scalar, StateBatch};
 
 /// The final states of `circ` from `|0...0>` for a batch: `params` (length `n_params`),
@@ -81,8 +82,10 @@ pub fn adjoint_gradient<T: Scalar>(
     ))
 }
 
-/// `<O>` per sample and its gradient by parameter shift (exact, or sampled with `shots`): per
-/// gate ([`shift::expectation_gradient`]), since every term shifts one angle slot.
+/// `<O>` per sample and its gradient by parameter shift: exact, every shifted circuit a row of
+/// one batch on the compiled engine ([`shifted::shift_gradient`]); sampled with `shots`, per
+/// gate ([`shift::expectation_gradient`]: each shifted circuit sampled in a fixed order from
+/// one seeded stream).
 pub fn shift_gradient<T: Scalar>(
     circ: &Circuit,
     obs: &Observable,
@@ -91,11 +94,14 @@ pub fn shift_gradient<T: Scalar>(
     batch: usize,
     shots: Option<Shots>,
 ) -> Result<ExpectationGradient<T>, CircuitError> {
-    shift::expectation_gradient(circ, obs, params, inputs, batch, shots)
+    match shots {
+        None => shifted::shift_gradient(circ, obs, params, inputs, batch),
+        Some(_) => shift::expectation_gradient(circ, obs, params, inputs, batch, shots),
+    }
 }
 
-/// `<O>` per sample and its gradient by central differences with step `h`
-/// ([`finite_diff::central_differences`]), every evaluation on one compiled circuit.
+/// `<O>` per sample and its gradient by central differences with step `h`, every perturbed
+/// circuit a row of one batch on the compiled engine ([`shifted::finite_diff_gradient`]).
 pub fn finite_diff_gradient<T: Scalar>(
     circ: &Circuit,
     obs: &Observable,
@@ -104,9 +110,5 @@ pub fn finite_diff_gradient<T: Scalar>(
     batch: usize,
     h: f64,
 ) -> Result<ExpectationGradient<T>, CircuitError> {
-    obs.validate(circ.n_qubits())?;
-    let fc = FusedCircuit::new(circ);
-    finite_diff::central_differences(circ, params, inputs, batch, h, |p, x| {
-        Ok(obs.expectation(&fc.forward(p, x, batch, Parallelism::Serial)?))
-    })
+    shifted::finite_diff_gradient(circ, obs, params, inputs, batch, h)
 }

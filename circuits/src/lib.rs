@@ -13,6 +13,8 @@
 //! - [`reference`](mod@reference): the per-gate simulator, adjoint sweep, parameter shift and finite
 //!   differences, the oracle of the tests;
 //! - [`fused`]: the compiled engine ([`FusedCircuit`]: build once, keep, run);
+//! - [`shifted`]: parameter shift and finite differences with every shifted circuit a row of
+//!   one batch on the compiled engine;
 //! - [`evaluate`]: the front door, one-shot calls that pick the engine;
 //! - [`tape_ops`] (circuits on the autodiff tape), [`templates`], [`qasm`], [`json`],
 //!   [`sampling`].
@@ -45,6 +47,7 @@ pub mod observable;
 pub mod qasm;
 pub mod reference;
 pub mod sampling;
+pub mod shifted;
 pub mod tape_ops;
 pub mod templates;
 
