@@ -45,6 +45,7 @@ use rand_chacha::ChaCha8Rng;
 use rapier2d::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::render::{ArmView, render_rgb};
 use super::{BoxSpace, Env, EnvError, Frame, Transition};
 
 /// Parameters of the arm environment. The defaults are the paper's table 1.
@@ -179,22 +180,6 @@ pub fn forward_kinematics(thetas: &[f32], link_length: f32) -> Vec<[f32; 2]> {
             p
         })
         .collect()
-}
-
-/// A snapshot of the arm for drawing: joint positions from the origin to the end effector,
-/// target, threshold, end-effector trail.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ArmView {
-    /// `p_0 = (0, 0)` up to the end effector `p_N`.
-    pub joints: Vec<[f32; 2]>,
-    pub target: [f32; 2],
-    pub threshold: f32,
-    pub reach: f32,
-    pub link_width: f32,
-    pub trail: Vec<[f32; 2]>,
-    pub step: usize,
-    pub last_reward: f32,
-    pub episode_return: f64,
 }
 
 /// The arm environment. Construct with [`ArmEnv::new`]; it is reset and ready to step.
@@ -504,7 +489,7 @@ impl Env for ArmEnv {
     }
 
     fn render(&self, width: u32, height: u32) -> Result<Frame, EnvError> {
-        super::render::render_rgb(&self.view(), width, height)
+        render_rgb(&self.view(), width, height)
     }
 }
 

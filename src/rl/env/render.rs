@@ -8,8 +8,23 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::EnvError;
-use super::arm::ArmView;
 use crate::plot::{FONT_FAMILY, ensure_fonts, tmp_path, write_png_atomic};
+
+/// A snapshot of the arm for drawing: joint positions from the origin to the end effector,
+/// target, threshold, end-effector trail.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmView {
+    /// `p_0 = (0, 0)` up to the end effector `p_N`.
+    pub joints: Vec<[f32; 2]>,
+    pub target: [f32; 2],
+    pub threshold: f32,
+    pub reach: f32,
+    pub link_width: f32,
+    pub trail: Vec<[f32; 2]>,
+    pub step: usize,
+    pub last_reward: f32,
+    pub episode_return: f64,
+}
 
 fn render_err(e: impl std::fmt::Display) -> EnvError {
     EnvError::Render(e.to_string())
