@@ -14,11 +14,27 @@ use serde::{Deserialize, Serialize};
 
 use crate::experiments::plots::{curve_over_runs, learning_curve, return_distribution};
 use crate::experiments::run::{CHECKPOINT, RunError, evaluate_checkpoint, io};
+use crate::integrity::JsonKind;
 use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, Describe, IkPolicy, run_benchmark};
 use crate::rl::train::{read_checkpoint_policy, write_atomic};
 
 /// File name of the trained policies' evaluation returns in a reproduce directory.
 pub const EVAL_RETURNS: &str = "eval_returns.json";
+
+/// The envelope of [`EVAL_RETURNS`]: JSON with an XXH3 checksum of its body.
+pub const EVAL_RETURNS_FILE: JsonKind = JsonKind {
+    what: "reproduce evaluation-returns file",
+    format: "qsac-eval-returns",
+    version: 1,
+    older: &[],
+};
+
+impl EvalReturns {
+    /// The sealed text of [`EVAL_RETURNS`].
+    pub fn sealed(&self) -> String {
+        EVAL_RETURNS_FILE.seal(&serde_json::to_string(self).expect("serialisable"))
+    }
+}
 
 /// The deterministic-policy returns of every trained run of one reproduce directory.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -86,7 +102,15 @@ fn eval_returns(dir: &Path, runs: &[PathBuf], episodes: usize) -> Result<EvalRet
     let path = dir.join(EVAL_RETURNS);
     if path.is_file() {
         let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-        return serde_json::from_str(&text).map_err(|e| bad(&path, &e.to_string()));
+        // A damaged cache is an error, not a silent recomputation: the file says what the
+        // directory's runs did, and removing it recomputes it from the checkpoints.
+        let body = EVAL_RETURNS_FILE.open(&path, &text).map_err(|e| {
+            bad(
+                &path,
+                &format!("{e}; remove it to evaluate the checkpoints again"),
+            )
+        })?;
+        return serde_json::from_str(body).map_err(|e| bad(&path, &e.to_string()));
     }
     let mut returns = Vec::new();
     let mut config = String::new();

@@ -110,8 +110,7 @@ pub fn reproduce(
         seed: 0,
         returns: trained.clone(),
     };
-    let text = serde_json::to_string(&eval).expect("serialisable");
-    write_atomic(&out.join(EVAL_RETURNS), text.as_bytes())?;
+    write_atomic(&out.join(EVAL_RETURNS), eval.sealed().as_bytes())?;
     let policy = IkPolicy::new(&config.env, DEFAULT_C1, DEFAULT_C2)?;
     let bench = run_benchmark(&config.env, &policy, opts.eval_episodes, 0, &|_| {})?;
     let bench_returns: Vec<f64> = bench.episodes.iter().map(|e| e.ret).collect();

@@ -352,6 +352,29 @@ fn table_examples_quick_mode_runs_the_classical_columns() {
         err.to_string().contains("not a reproduce directory"),
         "{err}"
     );
+    // The cached evaluation returns carry a checksum: a changed digit is refused, naming the
+    // file and the way out; without the file they are evaluated again.
+    let cache = dir.join("sac").join("eval_returns.json");
+    let text = std::fs::read_to_string(&cache).unwrap();
+    let at = text.rfind(|c: char| ('1'..='8').contains(&c)).unwrap();
+    let mut damaged = text.clone();
+    let digit = (text.as_bytes()[at] + 1) as char;
+    damaged.replace_range(at..at + 1, &digit.to_string());
+    std::fs::write(&cache, damaged).unwrap();
+    let both = [dir.join("sac"), dir.join("sac_270k")];
+    let err = qsac::experiments::compare::compare(&both, &out, 4)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("eval_returns.json") && err.contains("damaged") && err.contains("remove it"),
+        "{err}"
+    );
+    std::fs::remove_file(&cache).unwrap();
+    let again = qsac::experiments::compare::compare(&both, &out, 4).unwrap();
+    assert_eq!(
+        again.configs[0].eval_return_mean,
+        s.configs[0].eval_return_mean
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
