@@ -72,4 +72,18 @@ pub enum CircuitError {
     UpstreamShape { expected: usize, got: usize },
     #[error("shots must be at least 1")]
     NoShots,
+    #[error("op {op}: channel {channel} acts on {expected} wire(s), got {got}")]
+    ChannelWireCount {
+        op: usize,
+        channel: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    #[error("op {op}: {source}")]
+    ChannelParam {
+        op: usize,
+        source: crate::channel::ChannelError,
+    },
+    #[error("{n_qubits} qubits is too many for the density-matrix backend (at most {max})")]
+    DensityTooManyQubits { n_qubits: usize, max: usize },
 }

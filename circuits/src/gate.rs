@@ -400,6 +400,12 @@ impl Matrix {
         }
         a
     }
+    /// The entry-wise complex conjugate.
+    pub fn conj(&self) -> Self {
+        let mut a = *self;
+        a.m.iter_mut().for_each(|v| *v = v.conj());
+        a
+    }
     pub fn mul(&self, o: &Matrix) -> Self {
         assert_eq!(self.dim, o.dim);
         let d = self.dim;

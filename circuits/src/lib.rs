@@ -7,7 +7,8 @@
 //! [`qsac_autodiff::StateBatch`]: amplitude-major, batch innermost, separate re/im.
 //!
 //! The layers, each depending only on those above it:
-//! - [`gate`] (the gate table), [`circuit`] (the IR), [`observable`], [`error`];
+//! - [`gate`] (the gate table), [`channel`] (the noise-channel table), [`circuit`] (the IR),
+//!   [`noise`] (circuits with channels, noise models), [`observable`], [`error`];
 //! - [`kernels`]: the per-gate statevector kernels;
 //! - [`gradient`]: the result types every gradient method returns;
 //! - [`reference`](mod@reference): the per-gate simulator, adjoint sweep, parameter shift and finite
@@ -33,6 +34,7 @@
 // and easy to vectorise); iterator zips of six arrays would read worse.
 #![allow(clippy::needless_range_loop)]
 
+pub mod channel;
 pub mod circuit;
 pub mod error;
 pub mod evaluate;
@@ -41,6 +43,7 @@ pub mod gate;
 pub mod gradient;
 pub mod json;
 pub mod kernels;
+pub mod noise;
 pub mod observable;
 pub mod qasm;
 pub mod reference;
@@ -51,10 +54,12 @@ pub mod templates;
 #[cfg(test)]
 mod tests;
 
+pub use channel::{Channel, ChannelOp};
 pub use circuit::{Angle, Circuit, Op};
 pub use error::CircuitError;
 pub use fused::FusedCircuit;
 pub use gate::{Gate, Matrix, ShiftRule, Structure};
 pub use gradient::{ExpectationGradient, ZVjp};
 pub use kernels::{GateAngles, Parallelism};
+pub use noise::{NoiseModel, NoisyCircuit};
 pub use observable::{Observable, Pauli, PauliTerm};
