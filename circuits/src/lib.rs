@@ -13,6 +13,8 @@
 //! - [`gradient`]: the result types every gradient method returns;
 //! - [`reference`](mod@reference): the per-gate simulator, adjoint sweep, parameter shift and finite
 //!   differences, the oracle of the tests;
+//! - [`density`]: the batched density-matrix simulator for noisy circuits, with its
+//!   checkpointed reverse-mode gradient, parameter shift and finite differences;
 //! - [`fused`]: the compiled engine ([`FusedCircuit`]: build once, keep, run);
 //! - [`evaluate`]: the front door, one-shot calls that pick the engine;
 //! - [`tape_ops`] (circuits on the autodiff tape), [`templates`], [`qasm`], [`json`],
@@ -36,6 +38,7 @@
 
 pub mod channel;
 pub mod circuit;
+pub mod density;
 pub mod error;
 pub mod evaluate;
 pub mod fused;

@@ -135,6 +135,21 @@ impl<T: Scalar> PreparedGate<T> {
             inner: prepare(gate, angles, batch, |a| gate.matrix(a).dagger()),
         }
     }
+    /// `conj(gate(angles))` (entry-wise conjugate, same structure) for `batch` samples: the
+    /// column side of `U ρ U†` on a row-major vectorised density matrix.
+    pub fn conjugate(gate: Gate, angles: &GateAngles, batch: usize) -> Self {
+        PreparedGate {
+            structure: gate.structure(),
+            inner: prepare(gate, angles, batch, |a| gate.matrix(a).conj()),
+        }
+    }
+    /// `conj(gate(angles))^† = gate(angles)^T`: uncomputes [`PreparedGate::conjugate`].
+    pub fn conjugate_inverse(gate: Gate, angles: &GateAngles, batch: usize) -> Self {
+        PreparedGate {
+            structure: gate.structure(),
+            inner: prepare(gate, angles, batch, |a| gate.matrix(a).conj().dagger()),
+        }
+    }
     /// Apply to `wires` of `state` in place (`state.batch` must be the prepared batch for
     /// per-sample matrices).
     pub fn apply(&self, state: &mut StateBatch<T>, wires: &[usize], par: Parallelism) {
