@@ -12,13 +12,23 @@
 //!
 //! `param` is an index into `params` (a list for multi-angle gates; a parameter may be used
 //! by several ops), `angle` a constant (a list for multi-angle gates); `observable` is
-//! optional. Unknown fields are rejected (a typo must not silently drop an angle). JSON cannot
+//! optional.
+//!
+//! Noise channels go in the same `ops` list, named by `channel` with their parameters as
+//! fields (the names in [`crate::channel`]'s table): `{"channel": "depolarizing", "wires": [0],
+//! "p": 0.01}`, `{"channel": "amplitude_damping", "wires": [1], "gamma": 0.05}`,
+//! `{"channel": "readout_error", "wires": [0], "p01": 0.02, "p10": 0.03}`. Every channel
+//! parameter must be a probability in `[0, 1]`. [`parse_noisy`] reads files with channels
+//! (into a [`NoisyCircuit`]); [`parse`] reads gate-only files and names the first channel of a
+//! noisy one as an error. Unknown fields are rejected (a typo must not silently drop an angle). JSON cannot
 //! spell NaN or infinity; numbers beyond the f64 range are reported as non-finite with the
 //! field that holds them.
 
+use crate::channel::Channel;
 use crate::circuit::{Angle, Circuit};
 use crate::error::CircuitError;
 use crate::gate::Gate;
+use crate::noise::NoisyCircuit;
 use crate::observable::Observable;
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
@@ -29,6 +39,15 @@ use thiserror::Error;
 #[derive(Clone, Debug, PartialEq)]
 pub struct CircuitFile {
     pub circuit: Circuit,
+    pub params: Vec<f64>,
+    pub observable: Option<Observable>,
+}
+
+/// A circuit file that may hold channels: a [`NoisyCircuit`] with bound parameter values and
+/// an optional observable.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NoisyCircuitFile {
+    pub circuit: NoisyCircuit,
     pub params: Vec<f64>,
     pub observable: Option<Observable>,
 }
@@ -82,6 +101,38 @@ pub enum JsonError {
     NonFinite { field: String },
     #[error("{field}: {problem}")]
     Invalid { field: String, problem: String },
+    #[error("{field}: unknown channel `{name}`")]
+    UnknownChannel { field: String, name: String },
+    #[error("{field}: channel {channel} needs `{param}`")]
+    MissingChannelParam {
+        field: String,
+        channel: String,
+        param: String,
+    },
+    #[error("{field}: channel {channel} does not take `{param}` (it takes {takes})")]
+    UnexpectedChannelParam {
+        field: String,
+        channel: String,
+        param: String,
+        takes: String,
+    },
+    #[error("{field}: {value} is not a probability in [0, 1]")]
+    NotAProbability { field: String, value: f64 },
+    #[error("{field}: channel {channel} acts on {expected} wire(s), got {got}")]
+    ChannelWireCount {
+        field: String,
+        channel: String,
+        expected: usize,
+        got: usize,
+    },
+    #[error("{field}: give `gate` or `channel`")]
+    NoGateOrChannel { field: String },
+    #[error("{field}: give `gate` or `channel`, not both")]
+    GateAndChannel { field: String },
+    #[error(
+        "{field}: this file has noise channels; evaluate it with the density-matrix backend (json::parse_noisy)"
+    )]
+    HasChannels { field: String },
 }
 
 #[derive(Deserialize)]
@@ -103,8 +154,20 @@ impl<T: Clone> OneOrMany<T> {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawOp {
-    gate: String,
+    #[serde(default)]
+    gate: Option<String>,
+    #[serde(default)]
+    channel: Option<String>,
     wires: Vec<usize>,
+    // The channel parameters: every name in the channel table's `params` column.
+    #[serde(default)]
+    p: Option<f64>,
+    #[serde(default)]
+    gamma: Option<f64>,
+    #[serde(default)]
+    p01: Option<f64>,
+    #[serde(default)]
+    p10: Option<f64>,
     #[serde(default)]
     param: Option<OneOrMany<usize>>,
     #[serde(default, deserialize_with = "de_angle")]
@@ -199,16 +262,145 @@ fn de_ops<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<RawOp>, D::Error> {
     d.deserialize_seq(V)
 }
 
-/// Parse and validate a circuit file.
+/// Parse and validate a circuit file without channels (a file with channels is an error
+/// naming its first channel; read it with [`parse_noisy`]).
 pub fn parse(text: &str) -> Result<CircuitFile, JsonError> {
+    let f = parse_noisy(text)?;
+    if let Some((gates_before, _)) = f.circuit.channels().first() {
+        return Err(JsonError::HasChannels {
+            field: format!("ops[{gates_before}].channel"),
+        });
+    }
+    Ok(CircuitFile {
+        circuit: f.circuit.gates().clone(),
+        params: f.params,
+        observable: f.observable,
+    })
+}
+
+impl RawOp {
+    /// The value of the channel parameter field `name`.
+    fn channel_param(&self, name: &str) -> Option<f64> {
+        match name {
+            "p" => self.p,
+            "gamma" => self.gamma,
+            "p01" => self.p01,
+            "p10" => self.p10,
+            _ => unreachable!("every name of the channel table has a field in RawOp"),
+        }
+    }
+
+    /// The channel parameter fields that are set, by name.
+    fn channel_params_given(&self) -> Vec<&'static str> {
+        [
+            ("p", self.p),
+            ("gamma", self.gamma),
+            ("p01", self.p01),
+            ("p10", self.p10),
+        ]
+        .into_iter()
+        .filter(|(_, v)| v.is_some())
+        .map(|(k, _)| k)
+        .collect()
+    }
+}
+
+/// Check and push channel op `i`.
+fn push_channel(
+    circuit: &mut NoisyCircuit,
+    i: usize,
+    op: &RawOp,
+    name: &str,
+) -> Result<(), JsonError> {
+    let field = |f: &str| format!("ops[{i}].{f}");
+    let channel = Channel::from_name(&name.to_ascii_lowercase()).ok_or_else(|| {
+        JsonError::UnknownChannel {
+            field: field("channel"),
+            name: name.into(),
+        }
+    })?;
+    let takes = channel.param_names();
+    if op.param.is_some() || op.angle.is_some() {
+        let param = if op.param.is_some() { "param" } else { "angle" };
+        return Err(JsonError::UnexpectedChannelParam {
+            field: field(param),
+            channel: channel.name().into(),
+            param: param.into(),
+            takes: takes.join(", "),
+        });
+    }
+    if let Some(extra) = op
+        .channel_params_given()
+        .into_iter()
+        .find(|g| !takes.contains(g))
+    {
+        return Err(JsonError::UnexpectedChannelParam {
+            field: field(extra),
+            channel: channel.name().into(),
+            param: extra.into(),
+            takes: takes.join(", "),
+        });
+    }
+    let mut params = Vec::with_capacity(takes.len());
+    for &name in takes {
+        let v = op
+            .channel_param(name)
+            .ok_or_else(|| JsonError::MissingChannelParam {
+                field: format!("ops[{i}]"),
+                channel: channel.name().into(),
+                param: name.into(),
+            })?;
+        if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+            return Err(JsonError::NotAProbability {
+                field: field(name),
+                value: v,
+            });
+        }
+        params.push(v);
+    }
+    let n = circuit.n_qubits();
+    if op.wires.len() != channel.arity() {
+        return Err(JsonError::ChannelWireCount {
+            field: field("wires"),
+            channel: channel.name().into(),
+            expected: channel.arity(),
+            got: op.wires.len(),
+        });
+    }
+    for (j, &w) in op.wires.iter().enumerate() {
+        if w >= n {
+            return Err(JsonError::WireOutOfRange {
+                field: format!("ops[{i}].wires[{j}]"),
+                wire: w,
+                n_qubits: n,
+            });
+        }
+        if op.wires[..j].contains(&w) {
+            return Err(JsonError::DuplicateWire {
+                field: field("wires"),
+                wire: w,
+            });
+        }
+    }
+    circuit
+        .push_channel(channel, &op.wires, &params)
+        .map_err(|e| JsonError::Invalid {
+            field: format!("ops[{i}]"),
+            problem: e.to_string(),
+        })?;
+    Ok(())
+}
+
+/// Parse and validate a circuit file that may hold noise channels.
+pub fn parse_noisy(text: &str) -> Result<NoisyCircuitFile, JsonError> {
     let raw: RawFile = serde_json::from_str(text).map_err(|e| JsonError::Syntax {
         message: e.to_string(),
     })?;
     let n = raw.qubits;
-    let mut circuit = Circuit::new(n).map_err(|e| JsonError::Invalid {
+    let mut circuit = NoisyCircuit::new(Circuit::new(n).map_err(|e| JsonError::Invalid {
         field: "qubits".into(),
         problem: e.to_string(),
-    })?;
+    })?);
     for (i, v) in raw.params.iter().enumerate() {
         if !v.is_finite() {
             return Err(JsonError::NonFinite {
@@ -220,10 +412,35 @@ pub fn parse(text: &str) -> Result<CircuitFile, JsonError> {
     circuit.reserve_params(np);
     for (i, op) in raw.ops.iter().enumerate() {
         let field = |f: &str| format!("ops[{i}].{f}");
-        let gate = Gate::from_name(&op.gate.to_ascii_lowercase()).ok_or_else(|| {
+        let gate_name = match (&op.gate, &op.channel) {
+            (Some(_), Some(_)) => {
+                return Err(JsonError::GateAndChannel {
+                    field: format!("ops[{i}]"),
+                });
+            }
+            (None, None) => {
+                return Err(JsonError::NoGateOrChannel {
+                    field: format!("ops[{i}]"),
+                });
+            }
+            (None, Some(name)) => {
+                push_channel(&mut circuit, i, op, name)?;
+                continue;
+            }
+            (Some(name), None) => name,
+        };
+        if let Some(extra) = op.channel_params_given().first() {
+            return Err(JsonError::Invalid {
+                field: field(extra),
+                problem: format!(
+                    "`{extra}` is a channel parameter; a gate takes `param` or `angle`"
+                ),
+            });
+        }
+        let gate = Gate::from_name(&gate_name.to_ascii_lowercase()).ok_or_else(|| {
             JsonError::UnknownGate {
                 field: field("gate"),
-                name: op.gate.clone(),
+                name: gate_name.clone(),
             }
         })?;
         if op.wires.len() != gate.arity() {
@@ -304,7 +521,7 @@ pub fn parse(text: &str) -> Result<CircuitFile, JsonError> {
             });
         }
         circuit
-            .push(gate, &op.wires, &angles)
+            .push_gate(gate, &op.wires, &angles)
             .map_err(|e| JsonError::Invalid {
                 field: format!("ops[{i}]"),
                 problem: e.to_string(),
@@ -329,7 +546,7 @@ pub fn parse(text: &str) -> Result<CircuitFile, JsonError> {
             Some(obs)
         }
     };
-    Ok(CircuitFile {
+    Ok(NoisyCircuitFile {
         circuit,
         params: raw.params,
         observable,
@@ -522,5 +739,86 @@ mod tests {
         assert!(e.starts_with("qubits:"), "{e}");
         let e = err(r#"{"qubits": 2}"#);
         assert!(e.contains("missing field `ops`"), "{e}");
+    }
+
+    const NOISY: &str = r#"{"qubits": 2, "params": [0.3], "ops": [
+        {"gate": "rx", "wires": [0], "param": 0},
+        {"channel": "depolarizing", "wires": [0], "p": 0.01},
+        {"gate": "cx", "wires": [0, 1]},
+        {"channel": "depolarizing2", "wires": [0, 1], "p": 0.02},
+        {"channel": "amplitude_damping", "wires": [1], "gamma": 0.05},
+        {"channel": "Readout_Error", "wires": [0], "p01": 0.02, "p10": 0.03}]}"#;
+
+    #[test]
+    fn channels_sit_in_the_ops_list() {
+        let f = parse_noisy(NOISY).unwrap();
+        let c = &f.circuit;
+        assert_eq!((c.gates().ops().len(), c.channels().len()), (2, 4));
+        let (before, last) = &c.channels()[3];
+        assert_eq!(*before, 2);
+        assert_eq!(last.channel, Channel::ReadoutError);
+        assert_eq!(last.params, vec![0.02, 0.03]);
+        // A gate-only reader names the first channel.
+        assert_eq!(
+            parse(NOISY).unwrap_err().to_string(),
+            "ops[1].channel: this file has noise channels; evaluate it with the density-matrix backend (json::parse_noisy)"
+        );
+        // A gate-only file reads the same through both.
+        assert_eq!(
+            parse_noisy(GOOD).unwrap().circuit.gates(),
+            &parse(GOOD).unwrap().circuit
+        );
+    }
+
+    #[test]
+    fn channel_errors_name_the_op_and_field() {
+        let e = |ops: &str| {
+            parse_noisy(&format!(
+                r#"{{"qubits": 2, "ops": [{{"gate": "h", "wires": [0]}}, {ops}]}}"#
+            ))
+            .unwrap_err()
+            .to_string()
+        };
+        assert_eq!(
+            e(r#"{"channel": "depolarizing", "wires": [0], "p": 1.5}"#),
+            "ops[1].p: 1.5 is not a probability in [0, 1]"
+        );
+        assert_eq!(
+            e(r#"{"channel": "readout_error", "wires": [0], "p01": 0.1, "p10": -0.1}"#),
+            "ops[1].p10: -0.1 is not a probability in [0, 1]"
+        );
+        assert_eq!(
+            e(r#"{"channel": "readout_error", "wires": [0], "p01": 0.1}"#),
+            "ops[1]: channel readout_error needs `p10`"
+        );
+        assert_eq!(
+            e(r#"{"channel": "depolarizing", "wires": [0], "gamma": 0.1}"#),
+            "ops[1].gamma: channel depolarizing does not take `gamma` (it takes p)"
+        );
+        assert_eq!(
+            e(r#"{"channel": "depolarise", "wires": [0], "p": 0.1}"#),
+            "ops[1].channel: unknown channel `depolarise`"
+        );
+        assert_eq!(
+            e(r#"{"channel": "depolarizing2", "wires": [0], "p": 0.1}"#),
+            "ops[1].wires: channel depolarizing2 acts on 2 wire(s), got 1"
+        );
+        assert_eq!(
+            e(r#"{"channel": "bit_flip", "wires": [3], "p": 0.1}"#),
+            "ops[1].wires[0]: wire 3 out of range for 2 qubits"
+        );
+        assert_eq!(
+            e(r#"{"gate": "h", "channel": "bit_flip", "wires": [0], "p": 0.1}"#),
+            "ops[1]: give `gate` or `channel`, not both"
+        );
+        assert_eq!(e(r#"{"wires": [0]}"#), "ops[1]: give `gate` or `channel`");
+        assert!(
+            e(r#"{"gate": "rx", "wires": [0], "p": 0.1}"#)
+                .starts_with("ops[1].p: `p` is a channel parameter")
+        );
+        assert!(
+            e(r#"{"channel": "bit_flip", "wires": [0], "p": 1e999}"#)
+                .contains("not a finite number"),
+        );
     }
 }
