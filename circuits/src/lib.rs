@@ -17,7 +17,8 @@
 //!   checkpointed reverse-mode gradient, parameter shift and finite differences;
 //! - [`fused`]: the compiled engine ([`FusedCircuit`]: build once, keep, run);
 //! - [`evaluate`]: the front door, one-shot calls that pick the engine;
-//! - [`tape_ops`] (circuits on the autodiff tape), [`templates`], [`qasm`], [`json`],
+//! - [`tape_ops`] (circuits on the autodiff tape), [`tape_noise`] (a noisy circuit as one
+//!   tape node), [`templates`], [`qasm`], [`json`],
 //!   [`sampling`].
 //!
 //! ```
@@ -51,6 +52,7 @@ pub mod observable;
 pub mod qasm;
 pub mod reference;
 pub mod sampling;
+pub mod tape_noise;
 pub mod tape_ops;
 pub mod templates;
 

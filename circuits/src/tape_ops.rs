@@ -82,6 +82,14 @@ pub enum TapeOpError {
         cols: usize,
         batch: usize,
     },
+    #[error("noisy circuit: {var} is {rows}x{cols}, expected {expected_rows}x{expected_cols}")]
+    NoisyShape {
+        var: Var,
+        rows: usize,
+        cols: usize,
+        expected_rows: usize,
+        expected_cols: usize,
+    },
     #[error("circuit on {circuit} qubits applied to a state of {state} qubits")]
     QubitMismatch { circuit: usize, state: usize },
     #[error("circuit has {expected} parameters, the parameter tensor {var} has {got} elements")]
