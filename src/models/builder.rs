@@ -24,7 +24,7 @@ use crate::models::spec::{
 };
 use qsac_autodiff::Scalar;
 use qsac_autodiff::nn::Activation;
-use qsac_circuits::Circuit;
+use qsac_circuits::{Circuit, NoiseModel};
 
 /// A VQC layer description (the spec type itself, with builder methods).
 pub type Vqc = VqcSpec;
@@ -40,6 +40,7 @@ impl VqcSpec {
             input_scaling: true,
             readout: Readout::default(),
             circuit: None,
+            noise: None,
         }
     }
 
@@ -66,6 +67,12 @@ impl VqcSpec {
 
     pub fn entangle(mut self, entangler: Entangler) -> Self {
         self.entangler = entangler;
+        self
+    }
+
+    /// Run the circuit under `noise` on the density-matrix backend.
+    pub fn noise(mut self, noise: NoiseModel) -> Self {
+        self.noise = Some(noise);
         self
     }
 

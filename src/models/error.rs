@@ -70,6 +70,11 @@ pub enum ModelError {
     Circuit { layer: usize, source: CircuitError },
     #[error("layer {layer} (vqc): {source}")]
     TapeOp { layer: usize, source: TapeOpError },
+    #[error("layer {layer} (vqc): {source}")]
+    Noise {
+        layer: usize,
+        source: qsac_circuits::noise::NoiseError,
+    },
     #[error(transparent)]
     Tape(#[from] qsac_autodiff::TapeError),
     #[error(transparent)]

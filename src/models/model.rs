@@ -27,8 +27,10 @@ use qsac_autodiff::nn::{Activation, Dense, Module};
 use qsac_autodiff::{ParamId, ParamStore, Scalar, Tape, Tensor, Value, Var};
 use qsac_circuits::circuit::{Angle, Circuit};
 use qsac_circuits::fused::FusedCircuit;
+use qsac_circuits::density;
+use qsac_circuits::noise::NoisyCircuit;
 use qsac_circuits::tape_ops::{self, TapeAngle};
-use qsac_circuits::{Gate, Parallelism, templates};
+use qsac_circuits::{CircuitError, Gate, Parallelism, tape_noise, templates};
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -64,6 +66,9 @@ struct VqcLayer {
     theta: Option<ParamId>,
     scaling: Option<ParamId>,
     encoding: Encoding,
+    /// The circuit with the spec's noise model, run on the density-matrix backend instead
+    /// of `fused` (whatever the gate path: it is the one noisy path).
+    noisy: Option<Arc<NoisyCircuit>>,
 }
 
 /// A hybrid network built from a [`ModelSpec`]. `Clone` copies the parameters into a store of
@@ -312,7 +317,23 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
     match v.readout {
         Readout::ZEach => {}
     }
+    let noisy = match &v.noise {
+        None => None,
+        Some(model) => {
+            if circuit.n_qubits() > density::MAX_DENSITY_QUBITS {
+                return Err(circ_err(CircuitError::DensityTooManyQubits {
+                    n_qubits: circuit.n_qubits(),
+                    max: density::MAX_DENSITY_QUBITS,
+                }));
+            }
+            let noisy = model
+                .apply(&circuit)
+                .map_err(|source| ModelError::Noise { layer, source })?;
+            Some(Arc::new(noisy))
+        }
+    };
     Ok(VqcLayer {
+        noisy,
         fused: Compiled(Arc::new(FusedCircuit::new(&circuit))),
         circuit,
         m,
@@ -375,7 +396,11 @@ impl VqcLayer {
                 None => tape.slice_cols(e, 0, n_inputs),
             })
         };
-        tape_ops::fused_expect_z(tape, &self.fused.0, theta, inputs, batch, par).map_err(op_err)
+        match &self.noisy {
+            Some(noisy) => tape_noise::density_expect_z(tape, noisy, theta, inputs, batch, par),
+            None => tape_ops::fused_expect_z(tape, &self.fused.0, theta, inputs, batch, par),
+        }
+        .map_err(op_err)
     }
 
     fn forward<T: Scalar>(
@@ -434,6 +459,10 @@ impl VqcLayer {
             ", scaled"
         } else {
             ""
+        };
+        let scale = match &self.noisy {
+            Some(n) => format!("{scale}, noisy ({} channels)", n.channels().len()),
+            None => scale.to_string(),
         };
         match v.template {
             VqcTemplate::Custom => format!(
@@ -531,6 +560,7 @@ impl<T: Scalar> Model<T> {
                     activation.apply(tape, y)
                 }
                 Layer::Vqc(v) => match self.gates {
+                    _ if v.noisy.is_some() => v.forward_fused(tape, &self.store, h, i, self.par)?,
                     GatePath::Fused => v.forward_fused(tape, &self.store, h, i, self.par)?,
                     GatePath::PerGate => v.forward(tape, &self.store, h, i, self.par)?,
                 },

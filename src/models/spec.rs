@@ -73,6 +73,11 @@ pub struct VqcSpec {
     /// error.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub circuit: Option<qsac_circuits::Circuit>,
+    /// Noise on the circuit (a config's `[noise]` table): the layer then runs on the exact
+    /// density-matrix backend, with its gradient through the channels. Absent means the
+    /// noiseless statevector path, unchanged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<qsac_circuits::NoiseModel>,
 }
 
 fn default_true() -> bool {

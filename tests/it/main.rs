@@ -8,4 +8,5 @@ mod env;
 mod faults;
 mod fuzz_corpus;
 mod hybrid;
+mod noise;
 mod sac;

@@ -1,0 +1,186 @@
+//! Hybrid models under exact noise: a noisy VQC layer (density-matrix backend on the tape)
+//! trains with Adam, its gradient matches finite differences (parameters and model input), a
+//! zero noise model gives the noiseless model's numbers, and `[noise]` in a spec's VQC layer
+//! parses, builds, and leaves specs without it serialised as before.
+
+use qsac::models::{LayerSpec, Model, ModelError, ModelSpec, Vqc};
+use qsac_autodiff::gradcheck::uniform_tensor;
+use qsac_autodiff::nn::{Activation, Module};
+use qsac_autodiff::optim::{Adam, AdamConfig};
+use qsac_autodiff::{Tape, Tensor};
+use qsac_circuits::{NoiseModel, Parallelism};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+fn noise() -> NoiseModel {
+    NoiseModel {
+        depolarizing: 0.02,
+        depolarizing2: 0.04,
+        amplitude_damping: 0.01,
+        phase_damping: 0.01,
+        readout_p01: 0.02,
+        readout_p10: 0.03,
+    }
+}
+
+fn noisy_hybrid(seed: u64) -> Model<f64> {
+    Model::<f64>::builder(3)
+        .dense(3, Activation::Tanh)
+        .vqc(Vqc::reuploading(3, 2).noise(noise()))
+        .dense(1, Activation::Identity)
+        .build(&mut rng(seed))
+        .unwrap()
+        .with_parallelism(Parallelism::Serial)
+}
+
+fn weighted(m: &Model<f64>, x: &Tensor<f64>, w: &Tensor<f64>) -> f64 {
+    let y = m.infer(x).unwrap();
+    y.data().iter().zip(w.data()).map(|(a, b)| a * b).sum()
+}
+
+#[test]
+fn a_noisy_hybrid_model_trains_with_adam() {
+    // y = sin(x0) x1 / 2 on 16 seeded points; the loss must fall by half in 40 steps.
+    let x = uniform_tensor(16, 3, -1.0, 1.0, 31);
+    let y = Tensor::from_fn(16, 1, |r, _| x.get(r, 0).sin() * x.get(r, 1) / 2.0);
+    let mut m = noisy_hybrid(2);
+    let mut adam = Adam::new(
+        m.params(),
+        AdamConfig {
+            lr: 0.05,
+            ..AdamConfig::default()
+        },
+    );
+    let mut losses = Vec::new();
+    for _ in 0..40 {
+        let mut tape = Tape::new();
+        let (xv, yv) = (tape.constant(x.clone()), tape.constant(y.clone()));
+        let p = m.forward(&mut tape, xv);
+        let l = tape.mse(p, yv);
+        losses.push(tape.tensor(l).item());
+        let g = tape.backward(l).unwrap();
+        adam.step(m.params_mut(), &g);
+    }
+    let (first, last) = (losses[0], *losses.last().unwrap());
+    eprintln!("noisy hybrid fit: loss {first} -> {last}");
+    assert!(last < 0.5 * first, "loss {first} -> {last}");
+}
+
+#[test]
+fn the_noisy_models_gradient_matches_finite_differences() {
+    let m = noisy_hybrid(5);
+    let x = uniform_tensor(3, 3, -1.5, 1.5, 6);
+    let w = uniform_tensor(3, 1, -1.0, 1.0, 7);
+    let mut tape = Tape::new();
+    let xv = tape.leaf_with_grad(x.clone());
+    let y = m.forward(&mut tape, xv);
+    let wv = tape.constant(w.clone());
+    let yw = tape.mul(y, wv);
+    let l = tape.sum(yw);
+    let grads = tape.backward(l).unwrap();
+    let gp: Vec<Tensor<f64>> = m
+        .params()
+        .ids()
+        .map(|id| grads.param(m.params(), id).unwrap().clone())
+        .collect();
+    let eps = 1e-6;
+    let rel = |a: f64, n: f64| (a - n).abs() / 1f64.max(a.abs()).max(n.abs());
+    let mut checked = 0;
+    for (k, id) in m.params().ids().enumerate() {
+        for j in 0..m.params().get(id).len() {
+            let mut mp = m.clone();
+            let v = mp.params().get(id).data()[j];
+            mp.params_mut().get_mut(id).data_mut()[j] = v + eps;
+            let lp = weighted(&mp, &x, &w);
+            mp.params_mut().get_mut(id).data_mut()[j] = v - eps;
+            let lm = weighted(&mp, &x, &w);
+            let numeric = (lp - lm) / (2.0 * eps);
+            let analytic = gp[k].data()[j];
+            assert!(
+                rel(analytic, numeric) < 1e-6,
+                "{} [{j}]: {analytic} vs {numeric}",
+                m.params().name(id)
+            );
+            checked += 1;
+        }
+    }
+    let gx = grads.tensor(xv).unwrap();
+    for j in 0..x.len() {
+        let mut xp = x.clone();
+        xp.data_mut()[j] = x.data()[j] + eps;
+        let lp = weighted(&m, &xp, &w);
+        xp.data_mut()[j] = x.data()[j] - eps;
+        let lm = weighted(&m, &xp, &w);
+        let numeric = (lp - lm) / (2.0 * eps);
+        assert!(rel(gx.data()[j], numeric) < 1e-6, "input [{j}]");
+        checked += 1;
+    }
+    // dense 3x3+3, vqc 3*3 + 2*3 rotations + 2*3 scalings, dense 3+1, and 9 inputs.
+    assert_eq!(checked, 12 + 21 + 4 + 9);
+}
+
+#[test]
+fn a_zero_noise_model_gives_the_noiseless_numbers() {
+    let build = |noise: Option<NoiseModel>| {
+        let mut v = Vqc::reuploading(3, 3);
+        v.noise = noise;
+        Model::<f64>::builder(3)
+            .vqc(v)
+            .dense(2, Activation::Identity)
+            .build(&mut rng(9))
+            .unwrap()
+    };
+    let x = uniform_tensor(4, 3, -1.0, 1.0, 10);
+    let clean = build(None).infer(&x).unwrap();
+    let zero = build(Some(NoiseModel::default())).infer(&x).unwrap();
+    assert!(clean.max_abs_diff(&zero) < 1e-12);
+    let noisy = build(Some(noise())).infer(&x).unwrap();
+    assert!(clean.max_abs_diff(&noisy) > 1e-3, "the noise changes the outputs");
+}
+
+#[test]
+fn noise_in_a_spec_parses_builds_and_stays_out_of_noiseless_specs() {
+    let text = r#"
+        input = 3
+        layers = [
+          { vqc = { qubits = 3, layers = 2, noise = { depolarizing = 0.01, readout_p01 = 0.02 } } },
+          { dense = { units = 1 } },
+        ]
+    "#;
+    let spec: ModelSpec = toml::from_str(text).unwrap();
+    match &spec.layers[0] {
+        LayerSpec::Vqc(v) => assert_eq!(
+            v.noise,
+            Some(NoiseModel {
+                depolarizing: 0.01,
+                readout_p01: 0.02,
+                ..NoiseModel::default()
+            })
+        ),
+        other => panic!("expected a vqc layer, got {other:?}"),
+    }
+    let m = spec.build::<f32>(&mut rng(0)).unwrap();
+    assert!(m.summary().contains("noisy ("), "{}", m.summary());
+    let bad = text.replace("readout_p01", "readout_p2");
+    let err = toml::from_str::<ModelSpec>(&bad).unwrap_err();
+    assert!(err.to_string().contains("readout_p2"), "{err}");
+    let out_of_range = text.replace("0.01", "1.5");
+    let spec: ModelSpec = toml::from_str(&out_of_range).unwrap();
+    let e = spec.build::<f32>(&mut rng(0)).unwrap_err();
+    assert!(matches!(e, ModelError::Noise { layer: 0, .. }), "{e}");
+    assert_eq!(
+        e.to_string(),
+        "layer 0 (vqc): noise: depolarizing = 1.5 is not a probability in [0, 1]"
+    );
+    // A spec without noise serialises without the key (configs' fingerprints stay put).
+    let plain: ModelSpec = toml::from_str(&text.replace(
+        ", noise = { depolarizing = 0.01, readout_p01 = 0.02 }",
+        "",
+    ))
+    .unwrap();
+    assert!(!serde_json::to_string(&plain).unwrap().contains("noise"));
+}
