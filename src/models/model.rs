@@ -26,8 +26,8 @@ use crate::models::spec::{Encoding, LayerSpec, ModelSpec, Readout, VqcSpec, VqcT
 use qsac_autodiff::nn::{Activation, Dense, Module};
 use qsac_autodiff::{ParamId, ParamStore, Scalar, Tape, Tensor, Value, Var};
 use qsac_circuits::circuit::{Angle, Circuit};
-use qsac_circuits::fused::FusedCircuit;
 use qsac_circuits::density;
+use qsac_circuits::fused::FusedCircuit;
 use qsac_circuits::noise::NoisyCircuit;
 use qsac_circuits::tape_ops::{self, TapeAngle};
 use qsac_circuits::{CircuitError, Gate, Parallelism, tape_noise, templates};

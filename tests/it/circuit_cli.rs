@@ -181,3 +181,71 @@ fn qasm_export_prints_bound_angles() {
         "{text}"
     );
 }
+
+// rx(θ) then depolarizing(p) then readout_error(p01, p10) on wire 0, ry on wire 1:
+// <Z0> = (p10 - p01) + (1 - p01 - p10)(1 - 4p/3) cos θ.
+const NOISY: &str = r#"{"qubits": 2, "params": [0.3, 1.1], "ops": [
+  {"gate": "rx", "wires": [0], "param": 0},
+  {"channel": "depolarizing", "wires": [0], "p": 0.12},
+  {"gate": "ry", "wires": [1], "param": 1},
+  {"channel": "readout_error", "wires": [0], "p01": 0.03, "p10": 0.08}],
+  "observable": [{"coeff": 1.0, "paulis": "Z", "wires": [0]}]}"#;
+
+#[test]
+fn noisy_files_run_on_the_density_backend_for_every_method() {
+    let f = write("noisy.json", NOISY);
+    let (theta, p, p01, p10) = (0.3f64, 0.12, 0.03, 0.08);
+    let scale = (1.0 - p01 - p10) * (1.0 - 4.0 * p / 3.0);
+    for m in ["adjoint", "parameter-shift", "finite-diff"] {
+        let v = eval_json(&f, &["--method", m]);
+        assert_eq!(v["method"], m);
+        let e = v["expectation"].as_f64().unwrap();
+        assert!(
+            (e - ((p10 - p01) + scale * theta.cos())).abs() < 1e-14,
+            "{m}: {e}"
+        );
+        assert_eq!(nums(&v["z"])[0], e);
+        let g = nums(&v["gradient"]);
+        assert!((g[0] + scale * theta.sin()).abs() < 1e-9, "{m}: {g:?}");
+        assert!(g[1].abs() < 1e-9, "{m}: {g:?}");
+    }
+    // --noise on a noiseless file: depolarizing after the one-qubit gates, readout on both.
+    let clean = write("closed-for-noise.json", CLOSED);
+    let v = eval_json(&clean, &["--noise", "depolarizing=0.1,readout=0.02"]);
+    let z0 = nums(&v["z"])[0];
+    // rx then depolarizing(0.1) on wire 0, readout 0.02 both ways.
+    let want = 0.96 * (1.0 - 0.4 / 3.0) * 0.3f64.cos();
+    assert!((z0 - want).abs() < 1e-14, "{z0} vs {want}");
+}
+
+#[test]
+fn noisy_files_name_their_errors_and_exit_2() {
+    let f = write("noisy-shots.json", NOISY);
+    let path = f.to_str().unwrap();
+    let out = qsac(&["circuit", "eval", path, "--shots", "100"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--shots is not available with noise"));
+    let out = qsac(&["circuit", "qasm", path]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("ops[1] is a depolarizing channel"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = qsac(&["circuit", "eval", path, "--noise", "depolarizing=1.5"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("depolarizing = 1.5 is not a probability")
+    );
+    let bad = write(
+        "noisy-bad.json",
+        &NOISY.replace(r#""p01": 0.03"#, r#""p01": 1.03"#),
+    );
+    let out = qsac(&["circuit", "eval", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("ops[3].p01: 1.03 is not a probability in [0, 1]"),
+        "{err}"
+    );
+}

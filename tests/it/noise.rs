@@ -139,7 +139,10 @@ fn a_zero_noise_model_gives_the_noiseless_numbers() {
     let zero = build(Some(NoiseModel::default())).infer(&x).unwrap();
     assert!(clean.max_abs_diff(&zero) < 1e-12);
     let noisy = build(Some(noise())).infer(&x).unwrap();
-    assert!(clean.max_abs_diff(&noisy) > 1e-3, "the noise changes the outputs");
+    assert!(
+        clean.max_abs_diff(&noisy) > 1e-3,
+        "the noise changes the outputs"
+    );
 }
 
 #[test]
@@ -177,10 +180,8 @@ fn noise_in_a_spec_parses_builds_and_stays_out_of_noiseless_specs() {
         "layer 0 (vqc): noise: depolarizing = 1.5 is not a probability in [0, 1]"
     );
     // A spec without noise serialises without the key (configs' fingerprints stay put).
-    let plain: ModelSpec = toml::from_str(&text.replace(
-        ", noise = { depolarizing = 0.01, readout_p01 = 0.02 }",
-        "",
-    ))
-    .unwrap();
+    let plain: ModelSpec =
+        toml::from_str(&text.replace(", noise = { depolarizing = 0.01, readout_p01 = 0.02 }", ""))
+            .unwrap();
     assert!(!serde_json::to_string(&plain).unwrap().contains("noise"));
 }
