@@ -12,8 +12,12 @@
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use qsac_autodiff::{Scalar, Tape, Tensor};
+use qsac_circuits::noise::NoisyCircuit;
 use qsac_circuits::reference::finite_diff;
-use qsac_circuits::{Circuit, Observable, Parallelism, evaluate, tape_ops, templates};
+use qsac_circuits::{
+    Circuit, NoiseModel, Observable, Parallelism, density, evaluate, tape_noise, tape_ops,
+    templates,
+};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
@@ -186,6 +190,10 @@ pub struct GradientsArgs {
     /// resident size just before the call).
     #[arg(long)]
     pub memory: bool,
+    /// Run the circuit under this noise model on the density-matrix backend (e.g.
+    /// `depolarizing=0.01,depolarizing2=0.01`, the keys of `qsac circuit eval --noise`).
+    #[arg(long)]
+    pub noise: Option<NoiseModel>,
     /// Print one JSON object instead of a line.
     #[arg(long)]
     pub json: bool,
@@ -204,6 +212,11 @@ struct Report {
     repeats: usize,
     forward_ms: f64,
     gradient_ms: f64,
+    /// With `--noise`: the model and the number of channels it added.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    noise: Option<NoiseModel>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    channels: Option<usize>,
     /// With `--memory`: peak resident bytes the gradient call added (KiB, `VmHWM`; the
     /// kernel's batched counters make it vary by a few hundred KiB between processes).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -244,6 +257,75 @@ fn median_ms(repeats: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyho
     }
     v.sort_by(f64::total_cmp);
     Ok(v[v.len() / 2])
+}
+
+/// [`measure`] on the density-matrix backend: forward is `<Z_q>`, the gradient methods are
+/// the density backend's (`tape`: its one tape node).
+fn measure_noisy<T: Scalar>(a: &GradientsArgs, circ: &NoisyCircuit) -> anyhow::Result<(f64, f64)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut v = |n: usize| -> Vec<T> {
+        (0..n)
+            .map(|_| T::from_f64(rng.random_range(-1.0..1.0)))
+            .collect()
+    };
+    let (p, x, g) = (
+        v(circ.n_params()),
+        v(a.batch * circ.n_inputs()),
+        v(a.batch * circ.n_qubits()),
+    );
+    let par = if a.threads {
+        Parallelism::AUTO
+    } else {
+        Parallelism::Serial
+    };
+    let obs = Observable::sum_z(circ.n_qubits());
+    let shared = std::sync::Arc::new(circ.clone());
+    let forward_once = || -> anyhow::Result<()> {
+        std::hint::black_box(density::z_expectations(circ, &p, &x, a.batch, par)?);
+        Ok(())
+    };
+    let gradient_once = || -> anyhow::Result<()> {
+        match a.method {
+            Method::Tape => {
+                let mut tape = Tape::<T>::new();
+                let pv = tape.leaf_with_grad(Tensor::from_vec(1, p.len(), p.clone())?);
+                let xv =
+                    tape.leaf_with_grad(Tensor::from_vec(a.batch, circ.n_inputs(), x.clone())?);
+                let z = tape_noise::density_expect_z(
+                    &mut tape,
+                    &shared,
+                    Some(pv),
+                    Some(xv),
+                    a.batch,
+                    par,
+                )?;
+                let gv = tape.constant(Tensor::from_vec(a.batch, circ.n_qubits(), g.clone())?);
+                let zg = tape.mul(z, gv);
+                let loss = tape.sum(zg);
+                std::hint::black_box(tape.backward(loss)?);
+            }
+            Method::Adjoint => {
+                std::hint::black_box(density::vjp_z(circ, &p, &x, a.batch, &g, par)?);
+            }
+            Method::ParameterShift => {
+                std::hint::black_box(density::shift_gradient(circ, &obs, &p, &x, a.batch)?);
+            }
+            Method::FiniteDiff => {
+                let h = if T::NAME == "f32" {
+                    1e-3
+                } else {
+                    finite_diff::DEFAULT_STEP
+                };
+                std::hint::black_box(density::finite_diff_gradient(
+                    circ, &obs, &p, &x, a.batch, h,
+                )?);
+            }
+        }
+        Ok(())
+    };
+    let forward = median_ms(a.repeats, forward_once)?;
+    let gradient = median_ms(a.repeats, gradient_once)?;
+    Ok((forward, gradient))
 }
 
 /// `(forward_ms, gradient_ms, memory)`: medians, or with `--memory` one call each and the
@@ -352,11 +434,24 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     if a.distinct_inputs {
         circ = crate::models::model::split_rounds(&circ, a.qubits)?.0;
     }
-    let (forward_ms, gradient_ms, memory) = match a.precision {
-        Precision::F32 => measure::<f32>(&a, &circ),
-        Precision::F64 => measure::<f64>(&a, &circ),
+    let noisy = match &a.noise {
+        None => None,
+        Some(_) if a.memory => bail!("--memory does not measure the density-matrix backend"),
+        Some(_) if a.qubits > density::MAX_DENSITY_QUBITS => bail!(
+            "--noise runs the density-matrix backend: at most {} qubits, got {}",
+            density::MAX_DENSITY_QUBITS,
+            a.qubits
+        ),
+        Some(m) => Some(m.apply(&circ)?),
+    };
+    let context = || format!("benchmarking {} qubits x {} layers", a.qubits, a.layers);
+    let (forward_ms, gradient_ms, memory) = match (&noisy, a.precision) {
+        (Some(n), Precision::F32) => measure_noisy::<f32>(&a, n).map(|(f, g)| (f, g, None)),
+        (Some(n), Precision::F64) => measure_noisy::<f64>(&a, n).map(|(f, g)| (f, g, None)),
+        (None, Precision::F32) => measure::<f32>(&a, &circ),
+        (None, Precision::F64) => measure::<f64>(&a, &circ),
     }
-    .with_context(|| format!("benchmarking {} qubits x {} layers", a.qubits, a.layers))?;
+    .with_context(context)?;
     let r = Report {
         method: a.method.name(),
         precision: match a.precision {
@@ -372,6 +467,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         repeats: a.repeats,
         forward_ms,
         gradient_ms,
+        noise: a.noise,
+        channels: noisy.as_ref().map(|n| n.channels().len()),
         peak_extra_kib: memory.as_ref().map(|m| m.resident),
         peak_heap_kib: memory.as_ref().and_then(|m| m.heap),
     };
