@@ -109,7 +109,7 @@ def bench_pl_autograd(n, layers, batch, p, repeats):
     th = pnp.array(th0, requires_grad=True)
     xs = pnp.array(xs0, requires_grad=True)
     loss = lambda a, b: pnp.sum(pnp.stack(qn(a, b)))
-    grad = qml.grad(loss, argnum=[0, 1])
+    grad = qml.grad(loss, argnums=[0, 1])
     f = median_ms(lambda: qn(th, xs), repeats)
     g = median_ms(lambda: (loss(th, xs), grad(th, xs)), repeats)
     return f, g, {}, None

@@ -76,25 +76,36 @@ pub fn backward<T: Scalar>(
     let steps = circ.steps();
     let Checkpoints { segment, states } = checkpoints;
     let mut per_sample = vec![T::zero(); batch];
+    let mut step_inputs: Vec<DensityBatch<T>> = Vec::with_capacity(segment);
     for (seg, start_state) in states.into_iter().enumerate().rev() {
         let start = seg * segment;
         let end = (start + segment).min(steps.len());
         // Recompute this segment's step inputs from its checkpoint.
-        let mut step_inputs = Vec::with_capacity(end - start);
+        // The segment's step inputs go into buffers kept from segment to segment (a fresh
+        // 4^n-sized allocation per step costs its page faults every time); the last step's
+        // input is the running state itself.
         let mut rho = start_state;
-        for &step in &steps[start..end - 1] {
-            step_inputs.push(rho.clone());
+        for (j, &step) in steps[start..end - 1].iter().enumerate() {
+            match step_inputs.get_mut(j) {
+                Some(buffer) => buffer.copy_from(&rho),
+                None => step_inputs.push(rho.clone()),
+            }
             apply_step(circ, &mut rho, step, params, inputs, None, par);
         }
-        step_inputs.push(rho);
-        for (offset, rho_in) in step_inputs.into_iter().enumerate().rev() {
+        for offset in (0..end - start).rev() {
+            let rho_in = if offset == end - start - 1 {
+                &mut rho
+            } else {
+                &mut step_inputs[offset]
+            };
             match steps[start + offset] {
                 Step::Channel(c) => sigma.apply_channel_adjoint(c),
                 Step::Gate { index, op } => {
                     let a = angles_of(circ, index, op, params, inputs, batch, None);
                     if op.angles.iter().any(|x| !matches!(x, Angle::Const(_))) {
-                        // ρ U†: the input with the column half of the gate applied.
-                        let mut half = rho_in;
+                        // ρ U†: the input with the column half of the gate applied (in
+                        // place: the input is not needed after this step).
+                        let half = rho_in;
                         half.apply_gate_column_side(op, &a, par);
                         for (slot, angle) in op.angles.iter().enumerate() {
                             let (target, width, col) = match *angle {

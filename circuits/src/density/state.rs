@@ -63,6 +63,13 @@ impl<T: Scalar> DensityBatch<T> {
         rho
     }
 
+    /// Overwrite with `other` (same shape), keeping this batch's allocation.
+    pub fn copy_from(&mut self, other: &Self) {
+        assert_eq!(self.n_qubits, other.n_qubits);
+        self.vec.re.copy_from_slice(&other.vec.re);
+        self.vec.im.copy_from_slice(&other.vec.im);
+    }
+
     pub fn batch(&self) -> usize {
         self.vec.batch
     }
