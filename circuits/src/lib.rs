@@ -7,16 +7,20 @@
 //! [`qsac_autodiff::StateBatch`]: amplitude-major, batch innermost, separate re/im.
 //!
 //! The layers, each depending only on those above it:
-//! - [`gate`] (the gate table), [`circuit`] (the IR), [`observable`], [`error`];
+//! - [`gate`] (the gate table), [`channel`] (the noise-channel table), [`circuit`] (the IR),
+//!   [`noise`] (circuits with channels, noise models), [`observable`], [`error`];
 //! - [`kernels`]: the per-gate statevector kernels;
 //! - [`gradient`]: the result types every gradient method returns;
 //! - [`reference`](mod@reference): the per-gate simulator, adjoint sweep, parameter shift and finite
 //!   differences, the oracle of the tests;
+//! - [`density`]: the batched density-matrix simulator for noisy circuits, with its
+//!   checkpointed reverse-mode gradient, parameter shift and finite differences;
 //! - [`fused`]: the compiled engine ([`FusedCircuit`]: build once, keep, run);
 //! - [`shifted`]: parameter shift and finite differences with every shifted circuit a row of
 //!   one batch on the compiled engine;
 //! - [`evaluate`]: the front door, one-shot calls that pick the engine;
-//! - [`tape_ops`] (circuits on the autodiff tape), [`templates`], [`qasm`], [`json`],
+//! - [`tape_ops`] (circuits on the autodiff tape), [`tape_noise`] (a noisy circuit as one
+//!   tape node), [`templates`], [`qasm`], [`json`],
 //!   [`sampling`].
 //!
 //! ```
@@ -35,7 +39,9 @@
 // and easy to vectorise); iterator zips of six arrays would read worse.
 #![allow(clippy::needless_range_loop)]
 
+pub mod channel;
 pub mod circuit;
+pub mod density;
 pub mod error;
 pub mod evaluate;
 pub mod fused;
@@ -43,21 +49,25 @@ pub mod gate;
 pub mod gradient;
 pub mod json;
 pub mod kernels;
+pub mod noise;
 pub mod observable;
 pub mod qasm;
 pub mod reference;
 pub mod sampling;
 pub mod shifted;
+pub mod tape_noise;
 pub mod tape_ops;
 pub mod templates;
 
 #[cfg(test)]
 mod tests;
 
+pub use channel::{Channel, ChannelOp};
 pub use circuit::{Angle, Circuit, Op};
 pub use error::CircuitError;
 pub use fused::FusedCircuit;
 pub use gate::{Gate, Matrix, ShiftRule, Structure};
 pub use gradient::{ExpectationGradient, ZVjp};
 pub use kernels::{GateAngles, Parallelism};
+pub use noise::{NoiseModel, NoisyCircuit};
 pub use observable::{Observable, Pauli, PauliTerm};

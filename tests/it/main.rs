@@ -8,5 +8,6 @@ mod env;
 mod faults;
 mod fuzz_corpus;
 mod hybrid;
+mod noise;
 mod plot_cli;
 mod sac;
