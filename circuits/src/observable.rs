@@ -51,11 +51,29 @@ pub struct Observable {
 }
 
 /// Bit masks of one word on `n` qubits.
-struct Word {
-    coeff: f64,
-    xmask: usize,
-    zmask: usize,
-    n_y: u32,
+pub(crate) struct Word {
+    pub(crate) coeff: f64,
+    pub(crate) xmask: usize,
+    pub(crate) zmask: usize,
+    pub(crate) n_y: u32,
+}
+
+impl Word {
+    /// `out[b] += coeff Re(i^{n_Y} (sr[b] + i si[b]))`: a word's contribution to an
+    /// expectation, from the signed sum `S` of the amplitude products it pairs.
+    pub(crate) fn add_real_part<T: Scalar>(&self, sr: &[T], si: &[T], out: &mut [T]) {
+        let coeff = T::from_f64(self.coeff);
+        for b in 0..out.len() {
+            // Re(i^{n_Y} S)
+            let v = match self.n_y % 4 {
+                0 => sr[b],
+                1 => -si[b],
+                2 => -sr[b],
+                _ => si[b],
+            };
+            out[b] += coeff * v;
+        }
+    }
 }
 
 impl Observable {
@@ -132,7 +150,8 @@ impl Observable {
         Ok(())
     }
 
-    fn words(&self, n: usize) -> Vec<Word> {
+    /// Every term's bit masks on `n` wires.
+    pub(crate) fn words(&self, n: usize) -> Vec<Word> {
         self.terms
             .iter()
             .map(|t| {
@@ -183,17 +202,7 @@ impl Observable {
                     }
                 }
             }
-            let coeff = T::from_f64(w.coeff);
-            for b in 0..batch {
-                // Re(i^{n_Y} S)
-                let v = match w.n_y % 4 {
-                    0 => sr[b],
-                    1 => -si[b],
-                    2 => -sr[b],
-                    _ => si[b],
-                };
-                out[b] += coeff * v;
-            }
+            w.add_real_part(&sr, &si, &mut out);
         }
         out
     }

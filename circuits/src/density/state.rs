@@ -14,7 +14,7 @@
 use crate::channel::ChannelOp;
 use crate::circuit::Op;
 use crate::kernels::{GateAngles, Parallelism, PreparedGate};
-use crate::observable::{Observable, Pauli};
+use crate::observable::Observable;
 use num_complex::Complex64 as C64;
 use qsac_autodiff::{Scalar, StateBatch};
 
@@ -189,8 +189,7 @@ impl<T: Scalar> DensityBatch<T> {
     pub fn expectation(&self, obs: &Observable) -> Vec<T> {
         let (dim, batch) = (self.dim(), self.batch());
         let mut out = vec![T::zero(); batch];
-        for t in &obs.terms {
-            let w = word(t.coeff, &t.paulis, self.n_qubits);
+        for w in obs.words(self.n_qubits) {
             // Tr(P ρ) = Σ_k <k|P|k^x>... = Σ_k P[k^x, k] ρ[k, k^x], with
             // P[k^x, k] = i^{n_Y} (-1)^{|k ∧ zmask|}.
             let (mut sr, mut si) = (vec![T::zero(); batch], vec![T::zero(); batch]);
@@ -208,17 +207,7 @@ impl<T: Scalar> DensityBatch<T> {
                     }
                 }
             }
-            let coeff = T::from_f64(w.coeff);
-            for b in 0..batch {
-                // Re(i^{n_Y} S)
-                let v = match w.n_y % 4 {
-                    0 => sr[b],
-                    1 => -si[b],
-                    2 => -sr[b],
-                    _ => si[b],
-                };
-                out[b] += coeff * v;
-            }
+            w.add_real_part(&sr, &si, &mut out);
         }
         out
     }
@@ -260,8 +249,7 @@ impl<T: Scalar> DensityBatch<T> {
     pub fn observable(obs: &Observable, n_qubits: usize, batch: usize) -> Self {
         let mut sigma = Self::zeros(n_qubits, batch);
         let dim = sigma.dim();
-        for t in &obs.terms {
-            let w = word(t.coeff, &t.paulis, n_qubits);
+        for w in obs.words(n_qubits) {
             let phase = match w.n_y % 4 {
                 0 => (1.0, 0.0),
                 1 => (0.0, 1.0),
@@ -308,35 +296,4 @@ impl<T: Scalar> DensityBatch<T> {
         }
         sigma
     }
-}
-
-/// Bit masks of one Pauli word (`xmask`: X and Y factors, `zmask`: Z and Y).
-struct Word {
-    coeff: f64,
-    xmask: usize,
-    zmask: usize,
-    n_y: u32,
-}
-
-fn word(coeff: f64, paulis: &[(Pauli, usize)], n: usize) -> Word {
-    let mut w = Word {
-        coeff,
-        xmask: 0,
-        zmask: 0,
-        n_y: 0,
-    };
-    for &(p, q) in paulis {
-        let bit = 1usize << (n - 1 - q);
-        match p {
-            Pauli::I => {}
-            Pauli::X => w.xmask |= bit,
-            Pauli::Z => w.zmask |= bit,
-            Pauli::Y => {
-                w.xmask |= bit;
-                w.zmask |= bit;
-                w.n_y += 1;
-            }
-        }
-    }
-    w
 }
