@@ -3,10 +3,11 @@
 
 use std::path::PathBuf;
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use clap::Args;
+use qsac_circuits::NoiseModel;
 
-use crate::experiments::run::evaluate_checkpoint;
+use crate::experiments::run::evaluate_checkpoint_with_noise;
 use crate::plot::{Labels, histogram};
 
 #[derive(Args, Debug)]
@@ -25,13 +26,23 @@ pub struct EvalArgs {
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Noise on every quantum layer of the actor, e.g. `depolarizing=0.01,depolarizing2=0.02,readout=0.02`
+    /// (the keys of `qsac circuit eval --noise`): the trained policy on the exact
+    /// density-matrix backend.
+    #[arg(long)]
+    pub noise: Option<String>,
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let report = evaluate_checkpoint(&args.checkpoint, args.episodes, args.seed)?;
+    let noise: Option<NoiseModel> = match &args.noise {
+        Some(text) => Some(text.parse().with_context(|| format!("--noise {text:?}"))?),
+        None => None,
+    };
+    let report =
+        evaluate_checkpoint_with_noise(&args.checkpoint, args.episodes, args.seed, noise.as_ref())?;
     let hist = args.histogram.clone().unwrap_or_else(|| {
         args.checkpoint
             .parent()
@@ -53,10 +64,14 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "deterministic policy of {}: {} episodes, seed {}",
+            "deterministic policy of {}: {} episodes, seed {}{}",
             args.checkpoint.display(),
             args.episodes,
-            args.seed
+            args.seed,
+            match &args.noise {
+                Some(n) => format!(", noise {n} on the actor's quantum layers"),
+                None => String::new(),
+            }
         );
         print!("{}", report.table());
         println!("histogram: {}", hist.display());

@@ -10,10 +10,11 @@ use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
 use qsac_autodiff::nn::Module;
+use qsac_circuits::NoiseModel;
 use serde::Serialize;
 
 use crate::experiments::reference::BenchmarkReference;
-use crate::models::Model;
+use crate::models::{LayerSpec, Model};
 use crate::plot::PlotError;
 use crate::rl::env::{ArmEnv, EnvError};
 use crate::rl::eval::evaluate_arm;
@@ -49,6 +50,11 @@ pub enum RunError {
     #[error("{dir} is being trained into by {}; one process at a time",
         .holder.map(|p| format!("process {p}")).unwrap_or_else(|| "another process".into()))]
     Busy { dir: PathBuf, holder: Option<u32> },
+    #[error(
+        "{checkpoint}: the actor of config {config:?} has no quantum layer, so noise has \
+         nothing to act on"
+    )]
+    NoQuantumLayer { checkpoint: PathBuf, config: String },
 }
 
 pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -274,7 +280,32 @@ pub fn train_to_dir(
 pub fn load_policy(
     ckpt: &Path,
 ) -> Result<(RunConfig, Model<f32>, SquashedGaussian<f32>), RunError> {
-    let (config, params, _) = read_checkpoint_policy(ckpt)?;
+    load_policy_with_noise(ckpt, None)
+}
+
+/// [`load_policy`], with `noise` (if given) on every quantum layer of the actor: the trained
+/// parameters then run on the density-matrix backend. An actor without a quantum layer is
+/// an error.
+pub fn load_policy_with_noise(
+    ckpt: &Path,
+    noise: Option<&NoiseModel>,
+) -> Result<(RunConfig, Model<f32>, SquashedGaussian<f32>), RunError> {
+    let (mut config, params, _) = read_checkpoint_policy(ckpt)?;
+    if let Some(noise) = noise {
+        let mut quantum = 0;
+        for layer in &mut config.actor.layers {
+            if let LayerSpec::Vqc(v) = layer {
+                v.noise = Some(noise.clone());
+                quantum += 1;
+            }
+        }
+        if quantum == 0 {
+            return Err(RunError::NoQuantumLayer {
+                checkpoint: ckpt.to_path_buf(),
+                config: config.name.clone(),
+            });
+        }
+    }
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
     let mut actor = config
         .actor
@@ -304,6 +335,17 @@ pub fn evaluate_checkpoint(
     episodes: usize,
     seed: u64,
 ) -> Result<crate::rl::benchmark::BenchmarkReport, RunError> {
-    let (config, actor, policy) = load_policy(ckpt)?;
+    evaluate_checkpoint_with_noise(ckpt, episodes, seed, None)
+}
+
+/// [`evaluate_checkpoint`] with `noise` on the actor's quantum layers
+/// ([`load_policy_with_noise`]).
+pub fn evaluate_checkpoint_with_noise(
+    ckpt: &Path,
+    episodes: usize,
+    seed: u64,
+    noise: Option<&NoiseModel>,
+) -> Result<crate::rl::benchmark::BenchmarkReport, RunError> {
+    let (config, actor, policy) = load_policy_with_noise(ckpt, noise)?;
     Ok(evaluate_arm(&config.env, &actor, &policy, episodes, seed)?)
 }

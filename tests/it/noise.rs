@@ -185,3 +185,86 @@ fn noise_in_a_spec_parses_builds_and_stays_out_of_noiseless_specs() {
             .unwrap();
     assert!(!serde_json::to_string(&plain).unwrap().contains("noise"));
 }
+
+/// `qsac eval --noise`: a trained quantum actor evaluated under noise (zero noise gives the
+/// noiseless returns up to the backends' rounding; real noise changes them), and a classical
+/// actor or a bad spec refused with exit 2.
+#[test]
+fn eval_puts_noise_on_a_trained_quantum_actor() {
+    let dir = std::env::temp_dir().join(format!("qsac-eval-noise-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+    let qsac = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_qsac"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let train = |config: &str, out: &std::path::Path| {
+        let cfg = configs.join(config);
+        let o = qsac(&[
+            "train",
+            "--quiet",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--episodes",
+            "1",
+            "--benchmark-episodes",
+            "20",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out.join("checkpoint.qsac")
+    };
+    let quantum = train("qsac_actor.toml", &dir.join("q"));
+    let classical = train("sac.toml", &dir.join("c"));
+    let eval = |ckpt: &std::path::Path, noise: Option<&str>| {
+        let hist = dir.join("h.png");
+        let mut args = vec![
+            "eval",
+            "--json",
+            "--episodes",
+            "3",
+            "--checkpoint",
+            ckpt.to_str().unwrap(),
+            "--histogram",
+            hist.to_str().unwrap(),
+        ];
+        if let Some(n) = noise {
+            args.extend(["--noise", n]);
+        }
+        qsac(&args)
+    };
+    let returns = |o: std::process::Output| -> Vec<f64> {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        ["mean", "min", "max"]
+            .iter()
+            .map(|k| v["return"][k].as_f64().unwrap())
+            .collect()
+    };
+    let clean = returns(eval(&quantum, None));
+    let zero = returns(eval(&quantum, Some("depolarizing=0")));
+    let noisy = returns(eval(&quantum, Some("depolarizing=0.3,readout=0.2")));
+    for (a, b) in clean.iter().zip(&zero) {
+        assert!(
+            (a - b).abs() < 1e-2 * (1.0 + a.abs()),
+            "{clean:?} vs {zero:?}"
+        );
+    }
+    assert_ne!(clean, noisy, "strong noise left every return unchanged");
+    let o = eval(&classical, Some("depolarizing=0.01"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("has no quantum layer"), "{err}");
+    let o = eval(&quantum, Some("depolarizing=2"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("depolarizing = 2 is not a probability"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
