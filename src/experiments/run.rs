@@ -295,7 +295,7 @@ pub fn load_policy_with_noise(
         let mut quantum = 0;
         for layer in &mut config.actor.layers {
             if let LayerSpec::Vqc(v) = layer {
-                v.noise = Some(noise.clone());
+                v.noise = Some(*noise);
                 quantum += 1;
             }
         }
