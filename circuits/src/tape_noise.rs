@@ -13,8 +13,8 @@
 use crate::density::{self, Checkpoints};
 use crate::kernels::Parallelism;
 use crate::noise::NoisyCircuit;
-use crate::tape_ops::TapeOpError;
-use qsac_autodiff::{BackwardCtx, Op, Scalar, Tape, Tensor, Value, Var};
+use crate::tape_ops::{TapeOpError, circuit_args};
+use qsac_autodiff::{BackwardCtx, Op, Scalar, Tape, Tensor, Var};
 use std::sync::Arc;
 
 /// `<Z_q>` of `circ` for every sample, as one tape node (see the module docs).
@@ -27,33 +27,18 @@ pub fn density_expect_z<T: Scalar>(
     par: Parallelism,
 ) -> Result<Var, TapeOpError> {
     // Shapes are checked here; lengths, finiteness and the batch by the backend.
-    let row = |tape: &Tape<T>, v: Option<Var>, rows: usize, cols: usize| {
-        let Some(v) = v else { return Ok(Vec::new()) };
-        let t = match tape.value(v)? {
-            Value::Tensor(t) => t,
-            Value::State(_) => {
-                return Err(TapeOpError::WrongKind {
-                    var: v,
-                    found: "state",
-                    expected: "tensor",
-                });
-            }
-        };
-        if (t.rows(), t.cols()) != (rows, cols) {
-            return Err(TapeOpError::NoisyShape {
-                var: v,
-                rows: t.rows(),
-                cols: t.cols(),
-                expected_rows: rows,
-                expected_cols: cols,
-            });
-        }
-        Ok(t.data().to_vec())
-    };
-    let p = row(tape, params, 1, circ.n_params())?;
-    let x = row(tape, inputs, batch, circ.n_inputs())?;
-    let vars: Vec<Var> = params.into_iter().chain(inputs).collect();
-    let tracked = tape.grad_enabled() && vars.iter().any(|&v| tape.requires_grad(v));
+    let (p, x, vars, tracked) = circuit_args(
+        tape,
+        [params, inputs],
+        [(1, circ.n_params()), (batch, circ.n_inputs())],
+        |var, (rows, cols), (expected_rows, expected_cols)| TapeOpError::NoisyShape {
+            var,
+            rows,
+            cols,
+            expected_rows,
+            expected_cols,
+        },
+    )?;
     let (z, checkpoints) = if tracked {
         let (rho, cp) = density::forward_keep(circ, &p, &x, batch, par)?;
         (rho.expect_z(), Some(cp))

@@ -140,6 +140,32 @@ fn tensor_of<T: Scalar>(tape: &Tape<T>, x: Var) -> Result<&Tensor<T>, TapeOpErro
     }
 }
 
+/// The angle row and the input rows of a whole-circuit node, copied out of `[params, inputs]`
+/// (each optional) after checking their shapes against `expected` (`(rows, cols)` each;
+/// `shape_err` names the node's error), the tape inputs they are, and whether any of them
+/// needs a gradient.
+#[allow(clippy::type_complexity)]
+pub(crate) fn circuit_args<T: Scalar>(
+    tape: &Tape<T>,
+    vars: [Option<Var>; 2],
+    expected: [(usize, usize); 2],
+    shape_err: impl Fn(Var, (usize, usize), (usize, usize)) -> TapeOpError,
+) -> Result<(Vec<T>, Vec<T>, Vec<Var>, bool), TapeOpError> {
+    let row = |v: Option<Var>, want: (usize, usize)| {
+        let Some(v) = v else { return Ok(Vec::new()) };
+        let t = tensor_of(tape, v)?;
+        if t.shape() != want {
+            return Err(shape_err(v, t.shape(), want));
+        }
+        Ok(t.data().to_vec())
+    };
+    let p = row(vars[0], expected[0])?;
+    let x = row(vars[1], expected[1])?;
+    let vars: Vec<Var> = vars.into_iter().flatten().collect();
+    let tracked = tape.grad_enabled() && vars.iter().any(|&v| tape.requires_grad(v));
+    Ok((p, x, vars, tracked))
+}
+
 /// `batch` copies of `|0…0>` on `n_qubits` wires, as a constant.
 pub fn zero_state<T: Scalar>(
     tape: &mut Tape<T>,
@@ -546,24 +572,18 @@ pub fn fused_expect_z<T: Scalar>(
 ) -> Result<Var, TapeOpError> {
     let circ = fused.circuit();
     // Shapes are checked here; lengths, finiteness and the batch by `check_args` below.
-    let row = |tape: &Tape<T>, v: Option<Var>, rows: usize, cols: usize| {
-        let Some(v) = v else { return Ok(Vec::new()) };
-        let t = tensor_of(tape, v)?;
-        if (t.rows(), t.cols()) != (rows, cols) {
-            return Err(TapeOpError::FusedShape {
-                var: v,
-                rows: t.rows(),
-                cols: t.cols(),
-                expected_rows: rows,
-                expected_cols: cols,
-            });
-        }
-        Ok(t.data().to_vec())
-    };
-    let p = row(tape, params, 1, circ.n_params())?;
-    let x = row(tape, inputs, batch, circ.n_inputs())?;
-    let vars: Vec<Var> = params.into_iter().chain(inputs).collect();
-    let tracked = tape.grad_enabled() && vars.iter().any(|&v| tape.requires_grad(v));
+    let (p, x, vars, tracked) = circuit_args(
+        tape,
+        [params, inputs],
+        [(1, circ.n_params()), (batch, circ.n_inputs())],
+        |var, (rows, cols), (expected_rows, expected_cols)| TapeOpError::FusedShape {
+            var,
+            rows,
+            cols,
+            expected_rows,
+            expected_cols,
+        },
+    )?;
     let (z, states) = if tracked {
         let (z, s) = fused.z_expectations_keep(&p, &x, batch, par)?;
         (z, Some(s))
