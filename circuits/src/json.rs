@@ -367,21 +367,7 @@ fn push_channel(
             got: op.wires.len(),
         });
     }
-    for (j, &w) in op.wires.iter().enumerate() {
-        if w >= n {
-            return Err(JsonError::WireOutOfRange {
-                field: format!("ops[{i}].wires[{j}]"),
-                wire: w,
-                n_qubits: n,
-            });
-        }
-        if op.wires[..j].contains(&w) {
-            return Err(JsonError::DuplicateWire {
-                field: field("wires"),
-                wire: w,
-            });
-        }
-    }
+    check_wires(i, &op.wires, n)?;
     circuit
         .push_channel(channel, &op.wires, &params)
         .map_err(|e| JsonError::Invalid {
@@ -451,21 +437,7 @@ pub fn parse_noisy(text: &str) -> Result<NoisyCircuitFile, JsonError> {
                 got: op.wires.len(),
             });
         }
-        for (j, &w) in op.wires.iter().enumerate() {
-            if w >= n {
-                return Err(JsonError::WireOutOfRange {
-                    field: format!("ops[{i}].wires[{j}]"),
-                    wire: w,
-                    n_qubits: n,
-                });
-            }
-            if op.wires[..j].contains(&w) {
-                return Err(JsonError::DuplicateWire {
-                    field: field("wires"),
-                    wire: w,
-                });
-            }
-        }
+        check_wires(i, &op.wires, n)?;
         let na = gate.n_angles();
         let angles: Vec<Angle> = match (&op.param, &op.angle) {
             (Some(_), Some(_)) => {
@@ -667,6 +639,26 @@ pub fn to_json(f: &CircuitFile) -> Result<String, JsonError> {
         v.as_object_mut().map(|m| m.remove("observable"));
     }
     Ok(serde_json::to_string(&v).expect("serialisable"))
+}
+
+/// Op `i`'s wires: each below `n` and none twice.
+fn check_wires(i: usize, wires: &[usize], n: usize) -> Result<(), JsonError> {
+    for (j, &w) in wires.iter().enumerate() {
+        if w >= n {
+            return Err(JsonError::WireOutOfRange {
+                field: format!("ops[{i}].wires[{j}]"),
+                wire: w,
+                n_qubits: n,
+            });
+        }
+        if wires[..j].contains(&w) {
+            return Err(JsonError::DuplicateWire {
+                field: format!("ops[{i}].wires"),
+                wire: w,
+            });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
