@@ -15,7 +15,7 @@ PennyLane's gradient on default.mixed is backprop (its only exact method there b
 parameter shift, which costs 2 circuit runs per angle); we time it with jax (jit) and with
 autograd and report both.
 
-Needs: numpy, pennylane, jax (the venv of circuits_tools.py).
+Needs: numpy, pennylane, jax (the venv of circuits_tools.py); qiskit and qiskit-aer for `aer`.
 Run:  cargo build --release --bin qsac
       python3 benches/compare/noise_default_mixed.py --qubits 8 --layers 5 --batch 32
 """
@@ -94,7 +94,7 @@ def bench_pl_jax(n, layers, batch, p, repeats):
     compile_s = time.perf_counter() - t
     f = median_ms(lambda: fwd(th, xs).block_until_ready(), repeats)
     g = median_ms(lambda: jax.block_until_ready(vg(th, xs)), repeats)
-    z = np.asarray(fwd(th, xs))
+    z = np.asarray(fwd(th, xs)).T  # batch x n
     return f, g, {"first_gradient_call_s": round(compile_s, 1)}, z
 
 
@@ -113,6 +113,84 @@ def bench_pl_autograd(n, layers, batch, p, repeats):
     f = median_ms(lambda: qn(th, xs), repeats)
     g = median_ms(lambda: (loss(th, xs), grad(th, xs)), repeats)
     return f, g, {}, None
+
+
+def bench_aer(n, layers, batch, p, repeats):
+    """Qiskit Aer's density-matrix method, one thread. The per-sample inputs are bound as
+    parameter sets of one run (Aer's batching); Aer has no reverse mode through noise, so the
+    gradient is parameter shift: every occurrence of an angle (each input is uploaded in every
+    layer) is its own circuit parameter, shifted by +-pi/2, and all shifted circuits of all
+    samples run as one batch of parameter sets."""
+    from qiskit import QuantumCircuit, transpile
+    from qiskit.circuit import ParameterVector
+    from qiskit.quantum_info import SparsePauliOp
+    from qiskit_aer import AerSimulator
+    from qiskit_aer.noise import depolarizing_error
+
+    # Aer's depolarizing_error(lam) is (1 - lam) rho + lam I/d: lam = 4p/3 (one qubit) and
+    # 16p/15 (two qubits) give X/Y/Z each p/3 and the 15 Paulis each p/15.
+    e1 = depolarizing_error(4 * p / 3, 1).to_instruction()
+    e2 = depolarizing_error(16 * p / 15, 2).to_instruction()
+    n_theta = 3 * n * (layers - 1) + 2 * n
+    th = ParameterVector("t", n_theta)
+    xs = ParameterVector("x", layers * n)  # x[l * n + q]: input q uploaded in layer l
+    qc = QuantumCircuit(n)
+    k = 0
+    for l in range(layers):
+        last = l == layers - 1
+        for q in range(n):
+            qc.rx(xs[l * n + q], q)
+            qc.append(e1, [q])
+        for q in range(n):
+            for g in ((qc.ry, qc.rz) if last else (qc.rx, qc.ry, qc.rz)):
+                g(th[k], q)
+                qc.append(e1, [q])
+                k += 1
+        for a, b in ring(n):
+            qc.cx(a, b)
+            qc.append(e2, [a, b])
+    for q in range(n):
+        qc.save_expectation_value(SparsePauliOp.from_sparse_list([("Z", [q], 1.0)], n), [*range(n)],
+                                  label=f"z{q}")
+    sim = AerSimulator(method="density_matrix", max_parallel_threads=1,
+                       max_parallel_experiments=1, max_parallel_shots=1, fusion_enable=True)
+    tqc = transpile(qc, sim, optimization_level=0)
+    theta0, x0 = data(n, layers, batch)
+    params = list(th) + list(xs)
+
+    def binds(rows):
+        rows = np.asarray(rows)
+        return [{prm: rows[:, j].tolist() for j, prm in enumerate(params)}]
+
+    base = np.array([np.concatenate([theta0, np.tile(x0[b], layers)]) for b in range(batch)])
+
+    def z_of(rows):
+        res = sim.run(tqc, parameter_binds=binds(rows)).result()
+        return np.array([[res.data(i)[f"z{q}"] for q in range(n)] for i in range(len(rows))])
+
+    def forward():
+        return z_of(base)
+
+    n_par = len(params)
+    shifted = []
+    for b in range(batch):
+        for j in range(n_par):
+            for s in (np.pi / 2, -np.pi / 2):
+                r = base[b].copy()
+                r[j] += s
+                shifted.append(r)
+    shifted = np.array(shifted)
+
+    def gradient():
+        z = z_of(shifted).sum(axis=1).reshape(batch, n_par, 2)
+        d = 0.5 * (z[..., 0] - z[..., 1])
+        d_theta = d[:, :n_theta].sum(axis=0)
+        d_x = d[:, n_theta:].reshape(batch, layers, n).sum(axis=1)
+        return forward().sum(), d_theta, d_x
+
+    f = median_ms(forward, repeats)
+    g = median_ms(gradient, max(1, min(repeats, 3)))
+    return f, g, {"gradient": "parameter shift", "circuits_per_gradient": len(shifted) + batch}, forward()
 
 
 def bench_qsac(n, layers, batch, p, repeats, exe):
@@ -134,7 +212,7 @@ def main():
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--p", type=float, default=0.01)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--tools", default="qsac,pl_jax,pl_autograd")
+    ap.add_argument("--tools", default="qsac,pl_jax,pl_autograd,aer")
     ap.add_argument("--qsac", default="target/release/qsac")
     a = ap.parse_args()
     tools = {
@@ -144,11 +222,19 @@ def main():
                    lambda: bench_pl_jax(a.qubits, a.layers, a.batch, a.p, a.repeats)),
         "pl_autograd": ("pennylane default.mixed (autograd backprop)",
                         lambda: bench_pl_autograd(a.qubits, a.layers, a.batch, a.p, a.repeats)),
+        "aer": ("qiskit-aer density_matrix (parameter shift)",
+                lambda: bench_aer(a.qubits, a.layers, a.batch, a.p, a.repeats)),
     }
     rows = []
+    z_ref = None  # the first tool's <Z_q> (batch x n): the others must agree with it
     for name in a.tools.split(","):
         label, run = tools[name]
-        f, g, extra, _ = run()
+        f, g, extra, z = run()
+        if z is not None:
+            if z_ref is None:
+                z_ref = (name, np.asarray(z))
+            else:
+                extra["max_abs_z_diff_vs_" + z_ref[0]] = float(np.max(np.abs(z - z_ref[1])))
         rows.append({"tool": name, "label": label, "forward_ms": round(f, 2),
                      "gradient_ms": round(g, 2), **extra})
         print(json.dumps(rows[-1]), file=sys.stderr)

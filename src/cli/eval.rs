@@ -12,7 +12,8 @@ use crate::plot::{Labels, histogram};
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
-    /// Checkpoint file (runs/NAME/checkpoint.qsac).
+    /// A checkpoint (runs/NAME/checkpoint.qsac) or a campaign cell's policy file
+    /// (results/campaigns/CAMPAIGN/ARM/seedS/policy.qsacp).
     #[arg(long)]
     pub checkpoint: PathBuf,
     #[arg(long, default_value_t = 1000)]

@@ -20,7 +20,8 @@ use crate::rl::env::{ArmEnv, EnvError};
 use crate::rl::eval::evaluate_arm;
 use crate::rl::sac::SquashedGaussian;
 use crate::rl::train::{
-    RunConfig, TrainError, Trainer, log_csv, read_checkpoint_policy, write_atomic,
+    RunConfig, TrainError, Trainer, log_csv, read_checkpoint_policy, read_trained_actor,
+    write_atomic,
 };
 
 /// The arm trainer with the networks the CLI uses.
@@ -290,7 +291,7 @@ pub fn load_policy_with_noise(
     ckpt: &Path,
     noise: Option<&NoiseModel>,
 ) -> Result<(RunConfig, Model<f32>, SquashedGaussian<f32>), RunError> {
-    let (mut config, params, _) = read_checkpoint_policy(ckpt)?;
+    let (mut config, params) = read_trained_actor(ckpt)?;
     if let Some(noise) = noise {
         let mut quantum = 0;
         for layer in &mut config.actor.layers {

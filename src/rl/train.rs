@@ -222,6 +222,8 @@ pub enum TrainError {
     },
     #[error("{path} is not a qsac checkpoint: {reason}")]
     BadCheckpoint { path: PathBuf, reason: String },
+    #[error("{path} is not a qsac policy file: {reason}")]
+    BadPolicy { path: PathBuf, reason: String },
     #[error(transparent)]
     Integrity(#[from] IntegrityError),
 }
@@ -675,6 +677,57 @@ pub fn read_checkpoint_policy(
     })?;
     let (state, _) = parse_checkpoint(path, &bytes)?;
     Ok((state.config, state.actor, state.log))
+}
+
+/// A trained policy on its own, without the rest of a checkpoint (a campaign cell's
+/// `policy.qsacp`): in the [`crate::integrity`] envelope, the JSON of its run config and the
+/// actor's parameters.
+pub const POLICY_FILE: FileKind = FileKind {
+    what: "qsac policy",
+    magic: b"QSACPOLI",
+    version: 1,
+    older: &[],
+};
+
+#[derive(Serialize, Deserialize)]
+struct PolicyPayload {
+    config: RunConfig,
+    actor: ParamStore<f32>,
+}
+
+/// The sealed bytes of a policy file (see [`POLICY_FILE`]).
+pub fn seal_policy(config: RunConfig, actor: ParamStore<f32>) -> Vec<u8> {
+    let payload = serde_json::to_vec(&PolicyPayload { config, actor }).expect("serialisable");
+    POLICY_FILE.seal(&payload)
+}
+
+/// The run config and actor parameters of a policy file.
+pub fn read_policy(path: &Path) -> Result<(RunConfig, ParamStore<f32>), TrainError> {
+    let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let payload = POLICY_FILE.open(path, &bytes)?;
+    let p: PolicyPayload = serde_json::from_slice(payload).map_err(|e| TrainError::BadPolicy {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    Ok((p.config, p.actor))
+}
+
+/// The run config and actor parameters of a checkpoint or of a policy file, told apart by
+/// their magic bytes: what evaluating a trained actor needs.
+pub fn read_trained_actor(path: &Path) -> Result<(RunConfig, ParamStore<f32>), TrainError> {
+    let mut magic = [0u8; 8];
+    let is_policy = std::fs::File::open(path)
+        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
+        .is_ok()
+        && &magic == POLICY_FILE.magic;
+    if is_policy {
+        read_policy(path)
+    } else {
+        read_checkpoint_policy(path).map(|(config, actor, _)| (config, actor))
+    }
 }
 
 /// Writes `bytes` to a temporary file next to `path`, then renames it into place.

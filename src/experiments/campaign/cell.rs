@@ -17,7 +17,6 @@ use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::SystemTime;
 
-use qsac_autodiff::ParamStore;
 use serde::{Deserialize, Serialize};
 
 use crate::experiments::campaign::spec::{Campaign, Cell, EVAL_SEED, Overrides};
@@ -27,8 +26,10 @@ use crate::experiments::run::{
     ArmTrainer, CHECKPOINT, RunError, Trained, evaluate_checkpoint, train_to_dir,
 };
 use crate::experiments::stats::mean_std;
-use crate::integrity::{FileKind, IntegrityError, xxh3_hex};
-use crate::rl::train::{EpisodeLog, RunConfig, read_checkpoint_policy, write_atomic};
+use crate::integrity::{IntegrityError, xxh3_hex};
+use crate::rl::train::{
+    EpisodeLog, POLICY_FILE, RunConfig, read_checkpoint_policy, seal_policy, write_atomic,
+};
 
 pub const SUMMARY: &str = "summary.json";
 pub const EPISODES: &str = "episodes.csv";
@@ -42,14 +43,6 @@ const LOCK: &str = "lock";
 
 /// Format version of a cell directory's `summary.json`.
 pub const CELL_FORMAT: u32 = 1;
-
-/// The sealed final policy of a cell: its config and the actor's parameters.
-pub const POLICY_FILE: FileKind = FileKind {
-    what: "qsac policy",
-    magic: b"QSACPOLI",
-    version: 1,
-    older: &[],
-};
 
 /// Errors of a cell.
 #[derive(Debug, thiserror::Error)]
@@ -237,23 +230,6 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord, CellError> {
         returns,
         eval_returns: eval.returns,
     })
-}
-
-/// The final policy of a cell: its config and actor parameters.
-pub fn read_policy(path: &Path) -> Result<(RunConfig, ParamStore<f32>), CellError> {
-    let bytes = std::fs::read(path).map_err(io(path))?;
-    let payload = POLICY_FILE.open(path, &bytes)?;
-    let p: PolicyPayload = serde_json::from_slice(payload).map_err(|e| CellError::Damaged {
-        path: path.to_path_buf(),
-        reason: e.to_string(),
-    })?;
-    Ok((p.config, p.actor))
-}
-
-#[derive(Serialize, Deserialize)]
-struct PolicyPayload {
-    config: RunConfig,
-    actor: ParamStore<f32>,
 }
 
 /// A running or paused cell's progress (`progress.json` in its work directory).
@@ -550,7 +526,6 @@ pub fn run_cell(
             .duration_since(SystemTime::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs()),
     };
-    let policy = serde_json::to_vec(&PolicyPayload { config, actor }).expect("serialisable");
     let eval_file = EvalReturns {
         config: summary.arm.clone(),
         episodes_per_run: eval_returns.len(),
@@ -563,7 +538,7 @@ pub fn run_cell(
             serde_json::to_vec_pretty(&summary).expect("serialisable"),
         ),
         (EPISODES, episodes_csv(&log).into_bytes()),
-        (POLICY, POLICY_FILE.seal(&policy)),
+        (POLICY, seal_policy(config, actor)),
         (EVAL, serde_json::to_vec(&eval_file).expect("serialisable")),
     ];
     write_cell_dir(&dir, &files)?;
