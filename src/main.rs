@@ -33,6 +33,8 @@ enum Command {
     Train(cli::train::TrainArgs),
     /// Evaluate a checkpoint's deterministic policy (statistics table and histogram).
     Eval(cli::eval::EvalArgs),
+    /// Trained policies' returns under noise of growing strength (CSV and figure).
+    Robustness(cli::robustness::RobustnessArgs),
     /// Independent runs in parallel, learning curve, return distribution and summary.
     Reproduce(cli::reproduce::ReproduceArgs),
     /// Finished reproduce directories on shared figures (learning curves, return distributions).
@@ -68,6 +70,7 @@ fn main() {
         }
         Command::Train(args) => cli::train::run(args),
         Command::Eval(args) => cli::eval::run(args),
+        Command::Robustness(args) => cli::robustness::run(args),
         Command::Reproduce(args) => cli::reproduce::run(args),
         Command::Compare(args) => cli::compare::run(args),
         Command::Models(args) => cli::models::run(args),

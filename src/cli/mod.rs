@@ -11,4 +11,5 @@ pub mod heap;
 pub mod models;
 pub mod plot;
 pub mod reproduce;
+pub mod robustness;
 pub mod train;

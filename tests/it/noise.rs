@@ -268,3 +268,86 @@ fn eval_puts_noise_on_a_trained_quantum_actor() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `qsac robustness` on a committed campaign policy file: one CSV row per strength, the
+/// strength-0 row equal to `qsac eval` of the same file, the figure written; a bad sweep
+/// exits 2 before anything is written.
+#[test]
+fn robustness_sweeps_a_committed_policy_file() {
+    let dir = std::env::temp_dir().join(format!("qsac-robustness-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let policy = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("results/campaigns/paper/qsac_actor/seed0/policy.qsacp");
+    let policy_arg = format!("qa={}", policy.display());
+    let qsac = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_qsac"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let stem = dir.join("sweep");
+    let o = qsac(&[
+        "robustness",
+        "--policy",
+        &policy_arg,
+        "--noise",
+        "depolarizing,depolarizing2",
+        "--strengths",
+        "0,0.3",
+        "--episodes",
+        "2",
+        "--out",
+        stem.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(stem.with_extension("csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{csv}");
+    assert_eq!(
+        (rows[0][0], rows[0][1], rows[0][2]),
+        ("qa", "depolarizing+depolarizing2", "0")
+    );
+    assert_eq!(rows[1][2], "0.3");
+    for ext in ["png", "svg"] {
+        assert!(stem.with_extension(ext).is_file(), "no {ext}");
+    }
+    let hist = dir.join("h.png");
+    let o = qsac(&[
+        "eval",
+        "--json",
+        "--episodes",
+        "2",
+        "--checkpoint",
+        policy.to_str().unwrap(),
+        "--histogram",
+        hist.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let clean: f64 = rows[0][5].parse().unwrap();
+    assert_eq!(clean, v["return"]["mean"].as_f64().unwrap());
+    let noisy: f64 = rows[1][5].parse().unwrap();
+    assert_ne!(clean, noisy, "strong noise left the mean return unchanged");
+
+    let bad = dir.join("bad");
+    let o = qsac(&[
+        "robustness",
+        "--policy",
+        &policy_arg,
+        "--noise",
+        "depolarizing",
+        "--strengths",
+        "0,1.5",
+        "--out",
+        bad.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("1.5"), "{err}");
+    assert!(!bad.with_extension("csv").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,334 @@
+//! A trained policy's returns under noise: the sweep behind `qsac robustness`. Each point
+//! evaluates a policy's deterministic actor on the benchmark's episodes with one noise
+//! strength (every named key of a [`NoiseModel`] set to it) on every quantum layer of the
+//! actor, on the exact density-matrix backend; strength 0 is the noiseless statevector path.
+//! The sweep's results are one CSV row per point and a figure of return against strength,
+//! with the deterministic inverse-kinematics benchmark on the same episodes as reference.
+
+use std::path::{Path, PathBuf};
+
+use qsac_circuits::NoiseModel;
+use qsac_circuits::noise::NoiseError;
+
+use crate::experiments::run::{RunError, evaluate_checkpoint_with_noise, load_policy_with_noise};
+use crate::plot::{Labels, PlotError, Series, line_chart_png_svg};
+use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
+use crate::rl::train::write_atomic;
+
+/// Errors of a sweep, each naming what is wrong before any point is evaluated.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    #[error("--noise {keys:?} at strength {strength}: {source}")]
+    Noise {
+        keys: String,
+        strength: f64,
+        source: NoiseError,
+    },
+    #[error("{what} must not be empty")]
+    Empty { what: &'static str },
+    #[error("--episodes must be at least 1")]
+    NoEpisodes,
+    #[error("--policy {label:?} is given twice")]
+    DuplicateLabel { label: String },
+    #[error("policy {label:?} ({path}): {source}")]
+    Policy {
+        label: String,
+        path: PathBuf,
+        source: Box<RunError>,
+    },
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+/// What a sweep evaluates: every policy at every strength.
+#[derive(Clone, Debug)]
+pub struct SweepSpec {
+    /// `(label, checkpoint or policy file)`.
+    pub policies: Vec<(String, PathBuf)>,
+    /// The [`NoiseModel`] keys (those of `--noise`) that the strength is given to.
+    pub keys: Vec<String>,
+    pub strengths: Vec<f64>,
+    pub episodes: usize,
+    pub seed: u64,
+}
+
+/// One evaluated point of a sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepPoint {
+    pub label: String,
+    pub strength: f64,
+    pub episodes: usize,
+    pub mean_return: f64,
+    pub std_return: f64,
+    pub failed: usize,
+    pub mean_steps: f64,
+}
+
+impl SweepPoint {
+    /// Standard error of the mean return.
+    pub fn sem_return(&self) -> f64 {
+        self.std_return / (self.episodes as f64).sqrt()
+    }
+}
+
+impl SweepSpec {
+    /// The noise model at `strength` (`None` at 0: the noiseless path).
+    pub fn noise_at(&self, strength: f64) -> Result<Option<NoiseModel>, SweepError> {
+        let text: Vec<String> = self
+            .keys
+            .iter()
+            .map(|k| format!("{k}={strength}"))
+            .collect();
+        let model: NoiseModel = text.join(",").parse().map_err(|source| SweepError::Noise {
+            keys: self.keys.join(","),
+            strength,
+            source,
+        })?;
+        Ok((strength != 0.0).then_some(model))
+    }
+
+    /// Everything that can be wrong, checked before the first evaluation: empty lists,
+    /// unknown keys, strengths outside [0, 1], unreadable policies, an actor without a
+    /// quantum layer.
+    pub fn validate(&self) -> Result<(), SweepError> {
+        if self.policies.is_empty() {
+            return Err(SweepError::Empty { what: "--policy" });
+        }
+        if self.keys.is_empty() {
+            return Err(SweepError::Empty { what: "--noise" });
+        }
+        if self.strengths.is_empty() {
+            return Err(SweepError::Empty {
+                what: "--strengths",
+            });
+        }
+        if self.episodes == 0 {
+            return Err(SweepError::NoEpisodes);
+        }
+        let mut models = Vec::new();
+        for &s in &self.strengths {
+            models.push(self.noise_at(s)?);
+        }
+        // Any strength's model checks that the actor has a quantum layer.
+        let probe = models.iter().flatten().next().copied();
+        for (i, (label, path)) in self.policies.iter().enumerate() {
+            if self.policies[..i].iter().any(|(l, _)| l == label) {
+                return Err(SweepError::DuplicateLabel {
+                    label: label.clone(),
+                });
+            }
+            load_policy_with_noise(path, probe.as_ref()).map_err(|e| SweepError::Policy {
+                label: label.clone(),
+                path: path.clone(),
+                source: Box::new(e),
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// Evaluates every point of `spec` (validated first), calling `progress` after each.
+pub fn run_sweep(
+    spec: &SweepSpec,
+    progress: &mut dyn FnMut(&SweepPoint),
+) -> Result<Vec<SweepPoint>, SweepError> {
+    spec.validate()?;
+    let mut points = Vec::new();
+    for (label, path) in &spec.policies {
+        for &strength in &spec.strengths {
+            let noise = spec.noise_at(strength)?;
+            let r = evaluate_checkpoint_with_noise(path, spec.episodes, spec.seed, noise.as_ref())?;
+            let point = SweepPoint {
+                label: label.clone(),
+                strength,
+                episodes: spec.episodes,
+                mean_return: r.ret.mean,
+                std_return: r.ret.std,
+                failed: r.failed,
+                mean_steps: r.steps.mean,
+            };
+            progress(&point);
+            points.push(point);
+        }
+    }
+    Ok(points)
+}
+
+/// The deterministic inverse-kinematics benchmark's mean return on the sweep's episodes
+/// (the environment of the first policy).
+pub fn benchmark_mean(spec: &SweepSpec) -> Result<f64, SweepError> {
+    let (label, path) = spec
+        .policies
+        .first()
+        .ok_or(SweepError::Empty { what: "--policy" })?;
+    let (config, _, _) = load_policy_with_noise(path, None).map_err(|e| SweepError::Policy {
+        label: label.clone(),
+        path: path.clone(),
+        source: Box::new(e),
+    })?;
+    let ik = IkPolicy::new(&config.env, DEFAULT_C1, DEFAULT_C2).map_err(RunError::from)?;
+    let report = run_benchmark(&config.env, &ik, spec.episodes, spec.seed, &|_| {})
+        .map_err(RunError::from)?;
+    Ok(report.ret.mean)
+}
+
+/// One row per point.
+pub fn sweep_csv(spec: &SweepSpec, points: &[SweepPoint]) -> String {
+    let mut s = String::from(
+        "policy,noise,strength,episodes,seed,mean_return,std_return,sem_return,failed,mean_steps\n",
+    );
+    for p in points {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{}\n",
+            p.label,
+            spec.keys.join("+"),
+            p.strength,
+            p.episodes,
+            spec.seed,
+            p.mean_return,
+            p.std_return,
+            p.sem_return(),
+            p.failed,
+            p.mean_steps
+        ));
+    }
+    s
+}
+
+/// Writes `<stem>.csv` and the figure `<stem>.png` / `.svg`: mean return (band: +- one
+/// standard error) against log10 of the strength, one line per policy, and the benchmark.
+/// Strength 0 has no place on a log axis: its values are in the CSV.
+pub fn write_sweep(
+    stem: &Path,
+    spec: &SweepSpec,
+    points: &[SweepPoint],
+    benchmark: f64,
+) -> Result<(), SweepError> {
+    let csv = stem.with_extension("csv");
+    write_atomic(&csv, sweep_csv(spec, points).as_bytes()).map_err(RunError::from)?;
+    let positive: Vec<f64> = spec
+        .strengths
+        .iter()
+        .copied()
+        .filter(|&s| s > 0.0)
+        .collect();
+    if positive.is_empty() {
+        return Ok(());
+    }
+    struct Line {
+        label: String,
+        x: Vec<f64>,
+        y: Vec<f64>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+    }
+    let mut lines: Vec<Line> = Vec::new();
+    for (label, _) in &spec.policies {
+        let mut line = Line {
+            label: label.clone(),
+            x: vec![],
+            y: vec![],
+            lo: vec![],
+            hi: vec![],
+        };
+        for p in points
+            .iter()
+            .filter(|p| &p.label == label && p.strength > 0.0)
+        {
+            line.x.push(p.strength.log10());
+            line.y.push(p.mean_return);
+            line.lo.push(p.mean_return - p.sem_return());
+            line.hi.push(p.mean_return + p.sem_return());
+        }
+        lines.push(line);
+    }
+    let lo_x = positive
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+        .log10();
+    let hi_x = positive
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+        .log10();
+    let bench_x = [lo_x, hi_x];
+    let bench_y = [benchmark, benchmark];
+    let mut series: Vec<Series> = lines
+        .iter()
+        .map(|l| Series {
+            label: &l.label,
+            x: &l.x,
+            y: &l.y,
+            band: Some((&l.lo, &l.hi)),
+        })
+        .collect();
+    series.push(Series {
+        label: "IK benchmark",
+        x: &bench_x,
+        y: &bench_y,
+        band: None,
+    });
+    let x_label = format!("log10 {} strength", spec.keys.join(" = "));
+    let title = format!(
+        "Deterministic policy under noise ({} episodes, mean +- s.e.)",
+        spec.episodes
+    );
+    line_chart_png_svg(
+        stem,
+        &Labels {
+            title: &title,
+            x: &x_label,
+            y: "mean return",
+        },
+        &series,
+    )?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(keys: &[&str]) -> SweepSpec {
+        SweepSpec {
+            policies: vec![("a".into(), PathBuf::from("/nonexistent/policy.qsacp"))],
+            keys: keys.iter().map(|k| k.to_string()).collect(),
+            strengths: vec![0.0, 0.01],
+            episodes: 3,
+            seed: 0,
+        }
+    }
+
+    #[test]
+    fn every_key_gets_the_strength_and_zero_is_the_noiseless_path() {
+        let s = spec(&["depolarizing", "readout"]);
+        assert_eq!(s.noise_at(0.0).unwrap(), None);
+        let m = s.noise_at(0.02).unwrap().unwrap();
+        assert_eq!(m.depolarizing, 0.02);
+        assert_eq!((m.readout_p01, m.readout_p10), (0.02, 0.02));
+        assert_eq!(m.depolarizing2, 0.0);
+    }
+
+    #[test]
+    fn bad_sweeps_are_refused_before_any_evaluation() {
+        let err = spec(&["depolarising"]).validate().unwrap_err().to_string();
+        assert!(err.contains("depolarising"), "{err}");
+        let mut s = spec(&["depolarizing"]);
+        s.strengths.push(1.5);
+        let err = s.validate().unwrap_err().to_string();
+        assert!(err.contains("1.5"), "{err}");
+        let err = spec(&["depolarizing"]).validate().unwrap_err().to_string();
+        assert!(err.contains("/nonexistent/policy.qsacp"), "{err}");
+        let mut s = spec(&["depolarizing"]);
+        s.episodes = 0;
+        assert!(matches!(s.validate(), Err(SweepError::NoEpisodes)));
+    }
+}
