@@ -91,23 +91,79 @@ impl<T: Scalar> DensityBatch<T> {
 
     /// `ρ -> U ρ U†` for gate op `op` with resolved angles.
     pub fn apply_gate(&mut self, op: &Op, angles: &GateAngles, par: Parallelism) {
-        let batch = self.batch();
-        PreparedGate::new(op.gate, angles, batch).apply(&mut self.vec, &op.wires, par);
-        self.apply_gate_column_side(op, angles, par);
+        let (folds, angles) = self.fold_plan(angles);
+        let m = self.fold_bits(folds, &op.wires);
+        let prepared = PreparedGate::new(op.gate, &angles, self.batch() << m);
+        self.folded(m, |v| prepared.apply(v, &op.wires, par));
+        self.column_side(op, &angles, folds, par);
     }
 
     /// `ρ -> ρ U†` (the column half of [`Self::apply_gate`]).
     pub fn apply_gate_column_side(&mut self, op: &Op, angles: &GateAngles, par: Parallelism) {
+        let (folds, angles) = self.fold_plan(angles);
+        self.column_side(op, &angles, folds, par);
+    }
+
+    fn column_side(&mut self, op: &Op, angles: &GateAngles, folds: bool, par: Parallelism) {
         let cols = self.column_wires(&op.wires);
-        PreparedGate::conjugate(op.gate, angles, self.batch()).apply(&mut self.vec, &cols, par);
+        let m = self.fold_bits(folds, &cols);
+        let prepared = PreparedGate::conjugate(op.gate, angles, self.batch() << m);
+        self.folded(m, |v| prepared.apply(v, &cols, par));
     }
 
     /// `ρ -> U† ρ U` (uncompute a gate, or pull a cotangent back through it).
     pub fn apply_gate_inverse(&mut self, op: &Op, angles: &GateAngles, par: Parallelism) {
-        let batch = self.batch();
+        let (folds, angles) = self.fold_plan(angles);
         let cols = self.column_wires(&op.wires);
-        PreparedGate::inverse(op.gate, angles, batch).apply(&mut self.vec, &op.wires, par);
-        PreparedGate::conjugate_inverse(op.gate, angles, batch).apply(&mut self.vec, &cols, par);
+        let m = self.fold_bits(folds, &op.wires);
+        let prepared = PreparedGate::inverse(op.gate, &angles, self.batch() << m);
+        self.folded(m, |v| prepared.apply(v, &op.wires, par));
+        let m = self.fold_bits(folds, &cols);
+        let prepared = PreparedGate::conjugate_inverse(op.gate, &angles, self.batch() << m);
+        self.folded(m, |v| prepared.apply(v, &cols, par));
+    }
+
+    /// Whether a gate pass may run on the folded view ([`Self::folded`]), and its angles
+    /// there. Folding puts amplitudes of one sample into the batch dimension, so the matrix
+    /// must be the same for all of them: shared angles, or a single sample (whose per-sample
+    /// angles are then shared). Only small batches fold: from 16 samples on the batch already
+    /// fills the SIMD lanes.
+    fn fold_plan(&self, angles: &GateAngles) -> (bool, GateAngles) {
+        if self.batch() >= FOLD_BELOW_BATCH {
+            return (false, angles.clone());
+        }
+        match angles {
+            GateAngles::Shared(_) => (true, angles.clone()),
+            GateAngles::PerSample(v) if self.batch() == 1 => (true, GateAngles::Shared(v.clone())),
+            GateAngles::PerSample(_) => (false, angles.clone()),
+        }
+    }
+
+    /// How many low bits of the `2n`-bit index a pass on `wires` (in `2n`-qubit numbering,
+    /// 0 the most significant) leaves untouched: the bits it folds into the batch (0 when
+    /// it may not fold).
+    fn fold_bits(&self, folds: bool, wires: &[usize]) -> usize {
+        match wires.iter().max() {
+            Some(&w) if folds => 2 * self.n_qubits - 1 - w,
+            _ => 0,
+        }
+    }
+
+    /// Runs `f` on the vector viewed as `2^m · batch` samples of `2n - m` qubits. Zero copy:
+    /// index `(k_hi · 2^m + k_lo) · B + b` is `k_hi · (2^m B) + (k_lo B + b)`, so the `m`
+    /// lowest bits of the amplitude index join the batch, innermost-but-one. Valid for every
+    /// op that touches none of those bits (wires keep their numbers, counted from the most
+    /// significant bit). Each output entry is computed from the same inputs as unfolded; at
+    /// batch 1 it turns scalar loops into SIMD ones.
+    fn folded<R>(&mut self, m: usize, f: impl FnOnce(&mut StateBatch<T>) -> R) -> R {
+        let v = &mut self.vec;
+        let (q, b) = (v.n_qubits, v.batch);
+        v.n_qubits = q - m;
+        v.batch = b << m;
+        let r = f(v);
+        v.n_qubits = q;
+        v.batch = b;
+        r
     }
 
     /// `ρ -> Σ_j K_j ρ K_j†`.
@@ -124,65 +180,15 @@ impl<T: Scalar> DensityBatch<T> {
     /// channel on `k` wires. Channel superoperators are sparse (a Pauli channel's has about
     /// `4^k` non-zeros of `16^k`), so each output row sums only its non-zero entries.
     fn apply_superoperator(&mut self, wires: &[usize], s: &[C64]) {
-        let n2 = 2 * self.n_qubits;
+        let n = self.n_qubits;
         let local: Vec<usize> = wires
             .iter()
             .copied()
-            .chain(wires.iter().map(|w| w + self.n_qubits))
+            .chain(wires.iter().map(|w| w + n))
             .collect();
-        let d = 1usize << local.len();
-        assert_eq!(s.len(), d * d);
-        // Offset of local basis state l (local bit 0 = most significant = local[0]).
-        let offsets: Vec<usize> = (0..d)
-            .map(|l| {
-                (0..local.len())
-                    .filter(|j| l >> (local.len() - 1 - j) & 1 == 1)
-                    .map(|j| 1usize << (n2 - 1 - local[j]))
-                    .sum()
-            })
-            .collect();
-        let rows: Vec<Vec<(usize, T, T)>> = (0..d)
-            .map(|r| {
-                (0..d)
-                    .filter(|&c| s[r * d + c].norm() != 0.0)
-                    .map(|c| {
-                        let v = s[r * d + c];
-                        (c, T::from_f64(v.re), T::from_f64(v.im))
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut positions: Vec<usize> = local.iter().map(|&w| n2 - 1 - w).collect();
-        positions.sort_unstable();
-        let batch = self.batch();
-        let (mut in_re, mut in_im) = (vec![T::zero(); d * batch], vec![T::zero(); d * batch]);
-        let v = &mut self.vec;
-        for g in 0..(v.dim() >> local.len()) {
-            let base = positions
-                .iter()
-                .fold(g, |k, &p| crate::kernels::drivers::insert_zero_bit(k, p));
-            for (l, &off) in offsets.iter().enumerate() {
-                let i = (base + off) * batch;
-                in_re[l * batch..(l + 1) * batch].copy_from_slice(&v.re[i..i + batch]);
-                in_im[l * batch..(l + 1) * batch].copy_from_slice(&v.im[i..i + batch]);
-            }
-            for (r, row) in rows.iter().enumerate() {
-                let o = (base + offsets[r]) * batch;
-                let (out_re, out_im) = (&mut v.re[o..o + batch], &mut v.im[o..o + batch]);
-                out_re.fill(T::zero());
-                out_im.fill(T::zero());
-                for &(c, sr, si) in row {
-                    let (xr, xi) = (
-                        &in_re[c * batch..(c + 1) * batch],
-                        &in_im[c * batch..(c + 1) * batch],
-                    );
-                    for b in 0..batch {
-                        out_re[b] += sr * xr[b] - si * xi[b];
-                        out_im[b] += sr * xi[b] + si * xr[b];
-                    }
-                }
-            }
-        }
+        // One superoperator for every sample, so every small batch folds (see `folded`).
+        let m = self.fold_bits(self.batch() < FOLD_BELOW_BATCH, &local);
+        self.folded(m, |v| superoperator_on(v, &local, s));
     }
 
     /// `Tr(O ρ_b)` for every sample.
@@ -295,5 +301,68 @@ impl<T: Scalar> DensityBatch<T> {
             }
         }
         sigma
+    }
+}
+
+/// Below this batch size the gate and channel passes run on the folded view
+/// ([`DensityBatch::folded`]).
+const FOLD_BELOW_BATCH: usize = 16;
+
+/// Apply a `4^k` square superoperator `s` on the `2k` wires `local` of `v` (rows first).
+/// Channel superoperators are sparse (a Pauli channel's has about `4^k` non-zeros of
+/// `16^k`), so each output row sums only its non-zero entries.
+fn superoperator_on<T: Scalar>(v: &mut StateBatch<T>, local: &[usize], s: &[C64]) {
+    let n2 = v.n_qubits;
+    let d = 1usize << local.len();
+    assert_eq!(s.len(), d * d);
+    // Offset of local basis state l (local bit 0 = most significant = local[0]).
+    let offsets: Vec<usize> = (0..d)
+        .map(|l| {
+            (0..local.len())
+                .filter(|j| l >> (local.len() - 1 - j) & 1 == 1)
+                .map(|j| 1usize << (n2 - 1 - local[j]))
+                .sum()
+        })
+        .collect();
+    let rows: Vec<Vec<(usize, T, T)>> = (0..d)
+        .map(|r| {
+            (0..d)
+                .filter(|&c| s[r * d + c].norm() != 0.0)
+                .map(|c| {
+                    let v = s[r * d + c];
+                    (c, T::from_f64(v.re), T::from_f64(v.im))
+                })
+                .collect()
+        })
+        .collect();
+    let mut positions: Vec<usize> = local.iter().map(|&w| n2 - 1 - w).collect();
+    positions.sort_unstable();
+    let batch = v.batch;
+    let (mut in_re, mut in_im) = (vec![T::zero(); d * batch], vec![T::zero(); d * batch]);
+    for g in 0..(v.dim() >> local.len()) {
+        let base = positions
+            .iter()
+            .fold(g, |k, &p| crate::kernels::drivers::insert_zero_bit(k, p));
+        for (l, &off) in offsets.iter().enumerate() {
+            let i = (base + off) * batch;
+            in_re[l * batch..(l + 1) * batch].copy_from_slice(&v.re[i..i + batch]);
+            in_im[l * batch..(l + 1) * batch].copy_from_slice(&v.im[i..i + batch]);
+        }
+        for (r, row) in rows.iter().enumerate() {
+            let o = (base + offsets[r]) * batch;
+            let (out_re, out_im) = (&mut v.re[o..o + batch], &mut v.im[o..o + batch]);
+            out_re.fill(T::zero());
+            out_im.fill(T::zero());
+            for &(c, sr, si) in row {
+                let (xr, xi) = (
+                    &in_re[c * batch..(c + 1) * batch],
+                    &in_im[c * batch..(c + 1) * batch],
+                );
+                for b in 0..batch {
+                    out_re[b] += sr * xr[b] - si * xi[b];
+                    out_im[b] += sr * xi[b] + si * xr[b];
+                }
+            }
+        }
     }
 }

@@ -323,3 +323,30 @@ fn pennylane_default_mixed_vectors_match_within_1e_10() {
         "every channel appears in the vectors"
     );
 }
+
+/// Small batches run their gate and channel passes on the folded view (amplitudes joined to
+/// the batch); from 16 samples on they do not. Each sample of a batch of 16 (unfolded) must
+/// equal the same sample run alone (batch 1, folded) and in a batch of 3 (folded, shared
+/// angles only), values and gradients, on random circuits with every gate and channel.
+#[test]
+fn folded_small_batches_equal_the_unfolded_pass() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for n in [1, 2, 4] {
+        let circ = random_circuit(&mut rng, n, 30, 3, 2);
+        let noisy = with_random_channels(&circ, &mut rng);
+        let obs = random_observable(n, &mut rng);
+        let params = vals(&mut rng, noisy.n_params());
+        let ni = noisy.n_inputs();
+        let inputs = vals(&mut rng, 16 * ni);
+        let wide = adjoint_gradient(&noisy, &obs, &params, &inputs, 16, PAR).unwrap();
+        for b in [0, 7, 15] {
+            let one = &inputs[b * ni..(b + 1) * ni];
+            let alone = adjoint_gradient(&noisy, &obs, &params, one, 1, PAR).unwrap();
+            assert!((alone.values[0] - wide.values[b]).abs() < 1e-12, "n {n} b {b}");
+            assert!(max_diff(&alone.d_inputs, &wide.d_inputs[b * ni..(b + 1) * ni]) < 1e-12);
+        }
+        let three = adjoint_gradient(&noisy, &obs, &params, &inputs[..3 * ni], 3, PAR).unwrap();
+        assert!(max_diff(&three.values, &wide.values[..3]) < 1e-12, "n {n}");
+        assert!(max_diff(&three.d_inputs, &wide.d_inputs[..3 * ni]) < 1e-12, "n {n}");
+    }
+}
