@@ -86,4 +86,14 @@ pub enum CircuitError {
     },
     #[error("{n_qubits} qubits is too many for the density-matrix backend (at most {max})")]
     DensityTooManyQubits { n_qubits: usize, max: usize },
+    #[error(
+        "amplitude encoding: {width} features do not fit {n_qubits} qubits (at most 2^{n_qubits})"
+    )]
+    AmplitudeWidth { width: usize, n_qubits: usize },
+    #[error("amplitude encoding: sample {sample}, feature {feature} is not finite ({value})")]
+    NonFiniteFeature {
+        sample: usize,
+        feature: usize,
+        value: f64,
+    },
 }

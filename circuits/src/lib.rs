@@ -20,6 +20,7 @@
 //!   one batch on the compiled engine;
 //! - [`evaluate`]: the front door, one-shot calls that pick the engine;
 //! - [`tape_ops`] (circuits on the autodiff tape), [`tape_noise`] (a noisy circuit as one
+//!   tape node), [`amplitude`] (amplitude encoding: its rotation tree and its angles as a
 //!   tape node), [`templates`], [`qasm`], [`json`],
 //!   [`sampling`].
 //!
@@ -39,6 +40,7 @@
 // and easy to vectorise); iterator zips of six arrays would read worse.
 #![allow(clippy::needless_range_loop)]
 
+pub mod amplitude;
 pub mod channel;
 pub mod circuit;
 pub mod density;

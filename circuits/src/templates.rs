@@ -1,5 +1,6 @@
-//! Circuit templates: angle embedding, the paper's data re-uploading ansatz, PennyLane's
-//! strongly entangling layers, and linear / ring / all-to-all entanglers.
+//! Circuit templates: angle embedding, amplitude encoding (the gates of
+//! [`crate::amplitude`]), the paper's data re-uploading ansatz, PennyLane's strongly
+//! entangling layers, and linear / ring / all-to-all entanglers.
 //!
 //! Parameter layouts are documented per template; parameters are allocated in the order the
 //! gates are appended, so `params[k]` is the k-th trainable angle of the circuit.
@@ -63,6 +64,14 @@ pub fn angle_embedding(c: &mut Circuit, rotation: Gate, first_input: usize) {
     for q in 0..c.n_qubits() {
         push(c, rotation, &[q], &[Angle::Input(first_input + q)]);
     }
+}
+
+/// Amplitude encoding on `n_qubits` wires: the RY-and-CNOT rotation tree of
+/// [`crate::amplitude::circuit`] (`2^n - 1` RY reading `Input(0..2^n - 1)`, `2^n - 2` CNOTs).
+/// Its inputs are tree angles, not features: compute them with
+/// [`crate::amplitude::angles`] or, on the tape, [`crate::amplitude::tape_angles`].
+pub fn amplitude_encoding(n_qubits: usize) -> Circuit {
+    crate::amplitude::circuit(n_qubits).expect("1..=30 qubits")
 }
 
 /// The paper's data re-uploading ansatz on `n_qubits` wires with `n_layers` layers, reading
