@@ -87,9 +87,10 @@ pub fn load_config(path: &Path) -> Result<RunConfig, ConfigError> {
 mod tests {
     use super::*;
 
-    const CONFIGS: [&str; 8] = [
+    const CONFIGS: [&str; 9] = [
         "sac",
         "qsac_actor",
+        "qsac_actor_amplitude",
         "qsac_actor_small_critic",
         "qsac_critic",
         "sac_3k",

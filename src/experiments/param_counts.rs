@@ -1,6 +1,8 @@
 //! The paper's two configuration tables (`table:configurations1`, `table:configurations2`) as
 //! parameter counts: ours, from building each shipped config's networks, next to the paper's.
 //!
+//! [`count_config`] counts any other config file the same way (`qsac models --config`).
+//!
 //! Totals count the actor, both critics and both target critics, as the paper does:
 //! `total = actor + 4 * critic`. Our counts are exact (every weight, bias, rotation angle and
 //! input-scaling weight). The paper's critic counts evidently omit biases and, for the
@@ -137,6 +139,54 @@ pub enum CountError {
         net: &'static str,
         source: ModelError,
     },
+    #[error("config {}, {net}: {source}", path.display())]
+    FileModel {
+        path: std::path::PathBuf,
+        net: &'static str,
+        source: ModelError,
+    },
+}
+
+/// Our counts for a config file given by path, with the Keras-like summary of each network.
+#[derive(Clone, Debug, Serialize)]
+pub struct ConfigCount {
+    pub path: String,
+    pub name: String,
+    pub actor: usize,
+    pub critic: usize,
+    /// `actor + 4 * critic`, the paper's rule.
+    pub total: usize,
+    pub actor_summary: String,
+    pub critic_summary: String,
+}
+
+/// Reads, checks and builds (f32, seed 0) the actor and critic of the config at `path`.
+pub fn count_config(path: &std::path::Path) -> Result<ConfigCount, CountError> {
+    let config = crate::experiments::config::load_config(path)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut build = |net, spec: &crate::models::ModelSpec| {
+        spec.build::<f32>(&mut rng)
+            .map_err(|source| CountError::FileModel {
+                path: path.to_path_buf(),
+                net,
+                source,
+            })
+    };
+    let actor = build("actor", &config.actor)?;
+    let critic = build("critic", &config.critic)?;
+    let (a, c) = (
+        qsac_autodiff::nn::Module::num_params(&actor),
+        qsac_autodiff::nn::Module::num_params(&critic),
+    );
+    Ok(ConfigCount {
+        path: path.display().to_string(),
+        name: config.name,
+        actor: a,
+        critic: c,
+        total: a + 4 * c,
+        actor_summary: actor.summary(),
+        critic_summary: critic.summary(),
+    })
 }
 
 /// Builds the column's actor and critic (f32) and counts their parameters.

@@ -62,6 +62,19 @@ pub enum ModelError {
     CustomNoInputs { layer: usize },
     #[error("layer {layer} (vqc): linear encoding needs finite lo < hi, got [{lo}, {hi}]")]
     BadEncoding { layer: usize, lo: f64, hi: f64 },
+    #[error(
+        "layer {layer} (vqc): amplitude encoding of {width} features needs at least {needed} qubits (2^qubits >= features), the layer has {qubits}"
+    )]
+    AmplitudeWidth {
+        layer: usize,
+        width: usize,
+        qubits: usize,
+        needed: usize,
+    },
+    #[error(
+        "layer {layer} (vqc): with amplitude encoding a custom circuit is the trainable part after the encoding and must read no input features; it reads {n_inputs}"
+    )]
+    AmplitudeCustomInputs { layer: usize, n_inputs: usize },
     #[error("model input has {got} columns, the model expects {expected}")]
     InputWidth { expected: usize, got: usize },
     #[error("model input is a state; a model reads a batch x features tensor")]

@@ -30,8 +30,8 @@ use qsac_circuits::circuit::{Angle, Circuit};
 use qsac_circuits::density;
 use qsac_circuits::fused::FusedCircuit;
 use qsac_circuits::noise::NoisyCircuit;
-use qsac_circuits::tape_ops::{self, TapeAngle};
-use qsac_circuits::{CircuitError, Gate, Parallelism, tape_noise, templates};
+use qsac_circuits::tape_ops::{self, TapeAngle, TapeOpError};
+use qsac_circuits::{CircuitError, Gate, Parallelism, amplitude, tape_noise, templates};
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -102,6 +102,16 @@ fn template_name(t: VqcTemplate) -> &'static str {
         VqcTemplate::StronglyEntangling => "strongly_entangling",
         VqcTemplate::Custom => "custom",
     }
+}
+
+/// The circuit without its input-reading (encoding) gates; parameter indices unchanged.
+fn without_inputs(c: &Circuit) -> Result<Circuit, qsac_circuits::CircuitError> {
+    let mut out = Circuit::new(c.n_qubits())?;
+    out.reserve_params(c.n_params());
+    for op in c.ops().iter().filter(|op| !op.is_per_sample()) {
+        out.push(op.gate, &op.wires, &op.angles)?;
+    }
+    Ok(out)
 }
 
 /// Give the `r`-th use of feature `i` its own input column `r * m + i`; returns the rounds.
@@ -228,6 +238,7 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
             template: template_name(v.template),
         });
     }
+    let amplitude = v.encoding == Encoding::Amplitude;
     let circuit = match v.template {
         VqcTemplate::Custom => {
             let c = v
@@ -248,15 +259,25 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
                     max: MAX_VQC_QUBITS,
                 });
             }
-            if c.n_inputs() == 0 {
-                return Err(ModelError::CustomNoInputs { layer });
-            }
-            if c.n_inputs() != width {
-                return Err(ModelError::CustomWidth {
-                    layer,
-                    n_inputs: c.n_inputs(),
-                    width,
-                });
+            if amplitude {
+                // The trainable part after the encoding prefix (added below).
+                if c.n_inputs() != 0 {
+                    return Err(ModelError::AmplitudeCustomInputs {
+                        layer,
+                        n_inputs: c.n_inputs(),
+                    });
+                }
+            } else {
+                if c.n_inputs() == 0 {
+                    return Err(ModelError::CustomNoInputs { layer });
+                }
+                if c.n_inputs() != width {
+                    return Err(ModelError::CustomWidth {
+                        layer,
+                        n_inputs: c.n_inputs(),
+                        width,
+                    });
+                }
             }
             c
         }
@@ -274,26 +295,52 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
             if v.layers == 0 {
                 return Err(ModelError::ZeroLayers { layer });
             }
-            if width != v.qubits {
-                return Err(ModelError::VqcWidth {
-                    layer,
-                    qubits: v.qubits,
-                    width,
-                });
-            }
-            if template == VqcTemplate::Reuploading {
-                templates::reuploading_with(v.qubits, v.layers, v.entangler, true)
+            if amplitude {
+                // The trainable part after the encoding prefix (added below): the template
+                // without its encoding gates.
+                if template == VqcTemplate::Reuploading {
+                    let full = templates::reuploading_with(v.qubits, v.layers, v.entangler, true);
+                    without_inputs(&full).map_err(circ_err)?
+                } else {
+                    templates::strongly_entangling_layers(v.qubits, v.layers)
+                }
             } else {
-                let mut c = Circuit::new(v.qubits).map_err(circ_err)?;
-                templates::angle_embedding(&mut c, Gate::Rx, 0);
-                c.extend(&templates::strongly_entangling_layers(v.qubits, v.layers))
-                    .map_err(circ_err)?;
-                c
+                if width != v.qubits {
+                    return Err(ModelError::VqcWidth {
+                        layer,
+                        qubits: v.qubits,
+                        width,
+                    });
+                }
+                if template == VqcTemplate::Reuploading {
+                    templates::reuploading_with(v.qubits, v.layers, v.entangler, true)
+                } else {
+                    let mut c = Circuit::new(v.qubits).map_err(circ_err)?;
+                    templates::angle_embedding(&mut c, Gate::Rx, 0);
+                    c.extend(&templates::strongly_entangling_layers(v.qubits, v.layers))
+                        .map_err(circ_err)?;
+                    c
+                }
             }
         }
     };
     let m = width;
-    let (circuit, rounds) = if v.input_scaling {
+    let (circuit, rounds) = if amplitude {
+        // The encoding once, then the trainable part; its inputs are the tree's angles, one
+        // round (input scaling, if on, weighs the m features before the angles are taken).
+        let needed = amplitude::min_qubits(width);
+        if needed > v.qubits {
+            return Err(ModelError::AmplitudeWidth {
+                layer,
+                width,
+                qubits: v.qubits,
+                needed,
+            });
+        }
+        let mut c = amplitude::circuit(v.qubits).map_err(circ_err)?;
+        c.extend(&circuit).map_err(circ_err)?;
+        (c, 1)
+    } else if v.input_scaling {
         split_rounds(&circuit, m).map_err(circ_err)?
     } else {
         (circuit, 1)
@@ -346,10 +393,12 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
 }
 
 impl Encoding {
-    /// Record the encoding map on `x` (identity records nothing).
+    /// Record the encoding map on `x` (identity records nothing). Amplitude encoding is not
+    /// elementwise: it returns `x`, and the layer takes the tree angles of `x` (scaled) with
+    /// [`amplitude::tape_angles`].
     pub fn apply<T: Scalar>(self, tape: &mut Tape<T>, x: Var) -> Var {
         match self {
-            Encoding::Identity => x,
+            Encoding::Identity | Encoding::Amplitude => x,
             // d atan(x)/dx = 1 / (1 + x^2).
             Encoding::Atan => tape.unary(x, "atan", T::atan, |x, _| (T::one() + x * x).recip()),
             Encoding::Linear { lo, hi } => {
@@ -381,6 +430,8 @@ impl VqcLayer {
         let n_inputs = self.circuit.n_inputs();
         let inputs = if n_inputs == 0 {
             None
+        } else if self.encoding == Encoding::Amplitude {
+            Some(self.amplitude_angles(tape, store, x).map_err(op_err)?)
         } else {
             let e = self.encoding.apply(tape, x);
             Some(match self.scaling {
@@ -404,6 +455,24 @@ impl VqcLayer {
         .map_err(op_err)
     }
 
+    /// Amplitude encoding's circuit inputs: the tree angles of `x` (times the per-feature
+    /// scaling, if any), `batch x (2^qubits - 1)`.
+    fn amplitude_angles<T: Scalar>(
+        &self,
+        tape: &mut Tape<T>,
+        store: &ParamStore<T>,
+        x: Var,
+    ) -> Result<Var, TapeOpError> {
+        let v = match self.scaling {
+            Some(id) => {
+                let w = tape.param(store, id);
+                tape.mul(x, w)
+            }
+            None => x,
+        };
+        amplitude::tape_angles(tape, v, self.circuit.n_qubits())
+    }
+
     fn forward<T: Scalar>(
         &self,
         tape: &mut Tape<T>,
@@ -414,6 +483,10 @@ impl VqcLayer {
     ) -> Result<Var, ModelError> {
         let op_err = |source| ModelError::TapeOp { layer, source };
         let batch = tape.shape(x).0;
+        let amplitude = match self.encoding {
+            Encoding::Amplitude => Some(self.amplitude_angles(tape, store, x).map_err(op_err)?),
+            _ => None,
+        };
         let e = self.encoding.apply(tape, x);
         let m = self.m;
         let w = self.scaling.map(|id| tape.param(store, id));
@@ -429,6 +502,10 @@ impl VqcLayer {
             index: k,
         };
         let input = |tape: &mut Tape<T>, i: usize| {
+            if let Some(var) = amplitude {
+                // Column i of the tree angles (the circuit's Input(i)).
+                return TapeAngle::PerSample { var, col: i };
+            }
             let r = i / m;
             let var = match (rounds[r], w) {
                 (Some(v), _) => v,
@@ -455,6 +532,7 @@ impl VqcLayer {
             Encoding::Identity => String::new(),
             Encoding::Atan => ", atan".into(),
             Encoding::Linear { lo, hi } => format!(", linear [{lo}, {hi}]"),
+            Encoding::Amplitude => ", amplitude".into(),
         };
         let scale = if self.scaling.is_some() {
             ", scaled"

@@ -64,7 +64,8 @@ pub struct VqcSpec {
     #[serde(default)]
     pub encoding: Encoding,
     /// Trainable input scaling: the encoding angle is `w * x` with one trainable `w` per qubit
-    /// and per encoding layer (initialised to 1).
+    /// and per encoding layer (initialised to 1). With `encoding = "amplitude"` it is one `w`
+    /// per input feature, applied before the normalisation.
     #[serde(default = "default_true")]
     pub input_scaling: bool,
     #[serde(default)]
@@ -112,6 +113,13 @@ pub enum Encoding {
     Atan,
     /// Linear map of `[lo, hi]` onto `[-pi, pi]`.
     Linear { lo: f64, hi: f64 },
+    /// Amplitude encoding: the whole (scaled) input vector, zero-padded to `2^qubits` and
+    /// normalised, prepared once as the state by a rotation tree
+    /// ([`qsac_circuits::amplitude`]); the template's encoding gates are dropped and its
+    /// trainable layers follow. Input scaling, if on, is one weight per feature applied before
+    /// the normalisation (it reweights the features; their common scale is lost anyway).
+    /// Needs `input ≤ 2^qubits`.
+    Amplitude,
 }
 
 /// What the circuit measures.
