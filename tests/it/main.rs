@@ -1,5 +1,6 @@
 //! The one integration-test binary: cross-crate agreement tests and CLI tests, one module per
 //! area.
+mod amplitude;
 mod autodiff;
 mod bench_cli;
 mod campaign;
