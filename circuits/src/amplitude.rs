@@ -117,6 +117,8 @@ struct Tree {
     /// `c = max |x_i|` (0 for the zero vector).
     scale: f64,
     sq: Vec<f64>,
+    /// Backward scratch: `dL/d(x / c)`, padded.
+    dx: Vec<f64>,
 }
 
 impl Tree {
@@ -127,6 +129,7 @@ impl Tree {
             x: vec![0.0; big],
             scale: 0.0,
             sq: vec![0.0; 2 * big],
+            dx: vec![0.0; big],
         }
     }
 
@@ -185,9 +188,10 @@ impl Tree {
     /// feature `j` below the right child gets `2 x_j √L / ((L + R) √R)` and below the left
     /// `-2 x_j √R / ((L + R) √L)`: a coefficient per subtree, summed top-down in `acc`, times
     /// `x_j` at the leaves. Zero norms contribute 0 (see the module docs).
-    fn backward(&self, d_theta: &[f64], acc: &mut [f64], out: &mut [f64]) {
+    fn backward(&mut self, d_theta: &[f64], acc: &mut [f64], out: &mut [f64]) {
         let big = self.big();
-        let mut dx = vec![0.0; big];
+        let mut dx = std::mem::take(&mut self.dx);
+        dx.fill(0.0);
         acc[1] = 0.0;
         for v in 1..big {
             let g = d_theta[v - 1];
@@ -227,6 +231,7 @@ impl Tree {
         for (o, d) in out.iter_mut().zip(&dx) {
             *o = d * inv;
         }
+        self.dx = dx;
     }
 }
 

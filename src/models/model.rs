@@ -20,6 +20,15 @@
 //! - `strongly_entangling`: RX angle embedding once, then PennyLane's strongly entangling
 //!   layers (their CNOT ranges are part of the template; the entangler option is unused).
 //! - `custom`: any [`Circuit`]; its `Input(i)` reads feature `i` of the layer input.
+//!
+//! # Amplitude encoding
+//! With `encoding = "amplitude"` the layer input (times `layer{i}.input_scaling`, one weight
+//! per feature, if on) is prepared once as the state `x / ‖x‖` on `qubits` wires
+//! (`2^qubits ≥ m`): the circuit is [`amplitude::circuit`] followed by the template's trainable
+//! part without its encoding gates (`custom`: the given circuit, which reads no inputs), and its
+//! `Input(j)` angles are column `j` of [`amplitude::tape_angles`] of the scaled input, one
+//! round. The fused, per-gate and noisy paths run that circuit as they run any other
+//! (docs/encodings.md).
 
 use crate::integrity::JsonKind;
 use crate::models::error::{MAX_VQC_QUBITS, ModelError};
