@@ -115,6 +115,9 @@ def bench_pl_autograd(n, layers, batch, p, repeats):
     return f, g, {}, None
 
 
+AER_GRADIENT_MAX_BATCH = 4
+
+
 def bench_aer(n, layers, batch, p, repeats):
     """Qiskit Aer's density-matrix method, one thread. The per-sample inputs are bound as
     parameter sets of one run (Aer's batching); Aer has no reverse mode through noise, so the
@@ -189,8 +192,13 @@ def bench_aer(n, layers, batch, p, repeats):
         return forward().sum(), d_theta, d_x
 
     f = median_ms(forward, repeats)
+    extra = {"gradient": "parameter shift", "circuits_per_gradient": len(shifted) + batch}
+    if batch > AER_GRADIENT_MAX_BATCH:
+        # 2 x 152 shifted circuits per sample at 8 x 5: tens of minutes at batch 32 here.
+        extra["gradient_skipped"] = f"batch > {AER_GRADIENT_MAX_BATCH}"
+        return f, float("nan"), extra, forward()
     g = median_ms(gradient, max(1, min(repeats, 3)))
-    return f, g, {"gradient": "parameter shift", "circuits_per_gradient": len(shifted) + batch}, forward()
+    return f, g, extra, forward()
 
 
 def bench_qsac(n, layers, batch, p, repeats, exe):
@@ -236,13 +244,14 @@ def main():
             else:
                 extra["max_abs_z_diff_vs_" + z_ref[0]] = float(np.max(np.abs(z - z_ref[1])))
         rows.append({"tool": name, "label": label, "forward_ms": round(f, 2),
-                     "gradient_ms": round(g, 2), **extra})
+                     "gradient_ms": None if np.isnan(g) else round(g, 2), **extra})
         print(json.dumps(rows[-1]), file=sys.stderr)
     base = next((r for r in rows if r["tool"] == "qsac"), None)
     if base:
         for r in rows:
             r["forward_vs_qsac"] = round(r["forward_ms"] / base["forward_ms"], 2)
-            r["gradient_vs_qsac"] = round(r["gradient_ms"] / base["gradient_ms"], 2)
+            if r["gradient_ms"] is not None:
+                r["gradient_vs_qsac"] = round(r["gradient_ms"] / base["gradient_ms"], 2)
     print(json.dumps({"qubits": a.qubits, "layers": a.layers, "batch": a.batch, "p": a.p,
                       "repeats": a.repeats, "rows": rows}, indent=1))
 
