@@ -72,6 +72,8 @@ pub enum CircuitError {
     UpstreamShape { expected: usize, got: usize },
     #[error("shots must be at least 1")]
     NoShots,
+    #[error("trajectories must be at least 1")]
+    NoTrajectories,
     #[error("op {op}: channel {channel} acts on {expected} wire(s), got {got}")]
     ChannelWireCount {
         op: usize,

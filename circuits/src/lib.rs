@@ -21,7 +21,8 @@
 //! - [`evaluate`]: the front door, one-shot calls that pick the engine;
 //! - [`tape_ops`] (circuits on the autodiff tape), [`tape_noise`] (a noisy circuit as one
 //!   tape node), [`templates`], [`qasm`], [`json`],
-//!   [`sampling`].
+//!   [`sampling`];
+//! - [`trajectories`]: Monte Carlo trajectories of noisy circuits on the statevector.
 //!
 //! ```
 //! use qsac_circuits::{Parallelism, evaluate, observable::Observable, templates};
@@ -58,6 +59,7 @@ pub mod shifted;
 pub mod tape_noise;
 pub mod tape_ops;
 pub mod templates;
+pub mod trajectories;
 
 #[cfg(test)]
 mod tests;

@@ -31,7 +31,7 @@
 mod gradient;
 mod state;
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
 
 pub use gradient::{
     Checkpoints, adjoint_gradient, backward, finite_diff_gradient, forward_keep, shift_gradient,

@@ -26,7 +26,7 @@ fn random_channel_params(c: Channel, rng: &mut ChaCha8Rng) -> Vec<f64> {
 
 /// `circ` with a random channel (every channel of the table in turn) after each gate, on
 /// random wires.
-fn with_random_channels(circ: &Circuit, rng: &mut ChaCha8Rng) -> NoisyCircuit {
+pub(crate) fn with_random_channels(circ: &Circuit, rng: &mut ChaCha8Rng) -> NoisyCircuit {
     let n = circ.n_qubits();
     let mut noisy = NoisyCircuit::new(Circuit::new(n).unwrap());
     noisy.reserve_params(circ.n_params());
