@@ -22,7 +22,9 @@
 //! - [`tape_ops`] (circuits on the autodiff tape), [`tape_noise`] (a noisy circuit as one
 //!   tape node), [`templates`], [`qasm`], [`json`],
 //!   [`sampling`];
-//! - [`trajectories`]: Monte Carlo trajectories of noisy circuits on the statevector.
+//! - [`trajectories`]: Monte Carlo trajectories of noisy circuits on the statevector;
+//! - [`estimator`]: shots and trajectories behind one [`estimator::Sampler`], with sampled
+//!   parameter-shift gradients.
 //!
 //! ```
 //! use qsac_circuits::{Parallelism, evaluate, observable::Observable, templates};
@@ -44,6 +46,7 @@ pub mod channel;
 pub mod circuit;
 pub mod density;
 pub mod error;
+pub mod estimator;
 pub mod evaluate;
 pub mod fused;
 pub mod gate;

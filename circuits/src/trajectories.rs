@@ -29,6 +29,8 @@ use crate::gradient::ExpectationGradient;
 use crate::kernels::{self, Parallelism};
 use crate::noise::{NoisyCircuit, Step};
 use crate::observable::{self, Observable};
+pub use crate::sampling::Estimate;
+use crate::sampling::mean_and_stderr;
 use num_complex::Complex64 as C64;
 use qsac_autodiff::{Scalar, StateBatch};
 use rand::{Rng, RngExt, SeedableRng};
@@ -49,25 +51,6 @@ impl Trajectories {
         }
         Ok(ChaCha8Rng::seed_from_u64(self.seed))
     }
-}
-
-/// A sampled estimate: the mean per entry and its standard error (the sample standard
-/// deviation over `√count`; NaN from a single draw, which says nothing about the spread).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Estimate<T> {
-    pub mean: Vec<T>,
-    pub stderr: Vec<f64>,
-}
-
-/// Mean and standard error of `count` draws from their sum and sum of squares.
-pub(crate) fn mean_and_stderr(sum: f64, sum_sq: f64, count: usize) -> (f64, f64) {
-    let n = count as f64;
-    let mean = sum / n;
-    if count < 2 {
-        return (mean, f64::NAN);
-    }
-    let var = ((sum_sq - n * mean * mean) / (n - 1.0)).max(0.0);
-    (mean, (var / n).sqrt())
 }
 
 /// The final trajectory states: row `b * n + t` is trajectory `t` of sample `b`

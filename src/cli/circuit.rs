@@ -1,10 +1,13 @@
 //! `qsac circuit ...`: evaluate a circuit file (expectations and gradients) and export it
 //! to OpenQASM 2.0. The file format is `qsac_circuits::json`'s. A file with noise channels,
 //! or any file with `--noise`, is evaluated exactly on the density-matrix backend (same
-//! output keys; `adjoint` is then its checkpointed reverse-mode gradient).
+//! output keys; `adjoint` is then its checkpointed reverse-mode gradient). `--shots` and
+//! `--trajectories` make every number a seeded sample (`qsac_circuits::estimator`), with
+//! standard errors in `z_stderr` and `expectation_stderr`.
 
 use anyhow::{Context, bail};
 use clap::{Subcommand, ValueEnum};
+use qsac_circuits::estimator::{self, Sampler};
 use qsac_circuits::json::{self, CircuitFile, NoisyCircuitFile};
 use qsac_circuits::noise::NoisyCircuit;
 use qsac_circuits::reference::finite_diff;
@@ -24,11 +27,16 @@ pub enum CircuitCommand {
         /// Gradient method (default: adjoint; parameter-shift when --shots is given).
         #[arg(long, value_enum)]
         method: Option<Method>,
-        /// Estimate expectations from this many shots per term (parameter shift only).
+        /// Estimate expectations from this many shots per term (parameter shift only); with
+        /// channels, the shots are drawn from the exact density matrix.
         #[arg(long)]
         shots: Option<usize>,
-        /// Seed of the shot sampler.
-        #[arg(long, requires = "shots")]
+        /// Estimate a noisy circuit's expectations as the mean of this many Monte Carlo
+        /// trajectories on the statevector (parameter shift only; needs channels or --noise).
+        #[arg(long)]
+        trajectories: Option<usize>,
+        /// Seed of the shot or trajectory sampler (default 0).
+        #[arg(long)]
         seed: Option<u64>,
         /// Add a noise model to the circuit, e.g.
         /// `depolarizing=0.01,depolarizing2=0.02,readout=0.02` (keys: depolarizing,
@@ -90,41 +98,57 @@ pub fn run(cmd: CircuitCommand) -> anyhow::Result<()> {
             file,
             method,
             shots,
+            trajectories,
             seed,
             noise,
         } => {
             let f = load(&file)?;
-            let method = method.unwrap_or(if shots.is_some() {
+            let sampler = match (shots, trajectories) {
+                (Some(_), Some(_)) => bail!(
+                    "--shots and --trajectories are two ways to sample; give one (shots with channels are drawn from the exact density matrix)"
+                ),
+                (Some(0), None) => bail!("--shots must be at least 1"),
+                (None, Some(0)) => bail!("--trajectories must be at least 1"),
+                (Some(n), None) => Some(Sampler::Shots(n)),
+                (None, Some(n)) => Some(Sampler::Trajectories(n)),
+                (None, None) => None,
+            };
+            if seed.is_some() && sampler.is_none() {
+                bail!("--seed seeds a sampler: give --shots or --trajectories with it");
+            }
+            let method = method.unwrap_or(if sampler.is_some() {
                 Method::ParameterShift
             } else {
                 Method::Adjoint
             });
-            let shots = match shots {
-                Some(0) => bail!("--shots must be at least 1"),
-                Some(n) => Some(Shots {
-                    shots: n,
-                    seed: seed.unwrap_or(0),
-                }),
-                None => None,
-            };
-            if shots.is_some() && method != Method::ParameterShift {
+            if let Some(s) = sampler
+                && method != Method::ParameterShift
+            {
                 bail!(
-                    "--shots works with --method parameter-shift only ({} needs exact expectations)",
+                    "{} works with --method parameter-shift only ({} needs exact expectations)",
+                    match s {
+                        Sampler::Shots(_) => "--shots",
+                        Sampler::Trajectories(_) => "--trajectories",
+                    },
                     method.name()
                 );
             }
+            let seed = seed.unwrap_or(0);
             if f.circuit.has_channels() || noise.is_some() {
-                if shots.is_some() {
-                    bail!(
-                        "--shots is not available with noise channels (the density-matrix backend is exact)"
-                    );
-                }
                 let circuit = match noise {
                     Some(m) => m.apply_noisy(&f.circuit)?,
                     None => f.circuit.clone(),
                 };
-                println!("{}", eval_noisy(&f, &circuit, method)?);
+                match sampler {
+                    Some(s) => println!("{}", eval_sampled(&f, &circuit, s, seed)?),
+                    None => println!("{}", eval_noisy(&f, &circuit, method)?),
+                }
                 return Ok(());
+            }
+            if let Some(Sampler::Trajectories(_)) = sampler {
+                bail!(
+                    "--trajectories needs noise: the file has no channels and there is no --noise (a noiseless circuit has one trajectory, its statevector)"
+                );
             }
             // No channel and no --noise: the statevector path, as before.
             let f = CircuitFile {
@@ -132,6 +156,7 @@ pub fn run(cmd: CircuitCommand) -> anyhow::Result<()> {
                 params: f.params,
                 observable: f.observable,
             };
+            let shots = shots.map(|n| Shots { shots: n, seed });
             println!("{}", eval(&f, method, shots)?);
             Ok(())
         }
@@ -150,20 +175,24 @@ fn eval(f: &CircuitFile, method: Method, shots: Option<Shots>) -> anyhow::Result
         .clone()
         .unwrap_or_else(|| Observable::sum_z(c.n_qubits()));
     let state = evaluate::forward(c, p, &[], 1, Parallelism::Serial)?;
-    let (z, expectation) = match shots {
+    let (z, expectation, stderr) = match shots {
         None => (
             observable::expect_z(&state),
             f.observable.as_ref().map(|o| o.expectation(&state)[0]),
+            None,
         ),
         Some(s) => {
             let mut rng = s.rng()?;
-            let z = sampling::sampled_z(&state, s.shots, &mut rng);
-            (
-                z,
-                f.observable
-                    .as_ref()
-                    .map(|o| sampling::sampled_expectation(&state, o, s.shots, &mut rng)[0]),
-            )
+            let z = sampling::sampled_z_estimate(&state, s.shots, &mut rng);
+            let e = f
+                .observable
+                .as_ref()
+                .map(|o| sampling::sampled_expectation_estimate(&state, o, s.shots, &mut rng));
+            let stderr = Stderr {
+                z_stderr: z.stderr,
+                expectation_stderr: e.as_ref().map(|e| e.stderr[0]),
+            };
+            (z.mean, e.map(|e| e.mean[0]), Some(stderr))
         }
     };
     let g = match method {
@@ -178,6 +207,7 @@ fn eval(f: &CircuitFile, method: Method, shots: Option<Shots>) -> anyhow::Result
         expectation,
         gradient: g.d_params,
         method: method.name(),
+        stderr,
     };
     Ok(serde_json::to_string(&out)?)
 }
@@ -211,6 +241,51 @@ fn eval_noisy(
         expectation,
         gradient: g.d_params,
         method: method.name(),
+        stderr: None,
+    };
+    Ok(serde_json::to_string(&out)?)
+}
+
+/// A noisy circuit sampled (`--shots` from its density matrix, or `--trajectories`): `<Z_q>`,
+/// the observable and the parameter-shift gradient of the target, in that order from one
+/// stream seeded by `seed`.
+fn eval_sampled(
+    f: &NoisyCircuitFile,
+    circuit: &NoisyCircuit,
+    sampler: Sampler,
+    seed: u64,
+) -> anyhow::Result<String> {
+    let p = &f.params[..];
+    let par = Parallelism::Serial;
+    let target = f
+        .observable
+        .clone()
+        .unwrap_or_else(|| Observable::sum_z(circuit.n_qubits()));
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+    let z = estimator::z_expectations(circuit, sampler, p, &[], 1, &mut rng, par)?;
+    let e = match &f.observable {
+        Some(o) => Some(estimator::expectation(
+            circuit,
+            o,
+            sampler,
+            p,
+            &[],
+            1,
+            &mut rng,
+            par,
+        )?),
+        None => None,
+    };
+    let (g, _) = estimator::shift_gradient(circuit, &target, sampler, p, &[], 1, &mut rng, par)?;
+    let out = EvalOutput {
+        z: z.mean,
+        expectation: e.as_ref().map(|e| e.mean[0]),
+        gradient: g.d_params,
+        method: Method::ParameterShift.name(),
+        stderr: Some(Stderr {
+            z_stderr: z.stderr,
+            expectation_stderr: e.map(|e| e.stderr[0]),
+        }),
     };
     Ok(serde_json::to_string(&out)?)
 }
@@ -222,4 +297,15 @@ struct EvalOutput {
     expectation: Option<f64>,
     gradient: Vec<f64>,
     method: &'static str,
+    /// Sampled runs only: the standard errors of `z` and `expectation` (null where one
+    /// shot or one trajectory says nothing about the spread).
+    #[serde(flatten, skip_serializing_if = "Option::is_none")]
+    stderr: Option<Stderr>,
+}
+
+#[derive(serde::Serialize)]
+struct Stderr {
+    z_stderr: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    expectation_stderr: Option<f64>,
 }

@@ -222,9 +222,6 @@ fn noisy_files_run_on_the_density_backend_for_every_method() {
 fn noisy_files_name_their_errors_and_exit_2() {
     let f = write("noisy-shots.json", NOISY);
     let path = f.to_str().unwrap();
-    let out = qsac(&["circuit", "eval", path, "--shots", "100"]);
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--shots is not available with noise"));
     let out = qsac(&["circuit", "qasm", path]);
     assert_eq!(out.status.code(), Some(2));
     assert!(
@@ -248,4 +245,90 @@ fn noisy_files_name_their_errors_and_exit_2() {
         err.contains("ops[3].p01: 1.03 is not a probability in [0, 1]"),
         "{err}"
     );
+}
+
+/// Exit status 2 and a message containing `want`.
+fn fails_with(args: &[&str], want: &str) {
+    let out = qsac(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(err.contains(want), "{args:?}: {err}");
+}
+
+#[test]
+fn sampled_noisy_runs_are_seeded_and_within_their_standard_errors() {
+    // --shots (from the exact density matrix) and --trajectories on a noisy file: values
+    // within 5 standard errors of the closed form, the gradient within 5 of its rough
+    // standard error (each of the two shifted terms a ±1 mean over S samples: se <= 1/√S),
+    // the same seed gives the same output, another seed another.
+    let f = write("noisy-sampled.json", NOISY);
+    let (theta, p, p01, p10) = (0.3f64, 0.12, 0.03, 0.08);
+    let scale = (1.0 - p01 - p10) * (1.0 - 4.0 * p / 3.0);
+    let exact = (p10 - p01) + scale * theta.cos();
+    let exact_g = -scale * theta.sin();
+    for flag in ["--shots", "--trajectories"] {
+        let n = 20_000;
+        let args = [flag, "20000", "--seed", "5"];
+        let v = eval_json(&f, &args);
+        assert_eq!(v["method"], "parameter-shift");
+        let e = v["expectation"].as_f64().unwrap();
+        let se = v["expectation_stderr"].as_f64().unwrap();
+        assert!(se > 0.0 && se < 0.01, "{flag}: stderr {se}");
+        assert!(
+            (e - exact).abs() < 5.0 * se,
+            "{flag}: {e} vs {exact} ({se})"
+        );
+        assert_eq!(nums(&v["z_stderr"]).len(), 2);
+        let g = nums(&v["gradient"]);
+        let g_se = (2.0f64 / n as f64).sqrt() * 0.5;
+        assert!(
+            (g[0] - exact_g).abs() < 5.0 * g_se,
+            "{flag}: {g:?} vs {exact_g}"
+        );
+        assert_eq!(eval_json(&f, &args), v, "{flag}: same seed, same output");
+        assert_ne!(eval_json(&f, &[flag, "20000", "--seed", "6"]), v, "{flag}");
+    }
+    // --noise with sampling on a noiseless file works the same way.
+    let clean = write("closed-for-sampled-noise.json", CLOSED);
+    let v = eval_json(
+        &clean,
+        &["--noise", "depolarizing=0.1", "--trajectories", "100"],
+    );
+    assert_eq!(nums(&v["z"]).len(), 2);
+    // The exact paths print no standard errors.
+    assert!(eval_json(&f, &[]).get("z_stderr").is_none());
+}
+
+#[test]
+fn sampling_flags_name_their_errors_and_exit_2() {
+    let f = write("noisy-sampled-errors.json", NOISY);
+    let clean = write("closed-sampled-errors.json", CLOSED);
+    let (f, clean) = (f.to_str().unwrap(), clean.to_str().unwrap());
+    fn eval<'a>(file: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+        let mut a = vec!["circuit", "eval", file];
+        a.extend_from_slice(extra);
+        a
+    }
+    fails_with(&eval(f, &["--shots", "0"]), "--shots must be at least 1");
+    fails_with(
+        &eval(f, &["--trajectories", "0"]),
+        "--trajectories must be at least 1",
+    );
+    fails_with(
+        &eval(f, &["--shots", "10", "--trajectories", "10"]),
+        "give one",
+    );
+    fails_with(
+        &eval(f, &["--trajectories", "10", "--method", "adjoint"]),
+        "--trajectories works with --method parameter-shift only",
+    );
+    fails_with(
+        &eval(f, &["--shots", "10", "--method", "finite-diff"]),
+        "--shots works with --method parameter-shift only",
+    );
+    fails_with(
+        &eval(clean, &["--trajectories", "10"]),
+        "--trajectories needs noise",
+    );
+    fails_with(&eval(f, &["--seed", "3"]), "--seed seeds a sampler");
 }
