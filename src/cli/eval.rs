@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use qsac_circuits::NoiseModel;
 
-use crate::experiments::run::evaluate_checkpoint_with_noise;
+use crate::experiments::run::{ActorReadout, evaluate_checkpoint_sampled};
 use crate::plot::{Labels, histogram};
 
 #[derive(Args, Debug)]
@@ -31,6 +31,14 @@ pub struct EvalArgs {
     /// density-matrix backend.
     #[arg(long)]
     pub noise: Option<String>,
+    /// Read the actor's quantum layers with this many shots per evaluation (of the exact
+    /// density matrix with --noise, of the statevector without).
+    #[arg(long)]
+    pub shots: Option<usize>,
+    /// Read the actor's noisy quantum layers as the mean of this many Monte Carlo
+    /// trajectories (needs --noise; not with --shots).
+    #[arg(long)]
+    pub trajectories: Option<usize>,
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
@@ -41,8 +49,21 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         Some(text) => Some(text.parse().with_context(|| format!("--noise {text:?}"))?),
         None => None,
     };
-    let report =
-        evaluate_checkpoint_with_noise(&args.checkpoint, args.episodes, args.seed, noise.as_ref())?;
+    match (args.shots, args.trajectories) {
+        (Some(_), Some(_)) => bail!("--shots and --trajectories are two ways to sample; give one"),
+        (Some(0), _) => bail!("--shots must be at least 1"),
+        (_, Some(0)) => bail!("--trajectories must be at least 1"),
+        (_, Some(_)) if noise.is_none() => bail!(
+            "--trajectories needs --noise (a noiseless circuit has one trajectory, its statevector)"
+        ),
+        _ => {}
+    }
+    let readout = ActorReadout {
+        noise,
+        shots: args.shots,
+        trajectories: args.trajectories,
+    };
+    let report = evaluate_checkpoint_sampled(&args.checkpoint, args.episodes, args.seed, &readout)?;
     let hist = args.histogram.clone().unwrap_or_else(|| {
         args.checkpoint
             .parent()
@@ -68,9 +89,21 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
             args.checkpoint.display(),
             args.episodes,
             args.seed,
-            match &args.noise {
-                Some(n) => format!(", noise {n} on the actor's quantum layers"),
-                None => String::new(),
+            match (&args.noise, args.shots, args.trajectories) {
+                (None, None, None) => String::new(),
+                (noise, shots, traj) => {
+                    let mut what = Vec::new();
+                    if let Some(n) = noise {
+                        what.push(format!("noise {n}"));
+                    }
+                    if let Some(s) = shots {
+                        what.push(format!("{s} shots"));
+                    }
+                    if let Some(t) = traj {
+                        what.push(format!("{t} trajectories"));
+                    }
+                    format!(", {} on the actor's quantum layers", what.join(", "))
+                }
             }
         );
         print!("{}", report.table());

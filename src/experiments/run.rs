@@ -51,8 +51,8 @@ pub enum RunError {
         .holder.map(|p| format!("process {p}")).unwrap_or_else(|| "another process".into()))]
     Busy { dir: PathBuf, holder: Option<u32> },
     #[error(
-        "{checkpoint}: the actor of config {config:?} has no quantum layer, so noise has \
-         nothing to act on"
+        "{checkpoint}: the actor of config {config:?} has no quantum layer, so noise, shots \
+         or trajectories have nothing to act on"
     )]
     NoQuantumLayer { checkpoint: PathBuf, config: String },
 }
@@ -290,12 +290,43 @@ pub fn load_policy_with_noise(
     ckpt: &Path,
     noise: Option<&NoiseModel>,
 ) -> Result<(RunConfig, Model<f32>, SquashedGaussian<f32>), RunError> {
+    load_policy_sampled(
+        ckpt,
+        &ActorReadout {
+            noise: noise.copied(),
+            ..ActorReadout::default()
+        },
+    )
+}
+
+/// How `qsac eval` reads a trained actor's quantum layers: under a noise model, and/or
+/// sampled with shots (of the exact state) or trajectories (these need noise).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ActorReadout {
+    pub noise: Option<NoiseModel>,
+    pub shots: Option<usize>,
+    pub trajectories: Option<usize>,
+}
+
+/// [`load_policy`] with `readout` on every quantum layer of the actor (its noise model,
+/// shots and trajectories replace the layer's own). An actor without a quantum layer is an
+/// error if `readout` asks for anything; a bad combination is the model build's error.
+pub fn load_policy_sampled(
+    ckpt: &Path,
+    readout: &ActorReadout,
+) -> Result<(RunConfig, Model<f32>, SquashedGaussian<f32>), RunError> {
     let (mut config, params, _) = read_checkpoint_policy(ckpt)?;
-    if let Some(noise) = noise {
+    if *readout != ActorReadout::default() {
         let mut quantum = 0;
         for layer in &mut config.actor.layers {
             if let LayerSpec::Vqc(v) = layer {
-                v.noise = Some(*noise);
+                if readout.noise.is_some() {
+                    v.noise = readout.noise;
+                }
+                if readout.shots.is_some() || readout.trajectories.is_some() {
+                    v.shots = readout.shots;
+                    v.trajectories = readout.trajectories;
+                }
                 quantum += 1;
             }
         }
@@ -346,6 +377,21 @@ pub fn evaluate_checkpoint_with_noise(
     seed: u64,
     noise: Option<&NoiseModel>,
 ) -> Result<crate::rl::benchmark::BenchmarkReport, RunError> {
-    let (config, actor, policy) = load_policy_with_noise(ckpt, noise)?;
+    let readout = ActorReadout {
+        noise: noise.copied(),
+        ..ActorReadout::default()
+    };
+    evaluate_checkpoint_sampled(ckpt, episodes, seed, &readout)
+}
+
+/// [`evaluate_checkpoint`] with `readout` on the actor's quantum layers
+/// ([`load_policy_sampled`]).
+pub fn evaluate_checkpoint_sampled(
+    ckpt: &Path,
+    episodes: usize,
+    seed: u64,
+    readout: &ActorReadout,
+) -> Result<crate::rl::benchmark::BenchmarkReport, RunError> {
+    let (config, actor, policy) = load_policy_sampled(ckpt, readout)?;
     Ok(evaluate_arm(&config.env, &actor, &policy, episodes, seed)?)
 }

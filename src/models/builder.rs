@@ -41,6 +41,8 @@ impl VqcSpec {
             readout: Readout::default(),
             circuit: None,
             noise: None,
+            shots: None,
+            trajectories: None,
         }
     }
 
@@ -73,6 +75,18 @@ impl VqcSpec {
     /// Run the circuit under `noise` on the density-matrix backend.
     pub fn noise(mut self, noise: NoiseModel) -> Self {
         self.noise = Some(noise);
+        self
+    }
+
+    /// Sample the layer with `shots` shots per evaluation (forward and gradient).
+    pub fn shots(mut self, shots: usize) -> Self {
+        self.shots = Some(shots);
+        self
+    }
+
+    /// Sample the noisy layer with `n` Monte Carlo trajectories per sample.
+    pub fn trajectories(mut self, n: usize) -> Self {
+        self.trajectories = Some(n);
         self
     }
 

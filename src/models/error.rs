@@ -68,6 +68,8 @@ pub enum ModelError {
     InputNotTensor,
     #[error("layer {layer} (vqc): {source}")]
     Circuit { layer: usize, source: CircuitError },
+    #[error("layer {layer} (vqc): {reason}")]
+    Sampling { layer: usize, reason: &'static str },
     #[error("layer {layer} (vqc): {source}")]
     TapeOp { layer: usize, source: TapeOpError },
     #[error("layer {layer} (vqc): {source}")]

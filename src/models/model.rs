@@ -28,6 +28,7 @@ use qsac_autodiff::nn::{Activation, Dense, Module};
 use qsac_autodiff::{ParamId, ParamStore, Scalar, Tape, Tensor, Value, Var};
 use qsac_circuits::circuit::{Angle, Circuit};
 use qsac_circuits::density;
+use qsac_circuits::estimator::Sampler;
 use qsac_circuits::fused::FusedCircuit;
 use qsac_circuits::noise::NoisyCircuit;
 use qsac_circuits::tape_ops::{self, TapeAngle};
@@ -70,6 +71,10 @@ struct VqcLayer {
     /// The circuit with the spec's noise model, run on the density-matrix backend instead
     /// of `fused` (whatever the gate path: it is the one noisy path).
     noisy: Option<Arc<NoisyCircuit>>,
+    /// `shots` / `trajectories` of the spec: the layer runs on the sampled node
+    /// (`tape_noise::sampled_expect_z`) on `noisy`, or on the channel-free circuit, seeded
+    /// per layer (see [`layer_seed`]).
+    sampled: Option<(Sampler, Arc<NoisyCircuit>)>,
 }
 
 /// A hybrid network built from a [`ModelSpec`]. `Clone` copies the parameters into a store of
@@ -94,6 +99,15 @@ pub enum GatePath {
     Fused,
     /// One reversible node per gate ([`tape_ops::gate`]), then [`tape_ops::expect_z`].
     PerGate,
+}
+
+/// The seed of a sampled VQC layer's streams: its layer index, which the node mixes with the
+/// bits of its angles and inputs (`tape_noise::sampled_expect_z`). So the samples are a
+/// function of the model's parameters and inputs: the same config seed gives the same run,
+/// and a run resumed from a checkpoint draws what the uninterrupted run would have drawn,
+/// with no counter to save.
+fn layer_seed(layer: usize) -> u64 {
+    0x7173_6163_5f76_7163 ^ layer as u64
 }
 
 fn template_name(t: VqcTemplate) -> &'static str {
@@ -318,10 +332,34 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
     match v.readout {
         Readout::ZEach => {}
     }
+    let sampler = match (v.shots, v.trajectories) {
+        (None, None) => None,
+        (Some(_), Some(_)) => {
+            let reason = "shots and trajectories are two ways to sample; give one";
+            return Err(ModelError::Sampling { layer, reason });
+        }
+        (Some(0), _) => {
+            let reason = "shots must be at least 1";
+            return Err(ModelError::Sampling { layer, reason });
+        }
+        (_, Some(0)) => {
+            let reason = "trajectories must be at least 1";
+            return Err(ModelError::Sampling { layer, reason });
+        }
+        (_, Some(_)) if v.noise.is_none() => {
+            let reason = "trajectories need a noise model (a noiseless circuit has one trajectory)";
+            return Err(ModelError::Sampling { layer, reason });
+        }
+        (Some(n), None) => Some(Sampler::Shots(n)),
+        (None, Some(n)) => Some(Sampler::Trajectories(n)),
+    };
     let noisy = match &v.noise {
         None => None,
         Some(model) => {
-            if circuit.n_qubits() > density::MAX_DENSITY_QUBITS {
+            // Trajectories keep statevectors: the density backend's limit is not theirs.
+            if circuit.n_qubits() > density::MAX_DENSITY_QUBITS
+                && !matches!(sampler, Some(Sampler::Trajectories(_)))
+            {
                 return Err(circ_err(CircuitError::DensityTooManyQubits {
                     n_qubits: circuit.n_qubits(),
                     max: density::MAX_DENSITY_QUBITS,
@@ -333,7 +371,15 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
             Some(Arc::new(noisy))
         }
     };
+    let sampled = sampler.map(|s| {
+        let c = match &noisy {
+            Some(n) => n.clone(),
+            None => Arc::new(NoisyCircuit::new(circuit.clone())),
+        };
+        (s, c)
+    });
     Ok(VqcLayer {
+        sampled,
         noisy,
         fused: Compiled(Arc::new(FusedCircuit::new(&circuit))),
         circuit,
@@ -397,9 +443,17 @@ impl VqcLayer {
                 None => tape.slice_cols(e, 0, n_inputs),
             })
         };
-        match &self.noisy {
-            Some(noisy) => tape_noise::density_expect_z(tape, noisy, theta, inputs, batch, par),
-            None => tape_ops::fused_expect_z(tape, &self.fused.0, theta, inputs, batch, par),
+        match (&self.sampled, &self.noisy) {
+            (Some((s, c)), _) => {
+                let seed = layer_seed(layer);
+                tape_noise::sampled_expect_z(tape, c, *s, seed, theta, inputs, batch, par)
+            }
+            (None, Some(noisy)) => {
+                tape_noise::density_expect_z(tape, noisy, theta, inputs, batch, par)
+            }
+            (None, None) => {
+                tape_ops::fused_expect_z(tape, &self.fused.0, theta, inputs, batch, par)
+            }
         }
         .map_err(op_err)
     }
@@ -464,6 +518,11 @@ impl VqcLayer {
         let scale = match &self.noisy {
             Some(n) => format!("{scale}, noisy ({} channels)", n.channels().len()),
             None => scale.to_string(),
+        };
+        let scale = match &self.sampled {
+            Some((Sampler::Shots(n), _)) => format!("{scale}, {n} shots"),
+            Some((Sampler::Trajectories(n), _)) => format!("{scale}, {n} trajectories"),
+            None => scale,
         };
         match v.template {
             VqcTemplate::Custom => format!(
@@ -567,7 +626,9 @@ impl<T: Scalar> Model<T> {
                     activation.apply(tape, y)
                 }
                 Layer::Vqc(v) => match self.gates {
-                    _ if v.noisy.is_some() => v.forward_fused(tape, &self.store, h, i, self.par)?,
+                    _ if v.noisy.is_some() || v.sampled.is_some() => {
+                        v.forward_fused(tape, &self.store, h, i, self.par)?
+                    }
                     GatePath::Fused => v.forward_fused(tape, &self.store, h, i, self.par)?,
                     GatePath::PerGate => v.forward(tape, &self.store, h, i, self.par)?,
                 },

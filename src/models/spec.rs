@@ -78,6 +78,15 @@ pub struct VqcSpec {
     /// noiseless statevector path, unchanged.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub noise: Option<qsac_circuits::NoiseModel>,
+    /// Sample the layer with this many shots per evaluation (of the exact density matrix
+    /// with `noise`, of the statevector without): the forward value is a seeded sample and
+    /// the gradient the sampled parameter-shift estimate. Absent: exact.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shots: Option<usize>,
+    /// Sample the noisy layer as the mean of this many Monte Carlo trajectories per sample
+    /// (needs `noise`; not with `shots`), gradient by sampled parameter shift.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectories: Option<usize>,
 }
 
 fn default_true() -> bool {

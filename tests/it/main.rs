@@ -11,3 +11,4 @@ mod hybrid;
 mod noise;
 mod plot_cli;
 mod sac;
+mod sampled;
