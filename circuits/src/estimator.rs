@@ -218,6 +218,9 @@ mod tests {
 
     const PAR: Parallelism = Parallelism::Serial;
 
+    /// `(d_params, d_inputs)` of one sampled VJP.
+    type Vjp = (Vec<f64>, Vec<f64>);
+
     #[test]
     fn density_shots_converge_and_repeat() {
         // Every channel; shots from the exact ρ: |estimate - exact| < 5 standard errors.
@@ -282,7 +285,7 @@ mod tests {
                     shift_vjp_z(c, s, &params, &inputs, batch, &g, &mut rng, PAR).unwrap()
                 })
                 .collect();
-            let check = |exact: &[f64], pick: &dyn Fn(&(Vec<f64>, Vec<f64>)) -> &[f64]| {
+            let check = |exact: &[f64], pick: &dyn Fn(&Vjp) -> &[f64]| {
                 for (i, &x) in exact.iter().enumerate() {
                     let (mut sum, mut sq) = (0.0, 0.0);
                     for v in runs.iter().map(|run| pick(run)[i]) {
