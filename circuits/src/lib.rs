@@ -22,7 +22,10 @@
 //! - [`tape_ops`] (circuits on the autodiff tape), [`tape_noise`] (a noisy circuit as one
 //!   tape node), [`amplitude`] (amplitude encoding: its rotation tree and its angles as a
 //!   tape node), [`templates`], [`qasm`], [`json`],
-//!   [`sampling`].
+//!   [`sampling`];
+//! - [`trajectories`]: Monte Carlo trajectories of noisy circuits on the statevector;
+//! - [`estimator`]: shots and trajectories behind one [`estimator::Sampler`], with sampled
+//!   parameter-shift gradients.
 //!
 //! ```
 //! use qsac_circuits::{Parallelism, evaluate, observable::Observable, templates};
@@ -45,6 +48,7 @@ pub mod channel;
 pub mod circuit;
 pub mod density;
 pub mod error;
+pub mod estimator;
 pub mod evaluate;
 pub mod fused;
 pub mod gate;
@@ -60,6 +64,7 @@ pub mod shifted;
 pub mod tape_noise;
 pub mod tape_ops;
 pub mod templates;
+pub mod trajectories;
 
 #[cfg(test)]
 mod tests;
