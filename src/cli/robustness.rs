@@ -20,6 +20,9 @@ pub struct RobustnessArgs {
     /// Strengths, comma-separated probabilities in [0, 1]; 0 is the noiseless policy.
     #[arg(long, value_delimiter = ',', required = true)]
     pub strengths: Vec<f64>,
+    /// Shots per `<Z>` readout, comma-separated; 0 is the exact expectation.
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    pub shots: Vec<usize>,
     #[arg(long, default_value_t = 200)]
     pub episodes: usize,
     /// Seed of the episode targets (0: the benchmark's episodes).
@@ -49,6 +52,7 @@ pub fn run(args: RobustnessArgs) -> anyhow::Result<()> {
             .map(|k| k.trim().to_string())
             .collect(),
         strengths: args.strengths.clone(),
+        shots: args.shots.clone(),
         episodes: args.episodes,
         seed: args.seed,
     };
@@ -57,15 +61,16 @@ pub fn run(args: RobustnessArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating the output directory {}", dir.display()))?;
     }
-    let total = spec.policies.len() * spec.strengths.len();
+    let total = spec.policies.len() * spec.strengths.len() * spec.shots.len();
     let mut done = 0;
     let t0 = std::time::Instant::now();
     let points = run_sweep(&spec, &mut |p| {
         done += 1;
         eprintln!(
-            "[{done}/{total}] {} at {}: mean return {:.2} +- {:.2}, {} failed ({:.0} s)",
+            "[{done}/{total}] {} at {}{}: mean return {:.2} +- {:.2}, {} failed ({:.0} s)",
             p.label,
             p.strength,
+            p.shots.map_or(String::new(), |s| format!(", {s} shots")),
             p.mean_return,
             p.sem_return(),
             p.failed,
@@ -74,12 +79,13 @@ pub fn run(args: RobustnessArgs) -> anyhow::Result<()> {
     })?;
     let bench = benchmark_mean(&spec)?;
     write_sweep(&args.out, &spec, &points, bench)?;
-    println!("policy              strength  mean return   s.e.  failed");
+    println!("policy              strength   shots  mean return   s.e.  failed");
     for p in &points {
         println!(
-            "{:<18} {:>9} {:>12.2} {:>6.2} {:>7}",
+            "{:<18} {:>9} {:>7} {:>12.2} {:>6.2} {:>7}",
             p.label,
             p.strength,
+            p.shots.map_or("exact".to_string(), |s| s.to_string()),
             p.mean_return,
             p.sem_return(),
             p.failed

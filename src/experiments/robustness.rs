@@ -1,8 +1,9 @@
 //! A trained policy's returns under noise: the sweep behind `qsac robustness`. Each point
 //! evaluates a policy's deterministic actor on the benchmark's episodes with one noise
 //! strength (every named key of a [`NoiseModel`] set to it) on every quantum layer of the
-//! actor, on the exact density-matrix backend; strength 0 is the noiseless statevector path.
-//! The sweep's results are one CSV row per point and a figure of return against strength,
+//! actor, on the exact density-matrix backend (strength 0 is the noiseless statevector
+//! path), read out exactly or with a number of shots (drawn from the exact state). The
+//! sweep's results are one CSV row per point and a figure of return against strength,
 //! with the deterministic inverse-kinematics benchmark on the same episodes as reference.
 
 use std::path::{Path, PathBuf};
@@ -10,7 +11,10 @@ use std::path::{Path, PathBuf};
 use qsac_circuits::NoiseModel;
 use qsac_circuits::noise::NoiseError;
 
-use crate::experiments::run::{RunError, evaluate_checkpoint_with_noise, load_policy_with_noise};
+use crate::experiments::run::{
+    ActorReadout, RunError, evaluate_checkpoint_sampled, load_policy_sampled,
+    load_policy_with_noise,
+};
 use crate::plot::{Labels, PlotError, Series, line_chart_png_svg};
 use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::train::write_atomic;
@@ -47,7 +51,7 @@ pub enum SweepError {
     },
 }
 
-/// What a sweep evaluates: every policy at every strength.
+/// What a sweep evaluates: every policy at every strength and every shot count.
 #[derive(Clone, Debug)]
 pub struct SweepSpec {
     /// `(label, checkpoint or policy file)`.
@@ -55,6 +59,8 @@ pub struct SweepSpec {
     /// The [`NoiseModel`] keys (those of `--noise`) that the strength is given to.
     pub keys: Vec<String>,
     pub strengths: Vec<f64>,
+    /// Shots per `<Z>` readout; 0 is the exact expectation.
+    pub shots: Vec<usize>,
     pub episodes: usize,
     pub seed: u64,
 }
@@ -64,6 +70,8 @@ pub struct SweepSpec {
 pub struct SweepPoint {
     pub label: String,
     pub strength: f64,
+    /// `None`: the exact expectation.
+    pub shots: Option<usize>,
     pub episodes: usize,
     pub mean_return: f64,
     pub std_return: f64,
@@ -109,6 +117,9 @@ impl SweepSpec {
                 what: "--strengths",
             });
         }
+        if self.shots.is_empty() {
+            return Err(SweepError::Empty { what: "--shots" });
+        }
         if self.episodes == 0 {
             return Err(SweepError::NoEpisodes);
         }
@@ -116,15 +127,20 @@ impl SweepSpec {
         for &s in &self.strengths {
             models.push(self.noise_at(s)?);
         }
-        // Any strength's model checks that the actor has a quantum layer.
-        let probe = models.iter().flatten().next().copied();
+        // Any strength's model (and any shot count) checks that the actor has a quantum
+        // layer and that the readout builds.
+        let probe = ActorReadout {
+            noise: models.iter().flatten().next().copied(),
+            shots: self.shots.iter().copied().find(|&s| s > 0),
+            trajectories: None,
+        };
         for (i, (label, path)) in self.policies.iter().enumerate() {
             if self.policies[..i].iter().any(|(l, _)| l == label) {
                 return Err(SweepError::DuplicateLabel {
                     label: label.clone(),
                 });
             }
-            load_policy_with_noise(path, probe.as_ref()).map_err(|e| SweepError::Policy {
+            load_policy_sampled(path, &probe).map_err(|e| SweepError::Policy {
                 label: label.clone(),
                 path: path.clone(),
                 source: Box::new(e),
@@ -142,12 +158,21 @@ pub fn run_sweep(
     spec.validate()?;
     let mut points = Vec::new();
     for (label, path) in &spec.policies {
-        for &strength in &spec.strengths {
-            let noise = spec.noise_at(strength)?;
-            let r = evaluate_checkpoint_with_noise(path, spec.episodes, spec.seed, noise.as_ref())?;
+        for (&strength, &shots) in spec
+            .strengths
+            .iter()
+            .flat_map(|s| spec.shots.iter().map(move |n| (s, n)))
+        {
+            let readout = ActorReadout {
+                noise: spec.noise_at(strength)?,
+                shots: (shots > 0).then_some(shots),
+                trajectories: None,
+            };
+            let r = evaluate_checkpoint_sampled(path, spec.episodes, spec.seed, &readout)?;
             let point = SweepPoint {
                 label: label.clone(),
                 strength,
+                shots: readout.shots,
                 episodes: spec.episodes,
                 mean_return: r.ret.mean,
                 std_return: r.ret.std,
@@ -182,14 +207,15 @@ pub fn benchmark_mean(spec: &SweepSpec) -> Result<f64, SweepError> {
 /// One row per point.
 pub fn sweep_csv(spec: &SweepSpec, points: &[SweepPoint]) -> String {
     let mut s = String::from(
-        "policy,noise,strength,episodes,seed,mean_return,std_return,sem_return,failed,mean_steps\n",
+        "policy,noise,strength,shots,episodes,seed,mean_return,std_return,sem_return,failed,mean_steps\n",
     );
     for p in points {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{}\n",
             p.label,
             spec.keys.join("+"),
             p.strength,
+            p.shots.map_or("exact".to_string(), |s| s.to_string()),
             p.episodes,
             spec.seed,
             p.mean_return,
@@ -203,7 +229,8 @@ pub fn sweep_csv(spec: &SweepSpec, points: &[SweepPoint]) -> String {
 }
 
 /// Writes `<stem>.csv` and the figure `<stem>.png` / `.svg`: mean return (band: +- one
-/// standard error) against log10 of the strength, one line per policy, and the benchmark.
+/// standard error) against log10 of the strength, one line per policy and shot count, and
+/// the benchmark.
 /// Strength 0 has no place on a log axis: its values are in the CSV.
 pub fn write_sweep(
     stem: &Path,
@@ -230,9 +257,19 @@ pub fn write_sweep(
         hi: Vec<f64>,
     }
     let mut lines: Vec<Line> = Vec::new();
-    for (label, _) in &spec.policies {
+    for ((label, _), &shots) in spec
+        .policies
+        .iter()
+        .flat_map(|p| spec.shots.iter().map(move |s| (p, s)))
+    {
+        let shots = (shots > 0).then_some(shots);
+        let name = match (spec.shots.len(), shots) {
+            (1, None) => label.clone(),
+            (_, None) => format!("{label}, exact"),
+            (_, Some(s)) => format!("{label}, {s} shots"),
+        };
         let mut line = Line {
-            label: label.clone(),
+            label: name,
             x: vec![],
             y: vec![],
             lo: vec![],
@@ -240,7 +277,7 @@ pub fn write_sweep(
         };
         for p in points
             .iter()
-            .filter(|p| &p.label == label && p.strength > 0.0)
+            .filter(|p| &p.label == label && p.shots == shots && p.strength > 0.0)
         {
             line.x.push(p.strength.log10());
             line.y.push(p.mean_return);
@@ -302,6 +339,7 @@ mod tests {
             policies: vec![("a".into(), PathBuf::from("/nonexistent/policy.qsacp"))],
             keys: keys.iter().map(|k| k.to_string()).collect(),
             strengths: vec![0.0, 0.01],
+            shots: vec![0],
             episodes: 3,
             seed: 0,
         }

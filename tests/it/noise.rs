@@ -269,8 +269,8 @@ fn eval_puts_noise_on_a_trained_quantum_actor() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// `qsac robustness` on a committed campaign policy file: one CSV row per strength, the
-/// strength-0 row equal to `qsac eval` of the same file, the figure written; a bad sweep
+/// `qsac robustness` on a committed campaign policy file: one CSV row per strength and shot
+/// count, the exact strength-0 row equal to `qsac eval` of the same file, the figure written; a bad sweep
 /// exits 2 before anything is written.
 #[test]
 fn robustness_sweeps_a_committed_policy_file() {
@@ -294,6 +294,8 @@ fn robustness_sweeps_a_committed_policy_file() {
         "depolarizing,depolarizing2",
         "--strengths",
         "0,0.3",
+        "--shots",
+        "0,50",
         "--episodes",
         "2",
         "--out",
@@ -306,12 +308,19 @@ fn robustness_sweeps_a_committed_policy_file() {
         .skip(1)
         .map(|l| l.split(',').collect())
         .collect();
-    assert_eq!(rows.len(), 2, "{csv}");
+    assert_eq!(rows.len(), 4, "{csv}");
+    let at = |r: &Vec<&str>| (r[2].to_string(), r[3].to_string());
+    let grid: Vec<(String, String)> = rows.iter().map(at).collect();
+    let want = [("0", "exact"), ("0", "50"), ("0.3", "exact"), ("0.3", "50")];
+    assert_eq!(
+        grid,
+        want.map(|(a, b)| (a.to_string(), b.to_string())),
+        "{csv}"
+    );
     assert_eq!(
         (rows[0][0], rows[0][1], rows[0][2]),
         ("qa", "depolarizing+depolarizing2", "0")
     );
-    assert_eq!(rows[1][2], "0.3");
     for ext in ["png", "svg"] {
         assert!(stem.with_extension(ext).is_file(), "no {ext}");
     }
@@ -328,10 +337,19 @@ fn robustness_sweeps_a_committed_policy_file() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let clean: f64 = rows[0][5].parse().unwrap();
+    let mean = |r: &Vec<&str>| -> f64 { r[6].parse().unwrap() };
+    let clean = mean(&rows[0]);
     assert_eq!(clean, v["return"]["mean"].as_f64().unwrap());
-    let noisy: f64 = rows[1][5].parse().unwrap();
-    assert_ne!(clean, noisy, "strong noise left the mean return unchanged");
+    assert_ne!(
+        clean,
+        mean(&rows[2]),
+        "strong noise left the mean return unchanged"
+    );
+    assert_ne!(
+        clean,
+        mean(&rows[1]),
+        "50 shots left the mean return unchanged"
+    );
 
     let bad = dir.join("bad");
     let o = qsac(&[
