@@ -12,6 +12,7 @@
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use qsac_autodiff::{Scalar, Tape, Tensor};
+use qsac_circuits::estimator::{self, Sampler};
 use qsac_circuits::noise::NoisyCircuit;
 use qsac_circuits::reference::finite_diff;
 use qsac_circuits::{
@@ -194,6 +195,12 @@ pub struct GradientsArgs {
     /// `depolarizing=0.01,depolarizing2=0.01`, the keys of `qsac circuit eval --noise`).
     #[arg(long)]
     pub noise: Option<NoiseModel>,
+    /// With `--noise`: this many Monte Carlo trajectories per sample on the statevector
+    /// instead of the density matrix (forward: the trajectory mean of `<Z_q>`; gradient:
+    /// `--method parameter-shift`, every shifted circuit with fresh trajectories). No
+    /// 12-qubit limit.
+    #[arg(long)]
+    pub trajectories: Option<usize>,
     /// Print one JSON object instead of a line.
     #[arg(long)]
     pub json: bool,
@@ -217,6 +224,8 @@ struct Report {
     noise: Option<NoiseModel>,
     #[serde(skip_serializing_if = "Option::is_none")]
     channels: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    trajectories: Option<usize>,
     /// With `--memory`: peak resident bytes the gradient call added (KiB, `VmHWM`; the
     /// kernel's batched counters make it vary by a few hundred KiB between processes).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -325,6 +334,44 @@ fn measure_noisy<T: Scalar>(a: &GradientsArgs, circ: &NoisyCircuit) -> anyhow::R
     };
     let forward = median_ms(a.repeats, forward_once)?;
     let gradient = median_ms(a.repeats, gradient_once)?;
+    Ok((forward, gradient))
+}
+
+/// [`measure_noisy`] with `n` trajectories per sample: forward is the trajectory estimate of
+/// `<Z_q>`, the gradient the sampled parameter shift of `Σ_q <Z_q>` (the only gradient of
+/// the trajectory backend), both from one seeded stream.
+fn measure_trajectories<T: Scalar>(
+    a: &GradientsArgs,
+    circ: &NoisyCircuit,
+    n: usize,
+) -> anyhow::Result<(f64, f64)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut v = |len: usize| -> Vec<T> {
+        (0..len)
+            .map(|_| T::from_f64(rng.random_range(-1.0..1.0)))
+            .collect()
+    };
+    let (p, x) = (v(circ.n_params()), v(a.batch * circ.n_inputs()));
+    let par = if a.threads {
+        Parallelism::AUTO
+    } else {
+        Parallelism::Serial
+    };
+    let obs = Observable::sum_z(circ.n_qubits());
+    let sampler = Sampler::Trajectories(n);
+    let stream = std::cell::RefCell::new(ChaCha8Rng::seed_from_u64(11));
+    let forward = median_ms(a.repeats, || -> anyhow::Result<()> {
+        let mut r = stream.borrow_mut();
+        let z = estimator::z_expectations(circ, sampler, &p, &x, a.batch, &mut r, par)?;
+        std::hint::black_box(z);
+        Ok(())
+    })?;
+    let gradient = median_ms(a.repeats, || -> anyhow::Result<()> {
+        let mut r = stream.borrow_mut();
+        let g = estimator::shift_gradient(circ, &obs, sampler, &p, &x, a.batch, &mut r, par)?;
+        std::hint::black_box(g);
+        Ok(())
+    })?;
     Ok((forward, gradient))
 }
 
@@ -437,15 +484,31 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     let noisy = match &a.noise {
         None => None,
         Some(_) if a.memory => bail!("--memory does not measure the density-matrix backend"),
-        Some(_) if a.qubits > density::MAX_DENSITY_QUBITS => bail!(
+        Some(_) if a.trajectories.is_none() && a.qubits > density::MAX_DENSITY_QUBITS => bail!(
             "--noise runs the density-matrix backend: at most {} qubits, got {}",
             density::MAX_DENSITY_QUBITS,
             a.qubits
         ),
         Some(m) => Some(m.apply(&circ)?),
     };
+    match a.trajectories {
+        Some(_) if noisy.is_none() => {
+            bail!("--trajectories needs --noise (a noiseless trajectory is the statevector)")
+        }
+        Some(0) => bail!("--trajectories must be at least 1"),
+        Some(_) if a.method != Method::ParameterShift => bail!(
+            "--trajectories: the trajectory backend's gradient is parameter shift; give --method parameter-shift"
+        ),
+        _ => {}
+    }
     let context = || format!("benchmarking {} qubits x {} layers", a.qubits, a.layers);
     let (forward_ms, gradient_ms, memory) = match (&noisy, a.precision) {
+        (Some(n), Precision::F32) if let Some(t) = a.trajectories => {
+            measure_trajectories::<f32>(&a, n, t).map(|(f, g)| (f, g, None))
+        }
+        (Some(n), Precision::F64) if let Some(t) = a.trajectories => {
+            measure_trajectories::<f64>(&a, n, t).map(|(f, g)| (f, g, None))
+        }
         (Some(n), Precision::F32) => measure_noisy::<f32>(&a, n).map(|(f, g)| (f, g, None)),
         (Some(n), Precision::F64) => measure_noisy::<f64>(&a, n).map(|(f, g)| (f, g, None)),
         (None, Precision::F32) => measure::<f32>(&a, &circ),
@@ -469,6 +532,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         gradient_ms,
         noise: a.noise,
         channels: noisy.as_ref().map(|n| n.channels().len()),
+        trajectories: a.trajectories,
         peak_extra_kib: memory.as_ref().map(|m| m.resident),
         peak_heap_kib: memory.as_ref().and_then(|m| m.heap),
     };
