@@ -13,7 +13,7 @@ for n in 2 4 6 8 10; do
     $QSAC bench gradients --qubits $n --layers 3 --batch 1 --precision f64 --repeats 3 \
         --noise $noise --method adjoint --json >> $out
 done
-for n in 2 4 6 8 10 12 14 16; do
+for n in 2 4 6 8 10; do
     method=parameter-shift
     $QSAC bench gradients --qubits $n --layers 3 --batch 1 --precision f64 --repeats 3 \
         --noise $noise --trajectories 100 --method $method --json >> $out
