@@ -168,7 +168,7 @@ pub fn shift_gradient<T: Scalar>(
     let mut eval = |shift| {
         expectation_shifted(circ, obs, sampler, params, inputs, batch, shift, rng, par).mean
     };
-    let (d_params, d_inputs) = trajectories::shift_rule(circ, batch, 1, &[], &mut eval);
+    let (d_params, d_inputs) = density::shift_rule(circ, batch, 1, &[], &mut eval);
     Ok((
         ExpectationGradient {
             values: values.mean,
@@ -202,7 +202,7 @@ pub fn shift_vjp_z<T: Scalar>(
         });
     }
     let mut eval = |shift| z_shifted(circ, sampler, params, inputs, batch, shift, rng, par).mean;
-    let (d_params, d_inputs) = trajectories::shift_rule(circ, batch, n, g, &mut eval);
+    let (d_params, d_inputs) = density::shift_rule(circ, batch, n, g, &mut eval);
     Ok((
         crate::gradient::sum_rows(&d_params, circ.n_params()),
         d_inputs,

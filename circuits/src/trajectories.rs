@@ -22,7 +22,6 @@
 //! amplitude damping the choice probabilities depend on the angles, and the frozen-choice
 //! adjoint misses that term; it is not offered.)
 
-use crate::circuit::Angle;
 use crate::density;
 use crate::error::CircuitError;
 use crate::gradient::ExpectationGradient;
@@ -317,7 +316,7 @@ pub fn shift_gradient<T: Scalar>(
     let values = expectation_shifted(circ, obs, params, inputs, batch, n, None, &mut rng, par);
     let mut eval =
         |shift| expectation_shifted(circ, obs, params, inputs, batch, n, shift, &mut rng, par).mean;
-    let (d_params, d_inputs) = shift_rule(circ, batch, 1, &[], &mut eval);
+    let (d_params, d_inputs) = density::shift_rule(circ, batch, 1, &[], &mut eval);
     Ok((
         ExpectationGradient {
             values: values.mean,
@@ -326,50 +325,6 @@ pub fn shift_gradient<T: Scalar>(
         },
         values.stderr,
     ))
-}
-
-/// The parameter-shift rule over every angle slot of `circ`, with `eval(shift)` any
-/// (possibly sampled) estimate of `width` values per sample: per-sample
-/// `(d_params [b * n_params + k], d_inputs [b * n_inputs + i])` of `Σ_q w[b, q] f_q` (`w`
-/// empty: all weights 1). Shifted circuits are evaluated in a fixed order (gate, slot, rule
-/// term, plus before minus), so a sampled `eval` on one stream is deterministic.
-pub(crate) fn shift_rule<T: Scalar>(
-    circ: &NoisyCircuit,
-    batch: usize,
-    width: usize,
-    w: &[T],
-    eval: &mut dyn FnMut(density::SlotShift) -> Vec<T>,
-) -> (Vec<T>, Vec<T>) {
-    let (np, ni) = (circ.n_params(), circ.n_inputs());
-    let mut d_params = vec![T::zero(); batch * np];
-    let mut d_inputs = vec![T::zero(); batch * ni];
-    for (j, op) in circ.gates().ops().iter().enumerate() {
-        for (slot, angle) in op.angles.iter().enumerate() {
-            let (target, stride, col) = match *angle {
-                Angle::Const(_) => continue,
-                Angle::Param(k) => (&mut d_params, np, k),
-                Angle::Input(i) => (&mut d_inputs, ni, i),
-            };
-            for &(coef, s) in op.gate.shift_rule(slot).terms {
-                let plus = eval(Some((j, slot, s)));
-                let minus = eval(Some((j, slot, -s)));
-                let c = T::from_f64(coef);
-                for b in 0..batch {
-                    let mut diff = T::zero();
-                    for q in 0..width {
-                        let wq = if w.is_empty() {
-                            T::one()
-                        } else {
-                            w[b * width + q]
-                        };
-                        diff += wq * (plus[b * width + q] - minus[b * width + q]);
-                    }
-                    target[b * stride + col] += c * diff;
-                }
-            }
-        }
-    }
-    (d_params, d_inputs)
 }
 
 #[cfg(test)]

@@ -14,6 +14,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::process::Command;
 
+use crate::hybrid::{loss_and_grads, weighted};
+
 fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
 }
@@ -31,32 +33,6 @@ fn amplitude(qubits: usize, layers: usize) -> Vqc {
 }
 
 /// `Σ w ⊙ model(x)` and its gradients (per parameter tensor, and w.r.t. `x`).
-fn loss_and_grads(
-    m: &Model<f64>,
-    x: &Tensor<f64>,
-    w: &Tensor<f64>,
-) -> (f64, Vec<Tensor<f64>>, Tensor<f64>) {
-    let mut tape = Tape::new();
-    let xv = tape.leaf_with_grad(x.clone());
-    let y = m.forward(&mut tape, xv);
-    let wv = tape.constant(w.clone());
-    let yw = tape.mul(y, wv);
-    let l = tape.sum(yw);
-    let lv = tape.tensor(l).item();
-    let g = tape.backward(l).unwrap();
-    let gp = m
-        .params()
-        .ids()
-        .map(|id| g.param(m.params(), id).unwrap().clone())
-        .collect();
-    (lv, gp, g.tensor(xv).unwrap().clone())
-}
-
-fn weighted(m: &Model<f64>, x: &Tensor<f64>, w: &Tensor<f64>) -> f64 {
-    let y = m.infer(x).unwrap();
-    y.data().iter().zip(w.data()).map(|(a, b)| a * b).sum()
-}
-
 /// Central differences of `Σ w ⊙ model(x)` against the tape, every parameter and input
 /// scalar; returns how many were checked.
 fn check_finite_differences(m: &Model<f64>, x: &Tensor<f64>, w: &Tensor<f64>) -> usize {

@@ -132,10 +132,22 @@ fn finished_cells_are_skipped_and_a_paused_cell_resumes_bit_identically() {
         };
         let r = pool.install(|| run_cell(&c2, &dirs2, cell, &past, &mut |_| {}).unwrap());
         assert!(matches!(r, CellRun::Paused(1)), "{r:?}");
-        assert!(matches!(
-            status(&c2, &dirs2, &prints).1[cell.index].1,
-            CellState::Paused(_)
-        ));
+        // Other tests of this binary spawn processes, and a child holds every open
+        // descriptor of the parent (this cell's lock file included) from its fork to its
+        // exec: for that moment the released lock still looks held. Look again briefly.
+        let paused = (0..50).any(|_| {
+            let state = &status(&c2, &dirs2, &prints).1[cell.index].1;
+            let ok = matches!(state, CellState::Paused(_));
+            if !ok {
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+            ok
+        });
+        assert!(
+            paused,
+            "cell {} is not paused after its deadline",
+            cell.index
+        );
     }
     let r = run_campaign(&c2, &dirs2, &all()).unwrap();
     assert_eq!(r.finished.len(), 4, "{r:?}");

@@ -77,7 +77,9 @@ fn small_hybrid(seed: u64) -> Model<f64> {
 }
 
 /// `L = Σ w ⊙ model(x)` with fixed weights; returns (L, dL/dparams per tensor, dL/dx).
-fn loss_and_grads(
+/// `Σ w ⊙ model(x)`, its parameter gradients and its input gradient through the tape
+/// (shared by the hybrid, amplitude and noise tests).
+pub(crate) fn loss_and_grads(
     m: &Model<f64>,
     x: &Tensor<f64>,
     w: &Tensor<f64>,
@@ -98,7 +100,8 @@ fn loss_and_grads(
     (lv, gp, g.tensor(xv).unwrap().clone())
 }
 
-fn weighted(m: &Model<f64>, x: &Tensor<f64>, w: &Tensor<f64>) -> f64 {
+/// `Σ w ⊙ model(x)` without a tape.
+pub(crate) fn weighted(m: &Model<f64>, x: &Tensor<f64>, w: &Tensor<f64>) -> f64 {
     let y = m.infer(x).unwrap();
     y.data().iter().zip(w.data()).map(|(a, b)| a * b).sum()
 }

@@ -12,6 +12,8 @@ use qsac_circuits::{NoiseModel, Parallelism};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::hybrid::weighted;
+
 fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
 }
@@ -35,11 +37,6 @@ fn noisy_hybrid(seed: u64) -> Model<f64> {
         .build(&mut rng(seed))
         .unwrap()
         .with_parallelism(Parallelism::Serial)
-}
-
-fn weighted(m: &Model<f64>, x: &Tensor<f64>, w: &Tensor<f64>) -> f64 {
-    let y = m.infer(x).unwrap();
-    y.data().iter().zip(w.data()).map(|(a, b)| a * b).sum()
 }
 
 #[test]

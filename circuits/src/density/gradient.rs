@@ -207,12 +207,32 @@ pub fn shift_gradient<T: Scalar>(
     let par = Parallelism::Serial;
     let eval = |shift: SlotShift| run(circ, params, inputs, batch, shift, par).expectation(obs);
     let values = eval(None);
+    let (d_params, d_inputs) = shift_rule(circ, batch, 1, &[], &mut |shift| eval(shift));
+    Ok(ExpectationGradient {
+        values,
+        d_params,
+        d_inputs,
+    })
+}
+
+/// The parameter-shift rule over every angle slot of `circ`, with `eval(shift)` any
+/// (possibly sampled) estimate of `width` values per sample: per-sample
+/// `(d_params [b * n_params + k], d_inputs [b * n_inputs + i])` of `Σ_q w[b, q] f_q` (`w`
+/// empty: all weights 1). Shifted circuits are evaluated in a fixed order (gate, slot, rule
+/// term, plus before minus), so a sampled `eval` on one stream is deterministic.
+pub(crate) fn shift_rule<T: Scalar>(
+    circ: &NoisyCircuit,
+    batch: usize,
+    width: usize,
+    w: &[T],
+    eval: &mut dyn FnMut(SlotShift) -> Vec<T>,
+) -> (Vec<T>, Vec<T>) {
     let (np, ni) = (circ.n_params(), circ.n_inputs());
     let mut d_params = vec![T::zero(); batch * np];
     let mut d_inputs = vec![T::zero(); batch * ni];
     for (j, op) in circ.gates().ops().iter().enumerate() {
         for (slot, angle) in op.angles.iter().enumerate() {
-            let (target, width, col) = match *angle {
+            let (target, stride, col) = match *angle {
                 Angle::Const(_) => continue,
                 Angle::Param(k) => (&mut d_params, np, k),
                 Angle::Input(i) => (&mut d_inputs, ni, i),
@@ -222,16 +242,21 @@ pub fn shift_gradient<T: Scalar>(
                 let minus = eval(Some((j, slot, -s)));
                 let c = T::from_f64(coef);
                 for b in 0..batch {
-                    target[b * width + col] += c * (plus[b] - minus[b]);
+                    let mut diff = T::zero();
+                    for q in 0..width {
+                        let wq = if w.is_empty() {
+                            T::one()
+                        } else {
+                            w[b * width + q]
+                        };
+                        diff += wq * (plus[b * width + q] - minus[b * width + q]);
+                    }
+                    target[b * stride + col] += c * diff;
                 }
             }
         }
     }
-    Ok(ExpectationGradient {
-        values,
-        d_params,
-        d_inputs,
-    })
+    (d_params, d_inputs)
 }
 
 /// `<O>` per sample and its gradient by central differences with step `h` (meant for `f64`).

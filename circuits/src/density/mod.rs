@@ -29,6 +29,7 @@
 //! contractions run serially.
 
 mod gradient;
+pub(crate) use gradient::shift_rule;
 mod state;
 #[cfg(test)]
 pub(crate) mod tests;
