@@ -118,7 +118,7 @@ def bench_pl_autograd(n, layers, batch, p, repeats):
 AER_GRADIENT_MAX_BATCH = 4
 
 
-def bench_aer(n, layers, batch, p, repeats):
+def bench_aer(n, layers, batch, p, repeats, gradient_max_batch=AER_GRADIENT_MAX_BATCH):
     """Qiskit Aer's density-matrix method, one thread. The per-sample inputs are bound as
     parameter sets of one run (Aer's batching); Aer has no reverse mode through noise, so the
     gradient is parameter shift: every occurrence of an angle (each input is uploaded in every
@@ -193,11 +193,18 @@ def bench_aer(n, layers, batch, p, repeats):
 
     f = median_ms(forward, repeats)
     extra = {"gradient": "parameter shift", "circuits_per_gradient": len(shifted) + batch}
-    if batch > AER_GRADIENT_MAX_BATCH:
+    if batch > gradient_max_batch:
         # 2 x 152 shifted circuits per sample at 8 x 5: tens of minutes at batch 32 here.
-        extra["gradient_skipped"] = f"batch > {AER_GRADIENT_MAX_BATCH}"
+        extra["gradient_skipped"] = f"batch > {gradient_max_batch}"
         return f, float("nan"), extra, forward()
-    g = median_ms(gradient, max(1, min(repeats, 3)))
+    if repeats == 1:
+        # One timed call, no warm-up (the forward calls above warmed the simulator): at batch
+        # 32 one gradient is 9760 circuits.
+        t = time.perf_counter()
+        gradient()
+        g = (time.perf_counter() - t) * 1e3
+    else:
+        g = median_ms(gradient, min(repeats, 3))
     return f, g, extra, forward()
 
 
@@ -222,6 +229,8 @@ def main():
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--tools", default="qsac,pl_jax,pl_autograd,aer")
     ap.add_argument("--qsac", default="target/release/qsac")
+    ap.add_argument("--aer-gradient-max-batch", type=int, default=AER_GRADIENT_MAX_BATCH,
+                    help="above this batch Aer's parameter-shift gradient is skipped")
     a = ap.parse_args()
     tools = {
         "qsac": ("qsac density backend (checkpointed reverse mode)",
@@ -231,7 +240,8 @@ def main():
         "pl_autograd": ("pennylane default.mixed (autograd backprop)",
                         lambda: bench_pl_autograd(a.qubits, a.layers, a.batch, a.p, a.repeats)),
         "aer": ("qiskit-aer density_matrix (parameter shift)",
-                lambda: bench_aer(a.qubits, a.layers, a.batch, a.p, a.repeats)),
+                lambda: bench_aer(a.qubits, a.layers, a.batch, a.p, a.repeats,
+                                  a.aer_gradient_max_batch)),
     }
     rows = []
     z_ref = None  # the first tool's <Z_q> (batch x n): the others must agree with it
