@@ -44,11 +44,6 @@ pub enum SweepError {
     Run(#[from] RunError),
     #[error(transparent)]
     Plot(#[from] PlotError),
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
 }
 
 /// What a sweep evaluates: every policy at every strength and every shot count.
