@@ -6,6 +6,7 @@
 //! count.
 
 use super::block::FusedBlock;
+use super::large::{Blocking, Passes, is_large};
 use super::layout::{Layout, Step, fuse};
 use super::plan::{KeyCache, Plan};
 use super::sweep::{ChunkGrads, Wanted, backward_chunk, forward_chunk};
@@ -177,6 +178,9 @@ impl FusedCircuit {
     ) -> Result<StateBatch<T>, CircuitError> {
         self.circ.check_args(params, inputs, batch)?;
         let n = self.circ.n_qubits();
+        if is_large::<T>(n, batch) {
+            return Ok(self.forward_large(params, inputs, batch, par));
+        }
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(&self.steps, &self.layout, params);
         let run = |ci: usize| self.simulate_chunk(&plan, inputs, batch, ci, c);
@@ -231,6 +235,9 @@ impl FusedCircuit {
     ) -> Result<(Vec<T>, Vec<StateBatch<T>>), CircuitError> {
         self.circ.check_args(params, inputs, batch)?;
         let n = self.circ.n_qubits();
+        if is_large::<T>(n, batch) {
+            return Ok(self.z_large(params, inputs, batch, par, keep));
+        }
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(&self.steps, &self.layout, params);
         let run = |ci: usize| {
@@ -276,6 +283,21 @@ impl FusedCircuit {
         wanted: Wanted,
     ) -> Result<ZVjp<T>, CircuitError> {
         let batch = states.batch;
+        let n = self.circ.n_qubits();
+        if is_large::<T>(n, batch) {
+            // The large-state path keeps one state per sample.
+            let fits = states.chunks.len() == batch
+                && states.chunks.iter().all(|s| s.batch == 1 && s.n_qubits == n);
+            if !fits {
+                return Err(CircuitError::UpstreamShape {
+                    expected: batch,
+                    got: states.chunks.iter().map(|s| s.batch).sum(),
+                });
+            }
+            self.check_vjp_args(params, inputs, batch, g)?;
+            let kept = Some(states.chunks);
+            return Ok(self.vjp_large(params, inputs, batch, g, par, kept, wanted));
+        }
         let (c, nc) = self.chunks::<T>(batch);
         let fits = states.chunks.len() == nc
             && states
@@ -289,7 +311,6 @@ impl FusedCircuit {
             });
         }
         self.check_vjp_args(params, inputs, batch, g)?;
-        let n = self.circ.n_qubits();
         let live: Vec<usize> = (0..batch)
             .filter(|&b| g[b * n..(b + 1) * n].iter().any(|v| *v != T::zero()))
             .collect();
@@ -390,6 +411,12 @@ impl FusedCircuit {
         wanted: Wanted,
     ) -> Result<ZVjp<T>, CircuitError> {
         let n = self.circ.n_qubits();
+        // (Kept states of chunks of several samples, from the compacted sweep, stay on the
+        // chunks.)
+        let per_sample = states.as_ref().is_none_or(|v| v.iter().all(|s| s.batch == 1));
+        if is_large::<T>(n, batch) && per_sample {
+            return Ok(self.vjp_large(params, inputs, batch, g, par, states, wanted));
+        }
         let (np, ni) = (self.circ.n_params(), self.circ.n_inputs());
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::with_walk(&self.steps, &self.layout, params);
@@ -438,6 +465,112 @@ impl FusedCircuit {
             d_params,
             d_inputs,
         })
+    }
+}
+
+/// The large-state path ([`super::large`]): one sample at a time, each through tiled passes.
+impl FusedCircuit {
+    /// The passes of one call (`plan` with or without the walk's rotations).
+    fn passes<'a, T: Scalar>(&'a self, plan: &'a Plan<T>, par: Parallelism) -> Passes<'a, T> {
+        Passes::new(&self.circ, &self.steps, plan, Blocking::for_type::<T>(), par)
+    }
+
+    /// Full passes over one sample's state in a forward pass of the large-state path (its
+    /// groups; the small-state path makes one per step).
+    pub fn large_state_passes<T: Scalar>(&self) -> usize {
+        let params = vec![T::zero(); self.circ.n_params()];
+        let plan = Plan::new(&self.steps, &self.layout, &params);
+        self.passes(&plan, Parallelism::Serial).groups.len()
+    }
+
+    fn forward_large<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        par: Parallelism,
+    ) -> StateBatch<T> {
+        let ni = self.circ.n_inputs();
+        let plan = Plan::new(&self.steps, &self.layout, params);
+        let passes = self.passes(&plan, par);
+        if batch == 1 {
+            return passes.forward(&inputs[..ni]);
+        }
+        let mut out = StateBatch::zeros(self.circ.n_qubits(), batch);
+        for b in 0..batch {
+            let s = passes.forward(&inputs[b * ni..(b + 1) * ni]);
+            for (k, (r, i)) in s.re.iter().zip(&s.im).enumerate() {
+                out.re[k * batch + b] = *r;
+                out.im[k * batch + b] = *i;
+            }
+        }
+        out
+    }
+
+    /// `<Z_q>` per sample and, with `keep`, each sample's final state (batch 1).
+    fn z_large<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        par: Parallelism,
+        keep: bool,
+    ) -> (Vec<T>, Vec<StateBatch<T>>) {
+        let ni = self.circ.n_inputs();
+        let plan = Plan::new(&self.steps, &self.layout, params);
+        let passes = self.passes(&plan, par);
+        let (mut z, mut kept) = (Vec::new(), Vec::new());
+        for b in 0..batch {
+            let s = passes.forward(&inputs[b * ni..(b + 1) * ni]);
+            z.extend(observable::expect_z(&s));
+            if keep {
+                kept.push(s);
+            }
+        }
+        (z, kept)
+    }
+
+    /// The VJP of `<Z_q>`, sample after sample: `d_params` summed in sample order.
+    #[allow(clippy::too_many_arguments)]
+    fn vjp_large<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        g: &[T],
+        par: Parallelism,
+        states: Option<Vec<StateBatch<T>>>,
+        wanted: Wanted,
+    ) -> ZVjp<T> {
+        let (n, np, ni) = (self.circ.n_qubits(), self.circ.n_params(), self.circ.n_inputs());
+        let plan = Plan::with_walk(&self.steps, &self.layout, params);
+        let passes = self.passes(&plan, par);
+        let mut kept = states.map(|v| v.into_iter());
+        let mut z = Vec::with_capacity(batch * n);
+        let mut d_params = vec![T::zero(); np];
+        let mut d_inputs = vec![T::zero(); batch * ni];
+        for b in 0..batch {
+            let row = &inputs[b * ni..(b + 1) * ni];
+            let mut psi = match kept.as_mut() {
+                Some(it) => it.next().expect("one kept state per sample"),
+                None => passes.forward(row),
+            };
+            z.extend(observable::expect_z(&psi));
+            let gb = &g[b * n..(b + 1) * n];
+            // A zero upstream row contributes nothing.
+            if gb.iter().all(|v| *v == T::zero()) {
+                continue;
+            }
+            let mut lam = observable::apply_weighted_z(&psi, gb);
+            let di = &mut d_inputs[b * ni..(b + 1) * ni];
+            passes.backward(row, &mut psi, &mut lam, &mut d_params, di);
+        }
+        d_params.truncate(wanted.params_len(np));
+        ZVjp {
+            z,
+            d_params,
+            d_inputs,
+        }
     }
 }
 

@@ -69,10 +69,12 @@
 mod block;
 mod compiled;
 mod cores;
+mod large;
 mod layout;
 mod pauli;
 mod plan;
 mod sweep;
+mod tiles;
 mod trig;
 
 pub use block::{BlockSlot, FusedBlock};

@@ -249,6 +249,27 @@ fn block_backward<T: Scalar>(
     }
 }
 
+/// Every slot's gradient of block `bp` from `s`, the anti-Hermitian part of `R` at the
+/// block's output (`4 c` lanes, turned into Pauli lanes in place; `acc`: `c` lanes of
+/// scratch): the walk of [`block_backward`], for a caller that accumulated `s` itself (the
+/// large-state path sums it over tiles). `cache` must hold the block's keys
+/// ([`LanesPass::run`]).
+pub(super) fn walk_block<T: Scalar>(
+    bp: BlockRef<'_, T>,
+    cache: &KeyCache<T>,
+    s: &mut [T],
+    acc: &mut [T],
+    grads: &mut ChunkGrads<'_, T>,
+) {
+    pulp::Arch::new().dispatch(WalkPass {
+        bp,
+        cache,
+        s,
+        acc,
+        grads,
+    });
+}
+
 /// The per-slot part of a block's backward step, inside `pulp` dispatch: from the sweep's
 /// anti-Hermitian lanes (`s`, `4 c`, turned into the walk's Pauli lanes in place), every
 /// slot's gradient, walking the constituents back in Pauli form ([`super::pauli`]). The walk's
