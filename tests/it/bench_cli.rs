@@ -117,3 +117,37 @@ fn bench_update_times_a_config_and_rejects_bad_sizes() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no/such.toml"));
 }
+
+#[test]
+fn large_state_gradients_hold_at_most_three_state_vectors() {
+    // 20 qubits in f32 take the large-state path (tiled passes, no per-wire pair tables):
+    // the gradient call, compile included, holds ψ and λ plus per-thread scratch tiles of
+    // a few hundred KiB, counted exactly by the binary's allocator. (Before the tiled path
+    // the same call held 20 pair tables of 8 MiB each besides.)
+    let state_kib = ((1usize << 20) * 2 * 4 / 1024) as f64;
+    for method in ["adjoint", "tape"] {
+        let v = qsac_json(&[
+            "bench",
+            "gradients",
+            "--qubits",
+            "20",
+            "--layers",
+            "1",
+            "--batch",
+            "1",
+            "--method",
+            method,
+            "--precision",
+            "f32",
+            "--threads",
+            "--memory",
+            "--json",
+        ]);
+        let heap = v["peak_heap_kib"].as_f64().expect("peak_heap_kib");
+        assert!(heap >= 2.0 * state_kib, "{method}: {v}");
+        assert!(
+            heap <= 2.5 * state_kib,
+            "{method}: {heap} KiB held, states of {state_kib} KiB"
+        );
+    }
+}

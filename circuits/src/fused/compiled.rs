@@ -6,7 +6,7 @@
 //! count.
 
 use super::block::FusedBlock;
-use super::large::{Blocking, Passes, is_large};
+use super::large::{self, Blocking, Passes, is_large};
 use super::layout::{Layout, Step, fuse};
 use super::plan::{KeyCache, Plan};
 use super::sweep::{ChunkGrads, Wanted, backward_chunk, forward_chunk};
@@ -522,7 +522,7 @@ impl FusedCircuit {
         let (mut z, mut kept) = (Vec::new(), Vec::new());
         for b in 0..batch {
             let s = passes.forward(&inputs[b * ni..(b + 1) * ni]);
-            z.extend(observable::expect_z(&s));
+            z.extend(large::expect_z(&s, passes.threads));
             if keep {
                 kept.push(s);
             }
@@ -555,13 +555,13 @@ impl FusedCircuit {
                 Some(it) => it.next().expect("one kept state per sample"),
                 None => passes.forward(row),
             };
-            z.extend(observable::expect_z(&psi));
+            z.extend(large::expect_z(&psi, passes.threads));
             let gb = &g[b * n..(b + 1) * n];
             // A zero upstream row contributes nothing.
             if gb.iter().all(|v| *v == T::zero()) {
                 continue;
             }
-            let mut lam = observable::apply_weighted_z(&psi, gb);
+            let mut lam = large::weighted_z(&psi, gb, passes.threads);
             let di = &mut d_inputs[b * ni..(b + 1) * ni];
             passes.backward(row, &mut psi, &mut lam, &mut d_params, di);
         }

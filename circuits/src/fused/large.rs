@@ -22,10 +22,13 @@
 //! sum, the group's blocks last first. No sum depends on which thread ran which tile, so the
 //! gradients are the same bits for any thread count, serial included, and from run to run.
 //!
-//! **Memory.** A sample holds ψ and, backward, λ, plus what [`observable::apply_weighted_z`]
-//! and [`observable::expect_z`] allocate (one real vector each, not at once): at most 2.5
-//! state vectors, and per thread two scratch tiles. No pair tables are built (the cores index
-//! tile rows directly) and nothing is kept per step.
+//! **Readout.** `<Z_q>` ([`expect_z`]) and the adjoint's start `λ = Σ_q g_q Z_q ψ`
+//! ([`weighted_z`]) are one pass each over chunks of the state, on threads like the passes,
+//! with chunk partial sums added in chunk order.
+//!
+//! **Memory.** A sample holds ψ and, backward, λ: two state vectors, plus per thread two
+//! scratch tiles and the passes' lists of tile segments (a few MiB at 26 qubits). No pair
+//! tables are built (the cores index tile rows directly) and nothing is kept per step.
 
 use super::cores::{Accum, back2, dagger8, entries_at, rot2};
 use super::layout::Step;
@@ -110,7 +113,7 @@ pub(super) struct Passes<'a, T> {
     plan: &'a Plan<T>,
     steps: Vec<LStep<'a>>,
     pub(super) groups: Vec<Group>,
-    threads: bool,
+    pub(super) threads: bool,
 }
 
 /// What one sample evaluates once: its key cache, every block's 2x2 (by step), every op's
@@ -388,6 +391,97 @@ impl<'a, T: Scalar> Passes<'a, T> {
     }
 }
 
+/// Amplitudes per chunk of the readout passes ([`expect_z`], [`weighted_z`]).
+const READOUT_BITS: usize = 12;
+
+/// `<Z_q>` of one sample's state (`[q]`), in one pass over chunks of `2^12` amplitudes (on
+/// rayon threads when `threads`): each chunk's probability mass and mass with bit `p` set
+/// (for its own bits by halving the chunk's probabilities, for the bits above from the chunk
+/// index), added up in chunk order, so the result does not depend on the thread count.
+pub(super) fn expect_z<T: Scalar>(psi: &StateBatch<T>, threads: bool) -> Vec<T> {
+    let n = psi.n_qubits;
+    let l = READOUT_BITS.min(n);
+    let part = |(j, (re, im)): (usize, (&[T], &[T]))| -> Vec<T> {
+        // [total, mass with bit p set for p in 0..n]
+        let mut out = vec![T::zero(); n + 1];
+        let mut p: Vec<T> = re.iter().zip(im).map(|(&r, &i)| r * r + i * i).collect();
+        let mut len = p.len();
+        for b in (0..l).rev() {
+            let half = len / 2;
+            let (lo, hi) = p[..len].split_at_mut(half);
+            for (a, &v) in lo.iter_mut().zip(hi.iter()) {
+                out[1 + b] += v;
+                *a += v;
+            }
+            len = half;
+        }
+        out[0] = p[0];
+        for b in l..n {
+            if j >> (b - l) & 1 == 1 {
+                out[1 + b] = out[0];
+            }
+        }
+        out
+    };
+    let chunks = psi.re.chunks(1 << l).zip(psi.im.chunks(1 << l)).enumerate();
+    let parts: Vec<Vec<T>> = if threads {
+        chunks.collect::<Vec<_>>().into_par_iter().map(part).collect()
+    } else {
+        chunks.map(part).collect()
+    };
+    let mut tot = vec![T::zero(); n + 1];
+    for p in &parts {
+        for (a, &v) in tot.iter_mut().zip(p) {
+            *a += v;
+        }
+    }
+    let two = T::from_f64(2.0);
+    (0..n).map(|q| tot[0] - two * tot[1 + bit_of(n, q)]).collect()
+}
+
+/// `λ = Σ_q g_q Z_q ψ` for one sample, in one pass (on rayon threads when `threads`): the
+/// weight of row `k`, `Σ_q ±g_q`, is a table entry for `k`'s low 12 bits plus one for the
+/// bits above, so no weight vector of the state's size is built.
+pub(super) fn weighted_z<T: Scalar>(psi: &StateBatch<T>, g: &[T], threads: bool) -> StateBatch<T> {
+    let n = psi.n_qubits;
+    let l = READOUT_BITS.min(n);
+    // Weights over the bits `bits` (a table indexed by those bits, lowest first).
+    let table = |bits: std::ops::Range<usize>| -> Vec<T> {
+        let mut w = vec![T::zero()];
+        for p in bits {
+            let gq = g[n - 1 - p];
+            let lo: Vec<T> = w.iter().map(|&v| v + gq).collect();
+            let hi: Vec<T> = w.iter().map(|&v| v - gq).collect();
+            w = lo;
+            w.extend(hi);
+        }
+        w
+    };
+    let (w_lo, w_hi) = (table(0..l), table(l..n));
+    let mut lam = StateBatch::zeros(n, 1);
+    let run = |(j, ((lr, li), (pr, pi))): (usize, ((&mut [T], &mut [T]), (&[T], &[T])))| {
+        let h = w_hi[j];
+        for k in 0..lr.len() {
+            let w = h + w_lo[k];
+            lr[k] = w * pr[k];
+            li[k] = w * pi[k];
+        }
+    };
+    let c = 1usize << l;
+    let out = lam.re.chunks_mut(c).zip(lam.im.chunks_mut(c));
+    let inp = psi.re.chunks(c).zip(psi.im.chunks(c));
+    if threads {
+        out.zip(inp)
+            .enumerate()
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .for_each(run);
+    } else {
+        out.zip(inp).enumerate().for_each(run);
+    }
+    lam
+}
+
 /// A pass's steps on one tile (`s`: the tile, `2^tb` amplitudes of one sample), inside `pulp`
 /// dispatch.
 struct TileForward<'a, T: Scalar> {
@@ -564,7 +658,7 @@ mod tests {
             let passes = Passes::new(circ, &fc.steps, &plan, blocking, par);
             let mut psi = passes.forward(&inputs);
             assert!(psi.max_abs_diff(&want) < 1e-12, "n={n} {blocking:?}");
-            let mut lam = crate::observable::apply_weighted_z(&psi, &g);
+            let mut lam = weighted_z(&psi, &g, false);
             let (mut dp, mut di) = (vec![0.0; np], vec![0.0; ni]);
             passes.backward(&inputs, &mut psi, &mut lam, &mut dp, &mut di);
             assert!(max_diff(&dp, &v0.d_params) < 1e-12, "n={n} {blocking:?}");
@@ -597,6 +691,22 @@ mod tests {
             },
             &mut rng,
         );
+    }
+
+    #[test]
+    fn readout_passes_match_the_batched_readout() {
+        let mut rng = ChaCha8Rng::seed_from_u64(83);
+        for n in [1, 5, 12, 13, 15] {
+            let psi = crate::tests::random_state(n, 1, &mut rng);
+            let g = vals(&mut rng, n);
+            let z0 = crate::observable::expect_z(&psi);
+            let l0 = crate::observable::apply_weighted_z(&psi, &g);
+            for threads in [false, true] {
+                assert!(max_diff(&expect_z(&psi, threads), &z0) < 1e-13, "n={n}");
+                assert!(weighted_z(&psi, &g, threads).max_abs_diff(&l0) < 1e-13, "n={n}");
+            }
+            assert_eq!(expect_z(&psi, false), expect_z(&psi, true));
+        }
     }
 
     #[test]

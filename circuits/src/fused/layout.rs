@@ -233,8 +233,9 @@ impl ZeroSupport {
 
     /// A block over `pairs` is applied: the pairs it must sweep (`None`: all of them), and
     /// the rows it reaches join the support.
-    fn sweep(&mut self, pairs: &[(usize, usize)]) -> Option<PairTable> {
+    fn sweep(&mut self, pairs: &LazyPairs) -> Option<PairTable> {
         let rows = self.0.as_mut()?;
+        let pairs = pairs.get();
         let live: Vec<(usize, usize)> = pairs
             .iter()
             .copied()
@@ -290,13 +291,33 @@ pub(super) struct Layout {
 /// A block's `(|0> row, |1> row)` pairs, shared between blocks with the same pairing.
 pub(super) type PairTable = std::sync::Arc<[(usize, usize)]>;
 
+/// A pairing's [`PairTable`], built on first use: the large-state path
+/// ([`super::large`]) indexes rows directly and never reads one (at 26 qubits a table is
+/// 512 MiB, one per wire). Below [`super::large::LARGE_MIN_QUBITS`] qubits the layout builds
+/// them at once, as before.
+pub(super) struct LazyPairs {
+    pairing: Pairing,
+    n: usize,
+    table: std::sync::OnceLock<PairTable>,
+}
+
+impl LazyPairs {
+    pub(super) fn get(&self) -> &[(usize, usize)] {
+        self.table.get_or_init(|| {
+            let mut pairs = Vec::new();
+            self.pairing.fill_pairs(self.n, &mut pairs);
+            pairs.into()
+        })
+    }
+}
+
 pub(super) struct BlockLayout {
     /// Each constituent's key (`None`: no input angle).
     pub(super) key_of: Vec<Option<usize>>,
     /// The distinct keys the block reads.
     pub(super) keys: Vec<usize>,
     /// `(|0> row, |1> row)` of the wire, through the relabelling.
-    pub(super) pairs: PairTable,
+    pub(super) pairs: std::sync::Arc<LazyPairs>,
     /// In a forward pass from `|0..0>`, the pairs with a row that can be nonzero when the
     /// block is reached, where that is not all of them (the first layer's blocks): the others
     /// hold zeros, which the block maps to zeros, so the pass skips them.
@@ -345,7 +366,7 @@ impl Probe {
 impl BlockLayout {
     /// The pairs a forward pass from `|0..0>` sweeps (see [`BlockLayout::live_pairs`]).
     pub(super) fn forward_pairs(&self) -> &[(usize, usize)] {
-        self.live_pairs.as_deref().unwrap_or(&self.pairs)
+        self.live_pairs.as_deref().unwrap_or(self.pairs.get())
     }
 
     /// The structure of block `b` whose constituents have the keys `key_of`: which of its
@@ -354,7 +375,7 @@ impl BlockLayout {
         b: &FusedBlock,
         key_of: Vec<Option<usize>>,
         keys: Vec<usize>,
-        pairs: PairTable,
+        pairs: std::sync::Arc<LazyPairs>,
         fixed: &mut Vec<[f64; 8]>,
     ) -> Self {
         let (mut factors, mut slots, mut call) = (vec![], vec![], vec![]);
@@ -448,7 +469,7 @@ impl Layout {
         let mut map = relabel.then(|| Relabel::identity(n));
         let mut keys: Vec<(Gate, Vec<Angle>)> = Vec::new();
         let mut blocks = Vec::with_capacity(steps.len());
-        let mut tables: Vec<(Pairing, PairTable)> = Vec::new();
+        let mut tables: Vec<(Pairing, std::sync::Arc<LazyPairs>)> = Vec::new();
         let mut fixed = Vec::new();
         let mut support = ZeroSupport::new(n);
         for st in steps {
@@ -494,9 +515,14 @@ impl Layout {
                     let pairs = match tables.iter().find(|(p, _)| *p == pairing) {
                         Some((_, t)) => std::sync::Arc::clone(t),
                         None => {
-                            let mut pairs = Vec::new();
-                            pairing.fill_pairs(n, &mut pairs);
-                            let t: PairTable = pairs.into();
+                            let t = std::sync::Arc::new(LazyPairs {
+                                pairing,
+                                n,
+                                table: std::sync::OnceLock::new(),
+                            });
+                            if n < super::large::LARGE_MIN_QUBITS {
+                                t.get();
+                            }
                             tables.push((pairing, t.clone()));
                             t
                         }

@@ -208,7 +208,7 @@ fn block_backward<T: Scalar>(
             pulp::Arch::new().dispatch(BackPass {
                 psi,
                 lam,
-                pairs: &bp.layout.pairs,
+                pairs: bp.layout.pairs.get(),
                 d: dg.map(Shared),
                 accum,
                 a,
@@ -221,7 +221,7 @@ fn block_backward<T: Scalar>(
             pulp::Arch::new().dispatch(BackPass {
                 psi,
                 lam,
-                pairs: &bp.layout.pairs,
+                pairs: bp.layout.pairs.get(),
                 d: co.map(Lane),
                 accum,
                 a,
