@@ -764,4 +764,15 @@ mod tests {
         assert!(max_diff(&up(&v1.d_params), &v0.d_params) < 1e-4);
         assert!(max_diff(&up(&v1.z), &v0.z) < 1e-5);
     }
+
+    #[test]
+    fn the_20_qubit_ansatz_makes_few_full_passes() {
+        // 20 qubits x 5 layers: 100 blocks and 100 CNOTs, one full pass each on the chunked
+        // path; tiles of 2^14 (f64) or 2^15 (f32) amplitudes group them.
+        let fc = super::super::FusedCircuit::new(&crate::templates::reuploading(20, 5));
+        assert_eq!(fc.steps.len(), 200);
+        let (p64, p32) = (fc.large_state_passes::<f64>(), fc.large_state_passes::<f32>());
+        println!("20x5 passes: f64 {p64}, f32 {p32}");
+        assert!(p64 <= 20 && p32 <= 20, "{p64} {p32}");
+    }
 }
