@@ -60,7 +60,12 @@
 //! - `plan`: what is evaluated once per call (the blocks' matrices, and for a backward call the
 //!   constituents' rotations) and per chunk (the keys' lanes);
 //! - `sweep`: one chunk's forward pass and backward sweep;
-//! - `compiled`: [`FusedCircuit`], the batch in chunks and threads.
+//! - `tiles`: cache blocking for large states: steps grouped into passes over cache-sized
+//!   tiles of one sample's state, and the split of the state into the tiles' segments;
+//! - `large`: the large-state path (from 14 qubits at a batch of at most one register block):
+//!   one sample at a time through the tiled passes, tiles on rayon threads, forward, backward
+//!   and the `<Z_q>` readout;
+//! - `compiled`: [`FusedCircuit`], the batch in chunks and threads, or through `large`.
 //!
 //! Two `pulp` passes run on what a call evaluated rather than on the state, and so sit with
 //! what they read instead of in `cores`, which is below both: the keys' lanes and per-sample
