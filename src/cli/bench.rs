@@ -162,7 +162,8 @@ pub enum Precision {
 
 #[derive(Args, Debug)]
 pub struct GradientsArgs {
-    /// Number of qubits (1..=20).
+    /// Number of qubits (1..=26; from 14 a batch of at most 8 (f64) or 16 (f32) samples
+    /// runs on the tiled large-state path, 26 qubits in f32 being 512 MiB per state).
     #[arg(long, default_value_t = 8)]
     pub qubits: usize,
     /// Number of re-uploading layers (>= 1).
@@ -418,8 +419,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Gradients(a) => a,
         BenchCommand::Update(a) => return run_update(a),
     };
-    if !(1..=20).contains(&a.qubits) {
-        bail!("--qubits must be in 1..=20, got {}", a.qubits);
+    if !(1..=26).contains(&a.qubits) {
+        bail!("--qubits must be in 1..=26, got {}", a.qubits);
     }
     if a.layers == 0 {
         bail!("--layers must be at least 1");

@@ -287,7 +287,10 @@ impl FusedCircuit {
         if is_large::<T>(n, batch) {
             // The large-state path keeps one state per sample.
             let fits = states.chunks.len() == batch
-                && states.chunks.iter().all(|s| s.batch == 1 && s.n_qubits == n);
+                && states
+                    .chunks
+                    .iter()
+                    .all(|s| s.batch == 1 && s.n_qubits == n);
             if !fits {
                 return Err(CircuitError::UpstreamShape {
                     expected: batch,
@@ -413,7 +416,9 @@ impl FusedCircuit {
         let n = self.circ.n_qubits();
         // (Kept states of chunks of several samples, from the compacted sweep, stay on the
         // chunks.)
-        let per_sample = states.as_ref().is_none_or(|v| v.iter().all(|s| s.batch == 1));
+        let per_sample = states
+            .as_ref()
+            .is_none_or(|v| v.iter().all(|s| s.batch == 1));
         if is_large::<T>(n, batch) && per_sample {
             return Ok(self.vjp_large(params, inputs, batch, g, par, states, wanted));
         }
@@ -472,7 +477,13 @@ impl FusedCircuit {
 impl FusedCircuit {
     /// The passes of one call (`plan` with or without the walk's rotations).
     fn passes<'a, T: Scalar>(&'a self, plan: &'a Plan<T>, par: Parallelism) -> Passes<'a, T> {
-        Passes::new(&self.circ, &self.steps, plan, Blocking::for_type::<T>(), par)
+        Passes::new(
+            &self.circ,
+            &self.steps,
+            plan,
+            Blocking::for_type::<T>(),
+            par,
+        )
     }
 
     /// Full passes over one sample's state in a forward pass of the large-state path (its
@@ -542,7 +553,11 @@ impl FusedCircuit {
         states: Option<Vec<StateBatch<T>>>,
         wanted: Wanted,
     ) -> ZVjp<T> {
-        let (n, np, ni) = (self.circ.n_qubits(), self.circ.n_params(), self.circ.n_inputs());
+        let (n, np, ni) = (
+            self.circ.n_qubits(),
+            self.circ.n_params(),
+            self.circ.n_inputs(),
+        );
         let plan = Plan::with_walk(&self.steps, &self.layout, params);
         let passes = self.passes(&plan, par);
         let mut kept = states.map(|v| v.into_iter());

@@ -97,8 +97,15 @@ enum LStep<'a> {
 /// A step of one pass, on tile bits.
 enum TileStep<T> {
     /// A block's 2x2 `m` on tile bit `q`; `k`: the block's place among the group's blocks.
-    Block { q: usize, m: [T; 8], k: usize },
-    Cx { qc: usize, qt: usize },
+    Block {
+        q: usize,
+        m: [T; 8],
+        k: usize,
+    },
+    Cx {
+        qc: usize,
+        qt: usize,
+    },
     /// Circuit op `op` (compiled step `step`) on the tile's wires `wires`.
     Op {
         op: usize,
@@ -160,7 +167,9 @@ impl<'a, T: Scalar> Passes<'a, T> {
             .iter()
             .enumerate()
             .map(|(i, s)| match s {
-                Step::Block(b) => LStep::Block(blocks[i].expect("a planned block"), bit_of(n, b.wire())),
+                Step::Block(b) => {
+                    LStep::Block(blocks[i].expect("a planned block"), bit_of(n, b.wire()))
+                }
                 Step::Cx { control, target } => LStep::Cx(bit_of(n, *control), bit_of(n, *target)),
                 Step::Op(i) => LStep::Op(*i),
             })
@@ -425,7 +434,11 @@ pub(super) fn expect_z<T: Scalar>(psi: &StateBatch<T>, threads: bool) -> Vec<T> 
     };
     let chunks = psi.re.chunks(1 << l).zip(psi.im.chunks(1 << l)).enumerate();
     let parts: Vec<Vec<T>> = if threads {
-        chunks.collect::<Vec<_>>().into_par_iter().map(part).collect()
+        chunks
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map(part)
+            .collect()
     } else {
         chunks.map(part).collect()
     };
@@ -436,7 +449,9 @@ pub(super) fn expect_z<T: Scalar>(psi: &StateBatch<T>, threads: bool) -> Vec<T> 
         }
     }
     let two = T::from_f64(2.0);
-    (0..n).map(|q| tot[0] - two * tot[1 + bit_of(n, q)]).collect()
+    (0..n)
+        .map(|q| tot[0] - two * tot[1 + bit_of(n, q)])
+        .collect()
 }
 
 /// `λ = Σ_q g_q Z_q ψ` for one sample, in one pass (on rayon threads when `threads`): the
@@ -533,7 +548,12 @@ impl<T: Scalar> pulp::WithSimd for TileBackward<'_, T> {
                     part.anti[*k] = back_bit(sc, *q, dagger8(*m));
                 }
                 TileStep::Cx { qc, qt } => {
-                    for v in [&mut sc.psi.re, &mut sc.psi.im, &mut sc.lam.re, &mut sc.lam.im] {
+                    for v in [
+                        &mut sc.psi.re,
+                        &mut sc.psi.im,
+                        &mut sc.lam.re,
+                        &mut sc.lam.im,
+                    ] {
                         swap_bits(v, *qc, *qt);
                     }
                 }
@@ -674,12 +694,23 @@ mod tests {
     #[test]
     fn tiled_passes_match_the_per_gate_path() {
         let mut rng = ChaCha8Rng::seed_from_u64(81);
-        for (n, tile_bits, max_high) in [(3, 2, 2), (5, 3, 2), (6, 4, 2), (7, 4, 3), (8, 5, 2), (9, 6, 4)] {
+        for (n, tile_bits, max_high) in [
+            (3, 2, 2),
+            (5, 3, 2),
+            (6, 4, 2),
+            (7, 4, 3),
+            (8, 5, 2),
+            (9, 6, 4),
+        ] {
             let blocking = Blocking {
                 tile_bits,
                 max_high,
             };
-            check(&random_circuit(&mut rng, n, 20 * n, 4, 3), blocking, &mut rng);
+            check(
+                &random_circuit(&mut rng, n, 20 * n, 4, 3),
+                blocking,
+                &mut rng,
+            );
             check(&crate::templates::reuploading(n, 2), blocking, &mut rng);
         }
         // A tile as large as the state: one pass.
@@ -703,7 +734,10 @@ mod tests {
             let l0 = crate::observable::apply_weighted_z(&psi, &g);
             for threads in [false, true] {
                 assert!(max_diff(&expect_z(&psi, threads), &z0) < 1e-13, "n={n}");
-                assert!(weighted_z(&psi, &g, threads).max_abs_diff(&l0) < 1e-13, "n={n}");
+                assert!(
+                    weighted_z(&psi, &g, threads).max_abs_diff(&l0) < 1e-13,
+                    "n={n}"
+                );
             }
             assert_eq!(expect_z(&psi, false), expect_z(&psi, true));
         }
@@ -737,14 +771,22 @@ mod tests {
             for par in [ser, Parallelism::AUTO] {
                 let got = fc.forward(&params, &inputs, batch, par).unwrap();
                 assert!(got.max_abs_diff(&want) < 1e-12, "n={n} batch={batch}");
-                let (z, kept) = fc.z_expectations_keep(&params, &inputs, batch, par).unwrap();
+                let (z, kept) = fc
+                    .z_expectations_keep(&params, &inputs, batch, par)
+                    .unwrap();
                 let v1 = fc
                     .vjp_z_from(&params, &inputs, &g, kept, par, Wanted::All)
                     .unwrap();
                 assert_eq!(z, v1.z);
                 assert!(max_diff(&v1.z, &v0.z) < 1e-12);
-                assert!(max_diff(&v1.d_params, &v0.d_params) < 1e-12, "n={n} batch={batch}");
-                assert!(max_diff(&v1.d_inputs, &v0.d_inputs) < 1e-12, "n={n} batch={batch}");
+                assert!(
+                    max_diff(&v1.d_params, &v0.d_params) < 1e-12,
+                    "n={n} batch={batch}"
+                );
+                assert!(
+                    max_diff(&v1.d_inputs, &v0.d_inputs) < 1e-12,
+                    "n={n} batch={batch}"
+                );
                 let v2 = fc.vjp_z(&params, &inputs, batch, &g, par).unwrap();
                 assert_eq!(v1, v2);
             }
@@ -771,7 +813,10 @@ mod tests {
         // path; tiles of 2^14 (f64) or 2^15 (f32) amplitudes group them.
         let fc = super::super::FusedCircuit::new(&crate::templates::reuploading(20, 5));
         assert_eq!(fc.steps.len(), 200);
-        let (p64, p32) = (fc.large_state_passes::<f64>(), fc.large_state_passes::<f32>());
+        let (p64, p32) = (
+            fc.large_state_passes::<f64>(),
+            fc.large_state_passes::<f32>(),
+        );
         println!("20x5 passes: f64 {p64}, f32 {p32}");
         assert!(p64 <= 20 && p32 <= 20, "{p64} {p32}");
     }

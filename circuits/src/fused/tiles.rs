@@ -165,11 +165,26 @@ mod tests {
         // bits in place: physical index = outside bits of the tile number + local bits.
         let n = 7;
         for tiling in [
-            Tiling { low: 3, high: vec![] },
-            Tiling { low: 2, high: vec![5] },
-            Tiling { low: 1, high: vec![3, 6] },
-            Tiling { low: 0, high: vec![0, 4] },
-            Tiling { low: 7, high: vec![] },
+            Tiling {
+                low: 3,
+                high: vec![],
+            },
+            Tiling {
+                low: 2,
+                high: vec![5],
+            },
+            Tiling {
+                low: 1,
+                high: vec![3, 6],
+            },
+            Tiling {
+                low: 0,
+                high: vec![0, 4],
+            },
+            Tiling {
+                low: 7,
+                high: vec![],
+            },
         ] {
             let mut v: Vec<usize> = (0..1 << n).collect();
             let tiles = split(vec![&mut v[..]], n, &tiling);
@@ -200,18 +215,50 @@ mod tests {
     fn groups_take_steps_while_one_tile_spans_them() {
         // 10 bits, tiles of 6 with at most 2 high bits.
         let b = |ps: &[usize]| ps.iter().fold(0u64, |m, &p| m | 1 << p);
-        let steps = [b(&[0]), b(&[5]), b(&[9]), b(&[8, 9]), b(&[7]), b(&[1, 2]), b(&[3])];
+        let steps = [
+            b(&[0]),
+            b(&[5]),
+            b(&[9]),
+            b(&[8, 9]),
+            b(&[7]),
+            b(&[1, 2]),
+            b(&[3]),
+        ];
         let g = group_steps(10, &steps, 6, 2);
         // {0, 5, 9}: low 4 and high {5, 9}; adding {8, 9} would need a third high bit.
         assert_eq!(g[0].steps, 0..3);
-        assert_eq!(g[0].tiling, Tiling { low: 4, high: vec![5, 9] });
+        assert_eq!(
+            g[0].tiling,
+            Tiling {
+                low: 4,
+                high: vec![5, 9]
+            }
+        );
         assert_eq!(g[1].steps, 3..4);
-        assert_eq!(g[1].tiling, Tiling { low: 4, high: vec![8, 9] });
+        assert_eq!(
+            g[1].tiling,
+            Tiling {
+                low: 4,
+                high: vec![8, 9]
+            }
+        );
         assert_eq!(g[2].steps, 4..7);
-        assert_eq!(g[2].tiling, Tiling { low: 5, high: vec![7] });
+        assert_eq!(
+            g[2].tiling,
+            Tiling {
+                low: 5,
+                high: vec![7]
+            }
+        );
         // A state no larger than a tile is one pass.
         let g = group_steps(5, &steps[..2], 6, 2);
         assert_eq!(g.len(), 1);
-        assert_eq!(g[0].tiling, Tiling { low: 5, high: vec![] });
+        assert_eq!(
+            g[0].tiling,
+            Tiling {
+                low: 5,
+                high: vec![]
+            }
+        );
     }
 }
