@@ -342,17 +342,11 @@ fn folded_small_batches_equal_the_unfolded_pass() {
         for b in [0, 7, 15] {
             let one = &inputs[b * ni..(b + 1) * ni];
             let alone = adjoint_gradient(&noisy, &obs, &params, one, 1, PAR).unwrap();
-            assert!(
-                (alone.values[0] - wide.values[b]).abs() < 1e-12,
-                "n {n} b {b}"
-            );
+            assert!((alone.values[0] - wide.values[b]).abs() < 1e-12, "n {n} b {b}");
             assert!(max_diff(&alone.d_inputs, &wide.d_inputs[b * ni..(b + 1) * ni]) < 1e-12);
         }
         let three = adjoint_gradient(&noisy, &obs, &params, &inputs[..3 * ni], 3, PAR).unwrap();
         assert!(max_diff(&three.values, &wide.values[..3]) < 1e-12, "n {n}");
-        assert!(
-            max_diff(&three.d_inputs, &wide.d_inputs[..3 * ni]) < 1e-12,
-            "n {n}"
-        );
+        assert!(max_diff(&three.d_inputs, &wide.d_inputs[..3 * ni]) < 1e-12, "n {n}");
     }
 }
