@@ -474,7 +474,9 @@ pub(super) fn weighted_z<T: Scalar>(psi: &StateBatch<T>, g: &[T], threads: bool)
     };
     let (w_lo, w_hi) = (table(0..l), table(l..n));
     let mut lam = StateBatch::zeros(n, 1);
-    let run = |(j, ((lr, li), (pr, pi))): (usize, ((&mut [T], &mut [T]), (&[T], &[T])))| {
+    // (chunk index, ((λ re, λ im), (ψ re, ψ im)))
+    type Rows<'r, T> = (usize, ((&'r mut [T], &'r mut [T]), (&'r [T], &'r [T])));
+    let run = |(j, ((lr, li), (pr, pi))): Rows<'_, T>| {
         let h = w_hi[j];
         for k in 0..lr.len() {
             let w = h + w_lo[k];

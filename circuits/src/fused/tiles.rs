@@ -94,6 +94,9 @@ pub(super) fn group_steps(
 /// high tile bits read `j`.
 pub(super) type Tile<'a, T> = Vec<Vec<&'a mut [T]>>;
 
+/// One buffer's segments halved on a bit: (bit clear, bit set).
+type Halves<'a, T> = (Vec<&'a mut [T]>, Vec<&'a mut [T]>);
+
 /// Split equal-length buffers of an `n`-bit state into `tiling`'s tiles, in the order of the
 /// bits outside the tile (tile `k` holds the amplitudes whose outside bits, read from the
 /// lowest up, spell `k`). Safe borrows only: the buffers are halved bit by bit from the top, a
@@ -104,7 +107,7 @@ pub(super) fn split<'a, T>(bufs: Vec<&'a mut [T]>, n: usize, tiling: &Tiling) ->
         let inside = tiling.high.contains(&p);
         let mut next = Vec::with_capacity(if inside { tiles.len() } else { 2 * tiles.len() });
         for tile in tiles {
-            let halves: Vec<(Vec<&'a mut [T]>, Vec<&'a mut [T]>)> = tile
+            let halves: Vec<Halves<'a, T>> = tile
                 .into_iter()
                 .map(|segs| {
                     let mut lo = Vec::with_capacity(segs.len());
