@@ -110,12 +110,24 @@ def bench_pl_autograd(n, layers, batch, p, repeats):
     xs = pnp.array(xs0, requires_grad=True)
     loss = lambda a, b: pnp.sum(pnp.stack(qn(a, b)))
     grad = qml.grad(loss, argnums=[0, 1])
-    f = median_ms(lambda: qn(th, xs), repeats)
-    g = median_ms(lambda: (loss(th, xs), grad(th, xs)), repeats)
+    if repeats == 1:
+        # One call each, no warm-up (autograd compiles nothing): at batch 32 one gradient
+        # takes tens of minutes here.
+        f = once_ms(lambda: qn(th, xs))
+        g = once_ms(lambda: (loss(th, xs), grad(th, xs)))
+    else:
+        f = median_ms(lambda: qn(th, xs), repeats)
+        g = median_ms(lambda: (loss(th, xs), grad(th, xs)), repeats)
     return f, g, {}, None
 
 
 AER_GRADIENT_MAX_BATCH = 4
+
+
+def once_ms(f):
+    t = time.perf_counter()
+    f()
+    return (time.perf_counter() - t) * 1e3
 
 
 def bench_aer(n, layers, batch, p, repeats, gradient_max_batch=AER_GRADIENT_MAX_BATCH):
@@ -200,9 +212,7 @@ def bench_aer(n, layers, batch, p, repeats, gradient_max_batch=AER_GRADIENT_MAX_
     if repeats == 1:
         # One timed call, no warm-up (the forward calls above warmed the simulator): at batch
         # 32 one gradient is 9760 circuits.
-        t = time.perf_counter()
-        gradient()
-        g = (time.perf_counter() - t) * 1e3
+        g = once_ms(gradient)
     else:
         g = median_ms(gradient, min(repeats, 3))
     return f, g, extra, forward()
