@@ -6,15 +6,14 @@
 use qsac::models::{Encoding, LayerSpec, Model, ModelError, ModelSpec, Vqc, VqcTemplate};
 use qsac_autodiff::gradcheck::uniform_tensor;
 use qsac_autodiff::nn::{Activation, Module};
-use qsac_autodiff::optim::{Adam, AdamConfig};
-use qsac_autodiff::{StateBatch, Tape, Tensor};
+use qsac_autodiff::{StateBatch, Tensor};
 use qsac_circuits::reference::simulate;
 use qsac_circuits::{Circuit, Gate, NoiseModel, Parallelism, observable, templates};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::process::Command;
 
-use crate::hybrid::{loss_and_grads, weighted};
+use crate::hybrid::{adam_mse_losses, loss_and_grads, weighted};
 
 fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
@@ -223,23 +222,7 @@ fn an_amplitude_model_without_dense_input_layers_fits_a_small_regression() {
         .build(&mut rng(1))
         .unwrap()
         .with_parallelism(Parallelism::Serial);
-    let mut adam = Adam::new(
-        m.params(),
-        AdamConfig {
-            lr: 0.03,
-            ..AdamConfig::default()
-        },
-    );
-    let mut losses = Vec::new();
-    for _ in 0..150 {
-        let mut tape = Tape::new();
-        let (xv, yv) = (tape.constant(x.clone()), tape.constant(y.clone()));
-        let p = m.forward(&mut tape, xv);
-        let l = tape.mse(p, yv);
-        losses.push(tape.tensor(l).item());
-        let g = tape.backward(l).unwrap();
-        adam.step(m.params_mut(), &g);
-    }
+    let losses = adam_mse_losses(&mut m, &x, &y, 0.03, 150);
     let (first, last) = (losses[0], *losses.last().unwrap());
     eprintln!("amplitude fit: loss {first} -> {last} ({}x)", first / last);
     assert!(last < 0.3 * first, "loss {first} -> {last}");

@@ -25,6 +25,35 @@ fn vqc_params(n: usize, l: usize) -> usize {
     3 * n * (l - 1) + 2 * n + n * l
 }
 
+/// Full-batch Adam on the MSE of `m(x)` against `y` for `steps` steps: the loss before each
+/// step (shared by the regression tests of the hybrid, amplitude and noise models).
+pub(crate) fn adam_mse_losses<T: qsac_autodiff::Scalar>(
+    m: &mut Model<T>,
+    x: &Tensor<T>,
+    y: &Tensor<T>,
+    lr: f64,
+    steps: usize,
+) -> Vec<T> {
+    let mut adam = Adam::new(
+        m.params(),
+        AdamConfig {
+            lr,
+            ..AdamConfig::default()
+        },
+    );
+    let mut losses = Vec::new();
+    for _ in 0..steps {
+        let mut tape = Tape::new();
+        let (xv, yv) = (tape.constant(x.clone()), tape.constant(y.clone()));
+        let p = m.forward(&mut tape, xv);
+        let l = tape.mse(p, yv);
+        losses.push(tape.tensor(l).item());
+        let g = tape.backward(l).unwrap();
+        adam.step(m.params_mut(), &g);
+    }
+    losses
+}
+
 #[test]
 fn parameter_counts_of_the_papers_networks() {
     let critic = Model::<f32>::builder(8)
@@ -242,23 +271,7 @@ fn a_hybrid_model_fits_a_small_regression_with_adam() {
         .build(&mut rng(1))
         .unwrap()
         .with_parallelism(qsac_circuits::Parallelism::Serial);
-    let mut adam = Adam::new(
-        m.params(),
-        AdamConfig {
-            lr: 0.03,
-            ..AdamConfig::default()
-        },
-    );
-    let mut losses = Vec::new();
-    for _ in 0..200 {
-        let mut tape = Tape::new();
-        let (xv, yv) = (tape.constant(x.clone()), tape.constant(y.clone()));
-        let p = m.forward(&mut tape, xv);
-        let l = tape.mse(p, yv);
-        losses.push(tape.tensor(l).item());
-        let g = tape.backward(l).unwrap();
-        adam.step(m.params_mut(), &g);
-    }
+    let losses = adam_mse_losses(&mut m, &x, &y, 0.03, 200);
     let (first, last) = (losses[0], *losses.last().unwrap());
     eprintln!("hybrid fit: loss {first} -> {last} ({}x)", first / last);
     assert!(first / last >= 10.0, "loss {first} -> {last}");

@@ -6,13 +6,12 @@
 use qsac::models::{LayerSpec, Model, ModelError, ModelSpec, Vqc};
 use qsac_autodiff::gradcheck::uniform_tensor;
 use qsac_autodiff::nn::{Activation, Module};
-use qsac_autodiff::optim::{Adam, AdamConfig};
 use qsac_autodiff::{Tape, Tensor};
 use qsac_circuits::{NoiseModel, Parallelism};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::hybrid::weighted;
+use crate::hybrid::{adam_mse_losses, weighted};
 
 fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
@@ -45,23 +44,7 @@ fn a_noisy_hybrid_model_trains_with_adam() {
     let x = uniform_tensor(16, 3, -1.0, 1.0, 31);
     let y = Tensor::from_fn(16, 1, |r, _| x.get(r, 0).sin() * x.get(r, 1) / 2.0);
     let mut m = noisy_hybrid(2);
-    let mut adam = Adam::new(
-        m.params(),
-        AdamConfig {
-            lr: 0.05,
-            ..AdamConfig::default()
-        },
-    );
-    let mut losses = Vec::new();
-    for _ in 0..40 {
-        let mut tape = Tape::new();
-        let (xv, yv) = (tape.constant(x.clone()), tape.constant(y.clone()));
-        let p = m.forward(&mut tape, xv);
-        let l = tape.mse(p, yv);
-        losses.push(tape.tensor(l).item());
-        let g = tape.backward(l).unwrap();
-        adam.step(m.params_mut(), &g);
-    }
+    let losses = adam_mse_losses(&mut m, &x, &y, 0.05, 40);
     let (first, last) = (losses[0], *losses.last().unwrap());
     eprintln!("noisy hybrid fit: loss {first} -> {last}");
     assert!(last < 0.5 * first, "loss {first} -> {last}");
