@@ -38,18 +38,7 @@ pub fn density_expect_z<T: Scalar>(
     par: Parallelism,
 ) -> Result<Var, TapeOpError> {
     // Shapes are checked here; lengths, finiteness and the batch by the backend.
-    let (p, x, vars, tracked) = circuit_args(
-        tape,
-        [params, inputs],
-        [(1, circ.n_params()), (batch, circ.n_inputs())],
-        |var, (rows, cols), (expected_rows, expected_cols)| TapeOpError::NoisyShape {
-            var,
-            rows,
-            cols,
-            expected_rows,
-            expected_cols,
-        },
-    )?;
+    let (p, x, vars, tracked) = noisy_args(tape, circ, params, inputs, batch)?;
     let (z, checkpoints) = if tracked {
         let (rho, cp) = density::forward_keep(circ, &p, &x, batch, par)?;
         (rho.expect_z(), Some(cp))
@@ -136,18 +125,7 @@ pub fn sampled_expect_z<T: Scalar>(
     batch: usize,
     par: Parallelism,
 ) -> Result<Var, TapeOpError> {
-    let (p, x, vars, _) = circuit_args(
-        tape,
-        [params, inputs],
-        [(1, circ.n_params()), (batch, circ.n_inputs())],
-        |var, (rows, cols), (expected_rows, expected_cols)| TapeOpError::NoisyShape {
-            var,
-            rows,
-            cols,
-            expected_rows,
-            expected_cols,
-        },
-    )?;
+    let (p, x, vars, _) = noisy_args(tape, circ, params, inputs, batch)?;
     let seed = argument_seed(seed, &p, &x);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let z = estimator::z_expectations(circ, sampler, &p, &x, batch, &mut rng, par)?.mean;
@@ -226,6 +204,30 @@ impl<T: Scalar> Op<T> for SampledExpectZ<T> {
             ctx.accumulate(slot, d);
         }
     }
+}
+
+/// The angle row and per-sample inputs of a noisy-circuit node, shape-checked against
+/// `circ` (the one reading of both noisy nodes): `(params, inputs, vars, tracked)`.
+#[allow(clippy::type_complexity)]
+fn noisy_args<T: Scalar>(
+    tape: &Tape<T>,
+    circ: &NoisyCircuit,
+    params: Option<Var>,
+    inputs: Option<Var>,
+    batch: usize,
+) -> Result<(Vec<T>, Vec<T>, Vec<Var>, bool), TapeOpError> {
+    circuit_args(
+        tape,
+        [params, inputs],
+        [(1, circ.n_params()), (batch, circ.n_inputs())],
+        |var, (rows, cols), (expected_rows, expected_cols)| TapeOpError::NoisyShape {
+            var,
+            rows,
+            cols,
+            expected_rows,
+            expected_cols,
+        },
+    )
 }
 
 #[cfg(test)]
