@@ -6,8 +6,8 @@
 //! count.
 
 use super::block::FusedBlock;
-use super::large::{self, Blocking, Passes, is_large};
 use super::layout::{Layout, Step, fuse};
+use super::one_sample::{self, AmplitudeLayout, Blocking, Passes, takes_amplitude_layout};
 use super::plan::{KeyCache, Plan};
 use super::sweep::{ChunkGrads, Wanted, backward_chunk, forward_chunk};
 use crate::circuit::Circuit;
@@ -33,6 +33,8 @@ pub struct FusedCircuit {
     pub(super) circ: Circuit,
     pub(super) steps: Vec<Step>,
     pub(super) layout: Arc<Layout>,
+    /// Where small batches take the amplitude layout.
+    pub(super) amplitude_layout: AmplitudeLayout,
 }
 
 /// Samples per chunk for `n_qubits` and `T`: about 32 KiB per state, so that the chunk stays
@@ -77,7 +79,21 @@ impl FusedCircuit {
             circ: circ.clone(),
             steps,
             layout,
+            amplitude_layout: AmplitudeLayout::default(),
         }
+    }
+
+    /// This circuit with small batches taking the amplitude layout where `rule` says
+    /// ([`AmplitudeLayout::Measured`] by default).
+    pub fn with_amplitude_layout(mut self, rule: AmplitudeLayout) -> Self {
+        self.amplitude_layout = rule;
+        self
+    }
+
+    /// Whether a call on `batch` samples runs in the amplitude layout ([`super::one_sample`])
+    /// rather than in batch chunks.
+    fn amplitude_layout<T: Scalar>(&self, batch: usize) -> bool {
+        takes_amplitude_layout::<T>(self.circ.n_qubits(), batch, self.amplitude_layout)
     }
 
     /// The circuit this was compiled from.
@@ -178,8 +194,8 @@ impl FusedCircuit {
     ) -> Result<StateBatch<T>, CircuitError> {
         self.circ.check_args(params, inputs, batch)?;
         let n = self.circ.n_qubits();
-        if is_large::<T>(n, batch) {
-            return Ok(self.forward_large(params, inputs, batch, par));
+        if self.amplitude_layout::<T>(batch) {
+            return Ok(self.forward_amplitudes(params, inputs, batch, par));
         }
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(&self.steps, &self.layout, params);
@@ -235,8 +251,8 @@ impl FusedCircuit {
     ) -> Result<(Vec<T>, Vec<StateBatch<T>>), CircuitError> {
         self.circ.check_args(params, inputs, batch)?;
         let n = self.circ.n_qubits();
-        if is_large::<T>(n, batch) {
-            return Ok(self.z_large(params, inputs, batch, par, keep));
+        if self.amplitude_layout::<T>(batch) {
+            return Ok(self.z_amplitudes(params, inputs, batch, par, keep));
         }
         let (c, nc) = self.chunks::<T>(batch);
         let plan = Plan::new(&self.steps, &self.layout, params);
@@ -284,8 +300,8 @@ impl FusedCircuit {
     ) -> Result<ZVjp<T>, CircuitError> {
         let batch = states.batch;
         let n = self.circ.n_qubits();
-        if is_large::<T>(n, batch) {
-            // The large-state path keeps one state per sample.
+        if self.amplitude_layout::<T>(batch) {
+            // The amplitude layout keeps one state per sample.
             let fits = states.chunks.len() == batch
                 && states
                     .chunks
@@ -299,7 +315,7 @@ impl FusedCircuit {
             }
             self.check_vjp_args(params, inputs, batch, g)?;
             let kept = Some(states.chunks);
-            return Ok(self.vjp_large(params, inputs, batch, g, par, kept, wanted));
+            return Ok(self.vjp_amplitudes(params, inputs, batch, g, par, kept, wanted));
         }
         let (c, nc) = self.chunks::<T>(batch);
         let fits = states.chunks.len() == nc
@@ -419,8 +435,8 @@ impl FusedCircuit {
         let per_sample = states
             .as_ref()
             .is_none_or(|v| v.iter().all(|s| s.batch == 1));
-        if is_large::<T>(n, batch) && per_sample {
-            return Ok(self.vjp_large(params, inputs, batch, g, par, states, wanted));
+        if self.amplitude_layout::<T>(batch) && per_sample {
+            return Ok(self.vjp_amplitudes(params, inputs, batch, g, par, states, wanted));
         }
         let (np, ni) = (self.circ.n_params(), self.circ.n_inputs());
         let (c, nc) = self.chunks::<T>(batch);
@@ -473,7 +489,7 @@ impl FusedCircuit {
     }
 }
 
-/// The large-state path ([`super::large`]): one sample at a time, each through tiled passes.
+/// The amplitude layout ([`super::one_sample`]): one sample at a time, each through tiled passes.
 impl FusedCircuit {
     /// The passes of one call (`plan` with or without the walk's rotations).
     fn passes<'a, T: Scalar>(&'a self, plan: &'a Plan<T>, par: Parallelism) -> Passes<'a, T> {
@@ -486,7 +502,7 @@ impl FusedCircuit {
         )
     }
 
-    /// Full passes over one sample's state in a forward pass of the large-state path (its
+    /// Full passes over one sample's state in a forward pass of the amplitude layout (its
     /// groups; the small-state path makes one per step).
     pub fn large_state_passes<T: Scalar>(&self) -> usize {
         let params = vec![T::zero(); self.circ.n_params()];
@@ -494,7 +510,7 @@ impl FusedCircuit {
         self.passes(&plan, Parallelism::Serial).groups.len()
     }
 
-    fn forward_large<T: Scalar>(
+    fn forward_amplitudes<T: Scalar>(
         &self,
         params: &[T],
         inputs: &[T],
@@ -519,7 +535,7 @@ impl FusedCircuit {
     }
 
     /// `<Z_q>` per sample and, with `keep`, each sample's final state (batch 1).
-    fn z_large<T: Scalar>(
+    fn z_amplitudes<T: Scalar>(
         &self,
         params: &[T],
         inputs: &[T],
@@ -533,7 +549,7 @@ impl FusedCircuit {
         let (mut z, mut kept) = (Vec::new(), Vec::new());
         for b in 0..batch {
             let s = passes.forward(&inputs[b * ni..(b + 1) * ni]);
-            z.extend(large::expect_z(&s, passes.threads));
+            z.extend(one_sample::expect_z(&s, passes.threads));
             if keep {
                 kept.push(s);
             }
@@ -543,7 +559,7 @@ impl FusedCircuit {
 
     /// The VJP of `<Z_q>`, sample after sample: `d_params` summed in sample order.
     #[allow(clippy::too_many_arguments)]
-    fn vjp_large<T: Scalar>(
+    fn vjp_amplitudes<T: Scalar>(
         &self,
         params: &[T],
         inputs: &[T],
@@ -570,13 +586,13 @@ impl FusedCircuit {
                 Some(it) => it.next().expect("one kept state per sample"),
                 None => passes.forward(row),
             };
-            z.extend(large::expect_z(&psi, passes.threads));
+            z.extend(one_sample::expect_z(&psi, passes.threads));
             let gb = &g[b * n..(b + 1) * n];
             // A zero upstream row contributes nothing.
             if gb.iter().all(|v| *v == T::zero()) {
                 continue;
             }
-            let mut lam = large::weighted_z(&psi, gb, passes.threads);
+            let mut lam = one_sample::weighted_z(&psi, gb, passes.threads);
             let di = &mut d_inputs[b * ni..(b + 1) * ni];
             passes.backward(row, &mut psi, &mut lam, &mut d_params, di);
         }

@@ -291,9 +291,9 @@ pub(super) struct Layout {
 /// A block's `(|0> row, |1> row)` pairs, shared between blocks with the same pairing.
 pub(super) type PairTable = std::sync::Arc<[(usize, usize)]>;
 
-/// A pairing's [`PairTable`], built on first use: the large-state path
-/// ([`super::large`]) indexes rows directly and never reads one (at 26 qubits a table is
-/// 512 MiB, one per wire). Below [`super::large::LARGE_MIN_QUBITS`] qubits the layout builds
+/// A pairing's [`PairTable`], built on first use: the amplitude layout
+/// ([`super::one_sample`]) indexes rows directly and never reads one (at 26 qubits a table is
+/// 512 MiB, one per wire). Below [`super::one_sample::LARGE_MIN_QUBITS`] qubits the layout builds
 /// them at once, as before.
 pub(super) struct LazyPairs {
     pairing: Pairing,
@@ -520,7 +520,7 @@ impl Layout {
                                 n,
                                 table: std::sync::OnceLock::new(),
                             });
-                            if n < super::large::LARGE_MIN_QUBITS {
+                            if n < super::one_sample::LARGE_MIN_QUBITS {
                                 t.get();
                             }
                             tables.push((pairing, t.clone()));

@@ -62,10 +62,12 @@
 //! - `sweep`: one chunk's forward pass and backward sweep;
 //! - `tiles`: cache blocking for large states: steps grouped into passes over cache-sized
 //!   tiles of one sample's state, and the split of the state into the tiles' segments;
-//! - `large`: the large-state path (from 14 qubits at a batch of at most one register block):
-//!   one sample at a time through the tiled passes, tiles on rayon threads, forward, backward
-//!   and the `<Z_q>` readout;
-//! - `compiled`: [`FusedCircuit`], the batch in chunks and threads, or through `large`.
+//! - `tile_cores`: the amplitude layout's cores (a 2x2 on a tile bit, its backward step, a CNOT);
+//! - `one_sample`: the amplitude layout (small batches of small states where it was measured
+//!   faster, and large states at a batch of at most one register block): one sample at a time
+//!   through the tiled passes, tiles on rayon threads, forward, backward and the `<Z_q>`
+//!   readout;
+//! - `compiled`: [`FusedCircuit`], the batch in chunks and threads, or through `one_sample`.
 //!
 //! Two `pulp` passes run on what a call evaluated rather than on the state, and so sit with
 //! what they read instead of in `cores`, which is below both: the keys' lanes and per-sample
@@ -74,14 +76,16 @@
 mod block;
 mod compiled;
 mod cores;
-mod large;
 mod layout;
+mod one_sample;
 mod pauli;
 mod plan;
 mod sweep;
+mod tile_cores;
 mod tiles;
 mod trig;
 
 pub use block::{BlockSlot, FusedBlock};
 pub use compiled::{FinalStates, FusedCircuit};
+pub use one_sample::AmplitudeLayout;
 pub use sweep::Wanted;

@@ -252,7 +252,7 @@ fn block_backward<T: Scalar>(
 /// Every slot's gradient of block `bp` from `s`, the anti-Hermitian part of `R` at the
 /// block's output (`4 c` lanes, turned into Pauli lanes in place; `acc`: `c` lanes of
 /// scratch): the walk of [`block_backward`], for a caller that accumulated `s` itself (the
-/// large-state path sums it over tiles). `cache` must hold the block's keys
+/// amplitude layout sums it over tiles). `cache` must hold the block's keys
 /// ([`LanesPass::run`]).
 pub(super) fn walk_block<T: Scalar>(
     bp: BlockRef<'_, T>,

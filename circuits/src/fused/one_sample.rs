@@ -1,26 +1,36 @@
-//! The large-state path of [`super::FusedCircuit`]: from [`LARGE_MIN_QUBITS`] qubits, a batch
-//! that fills at most one register block of samples (8 in f64, 16 in f32: [`is_large`]) runs
-//! one sample at a time, its state split into cache-sized tiles ([`super::tiles`]) instead of
-//! into batch chunks. The batch chunks of the small-state path cannot feed two threads here,
-//! and past the cache every step would stream the whole state from memory.
+//! The amplitude layout of [`super::FusedCircuit`]: a batch of a few samples runs one sample
+//! at a time, its amplitudes contiguous, so that the SIMD lanes run across amplitudes (the
+//! qulacs / Lightning layout) where the batch layout would leave them empty. It is taken
+//! ([`takes_amplitude_layout`]) for a large state (from [`LARGE_MIN_QUBITS`] qubits) at a
+//! batch of at most one register block of samples (8 in f64, 16 in f32), where the batch
+//! chunks could not feed two threads and every step would stream the whole state from
+//! memory; and, under [`AmplitudeLayout::Measured`] (the default), for the small batches at
+//! which it was measured faster: one sample from 6 qubits, up to 4 from 8 qubits.
 //!
 //! **Passes.** The compiled steps in circuit order (blocks, CNOTs as row swaps, other ops;
-//! the CNOT relabelling of the small-state path is not used) are grouped into passes
+//! the CNOT relabelling of the batch layout is not used) are grouped into passes
 //! ([`super::tiles::group_steps`]); a pass loads each tile ([`Blocking`]: `2^14` amplitudes in
 //! f64, `2^15` in f32, 256 KiB of re + im, so that ψ's and λ's tiles sit in L2 together) into
-//! a scratch buffer, applies every step of its group there and writes it back. Tiles are
-//! disjoint, so a pass runs them on rayon threads (amplitude parallelism) when
-//! [`Parallelism`] allows and the state has at least `min_elems` amplitudes, and the states
-//! are bit-identical whatever the thread count.
+//! a scratch buffer, applies every step of its group there ([`super::tile_cores`]) and
+//! writes it back. A state of at most one tile is one pass. Tiles are disjoint, so a pass
+//! runs them on rayon threads (amplitude parallelism) when [`Parallelism`] allows and the
+//! state has at least `min_elems` amplitudes, and the states are bit-identical whatever the
+//! thread count.
 //!
 //! **Gradients.** The backward sweep runs the groups last first, each tile uncomputing ψ and
 //! λ step by step in reverse; a block accumulates the anti-Hermitian part of `Σ ψ λ^†` over
-//! its tile (summed over the tile's amplitudes in index order), and an unfused op's adjoint
-//! step ([`adjoint::step`]) contracts over the tile. **Summation order**: every tile's
-//! partial sums are kept, then added in tile order (tile 0 first, the order of
+//! its tile (in the lane order of [`super::tile_cores`]), and an unfused op's adjoint step
+//! ([`adjoint::step`]) contracts over the tile. **Summation order**: every tile's partial
+//! sums are kept, then added in tile order (tile 0 first, the order of
 //! [`super::tiles::split`]), and each block's gradient walk ([`walk_block`]) runs once on the
 //! sum, the group's blocks last first. No sum depends on which thread ran which tile, so the
 //! gradients are the same bits for any thread count, serial included, and from run to run.
+//! The batch layout sums in other orders, so the two layouts' gradients agree to rounding
+//! (1e-12 in f64 in the tests), not bit for bit. Their forward states and `<Z_q>` below 13
+//! qubits are the same bits (tested): every amplitude goes through the same arithmetic, and
+//! both read `<Z_q>` out in index order. So the hybrid layers' batch-1 forward, which picks
+//! the actions in training, is unchanged, and training batches (32, 256) stay in batch
+//! chunks: the paper campaign's numerics fingerprints are the same before and after.
 //!
 //! **Readout.** `<Z_q>` ([`expect_z`]) and the adjoint's start `λ = Σ_q g_q Z_q ψ`
 //! ([`weighted_z`]) are one pass each over chunks of the state, on threads like the passes,
@@ -28,30 +38,52 @@
 //!
 //! **Memory.** A sample holds ψ and, backward, λ: two state vectors, plus per thread two
 //! scratch tiles and the passes' lists of tile segments (a few MiB at 26 qubits). No pair
-//! tables are built (the cores index tile rows directly) and nothing is kept per step.
+//! tables are built for large states (the cores index tile rows directly) and nothing is kept
+//! per step.
 
-use super::cores::{Accum, back2, dagger8, entries_at, rot2};
+use super::cores::{dagger8, entries_at};
 use super::layout::Step;
 use super::plan::{BlockPlan, KeyCache, LanesPass, Plan, PlanStep};
 use super::sweep::{ChunkGrads, walk_block};
+use super::tile_cores::{acc_len, back_bit, rot_bit, swap_bits};
 use super::tiles::{Group, Tile, gather, group_steps, scatter, split};
 use crate::circuit::{Angle, Circuit};
-use crate::kernels::cores::Shared;
-use crate::kernels::drivers::{bit_of, insert_zero_bit};
+use crate::kernels::drivers::bit_of;
 use crate::kernels::{self, GateAngles, Parallelism};
 use crate::reference::adjoint;
 use qsac_autodiff::{Scalar, StateBatch};
 use rayon::prelude::*;
 
-/// From this many qubits (`2^14` amplitudes per sample, 256 KiB in f64) a small batch takes the
-/// large-state path; it is never taken at the paper's 6 to 8 qubits.
+/// From this many qubits (`2^14` amplitudes per sample, 256 KiB in f64) every batch of at
+/// most one register block takes the amplitude layout, whatever the [`AmplitudeLayout`].
 pub(super) const LARGE_MIN_QUBITS: usize = 14;
 
-/// Whether `batch` samples of `n` qubits take the large-state path: a large state and a batch
-/// of at most one register block (the small-state path's smallest chunk, which would run the
-/// whole batch on one thread).
-pub(super) fn is_large<T: Scalar>(n: usize, batch: usize) -> bool {
-    n >= LARGE_MIN_QUBITS && batch <= 64 / std::mem::size_of::<T>()
+/// Where small states take the amplitude layout ([`super::FusedCircuit::with_amplitude_layout`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum AmplitudeLayout {
+    /// Wherever it was measured faster than the batch layout ([`takes_amplitude_layout`]).
+    #[default]
+    Measured,
+    /// For large states only (from [`LARGE_MIN_QUBITS`] qubits), as before the small-state
+    /// rule: small states always in batch chunks, for comparing the two layouts.
+    LargeStatesOnly,
+}
+
+/// Whether `batch` samples of `n` qubits take the amplitude layout under `rule`.
+///
+/// Small states, measured on the re-uploading ansatz (6 to 12 qubits, 5 and 20 layers, one
+/// thread, 2026-12-18, f32 and f64 alike): at batch 1 the amplitude layout was 10-20% faster
+/// from 6 qubits and 1.4-3x from 8, slower at 4; at batches 2 to 4 faster from 8 qubits, not
+/// at 6; at a full register block (8 in f64) 2-4x slower everywhere below 14 qubits.
+pub(super) fn takes_amplitude_layout<T: Scalar>(
+    n: usize,
+    batch: usize,
+    rule: AmplitudeLayout,
+) -> bool {
+    if n >= LARGE_MIN_QUBITS {
+        return batch <= 64 / std::mem::size_of::<T>();
+    }
+    rule == AmplitudeLayout::Measured && ((batch == 1 && n >= 6) || (batch <= 4 && n >= 8))
 }
 
 /// Bytes of one state tile (re + im): ψ's and λ's tiles together take half of this
@@ -356,7 +388,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
             let scratch = || BackScratch {
                 psi: StateBatch::zeros(tb, 1),
                 lam: StateBatch::zeros(tb, 1),
-                acc: vec![T::zero(); 2 << tb],
+                acc: vec![T::zero(); acc_len(tb)],
                 lane: vec![T::zero(); 1],
             };
             let parts: Vec<Partial<T>> = if self.threads && tiles.len() > 1 {
@@ -547,7 +579,8 @@ impl<T: Scalar> pulp::WithSimd for TileBackward<'_, T> {
         for st in self.steps.iter().rev() {
             match st {
                 TileStep::Block { q, m, k } => {
-                    part.anti[*k] = back_bit(sc, *q, dagger8(*m));
+                    part.anti[*k] =
+                        back_bit(&mut sc.psi, &mut sc.lam, &mut sc.acc, *q, dagger8(*m));
                 }
                 TileStep::Cx { qc, qt } => {
                     for v in [
@@ -595,70 +628,9 @@ fn wires_of<T>(st: &TileStep<T>) -> &[usize] {
     }
 }
 
-/// `(a, c) ← M (a, c)` on every pair of tile bit `q` (one sample: a pair's rows are single
-/// amplitudes, and the `2^q` pairs of a run are contiguous, which the cores vectorise).
-#[inline(always)]
-fn rot_bit<T: Scalar>(re: &mut [T], im: &mut [T], q: usize, m: [T; 8]) {
-    let h = 1usize << q;
-    let co = m.map(Shared);
-    for (r, i) in re.chunks_exact_mut(2 * h).zip(im.chunks_exact_mut(2 * h)) {
-        let (r0, r1) = r.split_at_mut(h);
-        let (i0, i1) = i.split_at_mut(h);
-        rot2(co, r0, i0, r1, i1);
-    }
-}
-
-/// The backward step of a block on tile bit `q`: `ψ ← D ψ`, `λ ← D λ` (`D = M^†`), returning
-/// the anti-Hermitian lanes of `Σ ψ λ^†` before the step, summed over the tile in index order.
-#[inline(always)]
-fn back_bit<T: Scalar>(sc: &mut BackScratch<T>, q: usize, d: [T; 8]) -> [T; 4] {
-    let h = 1usize << q;
-    let co = d.map(Shared);
-    let acc = &mut sc.acc[..4 * h];
-    acc.fill(T::zero());
-    let runs = sc
-        .psi
-        .re
-        .chunks_exact_mut(2 * h)
-        .zip(sc.psi.im.chunks_exact_mut(2 * h))
-        .zip(sc.lam.re.chunks_exact_mut(2 * h))
-        .zip(sc.lam.im.chunks_exact_mut(2 * h));
-    for (((pr, pi), lr), li) in runs {
-        let (pr0, pr1) = pr.split_at_mut(h);
-        let (pi0, pi1) = pi.split_at_mut(h);
-        let (lr0, lr1) = lr.split_at_mut(h);
-        let (li0, li1) = li.split_at_mut(h);
-        back2(
-            co,
-            [pr0, pi0, pr1, pi1],
-            [lr0, li0, lr1, li1],
-            Accum::Anti,
-            acc,
-        );
-    }
-    std::array::from_fn(|e| {
-        let mut t = T::zero();
-        for &v in &acc[e * h..(e + 1) * h] {
-            t += v;
-        }
-        t
-    })
-}
-
-/// CNOT on tile bits: swap the amplitudes with control bit `qc` set and target bit `qt`
-/// clear with their partners.
-#[inline(always)]
-fn swap_bits<T: Scalar>(v: &mut [T], qc: usize, qt: usize) {
-    let (lo, hi) = (qc.min(qt), qc.max(qt));
-    for k in 0..v.len() / 4 {
-        let i = insert_zero_bit(insert_zero_bit(k, lo), hi) | 1 << qc;
-        v.swap(i, i | 1 << qt);
-    }
-}
-
 #[cfg(test)]
 mod tests {
-    //! The large-state path against the per-gate reference, on random circuits with tiles
+    //! The amplitude layout against the per-gate reference, on random circuits with tiles
     //! small enough that a few qubits cross many tile and group boundaries.
     use super::*;
     use crate::reference::{adjoint as ref_adjoint, simulate};
@@ -753,7 +725,10 @@ mod tests {
         use super::super::{FusedCircuit, Wanted};
         let mut rng = ChaCha8Rng::seed_from_u64(82);
         for (n, batch) in [(13, 1), (14, 1), (14, 8), (14, 9), (15, 1), (15, 3)] {
-            assert_eq!(is_large::<f64>(n, batch), n >= 14 && batch <= 8);
+            assert_eq!(
+                takes_amplitude_layout::<f64>(n, batch, AmplitudeLayout::LargeStatesOnly),
+                n >= 14 && batch <= 8
+            );
             let circ = if n == 15 {
                 random_circuit(&mut rng, n, 60, 4, 3)
             } else {
@@ -807,6 +782,127 @@ mod tests {
         let up = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
         assert!(max_diff(&up(&v1.d_params), &v0.d_params) < 1e-4);
         assert!(max_diff(&up(&v1.z), &v0.z) < 1e-5);
+    }
+
+    #[test]
+    fn small_batches_of_small_states_take_the_amplitude_layout_where_measured() {
+        // Both sides of every switch of the rule (batch 1: from 6 qubits; batches 2-4: from
+        // 8; batch 5 and up: chunks below 14), forward, the kept states' VJP and the VJP from
+        // scratch against the per-gate path, serial and threaded, and the two rules (one of
+        // which keeps these calls on the batch layout) agreeing to rounding.
+        use super::super::{FusedCircuit, Wanted};
+        let mut rng = ChaCha8Rng::seed_from_u64(83);
+        let cases = [
+            (4, 1, false),
+            (5, 1, false),
+            (6, 1, true),
+            (6, 2, false),
+            (7, 4, false),
+            (8, 1, true),
+            (8, 4, true),
+            (8, 5, false),
+            (10, 2, true),
+            (12, 3, true),
+            (13, 8, false),
+        ];
+        for (i, (n, batch, amplitudes)) in cases.into_iter().enumerate() {
+            let m = AmplitudeLayout::Measured;
+            assert_eq!(
+                takes_amplitude_layout::<f64>(n, batch, m),
+                amplitudes,
+                "n={n} b={batch}"
+            );
+            assert!(!takes_amplitude_layout::<f64>(
+                n,
+                batch,
+                AmplitudeLayout::LargeStatesOnly
+            ));
+            // Random circuits hold unfused two-qubit ops and blocks on every low tile bit.
+            let circ = if i % 2 == 0 {
+                random_circuit(&mut rng, n, 40, 3, 2)
+            } else {
+                crate::templates::reuploading(n, 3)
+            };
+            let fc = FusedCircuit::new(&circ);
+            let lanes =
+                FusedCircuit::new(&circ).with_amplitude_layout(AmplitudeLayout::LargeStatesOnly);
+            let (np, ni) = (circ.n_params(), circ.n_inputs());
+            let params = vals(&mut rng, np);
+            let inputs = vals(&mut rng, batch * ni);
+            let g = vals(&mut rng, batch * n);
+            let ser = Parallelism::Serial;
+            let want = simulate::forward(&circ, &params, &inputs, batch, ser).unwrap();
+            let v0 = ref_adjoint::vjp_z(&circ, &params, &inputs, batch, &g, ser).unwrap();
+            let v_lanes = lanes.vjp_z(&params, &inputs, batch, &g, ser).unwrap();
+            for par in [ser, Parallelism::Rayon { min_elems: 0 }] {
+                let got = fc.forward(&params, &inputs, batch, par).unwrap();
+                assert!(got.max_abs_diff(&want) < 1e-12, "n={n} batch={batch}");
+                let (z, kept) = fc
+                    .z_expectations_keep(&params, &inputs, batch, par)
+                    .unwrap();
+                let v1 = fc
+                    .vjp_z_from(&params, &inputs, &g, kept, par, Wanted::All)
+                    .unwrap();
+                assert_eq!(z, v1.z);
+                for (a, b) in [(&v1, &v0), (&v1, &v_lanes)] {
+                    assert!(max_diff(&a.z, &b.z) < 1e-12, "n={n} batch={batch}");
+                    assert!(
+                        max_diff(&a.d_params, &b.d_params) < 1e-12,
+                        "n={n} batch={batch}"
+                    );
+                    assert!(
+                        max_diff(&a.d_inputs, &b.d_inputs) < 1e-12,
+                        "n={n} batch={batch}"
+                    );
+                }
+                assert_eq!(v1, fc.vjp_z(&params, &inputs, batch, &g, par).unwrap());
+            }
+        }
+    }
+
+    #[test]
+    fn below_13_qubits_both_layouts_give_the_same_forward_bits() {
+        // Every amplitude goes through the same arithmetic in either layout and `<Z_q>` is
+        // summed in index order in both (one readout chunk up to 2^12 amplitudes), so the
+        // hybrid layers' batch-1 forward (action selection) is the same bits as before the
+        // small-state rule. The gradients sum in other orders and agree to rounding only.
+        use super::super::FusedCircuit;
+        let mut rng = ChaCha8Rng::seed_from_u64(84);
+        for (i, (n, batch)) in [(6, 1), (7, 1), (8, 1), (8, 3), (10, 4), (12, 1)]
+            .into_iter()
+            .enumerate()
+        {
+            assert!(takes_amplitude_layout::<f32>(
+                n,
+                batch,
+                AmplitudeLayout::Measured
+            ));
+            let circ = if i % 2 == 0 {
+                random_circuit(&mut rng, n, 40, 3, 2)
+            } else {
+                crate::templates::reuploading(n, 4)
+            };
+            let fc = FusedCircuit::new(&circ);
+            let lanes =
+                FusedCircuit::new(&circ).with_amplitude_layout(AmplitudeLayout::LargeStatesOnly);
+            let params = vals(&mut rng, circ.n_params());
+            let inputs = vals(&mut rng, batch * circ.n_inputs());
+            let ser = Parallelism::Serial;
+            assert_eq!(
+                fc.z_expectations(&params, &inputs, batch, ser).unwrap(),
+                lanes.z_expectations(&params, &inputs, batch, ser).unwrap(),
+                "f64 n={n} batch={batch}"
+            );
+            let f = |x: &[f64]| x.iter().map(|&v| v as f32).collect::<Vec<f32>>();
+            assert_eq!(
+                fc.z_expectations(&f(&params), &f(&inputs), batch, ser)
+                    .unwrap(),
+                lanes
+                    .z_expectations(&f(&params), &f(&inputs), batch, ser)
+                    .unwrap(),
+                "f32 n={n} batch={batch}"
+            );
+        }
     }
 
     #[test]
