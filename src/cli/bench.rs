@@ -1,6 +1,7 @@
 //! `qsac bench gradients`: the built-in benchmark a user runs to see forward and gradient
 //! timings for their own circuit size, on the paper's data re-uploading ansatz
-//! (`qsac_circuits::templates::reuploading`), readout `<Z_q>` on every qubit.
+//! (`qsac_circuits::templates::reuploading`), or on a circuit file (`--circuit`, the format
+//! `qsac circuit eval` reads), readout `<Z_q>` on every qubit.
 //! `qsac bench update`: the median time of one SAC update (Algorithm 1's target, both
 //! critics, actor, polyak) for a config's models at a chosen batch size.
 //!
@@ -25,7 +26,8 @@ use std::time::Instant;
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
-    /// Time forward and gradient of the re-uploading ansatz (prints a line, or JSON).
+    /// Time forward and gradient of the re-uploading ansatz or a circuit file (prints a line,
+    /// or JSON).
     Gradients(GradientsArgs),
     /// Time one SAC update of a config's models on random transitions (a line, or JSON).
     Update(UpdateArgs),
@@ -170,6 +172,12 @@ pub struct GradientsArgs {
     /// Number of re-uploading layers (>= 1).
     #[arg(long, default_value_t = 20)]
     pub layers: usize,
+    /// Time this circuit file (JSON, as `qsac circuit eval` reads) instead of the
+    /// re-uploading ansatz: its qubits and gates; the angles and inputs are random as for
+    /// the ansatz. Excludes --qubits, --layers and --distinct-inputs.
+    // clap checks conflicts only against flags the user typed, so the defaults above stay.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["qubits", "layers", "distinct_inputs"])]
+    pub circuit: Option<std::path::PathBuf>,
     /// Batch size (number of input samples, >= 1).
     #[arg(long, default_value_t = 256)]
     pub batch: usize,
@@ -211,8 +219,13 @@ pub struct GradientsArgs {
 struct Report {
     method: &'static str,
     precision: &'static str,
+    /// What was timed: `reuploading(n, L)` (with `, distinct inputs`), or the `--circuit`
+    /// path as given.
+    circuit: String,
     qubits: usize,
-    layers: usize,
+    /// The ansatz's layers; absent with `--circuit` (a file has no layers).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    layers: Option<usize>,
     batch: usize,
     params: usize,
     inputs: usize,
@@ -220,6 +233,11 @@ struct Report {
     repeats: usize,
     forward_ms: f64,
     gradient_ms: f64,
+    /// The fastest and slowest of the timed calls (the spread of the medians above).
+    forward_min_ms: f64,
+    forward_max_ms: f64,
+    gradient_min_ms: f64,
+    gradient_max_ms: f64,
     /// With `--noise`: the model and the number of channels it added.
     #[serde(skip_serializing_if = "Option::is_none")]
     noise: Option<NoiseModel>,
@@ -257,7 +275,25 @@ fn resident_kib() -> anyhow::Result<(u64, u64)> {
     Ok((field("VmRSS:")?, field("VmHWM:")?))
 }
 
-fn median_ms(repeats: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyhow::Result<f64> {
+/// Median, min and max of the timed calls, in ms (one call each with `--memory`).
+#[derive(Clone, Copy)]
+struct Timing {
+    median: f64,
+    min: f64,
+    max: f64,
+}
+
+impl Timing {
+    fn once(ms: f64) -> Self {
+        Timing {
+            median: ms,
+            min: ms,
+            max: ms,
+        }
+    }
+}
+
+fn median_ms(repeats: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyhow::Result<Timing> {
     f()?;
     let mut v = Vec::with_capacity(repeats);
     for _ in 0..repeats {
@@ -266,12 +302,19 @@ fn median_ms(repeats: usize, mut f: impl FnMut() -> anyhow::Result<()>) -> anyho
         v.push(t.elapsed().as_secs_f64() * 1e3);
     }
     v.sort_by(f64::total_cmp);
-    Ok(v[v.len() / 2])
+    Ok(Timing {
+        median: v[v.len() / 2],
+        min: v[0],
+        max: v[v.len() - 1],
+    })
 }
 
 /// [`measure`] on the density-matrix backend: forward is `<Z_q>`, the gradient methods are
 /// the density backend's (`tape`: its one tape node).
-fn measure_noisy<T: Scalar>(a: &GradientsArgs, circ: &NoisyCircuit) -> anyhow::Result<(f64, f64)> {
+fn measure_noisy<T: Scalar>(
+    a: &GradientsArgs,
+    circ: &NoisyCircuit,
+) -> anyhow::Result<(Timing, Timing)> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut v = |n: usize| -> Vec<T> {
         (0..n)
@@ -345,7 +388,7 @@ fn measure_trajectories<T: Scalar>(
     a: &GradientsArgs,
     circ: &NoisyCircuit,
     n: usize,
-) -> anyhow::Result<(f64, f64)> {
+) -> anyhow::Result<(Timing, Timing)> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut v = |len: usize| -> Vec<T> {
         (0..len)
@@ -381,7 +424,7 @@ fn measure_trajectories<T: Scalar>(
 fn measure<T: Scalar>(
     a: &GradientsArgs,
     circ: &Circuit,
-) -> anyhow::Result<(f64, f64, Option<Memory>)> {
+) -> anyhow::Result<(Timing, Timing, Option<Memory>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut v = |n: usize| -> Vec<T> {
         (0..n)
@@ -454,11 +497,22 @@ fn measure<T: Scalar>(
             resident: peak.saturating_sub(before),
             heap: heap.map(|b| (b as f64 / 1024.0 * 10.0).round() / 10.0),
         };
-        return Ok((forward, gradient, Some(memory)));
+        return Ok((Timing::once(forward), Timing::once(gradient), Some(memory)));
     }
     let forward = median_ms(a.repeats, forward_once)?;
     let gradient = median_ms(a.repeats, gradient_once)?;
     Ok((forward, gradient, None))
+}
+
+/// The gates of a `--circuit` file, through `qsac circuit`'s loader. A file with noise
+/// channels is refused rather than silently timed without them.
+fn file_circuit(path: &std::path::Path) -> anyhow::Result<Circuit> {
+    let f = super::circuit::gates_only(
+        super::circuit::load(path)?,
+        path,
+        "bench gradients --circuit times gate-only files (add noise with --noise)",
+    )?;
+    Ok(f.circuit)
 }
 
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
@@ -466,29 +520,39 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Gradients(a) => a,
         BenchCommand::Update(a) => return run_update(a),
     };
-    if !(1..=26).contains(&a.qubits) {
-        bail!("--qubits must be in 1..=26, got {}", a.qubits);
-    }
-    if a.layers == 0 {
-        bail!("--layers must be at least 1");
-    }
     if a.batch == 0 {
         bail!("--batch must be at least 1");
     }
     if a.repeats == 0 {
         bail!("--repeats must be at least 1");
     }
-    let mut circ = templates::reuploading(a.qubits, a.layers);
-    if a.distinct_inputs {
-        circ = crate::models::model::split_rounds(&circ, a.qubits)?.0;
-    }
+    let (circ, source) = match &a.circuit {
+        Some(path) => (file_circuit(path)?, path.display().to_string()),
+        None => {
+            if !(1..=26).contains(&a.qubits) {
+                bail!("--qubits must be in 1..=26, got {}", a.qubits);
+            }
+            if a.layers == 0 {
+                bail!("--layers must be at least 1");
+            }
+            let mut circ = templates::reuploading(a.qubits, a.layers);
+            let mut source = format!("reuploading({}, {})", a.qubits, a.layers);
+            if a.distinct_inputs {
+                circ = crate::models::model::split_rounds(&circ, a.qubits)?.0;
+                source.push_str(", distinct inputs");
+            }
+            (circ, source)
+        }
+    };
+    let qubits = circ.n_qubits();
+    let layers = a.circuit.is_none().then_some(a.layers);
     let noisy = match &a.noise {
         None => None,
         Some(_) if a.memory => bail!("--memory does not measure the density-matrix backend"),
-        Some(_) if a.trajectories.is_none() && a.qubits > density::MAX_DENSITY_QUBITS => bail!(
+        Some(_) if a.trajectories.is_none() && qubits > density::MAX_DENSITY_QUBITS => bail!(
             "--noise runs the density-matrix backend: at most {} qubits, got {}",
             density::MAX_DENSITY_QUBITS,
-            a.qubits
+            qubits
         ),
         Some(m) => Some(m.apply(&circ)?),
     };
@@ -502,8 +566,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         ),
         _ => {}
     }
-    let context = || format!("benchmarking {} qubits x {} layers", a.qubits, a.layers);
-    let (forward_ms, gradient_ms, memory) = match (&noisy, a.precision) {
+    let context = || format!("benchmarking {source} on {qubits} qubits");
+    let (forward, gradient, memory) = match (&noisy, a.precision) {
         (Some(n), Precision::F32) if let Some(t) = a.trajectories => {
             measure_trajectories::<f32>(&a, n, t).map(|(f, g)| (f, g, None))
         }
@@ -522,15 +586,20 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             Precision::F32 => "f32",
             Precision::F64 => "f64",
         },
-        qubits: a.qubits,
-        layers: a.layers,
+        circuit: source.clone(),
+        qubits,
+        layers,
         batch: a.batch,
         params: circ.n_params(),
         inputs: circ.n_inputs(),
         threads: a.threads,
         repeats: a.repeats,
-        forward_ms,
-        gradient_ms,
+        forward_ms: forward.median,
+        gradient_ms: gradient.median,
+        forward_min_ms: forward.min,
+        forward_max_ms: forward.max,
+        gradient_min_ms: gradient.min,
+        gradient_max_ms: gradient.max,
         noise: a.noise,
         channels: noisy.as_ref().map(|n| n.channels().len()),
         trajectories: a.trajectories,
@@ -541,11 +610,11 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&r)?);
     } else {
         println!(
-            "{} {} qubits x {} layers, batch {} ({} params): forward {:.3} ms, forward+gradient \
-             ({}) {:.3} ms, ratio {:.2}",
+            "{} {} on {} qubits, batch {} ({} params): forward {:.3} ms, forward+gradient ({}) \
+             {:.3} ms, ratio {:.2}",
             r.precision,
+            r.circuit,
             r.qubits,
-            r.layers,
             r.batch,
             r.params,
             r.forward_ms,

@@ -69,7 +69,8 @@ impl Method {
     }
 }
 
-fn load(path: &Path) -> anyhow::Result<NoisyCircuitFile> {
+/// Read and parse a circuit file (also `qsac bench gradients --circuit`'s loader).
+pub(crate) fn load(path: &Path) -> anyhow::Result<NoisyCircuitFile> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     json::parse_noisy(&text).with_context(|| format!("in {}", path.display()))
@@ -77,7 +78,11 @@ fn load(path: &Path) -> anyhow::Result<NoisyCircuitFile> {
 
 /// The gate-only file, or an error naming the first channel of a noisy one (why it is one:
 /// `what`).
-fn gates_only(f: NoisyCircuitFile, path: &Path, what: &str) -> anyhow::Result<CircuitFile> {
+pub(crate) fn gates_only(
+    f: NoisyCircuitFile,
+    path: &Path,
+    what: &str,
+) -> anyhow::Result<CircuitFile> {
     if let Some((op, c)) = f.circuit.channels().first() {
         bail!(
             "in {}: ops[{op}] is a {} channel; {what}",

@@ -151,3 +151,93 @@ fn large_state_gradients_hold_at_most_three_state_vectors() {
         );
     }
 }
+
+/// A 3-qubit, 3-parameter, input-free circuit file in a fresh temp directory.
+fn tiny_circuit_file(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("qsac-bench-circuit-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("tiny.json");
+    std::fs::write(
+        &p,
+        r#"{"qubits": 3, "params": [0.1, 0.2, 0.3],
+            "ops": [{"gate": "h", "wires": [0]},
+                    {"gate": "rx", "wires": [1], "param": 0},
+                    {"gate": "cx", "wires": [0, 1]},
+                    {"gate": "ry", "wires": [2], "param": 1},
+                    {"gate": "rz", "wires": [0], "param": 2}]}"#,
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn bench_gradients_times_a_circuit_file() {
+    let file = tiny_circuit_file("ok");
+    for method in ["adjoint", "parameter-shift"] {
+        let v = qsac_json(&[
+            "bench",
+            "gradients",
+            "--circuit",
+            file.to_str().unwrap(),
+            "--batch",
+            "1",
+            "--method",
+            method,
+            "--precision",
+            "f64",
+            "--repeats",
+            "1",
+            "--json",
+        ]);
+        assert_eq!(v["method"], method);
+        assert_eq!(v["circuit"], file.to_str().unwrap());
+        // Sizes come from the file, not from the --qubits/--layers defaults (8 x 20).
+        assert_eq!(v["qubits"], 3);
+        assert_eq!(v["params"], 3);
+        assert_eq!(v["inputs"], 0);
+        assert_eq!(v["batch"], 1);
+        assert!(v.get("layers").is_none(), "a file has no layers: {v}");
+        for what in ["forward", "gradient"] {
+            let ms = |k: &str| v[format!("{what}{k}_ms")].as_f64().unwrap();
+            assert!(ms("") > 0.0);
+            assert!(ms("_min") <= ms("") && ms("") <= ms("_max"), "{v}");
+        }
+    }
+    // The ansatz run names its source too, and keeps its layers.
+    let v = qsac_json(&[
+        "bench",
+        "gradients",
+        "--qubits",
+        "2",
+        "--layers",
+        "2",
+        "--repeats",
+        "1",
+        "--json",
+    ]);
+    assert_eq!(v["circuit"], "reuploading(2, 2)");
+    assert_eq!(v["layers"], 2);
+}
+
+#[test]
+fn bench_gradients_circuit_rejects_size_flags() {
+    let file = tiny_circuit_file("conflict");
+    let f = file.to_str().unwrap();
+    for extra in [
+        &["--qubits", "3"][..],
+        &["--layers", "2"][..],
+        &["--distinct-inputs"][..],
+    ] {
+        let mut args = vec!["bench", "gradients", "--circuit", f, "--json"];
+        args.extend_from_slice(extra);
+        let out = qsac(&args);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--circuit") && err.contains(extra[0]), "{err}");
+        // Refused before any timing: nothing on stdout.
+        assert!(out.stdout.is_empty());
+    }
+    let out = qsac(&["bench", "gradients", "--circuit", "/nonexistent/qsac.json"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/qsac.json"));
+}
