@@ -8,12 +8,17 @@
 //! `forward_ms` is the median time of one batched forward pass to the `<Z_q>` outputs;
 //! `gradient_ms` the median time of one call that returns the outputs **and** the gradient of
 //! `Σ_b Σ_q g[b,q] <Z_q>_b` with respect to every trainable angle and every input (forward
-//! included, as the Python tools in `benches/compare/` are timed).
+//! included, as the Python tools in `benches/compare/` are timed). Both run on the circuit
+//! compiled once (`FusedCircuit`), as a hybrid layer and the Python package hold it, and
+//! `compile_ms` is the median time of that compile; parameter shift and finite differences
+//! are one call each of `qsac_circuits::evaluate` (their batch of shifted circuits is built
+//! inside it).
 
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use qsac_autodiff::{Scalar, Tape, Tensor};
 use qsac_circuits::estimator::{self, Sampler};
+use qsac_circuits::fused::FusedCircuit;
 use qsac_circuits::noise::NoisyCircuit;
 use qsac_circuits::reference::finite_diff;
 use qsac_circuits::{
@@ -165,8 +170,9 @@ pub enum Precision {
 
 #[derive(Args, Debug)]
 pub struct GradientsArgs {
-    /// Number of qubits (1..=26; from 14 a batch of at most 8 (f64) or 16 (f32) samples
-    /// runs on the tiled large-state path, 26 qubits in f32 being 512 MiB per state).
+    /// Number of qubits (1..=26, 26 qubits in f32 being 512 MiB per state). A small batch
+    /// runs in the amplitude layout, one sample at a time: batch 1 from 6 qubits, 2 to 4
+    /// from 8, and from 14 (in cache-sized tiles) up to 8 samples in f64 or 16 in f32.
     #[arg(long, default_value_t = 8)]
     pub qubits: usize,
     /// Number of re-uploading layers (>= 1).
@@ -238,6 +244,10 @@ struct Report {
     forward_max_ms: f64,
     gradient_min_ms: f64,
     gradient_max_ms: f64,
+    /// Median time of compiling the circuit (`FusedCircuit::new`), outside the timings
+    /// above; absent with `--noise` (timed on the noisy backends, not on the compiled engine).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    compile_ms: Option<f64>,
     /// With `--noise`: the model and the number of channels it added.
     #[serde(skip_serializing_if = "Option::is_none")]
     noise: Option<NoiseModel>,
@@ -424,7 +434,7 @@ fn measure_trajectories<T: Scalar>(
 fn measure<T: Scalar>(
     a: &GradientsArgs,
     circ: &Circuit,
-) -> anyhow::Result<(Timing, Timing, Option<Memory>)> {
+) -> anyhow::Result<(Timing, Timing, Option<Memory>, Timing)> {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut v = |n: usize| -> Vec<T> {
         (0..n)
@@ -442,9 +452,15 @@ fn measure<T: Scalar>(
         Parallelism::Serial
     };
     let obs = Observable::sum_z(circ.n_qubits());
-    let fused = std::sync::Arc::new(qsac_circuits::fused::FusedCircuit::new(circ));
+    // Compiled once, as a hybrid layer and the Python package's `Circuit` hold it; the
+    // compile is timed on its own.
+    let compile = median_ms(a.repeats, || {
+        std::hint::black_box(FusedCircuit::new(circ));
+        Ok(())
+    })?;
+    let fused = std::sync::Arc::new(FusedCircuit::new(circ));
     let forward_once = || -> anyhow::Result<()> {
-        std::hint::black_box(evaluate::z_expectations(circ, &p, &x, a.batch, par)?);
+        std::hint::black_box(fused.z_expectations(&p, &x, a.batch, par)?);
         Ok(())
     };
     let gradient_once = || -> anyhow::Result<()> {
@@ -464,7 +480,7 @@ fn measure<T: Scalar>(
                 std::hint::black_box(tape.backward(loss)?);
             }
             Method::Adjoint => {
-                std::hint::black_box(evaluate::vjp_z(circ, &p, &x, a.batch, &g, par)?);
+                std::hint::black_box(fused.vjp_z(&p, &x, a.batch, &g, par)?);
             }
             Method::ParameterShift => {
                 std::hint::black_box(evaluate::shift_gradient(circ, &obs, &p, &x, a.batch, None)?);
@@ -497,11 +513,16 @@ fn measure<T: Scalar>(
             resident: peak.saturating_sub(before),
             heap: heap.map(|b| (b as f64 / 1024.0 * 10.0).round() / 10.0),
         };
-        return Ok((Timing::once(forward), Timing::once(gradient), Some(memory)));
+        return Ok((
+            Timing::once(forward),
+            Timing::once(gradient),
+            Some(memory),
+            compile,
+        ));
     }
     let forward = median_ms(a.repeats, forward_once)?;
     let gradient = median_ms(a.repeats, gradient_once)?;
-    Ok((forward, gradient, None))
+    Ok((forward, gradient, None, compile))
 }
 
 /// The gates of a `--circuit` file, through `qsac circuit`'s loader. A file with noise
@@ -567,17 +588,17 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         _ => {}
     }
     let context = || format!("benchmarking {source} on {qubits} qubits");
-    let (forward, gradient, memory) = match (&noisy, a.precision) {
+    let (forward, gradient, memory, compile) = match (&noisy, a.precision) {
         (Some(n), Precision::F32) if let Some(t) = a.trajectories => {
-            measure_trajectories::<f32>(&a, n, t).map(|(f, g)| (f, g, None))
+            measure_trajectories::<f32>(&a, n, t).map(|(f, g)| (f, g, None, None))
         }
         (Some(n), Precision::F64) if let Some(t) = a.trajectories => {
-            measure_trajectories::<f64>(&a, n, t).map(|(f, g)| (f, g, None))
+            measure_trajectories::<f64>(&a, n, t).map(|(f, g)| (f, g, None, None))
         }
-        (Some(n), Precision::F32) => measure_noisy::<f32>(&a, n).map(|(f, g)| (f, g, None)),
-        (Some(n), Precision::F64) => measure_noisy::<f64>(&a, n).map(|(f, g)| (f, g, None)),
-        (None, Precision::F32) => measure::<f32>(&a, &circ),
-        (None, Precision::F64) => measure::<f64>(&a, &circ),
+        (Some(n), Precision::F32) => measure_noisy::<f32>(&a, n).map(|(f, g)| (f, g, None, None)),
+        (Some(n), Precision::F64) => measure_noisy::<f64>(&a, n).map(|(f, g)| (f, g, None, None)),
+        (None, Precision::F32) => measure::<f32>(&a, &circ).map(|(f, g, m, c)| (f, g, m, Some(c))),
+        (None, Precision::F64) => measure::<f64>(&a, &circ).map(|(f, g, m, c)| (f, g, m, Some(c))),
     }
     .with_context(context)?;
     let r = Report {
@@ -600,6 +621,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         forward_max_ms: forward.max,
         gradient_min_ms: gradient.min,
         gradient_max_ms: gradient.max,
+        compile_ms: compile.map(|c| c.median),
         noise: a.noise,
         channels: noisy.as_ref().map(|n| n.channels().len()),
         trajectories: a.trajectories,
@@ -622,6 +644,9 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
             r.gradient_ms,
             r.gradient_ms / r.forward_ms
         );
+        if let Some(c) = r.compile_ms {
+            println!("compile (once per circuit, not in the timings above): {c:.3} ms");
+        }
         if let Some(k) = r.peak_extra_kib {
             println!("peak resident memory added by the gradient call: {k} KiB (one call)");
         }
