@@ -53,6 +53,7 @@ use crate::kernels::{self, GateAngles, Parallelism};
 use crate::reference::adjoint;
 use qsac_autodiff::{Scalar, StateBatch};
 use rayon::prelude::*;
+use std::sync::Mutex;
 
 /// From this many qubits (`2^14` amplitudes per sample, 256 KiB in f64) every batch of at
 /// most one register block takes the amplitude layout, whatever the [`AmplitudeLayout`].
@@ -180,6 +181,37 @@ struct BackScratch<T: Scalar> {
     lane: Vec<T>,
 }
 
+/// One scratch per rayon worker (and one for a caller outside the pool), kept through a
+/// call's passes. A fresh tile buffer per tile and pass cost more than a tenth of a 16-qubit
+/// gradient: at 256 KiB each came from `mmap` and was faulted in and zeroed every time.
+struct Scratches<S>(Vec<Mutex<Option<S>>>);
+
+impl<S> Scratches<S> {
+    fn new() -> Self {
+        Scratches(
+            (0..=rayon::current_num_threads())
+                .map(|_| Mutex::new(None))
+                .collect(),
+        )
+    }
+
+    /// `f` on this thread's scratch, made by `make` when there is none or it does not `fit`.
+    fn with<R>(
+        &self,
+        make: impl FnOnce() -> S,
+        fit: impl FnOnce(&S) -> bool,
+        f: impl FnOnce(&mut S) -> R,
+    ) -> R {
+        let slot = rayon::current_thread_index().map_or(0, |i| i + 1);
+        // A thread runs one tile at a time, so its slot is never contended.
+        let mut held = self.0[slot].lock().expect("a scratch slot");
+        if !held.as_ref().is_some_and(fit) {
+            *held = Some(make());
+        }
+        f(held.as_mut().expect("a scratch"))
+    }
+}
+
 impl<'a, T: Scalar> Passes<'a, T> {
     pub(super) fn new(
         circ: &'a Circuit,
@@ -300,6 +332,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
         let smp = self.sample(inputs);
         let mut psi = StateBatch::zeros(n, 1);
         psi.re[0] = T::one();
+        let pool = Scratches::new();
         for g in &self.groups {
             let steps = self.tile_steps(g, &smp.mats);
             let tb = g.tiling.bits();
@@ -317,12 +350,19 @@ impl<'a, T: Scalar> Passes<'a, T> {
                 scatter(&s.im, &mut tile[1]);
             };
             if self.threads && tiles.len() > 1 {
-                tiles
-                    .into_par_iter()
-                    .for_each_init(|| StateBatch::zeros(tb, 1), run);
+                tiles.into_par_iter().for_each(|t| {
+                    pool.with(
+                        || StateBatch::zeros(tb, 1),
+                        |s| s.n_qubits == tb,
+                        |s| run(s, t),
+                    )
+                });
             } else {
-                let mut s = StateBatch::zeros(tb, 1);
-                tiles.into_iter().for_each(|t| run(&mut s, t));
+                pool.with(
+                    || StateBatch::zeros(tb, 1),
+                    |s| s.n_qubits == tb,
+                    |s| tiles.into_iter().for_each(|t| run(s, t)),
+                );
             }
         }
         psi
@@ -346,6 +386,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
         );
         let mut smp = self.sample(inputs);
         let (mut m, mut tmp) = (vec![T::zero(); 8], vec![T::zero(); 8]);
+        let pool = Scratches::new();
         for g in self.groups.iter().rev() {
             let steps = self.tile_steps(g, &smp.mats);
             let nb = steps
@@ -391,11 +432,16 @@ impl<'a, T: Scalar> Passes<'a, T> {
                 acc: vec![T::zero(); acc_len(tb)],
                 lane: vec![T::zero(); 1],
             };
+            let fits = |sc: &BackScratch<T>| sc.psi.n_qubits == tb;
             let parts: Vec<Partial<T>> = if self.threads && tiles.len() > 1 {
-                tiles.into_par_iter().map_init(scratch, run).collect()
+                tiles
+                    .into_par_iter()
+                    .map(|t| pool.with(scratch, fits, |sc| run(sc, t)))
+                    .collect()
             } else {
-                let mut sc = scratch();
-                tiles.into_iter().map(|t| run(&mut sc, t)).collect()
+                pool.with(scratch, fits, |sc| {
+                    tiles.into_iter().map(|t| run(sc, t)).collect()
+                })
             };
             // The tiles' partial sums in tile order (see the module docs).
             let mut anti = vec![[T::zero(); 4]; nb];
