@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# The issue #24 measurements that need a quiet machine, in one window (stop everything else
+# first: `pkill -STOP -f qsac-campaign`). Writes into results/large_circuits/:
+#   batch256.jsonl   the paper's sizes at batch 256, the binary from before the #24 work
+#                    (OLD) against this one, interleaved, 3 rounds: the circuits through the
+#                    tape (the hybrid layers' path) and one Full QSAC SAC update;
+#   stream.jsonl     numpy stream-copy bandwidth at the 20- and 24-qubit state sizes;
+#   side_by_side.json + side_by_side.md   benches/compare/large_tools.py, 6-20 qubits (all
+#                    tools, both circuits, the 8x20 critic and parameter shift), then 24 qubits
+#                    (re-uploading only; qulacs left out: its gradient takes minutes a call).
+# Usage: OLD=/path/to/qsac-before PY=/path/to/venv/bin/python results/large_circuits/quiet_run.sh
+set -euo pipefail
+OLD=${OLD:?the qsac binary from before the amplitude layout work}
+NEW=${NEW:-target/release/qsac}
+PY=${PY:-python3}
+out=results/large_circuits
+: > $out/batch256.jsonl
+for round in 1 2 3; do
+  for exe in "$OLD" "$NEW"; do
+    tag=$([ "$exe" = "$OLD" ] && echo before || echo after)
+    for cfg in "6 5" "8 20"; do
+      set -- $cfg
+      for threads in "" "--threads"; do
+        r=$("$exe" bench gradients --qubits $1 --layers $2 --batch 256 --precision f32 \
+              --method tape $threads --repeats 7 --json)
+        echo "{\"round\":$round,\"binary\":\"$tag\",\"gradients\":$r}" >> $out/batch256.jsonl
+      done
+    done
+    for t in 1 2; do
+      r=$("$exe" bench update --config configs/full_qsac.toml --batch 256 --threads $t \
+            --repeats 9 --json)
+      echo "{\"round\":$round,\"binary\":\"$tag\",\"threads\":$t,\"update\":$r}" >> $out/batch256.jsonl
+    done
+  done
+done
+"$PY" - > $out/stream.jsonl <<'PY'
+import json, time
+import numpy as np
+for n in (20, 24):
+    a = np.ones(2 << n)          # an n-qubit f64 state: re and im
+    b = np.empty_like(a)
+    ts = []
+    for _ in range(10 if n == 24 else 20):
+        t = time.perf_counter(); np.copyto(b, a); ts.append(time.perf_counter() - t)
+    t = float(np.median(ts))
+    print(json.dumps({"stream_copy_qubits": n, "bytes": a.nbytes, "median_s": t,
+                      "gb_per_s": 2 * a.nbytes / t / 1e9}))
+PY
+"$PY" benches/compare/large_tools.py --qubits 6,8,12,16,20 --qsac "$NEW" \
+  --out $out/side_by_side.json --timeout 3600 | tee $out/side_by_side.md
+"$PY" benches/compare/large_tools.py --qubits 24 --circuits reup --no-shift \
+  --tools qsac,aer,qsim,lightning --repeats-large 2 --qsac "$NEW" \
+  --out $out/side_by_side_24.json --timeout 3600 | tee $out/side_by_side_24.md
