@@ -56,13 +56,15 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-TOOLS = ("qsac", "lightning", "qulacs", "aer", "qsim")
+TOOLS = ("qsac", "qsac-f32", "lightning", "qulacs", "aer", "qsim")
 # Bytes a tool holds at once, in complex128 state vectors of 16 * 2^n bytes, for the skip
-# rule only. Measured as the growth of peak RSS from 16 to 20 qubits (reup, 2026-12-19):
+# rule only. Measured as the growth of peak RSS from 16 to 20 qubits (reup, 2026-12-18):
 # lightning adjoint +230 MB (14 vectors), qulacs backprop +92 MB (6); qsac's adjoint holds
 # about 2 (docs/performance.md); Aer one plus fusion's; qsim's complex64 half of one.
-STATES_HELD = {"qsac": 3, "lightning": 16, "qulacs": 6, "aer": 2, "qsim": 1}
-TOLERANCE = {"qsim": 1e-5}  # complex64 only; every other tool is complex128: 1e-9
+STATES_HELD = {"qsac": 3, "qsac-f32": 2, "lightning": 16, "qulacs": 6, "aer": 2, "qsim": 1}
+# complex64: qsim (its only precision) and qsac in f32, to compare like with like; every
+# other row is complex128: 1e-9.
+TOLERANCE = {"qsim": 1e-5, "qsac-f32": 1e-5}
 
 
 # ---------------------------------------------------------------------------------------
@@ -143,9 +145,9 @@ def timed(f, repeats):
     return {"median": float(np.median(ts)), "min": min(ts), "max": max(ts)}
 
 
-def work_qsac(path, threads, repeats, exe, method="adjoint", batch=1):
+def work_qsac(path, threads, repeats, exe, method="adjoint", batch=1, precision="f64"):
     cmd = [exe, "bench", "gradients", "--circuit", path, "--batch", str(batch),
-           "--method", method, "--precision", "f64", "--repeats", str(repeats), "--json"]
+           "--method", method, "--precision", precision, "--repeats", str(repeats), "--json"]
     if threads > 1:
         cmd.append("--threads")  # rayon kernels on RAYON_NUM_THREADS threads
     r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
@@ -302,8 +304,9 @@ def work_qsim(path, threads, repeats):
 
 
 def worker(a):
-    if a.worker == "qsac":
-        out = work_qsac(a.file, a.threads, a.repeats, a.qsac, a.method, a.batch)
+    if a.worker in ("qsac", "qsac-f32"):
+        precision = "f32" if a.worker == "qsac-f32" else "f64"
+        out = work_qsac(a.file, a.threads, a.repeats, a.qsac, a.method, a.batch, precision)
     elif a.worker == "lightning":
         out = work_lightning(a.file, a.threads, a.repeats, a.method)
     else:
@@ -458,7 +461,13 @@ def main():
         errs = [max_err(out["z"], ref_z)] if "z" in out else []
         if "grad" in out:
             errs.append(max_err(out["grad"], ref_g))
-        row["agreement_error"] = max(errs) if errs else 0.0
+        if not errs:
+            # qsac's own rows print no values: f64 is the reference, f32 is held to it by the
+            # test suite, not here.
+            row["agreement_error"] = None
+            row.setdefault("note", "the reference" if tool == "qsac" else "timed only")
+            return
+        row["agreement_error"] = max(errs)
         row["tolerance"] = tol
         if row["agreement_error"] > tol:
             add(row)
@@ -477,7 +486,7 @@ def main():
                 for t in threads:
                     row = dict(tool=tool, circuit=name, qubits=n, params=n_params, threads=t,
                                batch=1, repeats=repeats, method=("adjoint" if tool in
-                               ("qsac", "lightning") else "backprop" if tool == "qulacs"
+                               ("qsac", "qsac-f32", "lightning") else "backprop" if tool == "qulacs"
                                else "forward only"))
                     if need_gb > a.mem_limit_gb:
                         row.update(skipped=True, wall_s=0.0, note=f"skipped: about "
@@ -494,7 +503,7 @@ def main():
                         continue
                     row["wall_s"] = time.perf_counter() - t0
                     fill(row, out)
-                    if tool == "qsac" and out["params"] != n_params:
+                    if tool.startswith("qsac") and out["params"] != n_params:
                         raise Disagreement(f"qsac counted {out['params']} parameters in "
                                            f"{name}, the script wrote {n_params}")
                     check(row, tool, ref_z, ref_g, out)

@@ -7,7 +7,10 @@
 #   stream.jsonl     numpy stream-copy bandwidth at the 20- and 24-qubit state sizes;
 #   side_by_side.json + side_by_side.md   benches/compare/large_tools.py, 6-20 qubits (all
 #                    tools, both circuits, the 8x20 critic and parameter shift), then 24 qubits
-#                    (re-uploading only; qulacs left out: its gradient takes minutes a call).
+#                    (re-uploading only; qulacs left out: its gradient takes minutes a call);
+#   side_by_side_c64.json + .md   qsac in f32 and qsim (complex64) alone, 6-24 qubits.
+# The grid ran right after: cargo bench --bench circuits -- grid, then
+# cargo run --release --example plot_gradient_scaling (figures to results/gradient_scaling/).
 # Usage: OLD=/path/to/qsac-before PY=/path/to/venv/bin/python results/large_circuits/quiet_run.sh
 set -euo pipefail
 OLD=${OLD:?the qsac binary from before the amplitude layout work}
@@ -51,3 +54,7 @@ PY
 "$PY" benches/compare/large_tools.py --qubits 24 --circuits reup --no-shift \
   --tools qsac,aer,qsim,lightning --repeats-large 2 --qsac "$NEW" \
   --out $out/side_by_side_24.json --timeout 3600 | tee $out/side_by_side_24.md
+# qsac in f32 against qsim (complex64 only), like with like, right after.
+"$PY" benches/compare/large_tools.py --qubits 6,8,12,16,20,24 --circuits reup,random \
+  --no-shift --tools qsac-f32,qsim --repeats-large 3 --qsac "$NEW" \
+  --out $out/side_by_side_c64.json --timeout 1200 | tee $out/side_by_side_c64.md
