@@ -42,19 +42,9 @@ import time
 
 import numpy as np
 
+from ansatz import n_params, ring
+
 CONFIGS = {"actor": (6, 5), "critic": (8, 20)}
-
-
-def ring(n):
-    if n < 2:
-        return []
-    if n == 2:
-        return [(0, 1)]
-    return [(i, (i + 1) % n) for i in range(n)]
-
-
-def n_params(n, layers):
-    return 3 * n * (layers - 1) + 2 * n
 
 
 def median_ms(f, repeats):

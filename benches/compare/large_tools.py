@@ -55,6 +55,8 @@ import time
 
 import numpy as np
 
+from ansatz import n_params, ring
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 TOOLS = ("qsac", "qsac-f32", "lightning", "qulacs", "aer", "qsim")
 # Bytes a tool holds at once, in complex128 state vectors of 16 * 2^n bytes, for the skip
@@ -70,14 +72,6 @@ TOLERANCE = {"qsim": 1e-5, "qsac-f32": 1e-5}
 # ---------------------------------------------------------------------------------------
 # Circuits: built once here, written as qsac circuit files, read back by every worker.
 
-def ring(n):
-    if n < 2:
-        return []
-    if n == 2:
-        return [(0, 1)]
-    return [(i, (i + 1) % n) for i in range(n)]
-
-
 def reuploading(n, layers, seed):
     """``templates::reuploading(n, layers)`` with its inputs bound to seeded constants."""
     rng = np.random.default_rng(seed)
@@ -91,7 +85,7 @@ def reuploading(n, layers, seed):
                 ops.append({"gate": g, "wires": [q], "param": k})
                 k += 1
         ops += [{"gate": "cx", "wires": [a, b]} for a, b in ring(n)]
-    assert k == 3 * n * (layers - 1) + 2 * n  # the template's parameter count
+    assert k == n_params(n, layers)  # the template's parameter count
     params = rng.uniform(-np.pi, np.pi, k)
     return {"qubits": n, "params": [float(p) for p in params], "ops": ops}
 

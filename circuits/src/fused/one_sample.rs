@@ -830,13 +830,37 @@ mod tests {
         assert!(max_diff(&up(&v1.z), &v0.z) < 1e-5);
     }
 
+    /// Case `i`'s circuit on `n` qubits (even cases random, with unfused two-qubit ops and
+    /// blocks on every low tile bit; odd ones the ansatz with `layers` layers), compiled under
+    /// the measured rule and kept off it.
+    fn both_layouts(
+        rng: &mut ChaCha8Rng,
+        i: usize,
+        n: usize,
+        layers: usize,
+    ) -> (
+        Circuit,
+        super::super::FusedCircuit,
+        super::super::FusedCircuit,
+    ) {
+        let circ = if i % 2 == 0 {
+            random_circuit(rng, n, 40, 3, 2)
+        } else {
+            crate::templates::reuploading(n, layers)
+        };
+        let fc = super::super::FusedCircuit::new(&circ);
+        let lanes = super::super::FusedCircuit::new(&circ)
+            .with_amplitude_layout(AmplitudeLayout::LargeStatesOnly);
+        (circ, fc, lanes)
+    }
+
     #[test]
     fn small_batches_of_small_states_take_the_amplitude_layout_where_measured() {
         // Both sides of every switch of the rule (batch 1: from 6 qubits; batches 2-4: from
         // 8; batch 5 and up: chunks below 14), forward, the kept states' VJP and the VJP from
         // scratch against the per-gate path, serial and threaded, and the two rules (one of
         // which keeps these calls on the batch layout) agreeing to rounding.
-        use super::super::{FusedCircuit, Wanted};
+        use super::super::Wanted;
         let mut rng = ChaCha8Rng::seed_from_u64(83);
         let cases = [
             (4, 1, false),
@@ -863,15 +887,7 @@ mod tests {
                 batch,
                 AmplitudeLayout::LargeStatesOnly
             ));
-            // Random circuits hold unfused two-qubit ops and blocks on every low tile bit.
-            let circ = if i % 2 == 0 {
-                random_circuit(&mut rng, n, 40, 3, 2)
-            } else {
-                crate::templates::reuploading(n, 3)
-            };
-            let fc = FusedCircuit::new(&circ);
-            let lanes =
-                FusedCircuit::new(&circ).with_amplitude_layout(AmplitudeLayout::LargeStatesOnly);
+            let (circ, fc, lanes) = both_layouts(&mut rng, i, n, 3);
             let (np, ni) = (circ.n_params(), circ.n_inputs());
             let params = vals(&mut rng, np);
             let inputs = vals(&mut rng, batch * ni);
@@ -912,7 +928,6 @@ mod tests {
         // summed in index order in both (one readout chunk up to 2^12 amplitudes), so the
         // hybrid layers' batch-1 forward (action selection) is the same bits as before the
         // small-state rule. The gradients sum in other orders and agree to rounding only.
-        use super::super::FusedCircuit;
         let mut rng = ChaCha8Rng::seed_from_u64(84);
         for (i, (n, batch)) in [(6, 1), (7, 1), (8, 1), (8, 3), (10, 4), (12, 1)]
             .into_iter()
@@ -923,14 +938,7 @@ mod tests {
                 batch,
                 AmplitudeLayout::Measured
             ));
-            let circ = if i % 2 == 0 {
-                random_circuit(&mut rng, n, 40, 3, 2)
-            } else {
-                crate::templates::reuploading(n, 4)
-            };
-            let fc = FusedCircuit::new(&circ);
-            let lanes =
-                FusedCircuit::new(&circ).with_amplitude_layout(AmplitudeLayout::LargeStatesOnly);
+            let (circ, fc, lanes) = both_layouts(&mut rng, i, n, 4);
             let params = vals(&mut rng, circ.n_params());
             let inputs = vals(&mut rng, batch * circ.n_inputs());
             let ser = Parallelism::Serial;
