@@ -843,7 +843,7 @@ mod tests {
         super::super::FusedCircuit,
         super::super::FusedCircuit,
     ) {
-        let circ = if i % 2 == 0 {
+        let circ = if i.is_multiple_of(2) {
             random_circuit(rng, n, 40, 3, 2)
         } else {
             crate::templates::reuploading(n, layers)
