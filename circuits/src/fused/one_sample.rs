@@ -768,7 +768,7 @@ mod tests {
         // Around the threshold (13 qubits: chunks; 14, 15: tiles of 2^14 in f64, so one and
         // two tiles) and the batch limit (8 in f64 tiled, 9 chunked): forward, the kept
         // states' VJP and the VJP from scratch against the per-gate path.
-        use super::super::{FusedCircuit, Wanted};
+        use super::super::FusedCircuit;
         let mut rng = ChaCha8Rng::seed_from_u64(82);
         for (n, batch) in [(13, 1), (14, 1), (14, 8), (14, 9), (15, 1), (15, 3)] {
             assert_eq!(
@@ -788,31 +788,13 @@ mod tests {
             if batch == 3 {
                 g[n..2 * n].fill(0.0);
             }
-            let ser = Parallelism::Serial;
-            let want = simulate::forward(&circ, &params, &inputs, batch, ser).unwrap();
-            let v0 = ref_adjoint::vjp_z(&circ, &params, &inputs, batch, &g, ser).unwrap();
-            for par in [ser, Parallelism::AUTO] {
-                let got = fc.forward(&params, &inputs, batch, par).unwrap();
-                assert!(got.max_abs_diff(&want) < 1e-12, "n={n} batch={batch}");
-                let (z, kept) = fc
-                    .z_expectations_keep(&params, &inputs, batch, par)
-                    .unwrap();
-                let v1 = fc
-                    .vjp_z_from(&params, &inputs, &g, kept, par, Wanted::All)
-                    .unwrap();
-                assert_eq!(z, v1.z);
-                assert!(max_diff(&v1.z, &v0.z) < 1e-12);
-                assert!(
-                    max_diff(&v1.d_params, &v0.d_params) < 1e-12,
-                    "n={n} batch={batch}"
-                );
-                assert!(
-                    max_diff(&v1.d_inputs, &v0.d_inputs) < 1e-12,
-                    "n={n} batch={batch}"
-                );
-                let v2 = fc.vjp_z(&params, &inputs, batch, &g, par).unwrap();
-                assert_eq!(v1, v2);
-            }
+            let args = Args {
+                params: &params,
+                inputs: &inputs,
+                g: &g,
+                batch,
+            };
+            check_public_calls(&circ, &fc, &args, Parallelism::AUTO, None);
         }
         // f32 near the f64 reference.
         let circ = crate::templates::reuploading(15, 2);
@@ -828,6 +810,53 @@ mod tests {
         let up = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
         assert!(max_diff(&up(&v1.d_params), &v0.d_params) < 1e-4);
         assert!(max_diff(&up(&v1.z), &v0.z) < 1e-5);
+    }
+
+    /// One call's arguments.
+    struct Args<'a> {
+        params: &'a [f64],
+        inputs: &'a [f64],
+        g: &'a [f64],
+        batch: usize,
+    }
+
+    /// `fc`'s forward, kept-state VJP and VJP from scratch, serial and on `par`, against the
+    /// per-gate path (and `other`, another engine's VJP, where given) to 1e-12.
+    fn check_public_calls(
+        circ: &Circuit,
+        fc: &super::super::FusedCircuit,
+        a: &Args<'_>,
+        par: Parallelism,
+        other: Option<&crate::gradient::ZVjp<f64>>,
+    ) {
+        use super::super::Wanted;
+        let (n, batch) = (circ.n_qubits(), a.batch);
+        let ser = Parallelism::Serial;
+        let want = simulate::forward(circ, a.params, a.inputs, batch, ser).unwrap();
+        let v0 = ref_adjoint::vjp_z(circ, a.params, a.inputs, batch, a.g, ser).unwrap();
+        for par in [ser, par] {
+            let got = fc.forward(a.params, a.inputs, batch, par).unwrap();
+            assert!(got.max_abs_diff(&want) < 1e-12, "n={n} batch={batch}");
+            let (z, kept) = fc
+                .z_expectations_keep(a.params, a.inputs, batch, par)
+                .unwrap();
+            let v1 = fc
+                .vjp_z_from(a.params, a.inputs, a.g, kept, par, Wanted::All)
+                .unwrap();
+            assert_eq!(z, v1.z);
+            for b in std::iter::once(&v0).chain(other) {
+                assert!(max_diff(&v1.z, &b.z) < 1e-12, "n={n} batch={batch}");
+                assert!(
+                    max_diff(&v1.d_params, &b.d_params) < 1e-12,
+                    "n={n} batch={batch}"
+                );
+                assert!(
+                    max_diff(&v1.d_inputs, &b.d_inputs) < 1e-12,
+                    "n={n} batch={batch}"
+                );
+            }
+            assert_eq!(v1, fc.vjp_z(a.params, a.inputs, batch, a.g, par).unwrap());
+        }
     }
 
     /// Case `i`'s circuit on `n` qubits (even cases random, with unfused two-qubit ops and
@@ -860,7 +889,6 @@ mod tests {
         // 8; batch 5 and up: chunks below 14), forward, the kept states' VJP and the VJP from
         // scratch against the per-gate path, serial and threaded, and the two rules (one of
         // which keeps these calls on the batch layout) agreeing to rounding.
-        use super::super::Wanted;
         let mut rng = ChaCha8Rng::seed_from_u64(83);
         let cases = [
             (4, 1, false),
@@ -892,33 +920,17 @@ mod tests {
             let params = vals(&mut rng, np);
             let inputs = vals(&mut rng, batch * ni);
             let g = vals(&mut rng, batch * n);
-            let ser = Parallelism::Serial;
-            let want = simulate::forward(&circ, &params, &inputs, batch, ser).unwrap();
-            let v0 = ref_adjoint::vjp_z(&circ, &params, &inputs, batch, &g, ser).unwrap();
-            let v_lanes = lanes.vjp_z(&params, &inputs, batch, &g, ser).unwrap();
-            for par in [ser, Parallelism::Rayon { min_elems: 0 }] {
-                let got = fc.forward(&params, &inputs, batch, par).unwrap();
-                assert!(got.max_abs_diff(&want) < 1e-12, "n={n} batch={batch}");
-                let (z, kept) = fc
-                    .z_expectations_keep(&params, &inputs, batch, par)
-                    .unwrap();
-                let v1 = fc
-                    .vjp_z_from(&params, &inputs, &g, kept, par, Wanted::All)
-                    .unwrap();
-                assert_eq!(z, v1.z);
-                for (a, b) in [(&v1, &v0), (&v1, &v_lanes)] {
-                    assert!(max_diff(&a.z, &b.z) < 1e-12, "n={n} batch={batch}");
-                    assert!(
-                        max_diff(&a.d_params, &b.d_params) < 1e-12,
-                        "n={n} batch={batch}"
-                    );
-                    assert!(
-                        max_diff(&a.d_inputs, &b.d_inputs) < 1e-12,
-                        "n={n} batch={batch}"
-                    );
-                }
-                assert_eq!(v1, fc.vjp_z(&params, &inputs, batch, &g, par).unwrap());
-            }
+            let args = Args {
+                params: &params,
+                inputs: &inputs,
+                g: &g,
+                batch,
+            };
+            let v_lanes = lanes
+                .vjp_z(&params, &inputs, batch, &g, Parallelism::Serial)
+                .unwrap();
+            let rayon = Parallelism::Rayon { min_elems: 0 };
+            check_public_calls(&circ, &fc, &args, rayon, Some(&v_lanes));
         }
     }
 
