@@ -15,7 +15,7 @@
 //! run may hold several register blocks, offset `l` counts across the whole run), or pair `l`
 //! of each octet (below).
 
-use super::cores::{Accum, back2, fma, rot2, row_dot};
+use super::cores::{Accum, anti_terms, back2, rot2, rot2_block};
 use crate::kernels::cores::Shared;
 use crate::kernels::drivers::insert_zero_bit;
 use qsac_autodiff::{Scalar, StateBatch};
@@ -75,27 +75,22 @@ fn store_octet<T: Scalar, const Q: usize>(re: &mut [T], im: &mut [T], v: [[T; OC
     }
 }
 
-/// `M` on one octet's lanes: the arithmetic of [`rot2`], pair by pair.
+/// `M` on one octet's lanes: [`rot2_block`], `m` holding the one matrix in every lane.
 #[inline(always)]
-fn rot_octet<T: Scalar>(m: &[T; 8], v: [[T; OCTET]; 4]) -> [[T; OCTET]; 4] {
-    let mut out = [[T::zero(); OCTET]; 4];
-    for l in 0..OCTET {
-        let (x, y) = ((v[0][l], v[1][l]), (v[2][l], v[3][l]));
-        (out[0][l], out[1][l]) = row_dot((m[0], m[1]), (m[2], m[3]), x, y);
-        (out[2][l], out[3][l]) = row_dot((m[4], m[5]), (m[6], m[7]), x, y);
-    }
-    out
+fn rot_octet<T: Scalar>(m: &[[T; OCTET]; 8], v: [[T; OCTET]; 4]) -> [[T; OCTET]; 4] {
+    rot2_block(m, (v[0], v[1]), (v[2], v[3]))
 }
 
 /// [`rot_bit`] for `2^Q < OCTET`, an octet (`2 * OCTET` amplitudes) at a time.
 #[inline(always)]
 fn rot_low<T: Scalar, const Q: usize>(re: &mut [T], im: &mut [T], m: [T; 8]) {
+    let lanes = m.map(|c| [c; OCTET]);
     for (r, i) in re
         .chunks_exact_mut(2 * OCTET)
         .zip(im.chunks_exact_mut(2 * OCTET))
     {
         let v = load_octet::<T, Q>(r, i);
-        store_octet::<T, Q>(r, i, rot_octet(&m, v));
+        store_octet::<T, Q>(r, i, rot_octet(&lanes, v));
     }
 }
 
@@ -157,14 +152,15 @@ fn lane_sum<T: Scalar>(lanes: &[T]) -> T {
     t
 }
 
-/// [`back_bit`] for `2^Q < OCTET`: per octet, the pairs' anti-Hermitian terms (the FMAs of
-/// [`super::cores::anti_terms`]) into per-lane sums, then `D` on ψ's and λ's lanes.
+/// [`back_bit`] for `2^Q < OCTET`: per octet, the pairs' anti-Hermitian terms
+/// ([`anti_terms`]) into per-lane sums, then `D` on ψ's and λ's lanes.
 #[inline(always)]
 fn back_low<T: Scalar, const Q: usize>(
     psi: &mut StateBatch<T>,
     lam: &mut StateBatch<T>,
     d: [T; 8],
 ) -> [T; 4] {
+    let lanes = d.map(|c| [c; OCTET]);
     let mut acc = [[T::zero(); OCTET]; 4];
     let octets = psi
         .re
@@ -176,24 +172,15 @@ fn back_low<T: Scalar, const Q: usize>(
         let x = load_octet::<T, Q>(pr, pi);
         let y = load_octet::<T, Q>(lr, li);
         for l in 0..OCTET {
-            let (x0r, x0i, x1r, x1i) = (x[0][l], x[1][l], x[2][l], x[3][l]);
-            let (y0r, y0i, y1r, y1i) = (y[0][l], y[1][l], y[2][l], y[3][l]);
             let [u, v, p, q] = &mut acc;
-            u[l] = fma(x0i, y0r, fma(-x0r, y0i, u[l]));
-            v[l] = fma(x1i, y1r, fma(-x1r, y1i, v[l]));
-            p[l] = fma(
-                x0r,
-                y1r,
-                fma(x0i, y1i, fma(-x1r, y0r, fma(-x1i, y0i, p[l]))),
-            );
-            q[l] = fma(
-                x0i,
-                y1r,
-                fma(-x0r, y1i, fma(x1i, y0r, fma(-x1r, y0i, q[l]))),
+            anti_terms(
+                [&mut u[l], &mut v[l], &mut p[l], &mut q[l]],
+                [(x[0][l], x[1][l]), (x[2][l], x[3][l])],
+                [(y[0][l], y[1][l]), (y[2][l], y[3][l])],
             );
         }
-        store_octet::<T, Q>(pr, pi, rot_octet(&d, x));
-        store_octet::<T, Q>(lr, li, rot_octet(&d, y));
+        store_octet::<T, Q>(pr, pi, rot_octet(&lanes, x));
+        store_octet::<T, Q>(lr, li, rot_octet(&lanes, y));
     }
     std::array::from_fn(|e| lane_sum(&acc[e]))
 }
@@ -275,7 +262,7 @@ mod tests {
                     let x = [(p2.re[i], p2.im[i]), (p2.re[i + h], p2.im[i + h])];
                     let y = [(l2.re[i], l2.im[i]), (l2.re[i + h], l2.im[i + h])];
                     let [u, v, pp, qq] = &mut want;
-                    super::super::cores::anti_terms([u, v, pp, qq], x, y);
+                    anti_terms([u, v, pp, qq], x, y);
                 }
                 for e in 0..4 {
                     assert!((got[e] - want[e]).abs() < 1e-12, "bits {bits} q {q} e {e}");
