@@ -60,6 +60,12 @@ pub enum CampaignCommand {
         /// cell directory is kept beside the new one).
         #[arg(long)]
         rerun_stale: bool,
+        /// With --until, also start the cells whose projected CPU time (from their arm's
+        /// finished cells, plus 10%) does not fit before it. By default the runner passes
+        /// over them for the next cell that fits, as their checkpoint would be lost where
+        /// `runs/` does not outlive the machine.
+        #[arg(long)]
+        start_any: bool,
         #[command(flatten)]
         roots: Roots,
     },
@@ -176,6 +182,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             until,
             arms,
             rerun_stale,
+            start_any,
             roots,
         } => {
             let c = load(&file)?;
@@ -200,14 +207,17 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                     deadline,
                     arms,
                     rerun_stale,
+                    start_any,
                 },
             )?;
             eprintln!(
-                "campaign {}: {} cells finished, {} paused, {} skipped, {} failed",
+                "campaign {}: {} cells finished, {} paused, {} skipped, {} not started (do not \
+                 fit before --until), {} failed",
                 c.name,
                 report.finished.len(),
                 report.paused.len(),
                 report.skipped.len(),
+                report.deferred.len(),
                 report.failed.len()
             );
             if !report.failed.is_empty() {

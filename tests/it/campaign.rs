@@ -74,6 +74,7 @@ fn all() -> RunOptions {
         deadline: None,
         arms: vec![],
         rerun_stale: false,
+        start_any: false,
     }
 }
 

@@ -5,7 +5,6 @@
 
 use std::io::IsTerminal;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::SystemTime;
 
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -53,6 +52,36 @@ pub struct RunOptions {
     /// Only these arms (indices); all when empty.
     pub arms: Vec<usize>,
     pub rerun_stale: bool,
+    /// With a deadline, start a cell even when its projected CPU time does not fit before
+    /// it. Off by default: a checkpoint left at the deadline is lost where `runs/` does not
+    /// outlive the machine, so the runner takes the next cell that fits instead.
+    pub start_any: bool,
+}
+
+/// The margin on a cell's projected CPU time before it counts as fitting before the
+/// deadline: the cells run at nice 19 beside other work, so their wall time runs ahead of
+/// their CPU time.
+pub const FIT_MARGIN: f64 = 1.10;
+
+/// The CPU seconds `state` still needs, from its arm's median finished cell (`cell_cpu_s`):
+/// all of it for a cell not started, the rest for a checkpointed one; `None` when the arm
+/// has no measured cell yet.
+pub fn cpu_still_needed(state: &CellState, cell_cpu_s: Option<f64>) -> Option<f64> {
+    let whole = cell_cpu_s?;
+    let spent = match state {
+        CellState::Paused(p) | CellState::Running(Some(p)) => p.cpu_s,
+        _ => 0.0,
+    };
+    Some((whole - spent).max(0.0))
+}
+
+/// Takes the first cell of `queue` that fits in `left_s` seconds (projected CPU times
+/// `FIT_MARGIN`; a cell with no projection always fits, as there is nothing to go by).
+pub fn take_fitting(queue: &mut Vec<(Cell, Option<f64>)>, left_s: f64) -> Option<Cell> {
+    let k = queue
+        .iter()
+        .position(|(_, need)| need.is_none_or(|n| n * FIT_MARGIN <= left_s))?;
+    Some(queue.remove(k).0)
 }
 
 /// What a `run_campaign` call did, cell by cell.
@@ -61,6 +90,8 @@ pub struct RunReport {
     pub finished: Vec<usize>,
     pub paused: Vec<usize>,
     pub skipped: Vec<usize>,
+    /// Not started: their projected CPU time did not fit before the deadline.
+    pub deferred: Vec<usize>,
     pub failed: Vec<(usize, String)>,
 }
 
@@ -73,7 +104,9 @@ fn label(campaign: &Campaign, cell: Cell) -> String {
 
 /// Runs the campaign's unfinished cells, `jobs` at a time, in the seed-major order. A cell
 /// another process runs is skipped; a paused one resumes; at the deadline every running cell
-/// checkpoints and no new one starts.
+/// checkpoints and no new one starts. With a deadline (and not `start_any`), a cell whose
+/// projected CPU time does not fit in the time left is passed over for the next one that
+/// does.
 pub fn run_campaign(
     campaign: &Campaign,
     dirs: &CampaignDirs,
@@ -81,12 +114,14 @@ pub fn run_campaign(
 ) -> Result<RunReport, TrainError> {
     let prints = fingerprints(campaign)?;
     let provenance = Provenance::detect();
-    let todo: Vec<Cell> = campaign
-        .cells()
+    let (rows, states) = status(campaign, dirs, &prints);
+    let todo: Vec<(Cell, Option<f64>)> = states
         .into_iter()
-        .filter(|c| opts.arms.is_empty() || opts.arms.contains(&c.arm))
-        .filter(|c| !cell_state(campaign, dirs, *c, &prints[c.arm]).is_done())
+        .filter(|(c, _)| opts.arms.is_empty() || opts.arms.contains(&c.arm))
+        .filter(|(_, s)| !s.is_done())
+        .map(|(c, s)| (c, cpu_still_needed(&s, rows[c.arm].cell_cpu_s)))
         .collect();
+    let todo_count = todo.len();
     let tty = std::io::stderr().is_terminal();
     let multi = MultiProgress::new();
     let say = |line: String| {
@@ -99,8 +134,8 @@ pub fn run_campaign(
     say(format!(
         "campaign {}: {} cells to run, {} at a time{}",
         campaign.name,
-        todo.len(),
-        opts.jobs.min(todo.len()).max(1),
+        todo_count,
+        opts.jobs.min(todo_count).max(1),
         match opts.deadline {
             Some(d) => format!(
                 ", until {}",
@@ -109,21 +144,32 @@ pub fn run_campaign(
             None => String::new(),
         }
     ));
-    let next = AtomicUsize::new(0);
+    let queue = Mutex::new(todo);
     let report = Mutex::new(RunReport::default());
     let style = ProgressStyle::with_template("{prefix:28} [{bar:25}] {pos}/{len} {msg}")
         .expect("a valid template")
         .progress_chars("=> ");
     std::thread::scope(|scope| {
-        for _ in 0..opts.jobs.min(todo.len()).max(1) {
+        for _ in 0..opts.jobs.min(todo_count).max(1) {
             scope.spawn(|| {
                 let pool = single_thread_pool();
                 loop {
-                    if opts.deadline.is_some_and(|d| SystemTime::now() >= d) {
-                        break;
-                    }
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&cell) = todo.get(k) else { break };
+                    let left_s = match opts.deadline {
+                        Some(d) => match d.duration_since(SystemTime::now()) {
+                            Ok(left) => left.as_secs_f64(),
+                            Err(_) => break,
+                        },
+                        None => f64::INFINITY,
+                    };
+                    let taken = {
+                        let mut q = queue.lock().unwrap_or_else(|p| p.into_inner());
+                        if opts.start_any {
+                            (!q.is_empty()).then(|| q.remove(0).0)
+                        } else {
+                            take_fitting(&mut q, left_s)
+                        }
+                    };
+                    let Some(cell) = taken else { break };
                     let name = label(campaign, cell);
                     let bar = if tty {
                         multi.add(ProgressBar::new(campaign.episodes as u64))
@@ -186,7 +232,28 @@ pub fn run_campaign(
             });
         }
     });
-    Ok(report.into_inner().unwrap_or_else(|p| p.into_inner()))
+    let mut report = report.into_inner().unwrap_or_else(|p| p.into_inner());
+    let left = queue.into_inner().unwrap_or_else(|p| p.into_inner());
+    if let (Some(d), false) = (opts.deadline, opts.start_any) {
+        let now_left = d
+            .duration_since(SystemTime::now())
+            .map_or(0.0, |l| l.as_secs_f64());
+        let deferred: Vec<&(Cell, Option<f64>)> = left
+            .iter()
+            .filter(|(_, need)| need.is_some_and(|n| n * FIT_MARGIN > now_left))
+            .collect();
+        if let Some((cell, need)) = deferred.first() {
+            say(format!(
+                "{} cells not started: they do not fit before the deadline (the first, {}, \
+                 needs about {} CPU; --start-any starts them anyway)",
+                deferred.len(),
+                label(campaign, *cell),
+                cpu_time(need.unwrap_or(0.0))
+            ));
+        }
+        report.deferred = deferred.iter().map(|(c, _)| c.index).collect();
+    }
+    Ok(report)
 }
 
 /// Runs exactly one cell (what a cluster task runs), on one thread.
@@ -361,4 +428,58 @@ pub fn format_status(campaign: &Campaign, rows: &[ArmStatus], jobs: usize) -> St
     }
     out.push('\n');
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiments::campaign::cell::Progress;
+
+    fn cell(index: usize) -> Cell {
+        Cell {
+            index,
+            arm: 0,
+            seed: index as u64,
+        }
+    }
+
+    #[test]
+    fn a_checkpointed_cell_needs_only_the_rest_of_its_arms_cost() {
+        let paused = CellState::Paused(Progress {
+            episodes: 300,
+            env_steps: 1000,
+            cpu_s: 400.0,
+            wall_s: 450.0,
+        });
+        assert_eq!(cpu_still_needed(&paused, Some(1000.0)), Some(600.0));
+        assert_eq!(
+            cpu_still_needed(&CellState::ToDo, Some(1000.0)),
+            Some(1000.0)
+        );
+        assert_eq!(
+            cpu_still_needed(&CellState::Running(None), Some(1000.0)),
+            Some(1000.0)
+        );
+        // Ahead of the arm's median: nothing negative.
+        assert_eq!(cpu_still_needed(&paused, Some(300.0)), Some(0.0));
+        assert_eq!(cpu_still_needed(&CellState::ToDo, None), None);
+    }
+
+    #[test]
+    fn the_first_cell_that_fits_is_taken_in_order_and_the_rest_wait() {
+        let mut q = vec![
+            (cell(0), Some(2000.0)),
+            (cell(1), Some(100.0)),
+            (cell(2), Some(95.0)),
+            (cell(3), None),
+        ];
+        // 100 s left: 100 * 1.1 does not fit, 95 * 1.1 = 104.5 does not, the unmeasured does.
+        assert_eq!(take_fitting(&mut q, 100.0), Some(cell(3)));
+        assert_eq!(take_fitting(&mut q, 111.0), Some(cell(1)));
+        assert_eq!(take_fitting(&mut q, 111.0), Some(cell(2)));
+        assert_eq!(take_fitting(&mut q, 111.0), None);
+        assert_eq!(q, vec![(cell(0), Some(2000.0))]);
+        assert_eq!(take_fitting(&mut q, f64::INFINITY), Some(cell(0)));
+        assert!(q.is_empty());
+    }
 }
