@@ -90,7 +90,7 @@ pub struct RunReport {
     pub finished: Vec<usize>,
     pub paused: Vec<usize>,
     pub skipped: Vec<usize>,
-    /// Not started: their projected CPU time did not fit before the deadline.
+    /// Not started before the deadline: their projected CPU time did not fit, or it passed.
     pub deferred: Vec<usize>,
     pub failed: Vec<(usize, String)>,
 }
@@ -161,14 +161,16 @@ pub fn run_campaign(
                         },
                         None => f64::INFINITY,
                     };
-                    let taken = {
-                        let mut q = queue.lock().unwrap_or_else(|p| p.into_inner());
-                        if opts.start_any {
-                            (!q.is_empty()).then(|| q.remove(0).0)
-                        } else {
-                            take_fitting(&mut q, left_s)
-                        }
+                    // `start_any`: every cell fits, so the queue's order alone decides.
+                    let budget_s = if opts.start_any {
+                        f64::INFINITY
+                    } else {
+                        left_s
                     };
+                    let taken = take_fitting(
+                        &mut queue.lock().unwrap_or_else(|p| p.into_inner()),
+                        budget_s,
+                    );
                     let Some(cell) = taken else { break };
                     let name = label(campaign, cell);
                     let bar = if tty {
@@ -233,26 +235,22 @@ pub fn run_campaign(
         }
     });
     let mut report = report.into_inner().unwrap_or_else(|p| p.into_inner());
+    // What is still queued did not start before the deadline: it did not fit, or the
+    // deadline passed (without a deadline every cell is taken).
     let left = queue.into_inner().unwrap_or_else(|p| p.into_inner());
-    if let (Some(d), false) = (opts.deadline, opts.start_any) {
-        let now_left = d
-            .duration_since(SystemTime::now())
-            .map_or(0.0, |l| l.as_secs_f64());
-        let deferred: Vec<&(Cell, Option<f64>)> = left
-            .iter()
-            .filter(|(_, need)| need.is_some_and(|n| n * FIT_MARGIN > now_left))
-            .collect();
-        if let Some((cell, need)) = deferred.first() {
-            say(format!(
-                "{} cells not started: they do not fit before the deadline (the first, {}, \
-                 needs about {} CPU; --start-any starts them anyway)",
-                deferred.len(),
-                label(campaign, *cell),
-                cpu_time(need.unwrap_or(0.0))
-            ));
-        }
-        report.deferred = deferred.iter().map(|(c, _)| c.index).collect();
+    if let Some((cell, need)) = left.first() {
+        say(format!(
+            "{} cells not started: they do not fit before the deadline (the first, {}{}; \
+             --start-any starts them anyway)",
+            left.len(),
+            label(campaign, *cell),
+            need.map_or(String::new(), |n| format!(
+                ", needs about {} CPU",
+                cpu_time(n)
+            ))
+        ));
     }
+    report.deferred = left.iter().map(|(c, _)| c.index).collect();
     Ok(report)
 }
 
