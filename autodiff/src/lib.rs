@@ -14,6 +14,7 @@
 //! Layout: [`tape`] (engine, [`Op`] trait for other crates' ops), [`value`] (tensor or state),
 //! [`tensor`], [`state`], [`ops`] (built-in ops as `Tape` methods), [`gradcheck`], [`params`]
 //! (parameters outside the tape), [`nn`] (Dense, Mlp), [`optim`] (Adam, SGD, polyak),
+//! [`simd`] (the one SIMD dispatch: AVX2 + FMA at most, same bits at every level),
 //! [`alloc`] (opt-in allocator tuning for binaries).
 //!
 //! A training step: bind parameters, record, backward, step.
@@ -43,6 +44,7 @@ pub mod ops;
 pub mod optim;
 pub mod params;
 pub mod scalar;
+pub mod simd;
 pub mod state;
 pub mod tape;
 pub mod tensor;

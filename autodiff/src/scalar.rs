@@ -6,12 +6,8 @@
 use std::fmt::{Debug, Display};
 
 /// A real floating-point scalar: implemented for `f32` and `f64` only.
-///
-/// `faer::traits::RealField` is a supertrait so matrix products go straight to faer's kernels
-/// for either precision; its methods all end in `_impl`, so they never shadow `Float`'s.
 pub trait Scalar:
     num_traits::Float
-    + faer::traits::RealField
     + num_traits::FloatConst
     + num_traits::NumAssign
     + std::iter::Sum

@@ -3,8 +3,8 @@
 //! `data[r * cols + c]` is row `r`, column `c`. A scalar is a 1x1 tensor; a bias is 1 x n and
 //! broadcasts over rows (see `ops::elementwise`). The buffer is shared copy-on-write
 //! (`Arc`), so binding a parameter onto a tape or making a constant of an input costs no
-//! copy; a write to a shared buffer copies it first. Views into faer for matrix products live in
-//! `ops::matmul`; everything here is plain loops the compiler vectorises.
+//! copy; a write to a shared buffer copies it first. Matrix products live in `ops::matmul` (and
+//! their kernel in `ops::gemm`); everything here is plain loops the compiler vectorises.
 
 use crate::Scalar;
 use serde::{Deserialize, Serialize};

@@ -245,7 +245,7 @@ impl Observable {
 /// and the folded rows keep the marginals of every later qubit. That is about `2 · 2^n` row
 /// additions instead of `n · 2^n`, vectorised across the batch.
 pub fn expect_z<T: Scalar>(s: &StateBatch<T>) -> Vec<T> {
-    pulp::Arch::new().dispatch(ExpectZ { s })
+    qsac_autodiff::simd::dispatch(ExpectZ { s })
 }
 
 struct ExpectZ<'a, T: Scalar> {
@@ -290,7 +290,7 @@ impl<T: Scalar> pulp::WithSimd for ExpectZ<'_, T> {
 /// adjoint start state for the VJP of the `<Z_q>` outputs.
 pub fn apply_weighted_z<T: Scalar>(s: &StateBatch<T>, g: &[T]) -> StateBatch<T> {
     assert_eq!(g.len(), s.n_qubits * s.batch);
-    pulp::Arch::new().dispatch(WeightedZ { s, g })
+    qsac_autodiff::simd::dispatch(WeightedZ { s, g })
 }
 
 struct WeightedZ<'a, T: Scalar> {

@@ -280,6 +280,10 @@ struct CheckpointState {
     cpu_s: f64,
 }
 
+/// SAC updates in the numerics fingerprint ([`Trainer::numerics_fingerprint`]): enough
+/// full-batch updates that every path of an update has run on values it produced itself.
+pub const FINGERPRINT_UPDATES: usize = 50;
+
 const CHECKPOINT_FILE: FileKind = FileKind {
     what: "qsac checkpoint",
     magic: b"QSACCKPT",
@@ -476,65 +480,98 @@ impl<E: Env> Trainer<E> {
         Ok(self.log.last().expect("just pushed"))
     }
 
-    /// The numerics fingerprint of `config`: the XXH3-64 hash of a short, fixed computation
-    /// through every numeric path a run of this config uses. From a fixed seed, `batch_size`
-    /// environment steps with sampled actions (the actor at batch 1), three SAC updates on
-    /// those transitions (the training batch), then the actions, observations, rewards, losses
-    /// and every parameter of actor, critics and targets, as bits. A change to the simulator,
-    /// the tape, the environment or SAC that alters any arm's training numerics changes its
-    /// fingerprint; it takes well under a second.
+    /// The numerics fingerprint of `config`: the XXH3-64 hash of a short, fixed training
+    /// through every numeric path a run of this config takes, as bits. From a fixed seed:
+    /// `batch_size` warm-up steps with uniform actions (the replay then holds a full batch),
+    /// then [`FINGERPRINT_UPDATES`] steps of acting (the stochastic actor at batch 1), one
+    /// environment step and one SAC update on a full batch (targets, polyak, the actor through
+    /// the critics, the temperature where it learns), then the deterministic evaluation policy
+    /// at batch 1 on the last observations. Hashed: every action, observation, reward and
+    /// update statistic, every parameter of actor, critics and targets, the temperature and
+    /// every Adam moment. A change to the simulator, the tape, the environment or SAC that
+    /// alters any arm's training numerics changes it; it takes about a second.
     ///
-    /// Rayon splits of a batch may change floating-point sums: compute it on the thread count
-    /// the runs use (campaign cells: one).
+    /// It is the same on every x86-64 CPU with AVX2 + FMA (`qsac_autodiff::simd`: one
+    /// summation order at every SIMD level, nothing chosen by cache sizes), and the same at
+    /// any thread count of a cell (one).
     pub fn numerics_fingerprint(mut config: RunConfig, env: E) -> Result<u64, TrainError> {
         const SEED: u64 = 0x5eed_f1e6;
-        const UPDATES: usize = 3;
         config.train.seed = SEED;
         let mut tr = Self::new(config, env)?;
         let obs_dim = tr.env.observation_space().dim();
-        let act_dim = tr.env.action_space().dim();
-        let mut bits: Vec<u8> = Vec::new();
+        let space = tr.env.action_space().clone();
+        let act_dim = space.dim();
+        let mut bits: Vec<u8> = b"qsac numerics fingerprint v2".to_vec();
         let put =
             |bits: &mut Vec<u8>, xs: &[f32]| xs.iter().for_each(|x| bits.extend(x.to_le_bytes()));
         let (mut obs, mut next) = (vec![0.0f32; obs_dim], vec![0.0f32; obs_dim]);
+        let mut action = vec![0.0f32; act_dim];
         let mut episode = 0;
         tr.env.reset_into(Some(episode_seed(SEED, 0)), &mut obs)?;
         put(&mut bits, &obs);
-        for _ in 0..tr.config.sac.batch_size {
-            let s = Tensor::from_vec(1, obs_dim, obs.clone()).expect("1 x obs_dim");
-            let noise = standard_normal::<f32, _>(1, act_dim, &mut tr.act_rng);
-            let a = tr.sac.act(&s, Some(&noise));
-            let t = tr.env.step_into(a.data(), &mut next)?;
+        let warmup = tr.config.sac.batch_size;
+        let mut recent: Vec<Vec<f32>> = Vec::new();
+        for step in 0..warmup + FINGERPRINT_UPDATES {
+            if step < warmup {
+                for (j, a) in action.iter_mut().enumerate() {
+                    *a = tr.act_rng.random_range(space.low[j]..=space.high[j]);
+                }
+            } else {
+                let s = Tensor::from_vec(1, obs_dim, obs.clone()).expect("1 x obs_dim");
+                let noise = standard_normal::<f32, _>(1, act_dim, &mut tr.act_rng);
+                action.copy_from_slice(tr.sac.act(&s, Some(&noise)).data());
+            }
+            let t = tr.env.step_into(&action, &mut next)?;
             tr.replay
-                .push(&obs, a.data(), t.reward, &next, t.terminated)?;
-            put(&mut bits, a.data());
+                .push(&obs, &action, t.reward, &next, t.terminated)?;
+            put(&mut bits, &action);
             put(&mut bits, &next);
             put(&mut bits, &[t.reward]);
+            if tr.replay.len() >= tr.config.sac.batch_size {
+                tr.replay.sample_into(&mut tr.batch, &mut tr.learn_rng)?;
+                let u = tr.sac.update(&tr.batch, &mut tr.learn_rng)?;
+                for x in [u.critic_loss, u.actor_loss, u.alpha, u.log_pi] {
+                    bits.extend(x.to_le_bytes());
+                }
+            }
             if t.done() {
                 episode += 1;
                 tr.env
                     .reset_into(Some(episode_seed(SEED, episode)), &mut next)?;
             }
             std::mem::swap(&mut obs, &mut next);
+            recent.push(obs.clone());
         }
-        let mut losses = Vec::new();
-        for _ in 0..UPDATES {
-            tr.replay.sample_into(&mut tr.batch, &mut tr.learn_rng)?;
-            let s = tr.sac.update(&tr.batch, &mut tr.learn_rng)?;
-            losses.extend([s.critic_loss, s.actor_loss, s.alpha, s.log_pi]);
+        // The evaluation policy (`rl::eval`): the mean action, at batch 1.
+        for o in recent.iter().rev().take(16) {
+            let s = Tensor::from_vec(1, obs_dim, o.clone()).expect("1 x obs_dim");
+            put(&mut bits, tr.sac.act(&s, None).data());
         }
-        losses.iter().for_each(|x| bits.extend(x.to_le_bytes()));
-        let stores = [
+        let mut stores = vec![
             tr.sac.actor.params(),
             tr.sac.critics[0].params(),
             tr.sac.critics[1].params(),
             tr.sac.targets[0].params(),
             tr.sac.targets[1].params(),
         ];
+        if let Some(t) = &tr.sac.entropy {
+            stores.push(&t.log_alpha);
+        }
         for store in stores {
             for (_, _, t) in store.iter() {
-                t.data().iter().for_each(|x| bits.extend(x.to_le_bytes()));
+                put(&mut bits, t.data());
             }
+        }
+        let opts = [
+            &tr.sac.actor_opt,
+            &tr.sac.critic_opts[0],
+            &tr.sac.critic_opts[1],
+        ];
+        for opt in opts {
+            bits.extend(serde_json::to_vec(opt).expect("Adam state serialises"));
+        }
+        if let Some(t) = &tr.sac.entropy {
+            bits.extend(serde_json::to_vec(&t.opt).expect("Adam state serialises"));
         }
         Ok(xxhash_rust::xxh3::xxh3_64(&bits))
     }

@@ -1,10 +1,9 @@
-//! Matrix products through faer (plain and the fused dense layer), and the parallelism
-//! choice for them.
+//! Matrix products on the tape (plain and the fused dense layer) and the parallelism choice
+//! for them; the kernel, with its one summation order on every CPU, is [`super::gemm`].
 
+use super::gemm::{View, gemm};
 use crate::tape::{BackwardCtx, Op, Tape, Var};
 use crate::{Scalar, Tensor};
-use faer::linalg::matmul::matmul;
-use faer::{Accum, MatMut, MatRef, Par};
 
 /// How the tape's matrix products use threads.
 ///
@@ -28,57 +27,34 @@ impl MatmulPar {
     /// `m * n * k` from which `Auto` goes parallel.
     pub const AUTO_THRESHOLD: usize = 1 << 22;
 
-    fn par(self, m: usize, n: usize, k: usize) -> Par {
+    /// Threads for an `m x k` by `k x n` product. Any count gives the same bits: each output
+    /// is summed whole by one thread ([`gemm`]).
+    fn threads(self, m: usize, n: usize, k: usize) -> usize {
         match self {
-            MatmulPar::Seq => Par::Seq,
-            MatmulPar::Rayon(t) => Par::rayon(t),
-            MatmulPar::Auto if m * n * k >= Self::AUTO_THRESHOLD => Par::rayon(0),
-            MatmulPar::Auto => Par::Seq,
+            MatmulPar::Seq => 1,
+            MatmulPar::Rayon(0) => rayon::current_num_threads(),
+            MatmulPar::Rayon(t) => t,
+            MatmulPar::Auto if m * n * k >= Self::AUTO_THRESHOLD => rayon::current_num_threads(),
+            MatmulPar::Auto => 1,
         }
     }
 }
 
 #[inline]
-fn view<T: Scalar>(t: &Tensor<T>) -> MatRef<'_, T> {
-    MatRef::from_row_major_slice(t.data(), t.rows(), t.cols())
+fn view<T: Scalar>(t: &Tensor<T>) -> View<'_, T> {
+    View::row_major(t.data(), t.rows(), t.cols())
 }
 
-/// `dst (+)= a * b` for faer views (either may be a transposed view).
-pub(crate) fn gemm<T: Scalar>(
+/// `dst (+)= a * b` (either may be a transposed view).
+fn product<T: Scalar>(
     dst: &mut Tensor<T>,
     accumulate: bool,
-    a: MatRef<'_, T>,
-    b: MatRef<'_, T>,
+    a: View<'_, T>,
+    b: View<'_, T>,
     par: MatmulPar,
 ) {
-    let (m, n) = dst.shape();
-    let k = a.ncols();
-    let p = par.par(m, n, k);
-    let d = MatMut::from_row_major_slice_mut(dst.data_mut(), m, n);
-    let beta = if accumulate {
-        Accum::Add
-    } else {
-        Accum::Replace
-    };
-    matmul(d, beta, a, b, T::one(), p);
-    clear_upper_simd_state();
-}
-
-/// `vzeroupper` after faer's AVX-512 microkernels, which return with the upper halves of the
-/// vector registers dirty. Until they are cleared, every legacy-SSE instruction waits on them:
-/// glibc's `expf` over 512 values took 75-88 us after a product instead of 2 us. Clearing
-/// them here took a `sac_270k` update from 4.40 to 3.93 ms on one thread.
-#[inline]
-fn clear_upper_simd_state() {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx") {
-        #[target_feature(enable = "avx")]
-        fn zero_upper() {
-            std::arch::x86_64::_mm256_zeroupper();
-        }
-        // SAFETY: the CPU supports AVX (checked above; the check is cached by std).
-        unsafe { zero_upper() };
-    }
+    let threads = par.threads(a.rows(), b.cols(), a.cols());
+    gemm(dst.data_mut(), accumulate, a, b, threads);
 }
 
 /// Plain product of two tensors (no tape): `a (m x k) * b (k x n)`.
@@ -94,7 +70,7 @@ pub fn matmul_tensors<T: Scalar>(a: &Tensor<T>, b: &Tensor<T>, par: MatmulPar) -
         b.cols()
     );
     let mut out = Tensor::zeros(a.rows(), b.cols());
-    gemm(&mut out, false, view(a), view(b), par);
+    product(&mut out, false, view(a), view(b), par);
     out
 }
 
@@ -139,7 +115,7 @@ impl<T: Scalar> Tape<T> {
             out.extend_from_slice(tb.data());
         }
         let mut out = Tensor::from_vec(m, n, out).expect("m * n");
-        gemm(&mut out, true, view(tx), view(tw), self.matmul_par());
+        product(&mut out, true, view(tx), view(tw), self.matmul_par());
         let par = self.matmul_par();
         self.record(out, &[x, w, b], LinearOp { par })
     }
@@ -158,12 +134,12 @@ impl<T: Scalar> Op<T> for LinearOp {
         let (x, w) = (ctx.input_tensor(0), ctx.input_tensor(1));
         let gx = ctx.needs_grad(0).then(|| {
             let mut gx = Tensor::zeros(x.rows(), x.cols());
-            gemm(&mut gx, false, view(g), view(w).transpose(), self.par);
+            product(&mut gx, false, view(g), view(w).transpose(), self.par);
             gx
         });
         let gw = ctx.needs_grad(1).then(|| {
             let mut gw = Tensor::zeros(w.rows(), w.cols());
-            gemm(&mut gw, false, view(x).transpose(), view(g), self.par);
+            product(&mut gw, false, view(x).transpose(), view(g), self.par);
             gw
         });
         let gb = ctx.needs_grad(2).then(|| g.reduced_to(1, g.cols()));
@@ -189,12 +165,12 @@ impl<T: Scalar> Op<T> for MatmulOp {
         let b = ctx.input_tensor(1);
         let ga = ctx.needs_grad(0).then(|| {
             let mut ga = Tensor::zeros(a.rows(), a.cols());
-            gemm(&mut ga, false, view(g), view(b).transpose(), self.par);
+            product(&mut ga, false, view(g), view(b).transpose(), self.par);
             ga
         });
         let gb = ctx.needs_grad(1).then(|| {
             let mut gb = Tensor::zeros(b.rows(), b.cols());
-            gemm(&mut gb, false, view(a).transpose(), view(g), self.par);
+            product(&mut gb, false, view(a).transpose(), view(g), self.par);
             gb
         });
         if let Some(ga) = ga {

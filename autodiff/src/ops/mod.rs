@@ -9,6 +9,7 @@
 
 pub mod composite;
 pub mod elementwise;
+mod gemm;
 pub mod matmul;
 pub mod reduce;
 pub mod shape;

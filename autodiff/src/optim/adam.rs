@@ -97,7 +97,7 @@ impl<T: Scalar> Adam<T> {
             let step_size = T::from_f64(c.lr / bc1);
             let pd = p.data_mut();
             let (m, v) = (slot.m.data_mut(), slot.v.data_mut());
-            pulp::Arch::new().dispatch(AdamPass {
+            crate::simd::dispatch(AdamPass {
                 p: pd,
                 m,
                 v,

@@ -250,7 +250,7 @@ impl FusedBlock {
         }
         let coefs: [&[T]; 8] = std::array::from_fn(|e| &m[e * batch..(e + 1) * batch]);
         kernels::drivers::pairs(state, self.wire, par, |(ar, ai), (cr, ci)| {
-            pulp::Arch::new().dispatch(PairPass {
+            qsac_autodiff::simd::dispatch(PairPass {
                 m: coefs,
                 rows: [ar, ai, cr, ci],
             })
@@ -278,7 +278,7 @@ impl FusedBlock {
             }
             let ((a, b), (c, d)) = (row(psi_out, i0), row(psi_out, i1));
             let ((e, f), (g, h)) = (row(lambda_out, i0), row(lambda_out, i1));
-            pulp::Arch::new().dispatch(AccPass {
+            qsac_autodiff::simd::dispatch(AccPass {
                 psi: [a, b, c, d],
                 lam: [e, f, g, h],
                 a4: &mut a4,

@@ -271,13 +271,15 @@ pub(super) fn back2<T: Scalar, Co: Coef<T>>(
     }
 }
 
-/// Samples per register block of the lane-blocked cores (one vector register of `T` under
-/// the dispatched `S`: 8 or 16 in f32), or `None` when chunk rows of `c` samples do not
-/// split into such blocks (tiny batches).
+/// Samples per register block of the lane-blocked cores: one AVX2 register of `T` (8 in f32,
+/// 4 in f64), or `None` when chunk rows of `c` samples do not split into such blocks (tiny
+/// batches). Fixed, not the dispatched level's width: the register blocks and the row cores
+/// sum in other orders, so a width that followed the CPU (16 f32 under AVX-512, 1 in scalar
+/// code) would pick other cores, and other bits, on other machines.
 #[inline(always)]
-pub(super) fn lane_width<S: pulp::Simd, T>(c: usize) -> Option<usize> {
-    let w = std::mem::size_of::<S::f32s>() / std::mem::size_of::<T>();
-    (w >= 4 && c.is_multiple_of(w)).then_some(w)
+pub(super) fn lane_width<T>(c: usize) -> Option<usize> {
+    let w = 32 / std::mem::size_of::<T>();
+    c.is_multiple_of(w).then_some(w)
 }
 
 /// `[f(m[0]), .., f(m[7])]`, written out: `[T; 8]::map` over a block's coefficients was not
@@ -532,7 +534,10 @@ pub(super) fn reg_mat<T: Scalar, const W: usize>(
     }
 }
 
-/// `a b` on register blocks.
+/// `a b` on register blocks: per sample the arithmetic of [`mul_coefs_lanes`] (plain
+/// products and sums, in its order), so a block's matrix has the same bits whether its chunk
+/// splits into register blocks or not, and in the amplitude layout (they had differed: fused
+/// multiply-adds here, in the last bits of a 10-qubit forward at batch 4).
 #[inline(always)]
 pub(super) fn mul_reg<T: Scalar, const W: usize>(
     a: &RegMat<T, W>,
@@ -541,17 +546,13 @@ pub(super) fn mul_reg<T: Scalar, const W: usize>(
     let mut out = [[T::zero(); W]; 8];
     for r in 0..2 {
         for c in 0..2 {
+            let (x, y) = (4 * r, 4 * r + 2);
+            let (u, v) = (2 * c, 4 + 2 * c);
             for l in 0..W {
-                let (mut sr, mut si) = (T::zero(), T::zero());
-                for k in 0..2 {
-                    let e = 2 * r + k;
-                    let (xr, xi) = (a[2 * e][l], a[2 * e + 1][l]);
-                    let (yr, yi) = (b[2 * (2 * k + c)][l], b[2 * (2 * k + c) + 1][l]);
-                    sr = fma(xr, yr, fma(-xi, yi, sr));
-                    si = fma(xr, yi, fma(xi, yr, si));
-                }
-                out[2 * (2 * r + c)][l] = sr;
-                out[2 * (2 * r + c) + 1][l] = si;
+                let (xr, xi, yr, yi) = (a[x][l], a[x + 1][l], a[y][l], a[y + 1][l]);
+                let (ur, ui, vr, vi) = (b[u][l], b[u + 1][l], b[v][l], b[v + 1][l]);
+                out[2 * (2 * r + c)][l] = xr * ur - xi * ui + yr * vr - yi * vi;
+                out[2 * (2 * r + c) + 1][l] = xr * ui + xi * ur + yr * vi + yi * vr;
             }
         }
     }
@@ -576,8 +577,7 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for ApplyPass<'_, T, Co> {
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         let c = self.s.batch;
         let (re, im) = (&mut self.s.re[..], &mut self.s.im[..]);
-        match lane_width::<S, T>(c) {
-            Some(16) => rot2_lanes::<T, Co, 16>(self.m, re, im, self.pairs, c),
+        match lane_width::<T>(c) {
             Some(8) => rot2_lanes::<T, Co, 8>(self.m, re, im, self.pairs, c),
             Some(_) => rot2_lanes::<T, Co, 4>(self.m, re, im, self.pairs, c),
             None => {
@@ -628,10 +628,7 @@ impl<T: Scalar, Co: Coef<T>> pulp::WithSimd for BackPass<'_, T, Co> {
         let c = self.psi.batch;
         let psi = [&mut self.psi.re[..], &mut self.psi.im[..]];
         let lam = [&mut self.lam.re[..], &mut self.lam.im[..]];
-        match lane_width::<S, T>(c) {
-            Some(16) => {
-                back2_lanes_for::<T, Co, 16>(self.accum, self.d, psi, lam, self.a, self.pairs, c)
-            }
+        match lane_width::<T>(c) {
             Some(8) => {
                 back2_lanes_for::<T, Co, 8>(self.accum, self.d, psi, lam, self.a, self.pairs, c)
             }

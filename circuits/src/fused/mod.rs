@@ -80,6 +80,8 @@ mod layout;
 mod one_sample;
 mod pauli;
 mod plan;
+#[cfg(test)]
+mod simd_level_tests;
 mod sweep;
 mod tile_cores;
 mod tiles;

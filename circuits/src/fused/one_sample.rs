@@ -340,7 +340,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
             let run = |s: &mut StateBatch<T>, mut tile: Tile<'_, T>| {
                 gather(&tile[0], &mut s.re);
                 gather(&tile[1], &mut s.im);
-                pulp::Arch::new().dispatch(TileForward {
+                qsac_autodiff::simd::dispatch(TileForward {
                     circ: self.circ,
                     steps: &steps,
                     angles: &smp.angles,
@@ -413,7 +413,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
                     dp: vec![T::zero(); if has_op { np } else { 0 }],
                     di: vec![T::zero(); if has_op { ni } else { 0 }],
                 };
-                pulp::Arch::new().dispatch(TileBackward {
+                qsac_autodiff::simd::dispatch(TileBackward {
                     circ: self.circ,
                     steps: &steps,
                     angles,

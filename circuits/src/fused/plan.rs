@@ -482,7 +482,7 @@ impl<'a, T: Scalar> LanesPass<'a, T> {
         m: &'a mut Vec<T>,
         tmp: &'a mut Vec<T>,
     ) {
-        pulp::Arch::new().dispatch(LanesPass {
+        qsac_autodiff::simd::dispatch(LanesPass {
             plan,
             bp,
             cache,
@@ -503,8 +503,7 @@ impl<T: Scalar> pulp::WithSimd for LanesPass<'_, T> {
         self.cache.load(self.plan, &self.bp.layout.keys);
         if !self.bp.layout.shared {
             let c = self.cache.chunk;
-            match lane_width::<S, T>(c) {
-                Some(16) => self.bp.matrix_blocks::<16>(self.cache, self.m, c),
+            match lane_width::<T>(c) {
                 Some(8) => self.bp.matrix_blocks::<8>(self.cache, self.m, c),
                 Some(_) => self.bp.matrix_blocks::<4>(self.cache, self.m, c),
                 None => self.bp.matrix_lanes(self.cache, self.m, self.tmp, c),

@@ -59,7 +59,7 @@ pub(super) fn forward_chunk<T: Scalar>(
     for step in &plan.steps {
         match step {
             PlanStep::Block(bp) => match plan.block(bp).shared() {
-                Some(e) => pulp::Arch::new().dispatch(ApplyPass {
+                Some(e) => qsac_autodiff::simd::dispatch(ApplyPass {
                     s,
                     pairs: plan.block(bp).layout.forward_pairs(),
                     m: e.map(Shared),
@@ -67,7 +67,7 @@ pub(super) fn forward_chunk<T: Scalar>(
                 None => {
                     LanesPass::run(plan, plan.block(bp), cache, &mut m, &mut tmp);
                     let co: [&[T]; 8] = std::array::from_fn(|e| &m[e * c..(e + 1) * c]);
-                    pulp::Arch::new().dispatch(ApplyPass {
+                    qsac_autodiff::simd::dispatch(ApplyPass {
                         s,
                         pairs: plan.block(bp).layout.forward_pairs(),
                         m: co.map(Lane),
@@ -205,7 +205,7 @@ fn block_backward<T: Scalar>(
     match bp.shared() {
         Some(e) => {
             let dg = dagger8(e);
-            pulp::Arch::new().dispatch(BackPass {
+            qsac_autodiff::simd::dispatch(BackPass {
                 psi,
                 lam,
                 pairs: bp.layout.pairs.get(),
@@ -218,7 +218,7 @@ fn block_backward<T: Scalar>(
             dagger_lanes(&scratch.m, &mut scratch.d, c);
             let d = &scratch.d;
             let co: [&[T]; 8] = std::array::from_fn(|e| &d[e * c..(e + 1) * c]);
-            pulp::Arch::new().dispatch(BackPass {
+            qsac_autodiff::simd::dispatch(BackPass {
                 psi,
                 lam,
                 pairs: bp.layout.pairs.get(),
@@ -230,7 +230,7 @@ fn block_backward<T: Scalar>(
     }
     match accum {
         Accum::Anti => {
-            pulp::Arch::new().dispatch(WalkPass {
+            qsac_autodiff::simd::dispatch(WalkPass {
                 bp,
                 cache,
                 s: a,
@@ -261,7 +261,7 @@ pub(super) fn walk_block<T: Scalar>(
     acc: &mut [T],
     grads: &mut ChunkGrads<'_, T>,
 ) {
-    pulp::Arch::new().dispatch(WalkPass {
+    qsac_autodiff::simd::dispatch(WalkPass {
         bp,
         cache,
         s,

@@ -142,6 +142,10 @@ pub struct CellSummary {
     pub cpu_s: f64,
     pub threads: usize,
     pub cpu_model: String,
+    /// The widest vector extension of the CPU that ran the cell ("AVX-512", "AVX2+FMA"),
+    /// provenance only: the numerics are the same on both; empty in cells from before.
+    #[serde(default)]
+    pub cpu_isa: String,
     pub commit: String,
     pub qsac_version: String,
     pub fingerprint: String,
@@ -339,6 +343,7 @@ pub enum CellRun {
 pub struct Provenance {
     pub commit: String,
     pub cpu_model: String,
+    pub cpu_isa: String,
 }
 
 impl Provenance {
@@ -362,8 +367,27 @@ impl Provenance {
                     .map(|(_, m)| m.trim().to_string())
             })
             .unwrap_or_else(|| "unknown".into());
-        Self { commit, cpu_model }
+        Self {
+            commit,
+            cpu_model,
+            cpu_isa: cpu_isa().into(),
+        }
     }
+}
+
+/// The widest vector extension this CPU has, by name.
+pub fn cpu_isa() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            return "AVX-512";
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return "AVX2+FMA";
+        }
+    }
+    "no AVX2+FMA"
 }
 
 /// How [`run_cell`] runs.
@@ -519,6 +543,7 @@ pub fn run_cell(
         cpu_s: outcome.cpu_s,
         threads: opts.threads,
         cpu_model: opts.provenance.cpu_model.clone(),
+        cpu_isa: opts.provenance.cpu_isa.clone(),
         commit: opts.provenance.commit.clone(),
         qsac_version: env!("CARGO_PKG_VERSION").into(),
         fingerprint: opts.fingerprint.to_string(),

@@ -1,0 +1,117 @@
+//! The one place that decides which SIMD level the dispatched kernels run at: the dense
+//! products, Adam and every `pulp` pass of the circuits crate call [`dispatch`].
+//!
+//! Portable numerics: every kernel computes each output with the same operations in the same
+//! order at every level (fused multiply-adds are `mul_add`, which rounds once on every level,
+//! and no sum is split across lanes), so a result does not depend on the lane width. On top
+//! of that, the widest level used is AVX2 + FMA (`pulp::x86::V3`), also on AVX-512 machines:
+//! an Intel Xeon with AVX-512 and an AMD EPYC with only AVX2 run the same instructions, so
+//! the same bits follow by construction, not only by the tests. Without AVX2 + FMA the scalar
+//! code runs (same bits again, much slower: `mul_add` is then a library call).
+//!
+//! [`set_level`] forces the whole process down to scalar code (the CLI's `QSAC_SIMD=scalar`)
+//! and [`with_level`] one thread for one call (the bit-equality tests). Forcing is for proof
+//! and debugging; it never changes a result.
+
+use pulp::Simd;
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+/// A SIMD level a kernel may be forced down to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum SimdLevel {
+    /// AVX2 + FMA where the CPU has them, scalar code elsewhere.
+    #[default]
+    Best,
+    /// Scalar code on every CPU.
+    Scalar,
+}
+
+impl SimdLevel {
+    /// The level named by `s` (`best`, `avx2` or `scalar`, as in `QSAC_SIMD`).
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "best" | "avx2" | "v3" | "" => Some(SimdLevel::Best),
+            "scalar" | "none" => Some(SimdLevel::Scalar),
+            _ => None,
+        }
+    }
+
+    /// The level this process runs at on this CPU, for logs and provenance.
+    pub fn effective_name() -> &'static str {
+        match current() {
+            SimdLevel::Scalar => "scalar (forced)",
+            SimdLevel::Best if pulp::x86::V3::try_new().is_some() => "avx2+fma",
+            SimdLevel::Best => "scalar (no avx2+fma)",
+        }
+    }
+}
+
+static PROCESS_LEVEL: AtomicU8 = AtomicU8::new(0);
+
+thread_local! {
+    static THREAD_LEVEL: Cell<Option<SimdLevel>> = const { Cell::new(None) };
+}
+
+/// Force the level of every thread of this process (also rayon's workers).
+pub fn set_level(level: SimdLevel) {
+    PROCESS_LEVEL.store(level as u8, Ordering::Relaxed);
+}
+
+/// `f` with this thread's kernels at `level` (other threads, rayon's workers included, keep
+/// the process level: call it with serial parallelism).
+pub fn with_level<R>(level: SimdLevel, f: impl FnOnce() -> R) -> R {
+    let before = THREAD_LEVEL.with(|l| l.replace(Some(level)));
+    struct Restore(Option<SimdLevel>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            THREAD_LEVEL.with(|l| l.set(self.0));
+        }
+    }
+    let _restore = Restore(before);
+    f()
+}
+
+/// The level the calling thread's kernels run at.
+pub fn current() -> SimdLevel {
+    THREAD_LEVEL.with(|l| l.get()).unwrap_or({
+        match PROCESS_LEVEL.load(Ordering::Relaxed) {
+            0 => SimdLevel::Best,
+            _ => SimdLevel::Scalar,
+        }
+    })
+}
+
+/// Run `op` at the calling thread's level: AVX2 + FMA where allowed and present, else scalar.
+#[inline(always)]
+pub fn dispatch<Op: pulp::WithSimd>(op: Op) -> Op::Output {
+    if current() == SimdLevel::Best
+        && let Some(v3) = pulp::x86::V3::try_new()
+    {
+        return Simd::vectorize(v3, op);
+    }
+    Simd::vectorize(pulp::Scalar::new(), op)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct LaneBytes;
+    impl pulp::WithSimd for LaneBytes {
+        type Output = usize;
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> usize {
+            std::mem::size_of::<S::f32s>()
+        }
+    }
+
+    #[test]
+    fn never_wider_than_avx2_and_forcing_reaches_scalar() {
+        let best = dispatch(LaneBytes);
+        assert!(best == 32 || best == 4, "lane bytes {best}");
+        assert_eq!(with_level(SimdLevel::Scalar, || dispatch(LaneBytes)), 4);
+        assert_eq!(dispatch(LaneBytes), best, "the thread's level is restored");
+        assert_eq!(SimdLevel::parse("Scalar"), Some(SimdLevel::Scalar));
+        assert_eq!(SimdLevel::parse("avx512"), None);
+    }
+}
