@@ -82,6 +82,13 @@ pub fn current() -> SimdLevel {
     })
 }
 
+/// Whether the calling thread's kernels may use AVX2 + FMA (allowed and present): the test
+/// of the hand-written `std::arch` kernels, which [`dispatch`] does for `pulp`'s.
+#[inline]
+pub fn avx2_fma() -> bool {
+    current() == SimdLevel::Best && pulp::x86::V3::try_new().is_some()
+}
+
 /// Run `op` at the calling thread's level: AVX2 + FMA where allowed and present, else scalar.
 #[inline(always)]
 pub fn dispatch<Op: pulp::WithSimd>(op: Op) -> Op::Output {

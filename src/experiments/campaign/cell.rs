@@ -272,9 +272,17 @@ impl CellState {
     }
 }
 
-/// Why a finished cell does not count under `fingerprint` and `config`, if it does not.
-pub fn staleness(summary: &CellSummary, fingerprint: &str, config: &RunConfig) -> Option<String> {
-    if summary.fingerprint != fingerprint {
+/// Why a finished cell of `arm` does not count under `fingerprint` and `config`, if it does
+/// not. A cell of an accepted earlier numerics generation counts (the campaign file says why).
+pub fn staleness(
+    campaign: &Campaign,
+    arm: usize,
+    summary: &CellSummary,
+    fingerprint: &str,
+    config: &RunConfig,
+) -> Option<String> {
+    if summary.fingerprint != fingerprint && campaign.accepted(arm, &summary.fingerprint).is_none()
+    {
         return Some(format!(
             "numerics fingerprint {} (current {fingerprint})",
             summary.fingerprint
@@ -309,7 +317,13 @@ pub fn cell_state(
     let work = dirs.work_cell(campaign, cell);
     if dir.exists() {
         return match read_cell(&dir) {
-            Ok(rec) => match staleness(&rec.summary, fingerprint, &campaign.cell_config(cell)) {
+            Ok(rec) => match staleness(
+                campaign,
+                cell.arm,
+                &rec.summary,
+                fingerprint,
+                &campaign.cell_config(cell),
+            ) {
                 None => CellState::Done(Box::new(rec)),
                 Some(why) => CellState::Stale(Box::new(rec), why),
             },
@@ -431,7 +445,7 @@ pub fn run_cell(
     let dir = dirs.cell(campaign, cell);
     // A damaged cell directory is trained again; its files are kept beside the new one.
     if let Ok(rec) = read_cell(&dir) {
-        match staleness(&rec.summary, opts.fingerprint, &config) {
+        match staleness(campaign, cell.arm, &rec.summary, opts.fingerprint, &config) {
             None => return Ok(CellRun::AlreadyDone),
             Some(why) if !opts.rerun_stale => return Ok(CellRun::Stale(why)),
             Some(_) => {}

@@ -111,6 +111,22 @@ pub struct ArmStats {
     pub eval_mean_return: (f64, f64),
     pub median_cell_cpu_s: Option<f64>,
     pub seeds: Vec<u64>,
+    /// Counted cells per numerics generation ("current", or the accepted earlier one).
+    pub generations: Vec<(String, usize)>,
+    /// Counted cells per CPU that ran them (model and vector extension): provenance only.
+    pub cpus: Vec<(String, usize)>,
+}
+
+/// `(label, count)` of `labels` in first-seen order.
+fn tally(labels: impl Iterator<Item = String>) -> Vec<(String, usize)> {
+    let mut out: Vec<(String, usize)> = Vec::new();
+    for l in labels {
+        match out.iter_mut().find(|(k, _)| *k == l) {
+            Some((_, n)) => *n += 1,
+            None => out.push((l, 1)),
+        }
+    }
+    out
 }
 
 /// One test's outcome.
@@ -310,8 +326,24 @@ fn arm_stats(
     fresh: &[CellRecord],
     stale: usize,
     corrupt: usize,
+    print: &str,
 ) -> ArmStats {
     let arm = &campaign.arms[a];
+    let generation = |r: &CellRecord| match campaign.accepted(a, &r.summary.fingerprint) {
+        Some(acc) if r.summary.fingerprint != print => format!(
+            "earlier numerics {} (replayed by {} on {})",
+            acc.fingerprint, acc.commit, acc.cpu
+        ),
+        _ => "current".to_string(),
+    };
+    let cpu_of = |r: &CellRecord| {
+        let isa = if r.summary.cpu_isa.is_empty() {
+            "ISA not recorded"
+        } else {
+            &r.summary.cpu_isa
+        };
+        format!("{} ({isa})", r.summary.cpu_model)
+    };
     let k = fresh
         .iter()
         .filter(|r| r.summary.solved_at.is_some())
@@ -351,6 +383,8 @@ fn arm_stats(
         eval_mean_return: mean_std(&evals),
         median_cell_cpu_s: median(&cpu),
         seeds: fresh.iter().map(|r| r.summary.seed).collect(),
+        generations: tally(fresh.iter().map(generation)),
+        cpus: tally(fresh.iter().map(cpu_of)),
     }
 }
 
@@ -379,7 +413,7 @@ pub fn write_report(
         None => benchmark_reference(env, campaign.reference_episodes)?,
     };
     let arms: Vec<ArmStats> = (0..campaign.arms.len())
-        .map(|a| arm_stats(campaign, a, &fresh[a], stale[a], corrupt[a]))
+        .map(|a| arm_stats(campaign, a, &fresh[a], stale[a], corrupt[a], &prints[a]))
         .collect();
     let by_name = |name: &str| -> Vec<CellRecord> {
         campaign
@@ -564,7 +598,28 @@ pub fn markdown(campaign: &Campaign, r: &Report) -> String {
     s += "\n\"solved (strict)\" reads the paper's test literally (mean within [mu - sigma, mu]); \
           \"final policy\" is the deterministic policy after the last episode on the benchmark's \
           first evaluation episodes. CPU is the cell's own thread time, one thread per cell.\n\n";
-    s += "## Figures\n\n";
+    s += "## Provenance\n\nThe cells each arm counts, by numerics generation and by the CPU that \
+          ran them. A cell's bits do not depend on the CPU (every x86-64 CPU with AVX2 + FMA gives \
+          the same, `docs/campaigns.md`); the CPU is recorded as provenance. Cells of an earlier \
+          generation count because the campaign file accepts it (`accepted_numerics`, with the \
+          measured reason); `qsac campaign verify` replays the current ones.\n\n\
+          | arm | numerics generation | cells | CPU | cells |\n| --- | --- | ---: | --- | ---: |\n";
+    for a in &r.arms {
+        let rows = a.generations.len().max(a.cpus.len()).max(1);
+        for i in 0..rows {
+            let (g, gn) = a
+                .generations
+                .get(i)
+                .map_or((String::new(), String::new()), |(g, n)| (g.clone(), n.to_string()));
+            let (c, cn) = a
+                .cpus
+                .get(i)
+                .map_or((String::new(), String::new()), |(c, n)| (c.clone(), n.to_string()));
+            let name = if i == 0 { a.arm.as_str() } else { "" };
+            s += &format!("| {name} | {g} | {gn} | {c} | {cn} |\n");
+        }
+    }
+    s += "\n## Figures\n\n";
     for c in &r.claims {
         for f in &c.figures {
             s += &format!("![{}]({f})\n\n", c.id);

@@ -136,6 +136,24 @@ pub struct Claim {
     pub tests: Vec<ClaimTest>,
 }
 
+/// An earlier numerics generation whose finished cells of one arm still count
+/// (`[[accepted_numerics]]`): allowed only where the change since is rounding-level, which
+/// `reason` states with its measurement. Cells of such a generation do not replay under the
+/// current code; `commit` on a CPU like `cpu` replays them (`qsac campaign verify` says so).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AcceptedNumerics {
+    pub arm: String,
+    /// The cells' `summary.json` fingerprint, `xxh3:<16 hex digits>`.
+    pub fingerprint: String,
+    /// A commit whose code trains these numerics.
+    pub commit: String,
+    /// The CPU kind on which that commit replays the cells bit for bit.
+    pub cpu: String,
+    /// Why the change from these numerics to the current ones is rounding-level only.
+    pub reason: String,
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ArmFile {
@@ -174,6 +192,8 @@ struct CampaignFile {
     arms: Vec<ArmFile>,
     #[serde(default)]
     claims: Vec<Claim>,
+    #[serde(default)]
+    accepted_numerics: Vec<AcceptedNumerics>,
 }
 
 /// One arm: a config with the campaign's and the arm's overrides applied.
@@ -212,6 +232,8 @@ pub struct Campaign {
     pub reference_episodes: usize,
     pub arms: Vec<Arm>,
     pub claims: Vec<Claim>,
+    /// Earlier numerics generations whose cells still count, per arm.
+    pub accepted_numerics: Vec<AcceptedNumerics>,
 }
 
 /// Seed of the evaluation episodes: the deterministic benchmark's own episodes, so that the
@@ -396,6 +418,34 @@ impl Campaign {
                 }
             }
         }
+        for (i, acc) in file.accepted_numerics.iter().enumerate() {
+            let key = format!("accepted_numerics[{i}]");
+            if !names.contains(&acc.arm) {
+                return Err(invalid(
+                    format!("{key}.arm"),
+                    format!("{:?} is not an arm of this campaign", acc.arm),
+                ));
+            }
+            let hex = acc.fingerprint.strip_prefix("xxh3:").unwrap_or("");
+            if hex.len() != 16 || !hex.chars().all(|c| c.is_ascii_hexdigit()) {
+                return Err(invalid(
+                    format!("{key}.fingerprint"),
+                    format!("{:?} is not xxh3:<16 hex digits>", acc.fingerprint),
+                ));
+            }
+            for (field, v) in [
+                ("commit", &acc.commit),
+                ("cpu", &acc.cpu),
+                ("reason", &acc.reason),
+            ] {
+                if v.trim().is_empty() {
+                    return Err(invalid(
+                        format!("{key}.{field}"),
+                        "must say what replays the cells and why they still count".into(),
+                    ));
+                }
+            }
+        }
         Ok(Self {
             path: path.to_path_buf(),
             name: file.name,
@@ -406,7 +456,16 @@ impl Campaign {
             reference_episodes: file.reference_episodes,
             arms,
             claims: file.claims,
+            accepted_numerics: file.accepted_numerics,
         })
+    }
+
+    /// The accepted earlier generation `fingerprint` is of, for `arm`'s cells, if any.
+    pub fn accepted(&self, arm: usize, fingerprint: &str) -> Option<&AcceptedNumerics> {
+        let name = &self.arms[arm].name;
+        self.accepted_numerics
+            .iter()
+            .find(|a| &a.arm == name && a.fingerprint == fingerprint)
     }
 
     /// Every cell, seed-major: every arm's first seed, then every arm's second seed, ... so
