@@ -10,7 +10,7 @@
 //!
 //! # Defaults and choices
 //! From the paper's tables: `gamma = 0.99`, `alpha = 0.2` fixed, Adam with `lr = 3e-4` for
-//! every network, replay memory `1e6`, polyak `rho = 0.995`. Not given by the paper, chosen
+//! every network (`actor_lr`, `critic_lr`, `alpha_lr` set one network's own rate), replay memory `1e6`, polyak `rho = 0.995`. Not given by the paper, chosen
 //! here: batch 256 (the usual SAC value; the paper's reference code used 32), 1000 uniformly
 //! random warm-up steps before learning (as the reference code), one gradient step per
 //! environment step, log-std clamped to `[-20, 2]`. Automatic entropy tuning (target entropy
@@ -42,8 +42,20 @@ pub struct SacConfig {
     pub gamma: f64,
     /// Entropy temperature `alpha` (the initial value when `auto_alpha` is on).
     pub alpha: f64,
-    /// Adam learning rate of actor, critics (and `log alpha`).
+    /// Adam learning rate of actor, critics (and `log alpha`), unless the network's own rate
+    /// below is given.
     pub lr: f64,
+    /// The actor's Adam learning rate (`None`: `lr`).
+    // Unset rates are not serialised, so the configs of existing runs (in checkpoints and
+    // campaign cells) read and compare exactly as before.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actor_lr: Option<f64>,
+    /// Both critics' Adam learning rate (`None`: `lr`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub critic_lr: Option<f64>,
+    /// The Adam learning rate of `log alpha` under `auto_alpha` (`None`: `lr`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha_lr: Option<f64>,
     /// Polyak factor `rho`: `phi_targ <- rho phi_targ + (1 - rho) phi`.
     pub rho: f64,
     /// Replay memory capacity.
@@ -68,6 +80,9 @@ impl Default for SacConfig {
             gamma: 0.99,
             alpha: 0.2,
             lr: 3e-4,
+            actor_lr: None,
+            critic_lr: None,
+            alpha_lr: None,
             rho: 0.995,
             buffer_capacity: 1_000_000,
             batch_size: 256,
@@ -79,6 +94,14 @@ impl Default for SacConfig {
             log_std_max: 2.0,
         }
     }
+}
+
+/// The Adam learning rate of each network, after the defaults ([`SacConfig::learning_rates`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LearningRates {
+    pub actor: f64,
+    pub critic: f64,
+    pub alpha: f64,
 }
 
 /// Errors of the agent.
@@ -192,8 +215,9 @@ where
                 return Err(SacError::CriticOutputWidth { index, got });
             }
         }
-        let adam = AdamConfig {
-            lr: config.lr,
+        let rates = config.learning_rates();
+        let adam = |lr| AdamConfig {
+            lr,
             ..AdamConfig::default()
         };
         let entropy = config.auto_alpha.then(|| {
@@ -202,17 +226,17 @@ where
                 .add("log_alpha", Tensor::scalar(T::from_f64(config.alpha.ln())))
                 .expect("a fresh store has no names");
             EntropyTuning {
-                opt: Adam::new(&log_alpha, adam),
+                opt: Adam::new(&log_alpha, adam(rates.alpha)),
                 log_alpha,
                 target_entropy: config.target_entropy.unwrap_or(-(act_dim as f64)),
             }
         });
         Ok(Self {
             policy: SquashedGaussian::new(low, high, config.log_std_min, config.log_std_max),
-            actor_opt: Adam::new(actor.params(), adam),
+            actor_opt: Adam::new(actor.params(), adam(rates.actor)),
             critic_opts: [
-                Adam::new(critics[0].params(), adam),
-                Adam::new(critics[1].params(), adam),
+                Adam::new(critics[0].params(), adam(rates.critic)),
+                Adam::new(critics[1].params(), adam(rates.critic)),
             ],
             targets: critics.clone(),
             actor,
@@ -256,6 +280,15 @@ impl SacConfig {
     pub fn validate(&self) -> Result<(), SacError> {
         validate(self)
     }
+
+    /// Each network's own rate where the config gives one, `lr` where it does not.
+    pub fn learning_rates(&self) -> LearningRates {
+        LearningRates {
+            actor: self.actor_lr.unwrap_or(self.lr),
+            critic: self.critic_lr.unwrap_or(self.lr),
+            alpha: self.alpha_lr.unwrap_or(self.lr),
+        }
+    }
 }
 
 /// The largest replay memory a config may ask for (50 million transitions; about 3 GiB for
@@ -278,6 +311,17 @@ fn validate(c: &SacConfig) -> Result<(), SacError> {
     }
     if !(c.lr > 0.0 && c.lr.is_finite()) {
         return bad("lr", c.lr.to_string(), "must be positive");
+    }
+    for (field, rate) in [
+        ("actor_lr", c.actor_lr),
+        ("critic_lr", c.critic_lr),
+        ("alpha_lr", c.alpha_lr),
+    ] {
+        if let Some(lr) = rate
+            && !(lr > 0.0 && lr.is_finite())
+        {
+            return bad(field, lr.to_string(), "must be positive");
+        }
     }
     if !(c.rho >= 0.0 && c.rho <= 1.0) {
         return bad("rho", c.rho.to_string(), "must lie in [0, 1]");
@@ -314,4 +358,120 @@ fn validate(c: &SacConfig) -> Result<(), SacError> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::{LayerSpec, ModelSpec};
+    use qsac_autodiff::nn::Activation;
+    use rand::SeedableRng;
+
+    fn tiny_agent(
+        config: SacConfig,
+    ) -> Sac<f64, crate::models::Model<f64>, crate::models::Model<f64>> {
+        let dense = |units, activation| LayerSpec::Dense { units, activation };
+        let net = |input, out| ModelSpec {
+            input,
+            layers: vec![dense(4, Activation::Relu), dense(out, Activation::Identity)],
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let actor = net(2, 2).build(&mut rng).unwrap();
+        let critics = [0, 1].map(|_| net(3, 1).build(&mut rng).unwrap());
+        Sac::new(config, actor, critics, 2, &[-1.0], &[1.0]).unwrap()
+    }
+
+    #[test]
+    fn each_networks_learning_rate_defaults_to_lr() {
+        let config = SacConfig {
+            lr: 1e-3,
+            auto_alpha: true,
+            ..SacConfig::default()
+        };
+        let all = LearningRates {
+            actor: 1e-3,
+            critic: 1e-3,
+            alpha: 1e-3,
+        };
+        assert_eq!(config.learning_rates(), all);
+        let sac = tiny_agent(config.clone());
+        assert_eq!(sac.actor_opt.config.lr, 1e-3);
+        assert_eq!(sac.critic_opts.each_ref().map(|o| o.config.lr), [1e-3; 2]);
+        assert_eq!(sac.entropy.as_ref().unwrap().opt.config.lr, 1e-3);
+
+        // One rate given: only that network's optimiser changes.
+        let critic_only = SacConfig {
+            critic_lr: Some(3e-3),
+            ..config.clone()
+        };
+        assert_eq!(
+            critic_only.learning_rates(),
+            LearningRates {
+                critic: 3e-3,
+                ..all
+            }
+        );
+        let sac = tiny_agent(SacConfig {
+            actor_lr: Some(1e-1),
+            critic_lr: Some(3e-3),
+            alpha_lr: Some(3e-4),
+            ..config
+        });
+        assert_eq!(sac.actor_opt.config.lr, 1e-1);
+        assert_eq!(sac.critic_opts.each_ref().map(|o| o.config.lr), [3e-3; 2]);
+        assert_eq!(sac.entropy.as_ref().unwrap().opt.config.lr, 3e-4);
+    }
+
+    #[test]
+    fn unset_rates_are_not_serialised_and_parse_from_toml() {
+        // Existing configs (in checkpoints and campaign cells) serialise exactly as before.
+        let json = serde_json::to_string(&SacConfig::default()).unwrap();
+        assert!(!json.contains("_lr"), "{json}");
+        let c: SacConfig = toml::from_str("lr = 3e-4\ncritic_lr = 3e-3").unwrap();
+        assert_eq!(
+            (c.actor_lr, c.critic_lr, c.alpha_lr),
+            (None, Some(3e-3), None)
+        );
+        let json = serde_json::to_string(&c).unwrap();
+        assert!(
+            json.contains("\"critic_lr\":0.003") && !json.contains("actor_lr"),
+            "{json}"
+        );
+    }
+
+    #[test]
+    fn bad_rates_are_errors_naming_the_key() {
+        for (field, config) in [
+            (
+                "actor_lr",
+                SacConfig {
+                    actor_lr: Some(0.0),
+                    ..SacConfig::default()
+                },
+            ),
+            (
+                "critic_lr",
+                SacConfig {
+                    critic_lr: Some(-1e-3),
+                    ..SacConfig::default()
+                },
+            ),
+            (
+                "alpha_lr",
+                SacConfig {
+                    alpha_lr: Some(f64::NAN),
+                    ..SacConfig::default()
+                },
+            ),
+        ] {
+            let e = config.validate().unwrap_err();
+            assert!(
+                matches!(e, SacError::InvalidConfig { field: f, .. } if f == field),
+                "{e}"
+            );
+            assert!(e.to_string().contains(field), "{e}");
+        }
+        let e = toml::from_str::<SacConfig>("critic_lr = \"fast\"").unwrap_err();
+        assert!(e.to_string().contains("critic_lr"), "{e}");
+    }
 }
