@@ -14,13 +14,24 @@
 //!     .dense(1, Activation::Identity)
 //!     .build(&mut rng)?;
 //! assert_eq!(critic.num_params(), 72 + (3 * 8 * 19 + 2 * 8 + 20 * 8) + 72 + 9);
+//!
+//! // The sensitivity study's variants of its middle layer: TensorFlow Quantum's readout
+//! // (tanh-squashed angles, a scale and a bias per observable), and a classical stand-in.
+//! use qsac::models::Squash;
+//! let tfq = Vqc::reuploading(8, 20).squash(Squash::Tanh).rescale(true);
+//! let tfq_critic = Model::<f32>::builder(8).dense(8, Activation::Identity).vqc(tfq)
+//!     .dense(8, Activation::Relu).dense(1, Activation::Identity).build(&mut rng)?;
+//! assert_eq!(tfq_critic.num_params(), critic.num_params() + 2 * 8);
+//! let standin = Model::<f32>::builder(8).dense(8, Activation::Identity).standin(8)
+//!     .dense(8, Activation::Relu).dense(1, Activation::Identity).build(&mut rng)?;
+//! assert_eq!(standin.num_params(), 72 + 72 + 72 + 9);
 //! # Ok::<(), qsac::models::ModelError>(())
 //! ```
 
 use crate::models::error::ModelError;
 use crate::models::model::Model;
 use crate::models::spec::{
-    Encoding, Entangler, LayerSpec, ModelSpec, Readout, VqcSpec, VqcTemplate,
+    Encoding, Entangler, LayerSpec, ModelSpec, Readout, Squash, VqcSpec, VqcTemplate,
 };
 use qsac_autodiff::Scalar;
 use qsac_autodiff::nn::Activation;
@@ -43,6 +54,8 @@ impl VqcSpec {
             noise: None,
             shots: None,
             trajectories: None,
+            squash: None,
+            rescale: false,
         }
     }
 
@@ -104,6 +117,19 @@ impl VqcSpec {
         self.input_scaling = on;
         self
     }
+
+    /// Squash the scaled encoding angles with `squash` before the circuit (off by default).
+    pub fn squash(mut self, squash: Squash) -> Self {
+        self.squash = Some(squash);
+        self
+    }
+
+    /// A trainable scale and bias per observable on the readout, starting as the identity
+    /// (off by default).
+    pub fn rescale(mut self, on: bool) -> Self {
+        self.rescale = on;
+        self
+    }
 }
 
 /// Layers in order on an input of fixed width; see the module example. `T` is the scalar of
@@ -132,6 +158,11 @@ impl<T: Scalar> ModelBuilder<T> {
 
     pub fn vqc(self, vqc: Vqc) -> Self {
         self.layer(LayerSpec::Vqc(vqc))
+    }
+
+    /// The classical stand-in of a `qubits`-qubit VQC: dense `qubits -> qubits` with tanh.
+    pub fn standin(self, qubits: usize) -> Self {
+        self.layer(LayerSpec::Standin { qubits })
     }
 
     /// Output heads from one trunk (e.g. `&[action_dim, action_dim]` for mean and log-std):

@@ -27,6 +27,14 @@ pub enum ModelError {
         qubits: usize,
         width: usize,
     },
+    #[error(
+        "layer {layer} (standin): it stands in for a VQC of {qubits} qubits and is fed {width} features; it reads one feature per qubit (put a dense layer of {qubits} units before it)"
+    )]
+    StandinWidth {
+        layer: usize,
+        qubits: usize,
+        width: usize,
+    },
     #[error("layer {layer} (vqc): the custom circuit reads {n_inputs} features, fed {width}")]
     CustomWidth {
         layer: usize,

@@ -13,6 +13,20 @@
 //! per encoding layer. Rotation angles `layer{i}.theta` (`1 x n_params`) are drawn uniformly
 //! from `[0, 2π)`, as PennyLane's `TorchLayer` / `KerasLayer` default initialise weights.
 //!
+//! Two optional maps ([`crate::models::vqc_maps`]), both off by default: `squash` replaces
+//! `a_r` by `tanh(a_r)` or `atan(a_r)` (TensorFlow Quantum's `activation(λ ⊙ x)`; with amplitude
+//! encoding it squashes the scaled features before the rotation tree), and `rescale` returns
+//! `<Z_q> s_q + b_q` with trainable `layer{i}.readout_scale` (ones) and `layer{i}.readout_bias`
+//! (zeros), added to the store after the layer's other parameters and drawing nothing from the
+//! rng, so every other parameter of a model is the same with or without them. Both apply on
+//! every gate path (fused, per-gate, noisy, sampled).
+//!
+//! # The classical stand-in
+//! A `standin` layer of `qubits` is a dense `qubits -> qubits` layer with tanh (PyTorch's
+//! initialisation, like any dense layer), built only where a VQC of that many qubits could
+//! stand (its input width must be `qubits`): the control that asks whether the circuit does
+//! more than any layer of its shape.
+//!
 //! # Templates
 //! - `reuploading`: [`qsac_circuits::templates::reuploading_with`], the paper's reading of
 //!   [`qsac_circuits::templates::reuploading`] (an encoding before every rotation block, the
@@ -33,6 +47,7 @@
 use crate::integrity::JsonKind;
 use crate::models::error::{MAX_VQC_QUBITS, ModelError};
 use crate::models::spec::{Encoding, LayerSpec, ModelSpec, Readout, VqcSpec, VqcTemplate};
+use crate::models::vqc_maps::{self, Rescale, Squash};
 use qsac_autodiff::nn::{Activation, Dense, Module};
 use qsac_autodiff::{ParamId, ParamStore, Scalar, Tape, Tensor, Value, Var};
 use qsac_circuits::circuit::{Angle, Circuit};
@@ -77,6 +92,10 @@ struct VqcLayer {
     theta: Option<ParamId>,
     scaling: Option<ParamId>,
     encoding: Encoding,
+    /// Squashing of the scaled encoding angles (after `w ⊙ enc(x)`, before the circuit).
+    squash: Option<Squash>,
+    /// Trainable scale and bias on the readout (after the circuit, on every path).
+    rescale: Option<Rescale>,
     /// The circuit with the spec's noise model, run on the density-matrix backend instead
     /// of `fused` (whatever the gate path: it is the one noisy path).
     noisy: Option<Arc<NoisyCircuit>>,
@@ -218,6 +237,25 @@ impl ModelSpec {
                             activation: Activation::Identity,
                         },
                         total,
+                    )
+                }
+                LayerSpec::Standin { qubits } => {
+                    // The VQC's shape: it reads as many features as the circuit would have
+                    // qubits, and returns one value in [-1, 1] per qubit.
+                    if width != *qubits {
+                        return Err(ModelError::StandinWidth {
+                            layer: i,
+                            qubits: *qubits,
+                            width,
+                        });
+                    }
+                    let dense = Dense::new(&mut store, &name, width, *qubits, rng)?;
+                    (
+                        Layer::Dense {
+                            dense,
+                            activation: Activation::Tanh,
+                        },
+                        *qubits,
                     )
                 }
                 LayerSpec::Vqc(v) => {
@@ -385,9 +423,10 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
     } else {
         None
     };
-    match v.readout {
-        Readout::ZEach => {}
-    }
+    let rescale = match v.readout {
+        Readout::ZEach if v.rescale => Some(Rescale::new(store, name, circuit.n_qubits())?),
+        Readout::ZEach => None,
+    };
     let sampler = match (v.shots, v.trajectories) {
         (None, None) => None,
         (Some(_), Some(_)) => {
@@ -444,6 +483,8 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
         theta,
         scaling,
         encoding: v.encoding,
+        squash: v.squash,
+        rescale,
     })
 }
 
@@ -454,8 +495,7 @@ impl Encoding {
     pub fn apply<T: Scalar>(self, tape: &mut Tape<T>, x: Var) -> Var {
         match self {
             Encoding::Identity | Encoding::Amplitude => x,
-            // d atan(x)/dx = 1 / (1 + x^2).
-            Encoding::Atan => tape.unary(x, "atan", T::atan, |x, _| (T::one() + x * x).recip()),
+            Encoding::Atan => vqc_maps::atan(tape, x),
             Encoding::Linear { lo, hi } => {
                 // -π + 2π (x - lo) / (hi - lo) = s x + c.
                 let pi = std::f64::consts::PI;
@@ -489,7 +529,7 @@ impl VqcLayer {
             Some(self.amplitude_angles(tape, store, x).map_err(op_err)?)
         } else {
             let e = self.encoding.apply(tape, x);
-            Some(match self.scaling {
+            let angles = match self.scaling {
                 Some(id) => {
                     let w = tape.param(store, id);
                     let tiled = if self.rounds == 1 {
@@ -501,7 +541,8 @@ impl VqcLayer {
                 }
                 None if n_inputs == self.m => e,
                 None => tape.slice_cols(e, 0, n_inputs),
-            })
+            };
+            Some(self.squashed(tape, angles))
         };
         match (&self.sampled, &self.noisy) {
             (Some((s, c)), _) => {
@@ -518,8 +559,31 @@ impl VqcLayer {
         .map_err(op_err)
     }
 
+    /// `squash(angles)`, or `angles` without squashing (recording nothing).
+    fn squashed<T: Scalar>(&self, tape: &mut Tape<T>, angles: Var) -> Var {
+        match self.squash {
+            Some(squash) => squash.apply(tape, angles),
+            None => angles,
+        }
+    }
+
+    /// The readout `<Z_q>` rescaled, if the layer has a rescaling.
+    fn rescaled<T: Scalar>(&self, tape: &mut Tape<T>, store: &ParamStore<T>, z: Var) -> Var {
+        match &self.rescale {
+            Some(rescale) => rescale.apply(tape, store, z),
+            None => z,
+        }
+    }
+
+    /// Trainable scalars: rotation angles, input scalings, readout scales and biases.
+    fn num_params(&self) -> usize {
+        self.circuit.n_params()
+            + self.scaling.map_or(0, |_| self.rounds * self.m)
+            + self.rescale.as_ref().map_or(0, Rescale::num_params)
+    }
+
     /// Amplitude encoding's circuit inputs: the tree angles of `x` (times the per-feature
-    /// scaling, if any), `batch x (2^qubits - 1)`.
+    /// scaling, if any, then squashed, if asked), `batch x (2^qubits - 1)`.
     fn amplitude_angles<T: Scalar>(
         &self,
         tape: &mut Tape<T>,
@@ -533,6 +597,7 @@ impl VqcLayer {
             }
             None => x,
         };
+        let v = self.squashed(tape, v);
         amplitude::tape_angles(tape, v, self.circuit.n_qubits())
     }
 
@@ -572,14 +637,15 @@ impl VqcLayer {
             let r = i / m;
             let var = match (rounds[r], w) {
                 (Some(v), _) => v,
-                (None, None) => e,
+                (None, None) => self.squashed(tape, e),
                 (None, Some(w)) => {
                     let wr = if n_rounds == 1 {
                         w
                     } else {
                         tape.slice_cols(w, r * m, (r + 1) * m)
                     };
-                    tape.mul(e, wr)
+                    let scaled = tape.mul(e, wr);
+                    self.squashed(tape, scaled)
                 }
             };
             rounds[r] = Some(var);
@@ -597,14 +663,20 @@ impl VqcLayer {
             Encoding::Linear { lo, hi } => format!(", linear [{lo}, {hi}]"),
             Encoding::Amplitude => ", amplitude".into(),
         };
-        let scale = if self.scaling.is_some() {
-            ", scaled"
+        let mut scale = if self.scaling.is_some() {
+            ", scaled".to_string()
         } else {
-            ""
+            String::new()
         };
+        if let Some(squash) = self.squash {
+            scale += &format!(", {} squash", squash.name());
+        }
+        if self.rescale.is_some() {
+            scale += ", rescaled readout";
+        }
         let scale = match &self.noisy {
             Some(n) => format!("{scale}, noisy ({} channels)", n.channels().len()),
-            None => scale.to_string(),
+            None => scale,
         };
         let scale = match &self.sampled {
             Some((Sampler::Shots(n), _)) => format!("{scale}, {n} shots"),
@@ -712,13 +784,16 @@ impl<T: Scalar> Model<T> {
                     let y = dense.forward(tape, &self.store, h);
                     activation.apply(tape, y)
                 }
-                Layer::Vqc(v) => match self.gates {
-                    _ if v.noisy.is_some() || v.sampled.is_some() => {
-                        v.forward_fused(tape, &self.store, h, i, self.par)?
-                    }
-                    GatePath::Fused => v.forward_fused(tape, &self.store, h, i, self.par)?,
-                    GatePath::PerGate => v.forward(tape, &self.store, h, i, self.par)?,
-                },
+                Layer::Vqc(v) => {
+                    let z = match self.gates {
+                        _ if v.noisy.is_some() || v.sampled.is_some() => {
+                            v.forward_fused(tape, &self.store, h, i, self.par)?
+                        }
+                        GatePath::Fused => v.forward_fused(tape, &self.store, h, i, self.par)?,
+                        GatePath::PerGate => v.forward(tape, &self.store, h, i, self.par)?,
+                    };
+                    v.rescaled(tape, &self.store, z)
+                }
             };
         }
         Ok(h)
@@ -762,14 +837,15 @@ impl<T: Scalar> Model<T> {
                 (Layer::Dense { dense, .. }, LayerSpec::Heads { units }) => {
                     (format!("heads {units:?}"), dense.num_params())
                 }
+                (Layer::Dense { dense, .. }, LayerSpec::Standin { qubits }) => (
+                    format!("standin {qubits}q (dense {qubits}->{qubits} tanh)"),
+                    dense.num_params(),
+                ),
                 (Layer::Dense { dense, activation }, _) => (
                     format!("dense {} {}", dense.out_dim, activation_name(*activation)),
                     dense.num_params(),
                 ),
-                (Layer::Vqc(v), LayerSpec::Vqc(s)) => {
-                    let n = v.circuit.n_params() + v.scaling.map_or(0, |_| v.rounds * v.m);
-                    (v.describe(s), n)
-                }
+                (Layer::Vqc(v), LayerSpec::Vqc(s)) => (v.describe(s), v.num_params()),
                 (Layer::Vqc(_), _) => unreachable!("layers follow their spec"),
             };
             rows.push((
@@ -892,6 +968,236 @@ mod tests {
             };
             assert_eq!(v.circuit, templates::reuploading_with(4, 3, ent, true));
         }
+    }
+
+    use crate::models::{Squash, Vqc};
+    use qsac_autodiff::gradcheck::uniform_tensor;
+
+    fn rng(seed: u64) -> rand_chacha::ChaCha8Rng {
+        rand_chacha::ChaCha8Rng::seed_from_u64(seed)
+    }
+
+    /// `Σ w ⊙ model(x)` without a tape.
+    fn weighted(m: &Model<f64>, x: &Tensor<f64>, w: &Tensor<f64>) -> f64 {
+        let y = m.infer(x).unwrap();
+        y.data().iter().zip(w.data()).map(|(a, b)| a * b).sum()
+    }
+
+    /// Checks the tape's gradient of `Σ w ⊙ model(x)` in every parameter scalar and every
+    /// input against central differences (error `|a - n| / max(1, |a|, |n|)` below 1e-6);
+    /// returns how many partials it compared.
+    fn check_finite_differences(m: &Model<f64>, x: &Tensor<f64>, w: &Tensor<f64>) -> usize {
+        let mut tape = Tape::new();
+        let xv = tape.leaf_with_grad(x.clone());
+        let y = m.forward(&mut tape, xv);
+        let wv = tape.constant(w.clone());
+        let yw = tape.mul(y, wv);
+        let l = tape.sum(yw);
+        let g = tape.backward(l).unwrap();
+        let eps = 1e-6;
+        let err = |a: f64, n: f64| (a - n).abs() / 1f64.max(a.abs()).max(n.abs());
+        let mut checked = 0;
+        for id in m.params().ids() {
+            let analytic = g
+                .param(m.params(), id)
+                .expect("every parameter has a gradient");
+            for j in 0..m.params().get(id).len() {
+                let mut mp = m.clone();
+                let v = mp.params().get(id).data()[j];
+                mp.params_mut().get_mut(id).data_mut()[j] = v + eps;
+                let lp = weighted(&mp, x, w);
+                mp.params_mut().get_mut(id).data_mut()[j] = v - eps;
+                let lm = weighted(&mp, x, w);
+                let (a, n) = (analytic.data()[j], (lp - lm) / (2.0 * eps));
+                assert!(
+                    err(a, n) < 1e-6,
+                    "{} [{j}]: {a} vs {n}",
+                    m.params().name(id)
+                );
+                checked += 1;
+            }
+        }
+        let gx = g.tensor(xv).unwrap();
+        for j in 0..x.len() {
+            let mut xp = x.clone();
+            xp.data_mut()[j] = x.data()[j] + eps;
+            let lp = weighted(m, &xp, w);
+            xp.data_mut()[j] = x.data()[j] - eps;
+            let lm = weighted(m, &xp, w);
+            let (a, n) = (gx.data()[j], (lp - lm) / (2.0 * eps));
+            assert!(err(a, n) < 1e-6, "input [{j}]: {a} vs {n}");
+            checked += 1;
+        }
+        checked
+    }
+
+    /// Moves the readout scale and bias away from the identity, where a wrong gradient of
+    /// either would hide behind `s = 1`, `b = 0`.
+    fn perturb_readout(m: &mut Model<f64>, seed: u64) {
+        let ids: Vec<ParamId> = m.params().ids().collect();
+        for id in ids {
+            let name = m.params().name(id).to_string();
+            if name.ends_with(".readout_scale") || name.ends_with(".readout_bias") {
+                let cols = m.params().get(id).cols();
+                *m.params_mut().get_mut(id) = uniform_tensor(1, cols, -2.0, 2.0, seed);
+            }
+        }
+    }
+
+    #[test]
+    fn rescale_and_squash_gradients_match_finite_differences_on_both_gate_paths() {
+        let x = uniform_tensor(4, 3, -1.5, 1.5, 11);
+        let w = uniform_tensor(4, 2, -1.0, 1.0, 12);
+        for (k, squash) in [None, Some(Squash::Tanh), Some(Squash::Atan)]
+            .into_iter()
+            .enumerate()
+        {
+            for scaled in [true, false] {
+                let mut vqc = Vqc::reuploading(3, 2).input_scaling(scaled).rescale(true);
+                if let Some(s) = squash {
+                    vqc = vqc.squash(s);
+                }
+                let mut m = Model::<f64>::builder(3)
+                    .dense(3, Activation::Tanh)
+                    .vqc(vqc)
+                    .dense(2, Activation::Identity)
+                    .build(&mut rng(7 + k as u64))
+                    .unwrap();
+                perturb_readout(&mut m, 13 + k as u64);
+                // 3x3+3 dense, 3*3 + 2*3 rotations, 2*3 scalings (if on), 3 + 3 readout,
+                // 3x2+2 dense; 12 inputs.
+                let expected = 12 + 15 + if scaled { 6 } else { 0 } + 6 + 8 + 12;
+                for path in [GatePath::Fused, GatePath::PerGate] {
+                    let m = m.clone().with_gate_path(path);
+                    assert_eq!(check_finite_differences(&m, &x, &w), expected, "{path:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn squash_with_amplitude_encoding_matches_finite_differences() {
+        // The squashing acts on the scaled features before the rotation tree.
+        let mut m = Model::<f64>::builder(3)
+            .vqc(
+                Vqc::reuploading(2, 2)
+                    .encoding(Encoding::Amplitude)
+                    .squash(Squash::Tanh)
+                    .rescale(true),
+            )
+            .dense(2, Activation::Identity)
+            .build(&mut rng(5))
+            .unwrap();
+        perturb_readout(&mut m, 6);
+        let x = uniform_tensor(3, 3, 0.2, 1.5, 7);
+        let w = uniform_tensor(3, 2, -1.0, 1.0, 8);
+        // 3*2 + 2*2 rotations, 3 scalings, 2 + 2 readout, 2x2+2 dense; 9 inputs.
+        assert_eq!(check_finite_differences(&m, &x, &w), 10 + 3 + 4 + 6 + 9);
+    }
+
+    #[test]
+    fn rescale_starts_as_the_identity_and_squash_changes_the_angles() {
+        let x = uniform_tensor(5, 4, -2.0, 2.0, 3);
+        let build = |vqc: Vqc| {
+            Model::<f64>::builder(4)
+                .vqc(vqc)
+                .build(&mut rng(9))
+                .unwrap()
+        };
+        let plain = build(Vqc::reuploading(4, 3));
+        let rescaled = build(Vqc::reuploading(4, 3).rescale(true));
+        // The rescaling draws nothing from the rng and starts at s = 1, b = 0: bit-identical.
+        assert_eq!(plain.infer(&x).unwrap(), rescaled.infer(&x).unwrap());
+        assert_eq!(rescaled.num_params(), plain.num_params() + 2 * 4);
+        for squash in [Squash::Tanh, Squash::Atan] {
+            let squashed = build(Vqc::reuploading(4, 3).squash(squash));
+            assert_eq!(squashed.num_params(), plain.num_params(), "no parameters");
+            assert_ne!(plain.infer(&x).unwrap(), squashed.infer(&x).unwrap());
+            // And it is the map of the angles: squash(x) fed to the plain layer without
+            // scaling (scaling is 1 at build, so w ⊙ x = x) gives the same readout.
+            let unscaled = build(Vqc::reuploading(4, 3).input_scaling(false));
+            let squashed_unscaled =
+                build(Vqc::reuploading(4, 3).input_scaling(false).squash(squash));
+            let f = match squash {
+                Squash::Tanh => f64::tanh,
+                Squash::Atan => f64::atan,
+            };
+            let xs = Tensor::from_fn(5, 4, |r, c| f(x.get(r, c)));
+            let a = unscaled.infer(&xs).unwrap();
+            let b = squashed_unscaled.infer(&x).unwrap();
+            assert!(a.max_abs_diff(&b) < 1e-12, "{squash:?}");
+        }
+        let s = rescaled.summary();
+        assert!(s.contains("rescaled readout"), "{s}");
+        assert!(
+            s.contains(&format!("{}", 3 * 4 * 2 + 2 * 4 + 4 * 3 + 2 * 4)),
+            "{s}"
+        );
+        let s = build(Vqc::reuploading(4, 3).squash(Squash::Atan)).summary();
+        assert!(s.contains("atan squash"), "{s}");
+    }
+
+    #[test]
+    fn standin_is_dense_tanh_of_the_vqcs_shape() {
+        // The paper's critic with its VQC swapped for the stand-in: 8 -> 8 -> standin 8 ->
+        // 8 relu -> 1.
+        let critic = Model::<f32>::builder(8)
+            .dense(8, Activation::Identity)
+            .standin(8)
+            .dense(8, Activation::Relu)
+            .dense(1, Activation::Identity)
+            .build(&mut rng(0))
+            .unwrap();
+        // 8x8+8 three times, then 8+1.
+        assert_eq!(critic.num_params(), 72 + 72 + 72 + 9);
+        assert_eq!(critic.num_params(), 225);
+        let s = critic.summary();
+        assert!(s.contains("1: standin 8q (dense 8->8 tanh)"), "{s}");
+        assert!(s.contains("Total params: 225"), "{s}");
+
+        // Its output is tanh of a dense layer: in (-1, 1), as <Z>.
+        let m = Model::<f64>::builder(3)
+            .standin(3)
+            .build(&mut rng(1))
+            .unwrap();
+        let x = uniform_tensor(6, 3, -50.0, 50.0, 2);
+        let y = m.infer(&x).unwrap();
+        assert!(y.data().iter().all(|v| v.abs() <= 1.0), "{y:?}");
+        let dense = Model::<f64>::builder(3)
+            .dense(3, Activation::Tanh)
+            .build(&mut rng(1))
+            .unwrap();
+        assert_eq!(
+            dense.infer(&x).unwrap(),
+            y,
+            "the same layer, the same draws"
+        );
+        assert_eq!(
+            check_finite_differences(
+                &m,
+                &uniform_tensor(2, 3, -1.0, 1.0, 4),
+                &uniform_tensor(2, 3, -1.0, 1.0, 5)
+            ),
+            12 + 6
+        );
+
+        let e = Model::<f32>::builder(8)
+            .dense(6, Activation::Identity)
+            .standin(8)
+            .build(&mut rng(0))
+            .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ModelError::StandinWidth {
+                    layer: 1,
+                    qubits: 8,
+                    width: 6
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().starts_with("layer 1 (standin):"), "{e}");
     }
 
     #[test]

@@ -22,6 +22,16 @@
 //!
 //! A custom circuit is a `vqc` with `template = "custom"` and a `circuit` (the serde form of
 //! `qsac_circuits::Circuit`); its `Input(i)` angles read feature `i` of the layer's input.
+//!
+//! Off by default, for the sensitivity study of the paper's open choices:
+//!
+//! ```toml
+//! # TensorFlow Quantum's readout: tanh of the scaled angles, then a trainable scale and bias
+//! # per observable (initialised to 1 and 0).
+//! { vqc = { qubits = 8, layers = 20, squash = "tanh", rescale = true } },
+//! # The classical stand-in of that VQC: dense 8 -> 8 with tanh, where the VQC stands.
+//! { standin = { qubits = 8 } },
+//! ```
 
 use qsac_autodiff::nn::Activation;
 use serde::{Deserialize, Serialize};
@@ -49,6 +59,11 @@ pub enum LayerSpec {
     /// Output heads on one trunk (actor mean and log-std): one identity dense layer of
     /// `sum(units)` units, split in order by `Model::forward_heads`.
     Heads { units: Vec<usize> },
+    /// The classical stand-in of a `qubits`-qubit VQC, to put where the VQC stands: dense
+    /// `qubits -> qubits` with tanh, so the same width in and the same range out (`[-1, 1]`,
+    /// as `<Z_q>`). A control for "does the circuit do more than any small layer would".
+    /// `{ standin = { qubits = 8 } }`.
+    Standin { qubits: usize },
 }
 
 /// A variational quantum circuit layer.
@@ -88,6 +103,49 @@ pub struct VqcSpec {
     /// (needs `noise`; not with `shots`), gradient by sampled parameter shift.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trajectories: Option<usize>,
+    /// Squash the (scaled) encoding angles with `tanh` or `atan` before they enter the circuit,
+    /// as TensorFlow Quantum's re-uploading PQC does. Absent: no squashing.
+    // Off-by-default keys are not serialised when off, so the configs and checkpoints of
+    // existing runs read and compare exactly as before.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub squash: Option<Squash>,
+    /// A trainable scale and bias per observable on the readout, `y_q = s_q <Z_q> + b_q`,
+    /// initialised to the identity (`s = 1`, `b = 0`).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub rescale: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+/// An elementwise squashing of a VQC layer's encoding angles ([`VqcSpec::squash`]); its maps
+/// and derivatives are in [`crate::models::vqc_maps`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", try_from = "String")]
+pub enum Squash {
+    /// `tanh(a)`, into `(-1, 1)`.
+    Tanh,
+    /// `atan(a)`, into `(-π/2, π/2)`.
+    Atan,
+}
+
+/// A `squash` value that is not one of the maps.
+#[derive(Debug, thiserror::Error)]
+#[error("squash = {0:?}: expected \"tanh\" or \"atan\"")]
+pub struct UnknownSquash(String);
+
+// By hand rather than serde's "unknown variant" so that the message names the key: the value
+// sits deep in a `layers` array, where toml's pointer alone is easy to misread.
+impl TryFrom<String> for Squash {
+    type Error = UnknownSquash;
+    fn try_from(name: String) -> Result<Self, Self::Error> {
+        match name.as_str() {
+            "tanh" => Ok(Squash::Tanh),
+            "atan" => Ok(Squash::Atan),
+            _ => Err(UnknownSquash(name)),
+        }
+    }
 }
 
 fn default_true() -> bool {
@@ -168,5 +226,65 @@ mod tests {
         let bad = "input = 8\nlayers = [{ dense = { units = 8, actvation = \"relu\" } }]";
         let err = toml::from_str::<ModelSpec>(bad).expect_err("unknown key must fail");
         assert!(err.to_string().contains("actvation"), "{err}");
+    }
+
+    fn vqc_of(text: &str) -> VqcSpec {
+        let spec: ModelSpec =
+            toml::from_str(&format!("input = 8\nlayers = [{{ vqc = {{ {text} }} }}]"))
+                .unwrap_or_else(|e| panic!("{text}: {e}"));
+        match spec.layers.into_iter().next() {
+            Some(LayerSpec::Vqc(v)) => v,
+            other => panic!("expected a vqc layer, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn squash_and_rescale_are_off_by_default_and_parse() {
+        let plain = vqc_of("qubits = 8, layers = 20");
+        assert_eq!((plain.squash, plain.rescale), (None, false));
+        let tfq = vqc_of(r#"qubits = 8, layers = 20, squash = "tanh", rescale = true"#);
+        assert_eq!((tfq.squash, tfq.rescale), (Some(Squash::Tanh), true));
+        let atan = vqc_of(r#"qubits = 8, layers = 20, squash = "atan""#);
+        assert_eq!(atan.squash, Some(Squash::Atan));
+        // Off, the keys are not written: a spec serialises (into checkpoints and campaign
+        // cells) exactly as it did before they existed, and reads back the same.
+        let json = serde_json::to_string(&plain).unwrap();
+        assert!(
+            !json.contains("squash") && !json.contains("rescale"),
+            "{json}"
+        );
+        let json = serde_json::to_string(&tfq).unwrap();
+        assert!(json.contains(r#""squash":"tanh""#) && json.contains(r#""rescale":true"#));
+        assert_eq!(serde_json::from_str::<VqcSpec>(&json).unwrap(), tfq);
+    }
+
+    #[test]
+    fn bad_squash_and_rescale_values_are_errors_naming_the_key() {
+        let text = "input = 8\nlayers = [{ vqc = { qubits = 8, layers = 2, squash = \"relu\" } }]";
+        let err = toml::from_str::<ModelSpec>(text).unwrap_err().to_string();
+        assert!(
+            err.contains(r#"squash = "relu": expected "tanh" or "atan""#),
+            "{err}"
+        );
+        let text = "input = 8\nlayers = [{ vqc = { qubits = 8, layers = 2, rescale = \"yes\" } }]";
+        let err = toml::from_str::<ModelSpec>(text).unwrap_err().to_string();
+        assert!(err.contains("rescale") && err.contains("boolean"), "{err}");
+    }
+
+    #[test]
+    fn standin_layer_parses_and_rejects_unknown_keys() {
+        let spec: ModelSpec =
+            toml::from_str("input = 8\nlayers = [{ standin = { qubits = 8 } }]").unwrap();
+        assert_eq!(spec.layers, vec![LayerSpec::Standin { qubits: 8 }]);
+        let err = toml::from_str::<ModelSpec>("input = 8\nlayers = [{ standin = { qubit = 8 } }]")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("qubit") && err.contains("qubits"), "{err}");
+        let err = toml::from_str::<ModelSpec>(
+            "input = 8\nlayers = [{ standin = { qubits = 8, layers = 20 } }]",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("layers"), "{err}");
     }
 }
