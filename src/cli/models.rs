@@ -1,5 +1,7 @@
 //! `qsac models`: the paper's two configuration tables as parameter counts, ours next to the
-//! paper's; with `--config`, the counts and layer summaries of any config files instead.
+//! paper's; with `--config`, the counts and layer summaries of any config files instead (every
+//! layer kind and option counted, e.g. `--config configs/qsac_critic_standin.toml` for the
+//! classical stand-in, `configs/qsac_critic_tfq_readout.toml` for the readout rescaling).
 
 use clap::Args;
 

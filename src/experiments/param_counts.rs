@@ -315,4 +315,41 @@ mod tests {
             );
         }
     }
+
+    /// The sensitivity study's critics (`qsac models --config`): the stand-in is a dense
+    /// 8 -> 8 layer where the VQC stood; TFQ's readout adds one scale and one bias per qubit.
+    #[test]
+    fn sensitivity_configs_count_the_standin_and_the_readout_rescaling() {
+        let dense = |n: usize, m: usize| n * m + m;
+        let vqc = |q: usize, l: usize| 3 * q * (l - 1) + 2 * q + q * l;
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let standin = count_config(&root.join("configs/qsac_critic_standin.toml")).unwrap();
+        assert_eq!(
+            standin.critic,
+            dense(8, 8) + dense(8, 8) + dense(8, 8) + dense(8, 1)
+        );
+        assert_eq!(standin.critic, 225);
+        assert!(
+            standin
+                .critic_summary
+                .contains("1: standin 8q (dense 8->8 tanh)"),
+            "{}",
+            standin.critic_summary
+        );
+        let tfq = count_config(&root.join("configs/qsac_critic_tfq_readout.toml")).unwrap();
+        let readout = 2 * 8;
+        assert_eq!(
+            tfq.critic,
+            dense(8, 8) + vqc(8, 20) + readout + dense(8, 8) + dense(8, 1)
+        );
+        assert_eq!(tfq.critic, 801);
+        assert!(
+            tfq.critic_summary.contains("tanh squash, rescaled readout"),
+            "{}",
+            tfq.critic_summary
+        );
+        // Both keep qsac_critic's actor and total rule.
+        assert_eq!((standin.actor, tfq.actor), (149, 149));
+        assert_eq!(tfq.total, 149 + 4 * 801);
+    }
 }
