@@ -80,6 +80,27 @@ pub enum CampaignCommand {
         #[command(flatten)]
         roots: Roots,
     },
+    /// Replay finished cells from scratch (their first E episodes, one thread each) and
+    /// compare every column of `episodes.csv` bit for bit: prints `identical` or the first
+    /// differing row per cell, and exits 1 on any difference. Cells of an accepted earlier
+    /// numerics generation are named with the commit and CPU kind that replay them.
+    Verify {
+        file: PathBuf,
+        /// Only cell K (its index, as `campaign cell --index`).
+        #[arg(long, conflicts_with = "random")]
+        cell: Option<usize>,
+        /// N finished cells drawn at random among those this code can replay (default: all).
+        #[arg(long)]
+        random: Option<usize>,
+        /// Seed of the --random draw (default: from the clock; printed).
+        #[arg(long)]
+        draw_seed: Option<u64>,
+        /// Episodes replayed per cell.
+        #[arg(long, default_value_t = 50)]
+        episodes: usize,
+        #[command(flatten)]
+        roots: Roots,
+    },
     /// Write `README.md`, `claims.json` and the figures of the finished cells: solve counts
     /// with Wilson intervals, each declared claim's verdict by the stated rule.
     Report {
@@ -269,6 +290,14 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             }
             Ok(())
         }
+        CampaignCommand::Verify {
+            file,
+            cell,
+            random,
+            draw_seed,
+            episodes,
+            roots,
+        } => verify(&file, cell, random, draw_seed, episodes, &roots),
         CampaignCommand::Report { file, roots } => {
             let c = load(&file)?;
             let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
@@ -370,4 +399,106 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+/// `qsac campaign verify` (see [`CampaignCommand::Verify`]).
+fn verify(
+    file: &Path,
+    cell: Option<usize>,
+    random: Option<usize>,
+    draw_seed: Option<u64>,
+    episodes: usize,
+    roots: &Roots,
+) -> anyhow::Result<()> {
+    use crate::experiments::campaign::verify::{Replay, finished_cells, replay_cell};
+    use rand::SeedableRng;
+    use rand::seq::SliceRandom;
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let c = load(file)?;
+    let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+    let prints = fingerprints(&c)?;
+    let (_, states) = status(&c, &dirs, &prints);
+    let finished = finished_cells(&states, &prints);
+    let mut chosen: Vec<_> = match (cell, random) {
+        (Some(k), _) => {
+            let Some(f) = finished.iter().find(|(cl, _, _)| cl.index == k) else {
+                let n = c.cells().len();
+                bail!(
+                    "cell {k} is not a finished cell of {} (cells 0..{n}; `qsac campaign \
+                     status` shows which are done)",
+                    file.display()
+                );
+            };
+            vec![*f]
+        }
+        (None, Some(n)) => {
+            let seed = draw_seed.unwrap_or_else(|| {
+                SystemTime::now()
+                    .duration_since(SystemTime::UNIX_EPOCH)
+                    .map_or(0, |d| d.as_secs())
+            });
+            println!("drawing {n} cells with --draw-seed {seed}");
+            let mut pool: Vec<_> = finished.iter().copied().filter(|f| f.2).collect();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            pool.shuffle(&mut rng);
+            pool.truncate(n);
+            pool.sort_by_key(|(cl, _, _)| cl.index);
+            pool
+        }
+        (None, None) => finished.clone(),
+    };
+    if chosen.is_empty() {
+        bail!("no finished cell to replay in {}", file.display());
+    }
+    let isa = crate::experiments::campaign::cell::cpu_isa();
+    println!(
+        "replaying {} cell(s), first {episodes} episodes each, on {} ({isa})",
+        chosen.len(),
+        crate::experiments::campaign::cell::Provenance::detect().cpu_model
+    );
+    let mut differ = 0;
+    for (cl, rec, current) in chosen.drain(..) {
+        let s = &rec.summary;
+        let name = format!(
+            "cell {} ({} seed {}, made on {} {} at {})",
+            cl.index,
+            c.arms[cl.arm].name,
+            cl.seed,
+            s.cpu_model,
+            if s.cpu_isa.is_empty() {
+                "(ISA not recorded)"
+            } else {
+                &s.cpu_isa
+            },
+            s.commit
+        );
+        match replay_cell(&c, &dirs, cl, rec, current, episodes)? {
+            Replay::Identical { episodes } => println!("{name}: identical ({episodes} episodes)"),
+            Replay::Differs {
+                episode,
+                committed,
+                replayed,
+            } => {
+                differ += 1;
+                println!(
+                    "{name}: DIFFERS at episode {episode}\n  committed {committed}\n  replayed  {replayed}"
+                );
+            }
+            Replay::EarlierNumerics {
+                fingerprint,
+                commit,
+                cpu,
+            } => println!(
+                "{name}: earlier numerics {fingerprint} (accepted): not replayable by this code; \
+                 commit {commit} on {cpu} replays it"
+            ),
+        }
+    }
+    if differ > 0 {
+        eprintln!("{differ} cell(s) differ");
+        std::process::exit(1);
+    }
+    Ok(())
 }

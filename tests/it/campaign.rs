@@ -83,7 +83,14 @@ fn all() -> RunOptions {
 fn cell_content(dir: &Path) -> (Vec<u8>, Vec<u8>, Vec<u8>, serde_json::Value) {
     let read = |f: &str| std::fs::read(dir.join(f)).unwrap();
     let mut summary: serde_json::Value = serde_json::from_slice(&read("summary.json")).unwrap();
-    for key in ["wall_s", "cpu_s", "finished_unix_s", "commit", "cpu_model", "cpu_isa"] {
+    for key in [
+        "wall_s",
+        "cpu_s",
+        "finished_unix_s",
+        "commit",
+        "cpu_model",
+        "cpu_isa",
+    ] {
         summary.as_object_mut().unwrap().remove(key);
     }
     (

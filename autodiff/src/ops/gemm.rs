@@ -55,6 +55,12 @@ impl<'a, T: Scalar> View<'a, T> {
         }
     }
 
+    /// Element `(i, j)` (the tests' defining loop).
+    #[cfg(test)]
+    fn at(&self, i: usize, j: usize) -> T {
+        self.data[i * self.rs + j * self.cs]
+    }
+
     pub(crate) fn rows(&self) -> usize {
         self.rows
     }
@@ -62,12 +68,6 @@ impl<'a, T: Scalar> View<'a, T> {
     pub(crate) fn cols(&self) -> usize {
         self.cols
     }
-
-    #[inline(always)]
-    fn at(&self, i: usize, j: usize) -> T {
-        self.data[i * self.rs + j * self.cs]
-    }
-
 }
 
 /// `dst (+)= a b` for row-major `dst` of `a.rows() x b.cols()`; `threads > 1` splits the rows
@@ -113,7 +113,8 @@ fn gemm_nr<T: Scalar, const W: usize>(
         (m - 1) * a.rs + (k - 1) * a.cs < a.data.len(),
         "gemm: view outside its data"
     );
-    let panels = pack_panels::<T, W>(b);
+    let packed = pack_panels::<T, W>(b);
+    let panels = panels::<T, W>(b, &packed);
     let ops = Operands {
         accumulate,
         a,
@@ -140,23 +141,67 @@ fn gemm_nr<T: Scalar, const W: usize>(
     }
 }
 
-/// `b` as `ceil(n / W)` panels of `k x W`, row-major inside each, the last one padded with
-/// zeros: every register block then reads `W` contiguous values per `k`, and the ragged
-/// columns run through the same kernel (their padding lanes are computed and dropped).
+/// `W` columns of `B` over all of `k`: row `p` is `data[p * stride..p * stride + W]`.
+#[derive(Clone, Copy, Debug)]
+struct Panel<'a, T> {
+    data: &'a [T],
+    stride: usize,
+}
+
+/// Whether panel `q` of `b` can be read in place: full, with contiguous rows.
+fn in_place<T, const W: usize>(b: View<'_, T>, q: usize) -> bool {
+    b.cs == 1 && (q + 1) * W <= b.cols
+}
+
+/// The panels of `b` that cannot be read in place (all of a transposed `B`, the ragged last
+/// one of a row-major `B`), each `k x W` row-major and zero-padded: the ragged columns then
+/// run through the same kernel, their padding lanes computed and dropped.
 fn pack_panels<T: Scalar, const W: usize>(b: View<'_, T>) -> Vec<T> {
     let (k, n) = (b.rows, b.cols);
-    let np = n.div_ceil(W);
-    let mut out = vec![T::zero(); np * k * W];
-    for q in 0..np {
-        let panel = &mut out[q * k * W..(q + 1) * k * W];
+    let packed: Vec<usize> = (0..n.div_ceil(W))
+        .filter(|&q| !in_place::<T, W>(b, q))
+        .collect();
+    let mut out = vec![T::zero(); packed.len() * k * W];
+    let fast = simd::avx2_fma();
+    for (slot, &q) in packed.iter().enumerate() {
+        let panel = &mut out[slot * k * W..(slot + 1) * k * W];
         let w = W.min(n - q * W);
-        for p in 0..k {
-            for l in 0..w {
-                panel[p * W + l] = b.at(p, q * W + l);
+        if fast && w == W && b.rs == 1 && avx2::transpose_panel::<T, W>(b, q, panel) {
+            continue;
+        }
+        for l in 0..w {
+            // One column of the panel at a time: a row of a transposed `B`, read in order.
+            let j = q * W + l;
+            for p in 0..k {
+                panel[p * W + l] = b.data[p * b.rs + j * b.cs];
             }
         }
     }
     out
+}
+
+/// Every panel of `b`: in place where it can be read so, else from `packed`.
+fn panels<'a, T: Scalar, const W: usize>(b: View<'a, T>, packed: &'a [T]) -> Vec<Panel<'a, T>> {
+    let k = b.rows;
+    let mut slot = 0;
+    (0..b.cols.div_ceil(W))
+        .map(|q| {
+            if in_place::<T, W>(b, q) {
+                let start = q * W;
+                let end = (k - 1) * b.rs + start + W;
+                Panel {
+                    data: &b.data[start..end],
+                    stride: b.rs,
+                }
+            } else {
+                slot += 1;
+                Panel {
+                    data: &packed[(slot - 1) * k * W..slot * k * W],
+                    stride: W,
+                }
+            }
+        })
+        .collect()
 }
 
 /// What every register block reads: `A`, the packed panels of `B`, and where the chunk
@@ -167,8 +212,8 @@ struct Operands<'a, T> {
     a: View<'a, T>,
     /// The row of `A` of the chunk's first row.
     i0: usize,
-    /// `B` as [`pack_panels`] lays it out.
-    panels: &'a [T],
+    /// `B` by panels of `W` columns.
+    panels: &'a [Panel<'a, T>],
     n: usize,
     k: usize,
 }
@@ -199,7 +244,7 @@ fn row_block<T: Scalar, const R: usize, const W: usize>(
     let (n, k) = (ops.n, ops.k);
     let a = ops.a;
     let rows: [usize; R] = std::array::from_fn(|r| (ops.i0 + i + r) * a.rs);
-    for (q, panel) in ops.panels.chunks_exact(k * W).enumerate() {
+    for (q, &panel) in ops.panels.iter().enumerate() {
         let mut acc = [[T::zero(); W]; R];
         if !(fast && avx2::panel::<T, R, W>(a, &rows, panel, k, &mut acc)) {
             panel_scalar(a, &rows, panel, k, &mut acc);
@@ -224,12 +269,13 @@ fn row_block<T: Scalar, const R: usize, const W: usize>(
 fn panel_scalar<T: Scalar, const R: usize, const W: usize>(
     a: View<'_, T>,
     rows: &[usize; R],
-    panel: &[T],
+    panel: Panel<'_, T>,
     k: usize,
     acc: &mut [[T; W]; R],
 ) {
     for p in 0..k {
-        let b: &[T; W] = panel[p * W..p * W + W].try_into().expect("W columns");
+        let at = p * panel.stride;
+        let b: &[T; W] = panel.data[at..at + W].try_into().expect("W columns");
         for r in 0..R {
             let ar = a.data[rows[r] + p * a.cs];
             for l in 0..W {
@@ -243,7 +289,7 @@ fn panel_scalar<T: Scalar, const R: usize, const W: usize>(
 /// registers but did not vectorise it (scalar `vfmadd231sd`, a tenth of the machine's
 /// rate). `_mm256_fmadd` rounds once per lane, as `mul_add` does: the same bits.
 mod avx2 {
-    use super::View;
+    use super::{Panel, View};
     use crate::Scalar;
     use std::any::TypeId;
 
@@ -252,29 +298,110 @@ mod avx2 {
     pub(super) fn panel<T: Scalar, const R: usize, const W: usize>(
         a: View<'_, T>,
         rows: &[usize; R],
-        panel: &[T],
+        panel: Panel<'_, T>,
         k: usize,
         acc: &mut [[T; W]; R],
     ) -> bool {
         #[cfg(target_arch = "x86_64")]
         {
-            let (pa, pb, out) = (a.data.as_ptr(), panel.as_ptr(), acc.as_mut_ptr());
-            assert!(panel.len() >= k * W);
+            let (pa, pb, out) = (a.data.as_ptr(), panel.data.as_ptr(), acc.as_mut_ptr());
+            let stride = panel.stride;
+            assert!(panel.data.len() >= (k - 1) * stride + W);
             if TypeId::of::<T>() == TypeId::of::<f32>() && W == 16 {
                 // SAFETY: `T` is `f32` (same layout), the caller checked that AVX2 + FMA are
                 // present, `gemm_nr` checked every `rows[r] + p * cs` against `a.data`, and
-                // the panel holds `k * W` values.
-                unsafe { f32_block::<R>(pa.cast(), rows, a.cs, pb.cast(), k, out.cast()) };
+                // the panel holds rows `p * stride .. p * stride + W` for every `p < k`.
+                unsafe { f32_block::<R>(pa.cast(), rows, a.cs, pb.cast(), stride, k, out.cast()) };
                 return true;
             }
             if TypeId::of::<T>() == TypeId::of::<f64>() && W == 8 {
                 // SAFETY: as above, for `f64`.
-                unsafe { f64_block::<R>(pa.cast(), rows, a.cs, pb.cast(), k, out.cast()) };
+                unsafe { f64_block::<R>(pa.cast(), rows, a.cs, pb.cast(), stride, k, out.cast()) };
                 return true;
             }
         }
         let _ = (a, rows, panel, k, acc);
         false
+    }
+
+    /// Panel `q` of a transposed `b` (`rs == 1`: column `j` of `B` is contiguous at
+    /// `j * cs`) in 8 x 8 AVX transposes, for `f32` with `W == 16`; says whether it did.
+    /// Moves bits only, so it gives the scalar packing's panel exactly.
+    pub(super) fn transpose_panel<T: Scalar, const W: usize>(
+        b: View<'_, T>,
+        q: usize,
+        panel: &mut [T],
+    ) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if TypeId::of::<T>() == TypeId::of::<f32>() && W == 16 && b.rs == 1 {
+            let k = b.rows;
+            assert!((q + 1) * W <= b.cols && panel.len() == k * W);
+            assert!((q * W + W - 1) * b.cs + k <= b.data.len());
+            // SAFETY: `T` is `f32`; AVX2 is present (the caller's `avx2_fma`); the reads
+            // `(q W + l) cs + p` for `l < 16`, `p < k` and the writes `p W + l` are in bounds
+            // (asserted above).
+            unsafe {
+                transpose_f32(
+                    b.data.as_ptr().cast(),
+                    b.cs,
+                    q * W,
+                    k,
+                    panel.as_mut_ptr().cast(),
+                )
+            };
+            return true;
+        }
+        let _ = (b, q, panel);
+        false
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn transpose_f32(src: *const f32, cs: usize, j0: usize, k: usize, out: *mut f32) {
+        use std::arch::x86_64::*;
+        let full = k / 8 * 8;
+        for l0 in [0usize, 8] {
+            for p0 in (0..full).step_by(8) {
+                // SAFETY (whole body): the caller's bounds, see `transpose_panel`.
+                let r: [__m256; 8] = std::array::from_fn(|t| unsafe {
+                    _mm256_loadu_ps(src.add((j0 + l0 + t) * cs + p0))
+                });
+                let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+                let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+                let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+                let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+                let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+                let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+                let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+                let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+                let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+                let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+                let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+                let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+                let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+                let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+                let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+                let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+                let rows = [
+                    _mm256_permute2f128_ps::<0x20>(u0, u4),
+                    _mm256_permute2f128_ps::<0x20>(u1, u5),
+                    _mm256_permute2f128_ps::<0x20>(u2, u6),
+                    _mm256_permute2f128_ps::<0x20>(u3, u7),
+                    _mm256_permute2f128_ps::<0x31>(u0, u4),
+                    _mm256_permute2f128_ps::<0x31>(u1, u5),
+                    _mm256_permute2f128_ps::<0x31>(u2, u6),
+                    _mm256_permute2f128_ps::<0x31>(u3, u7),
+                ];
+                for (t, v) in rows.iter().enumerate() {
+                    unsafe { _mm256_storeu_ps(out.add((p0 + t) * 16 + l0), *v) };
+                }
+            }
+        }
+        for p in full..k {
+            for l in 0..16 {
+                unsafe { *out.add(p * 16 + l) = *src.add((j0 + l) * cs + p) };
+            }
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -284,6 +411,7 @@ mod avx2 {
         rows: &[usize; R],
         cs: usize,
         panel: *const f32,
+        stride: usize,
         k: usize,
         out: *mut [f32; 16],
     ) {
@@ -293,8 +421,8 @@ mod avx2 {
             // SAFETY (whole body): the caller's bounds, see `panel`.
             let (b0, b1) = unsafe {
                 (
-                    _mm256_loadu_ps(panel.add(p * 16)),
-                    _mm256_loadu_ps(panel.add(p * 16 + 8)),
+                    _mm256_loadu_ps(panel.add(p * stride)),
+                    _mm256_loadu_ps(panel.add(p * stride + 8)),
                 )
             };
             for r in 0..R {
@@ -319,6 +447,7 @@ mod avx2 {
         rows: &[usize; R],
         cs: usize,
         panel: *const f64,
+        stride: usize,
         k: usize,
         out: *mut [f64; 8],
     ) {
@@ -328,8 +457,8 @@ mod avx2 {
             // SAFETY (whole body): the caller's bounds, see `panel`.
             let (b0, b1) = unsafe {
                 (
-                    _mm256_loadu_pd(panel.add(p * 8)),
-                    _mm256_loadu_pd(panel.add(p * 8 + 4)),
+                    _mm256_loadu_pd(panel.add(p * stride)),
+                    _mm256_loadu_pd(panel.add(p * stride + 4)),
                 )
             };
             for r in 0..R {

@@ -6,13 +6,15 @@
 //! - [`cell`]: one cell trained under a lock, resumable, written as a checksummed directory;
 //! - [`runner`]: running cells N at a time, numerics fingerprints, the status table;
 //! - [`report`]: the claims' verdicts, the per-arm statistics and the figures;
-//! - [`slurm`]: a Slurm job array over the cells and the aggregation job after it.
+//! - [`slurm`]: a Slurm job array over the cells and the aggregation job after it;
+//! - [`verify`]: finished cells replayed from scratch and compared bit for bit.
 
 pub mod cell;
 pub mod report;
 pub mod runner;
 pub mod slurm;
 pub mod spec;
+pub mod verify;
 
 pub use cell::{CampaignDirs, CellRun, CellState};
 pub use spec::{Campaign, Cell, SpecError};

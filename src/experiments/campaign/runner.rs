@@ -27,18 +27,25 @@ pub fn single_thread_pool() -> rayon::ThreadPool {
         .expect("a one-thread pool")
 }
 
-/// Every arm's numerics fingerprint (`xxh3:<16 hex digits>`), computed on one thread as the
-/// cells train.
+/// Every arm's numerics fingerprint (`xxh3:<16 hex digits>`), each computed on a one-thread
+/// pool as the cells train; the arms run side by side, one per core.
 pub fn fingerprints(campaign: &Campaign) -> Result<Vec<String>, TrainError> {
-    let pool = single_thread_pool();
-    pool.install(|| {
+    use rayon::prelude::*;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let outer = rayon::ThreadPoolBuilder::new()
+        .num_threads(cores.min(campaign.arms.len()).max(1))
+        .build()
+        .expect("a pool for the arms");
+    outer.install(|| {
         campaign
             .arms
-            .iter()
+            .par_iter()
             .map(|arm| {
-                let env = ArmEnv::new(arm.config.env.clone(), 0)?;
-                let h = ArmTrainer::numerics_fingerprint(arm.config.clone(), env)?;
-                Ok(format!("xxh3:{h:016x}"))
+                single_thread_pool().install(|| {
+                    let env = ArmEnv::new(arm.config.env.clone(), 0)?;
+                    let h = ArmTrainer::numerics_fingerprint(arm.config.clone(), env)?;
+                    Ok(format!("xxh3:{h:016x}"))
+                })
             })
             .collect()
     })

@@ -1,0 +1,119 @@
+//! `qsac campaign verify`: finished cells replayed from scratch and compared bit for bit.
+//!
+//! A cell is trained again from its config and seed for its first `E` episodes, in memory on
+//! one thread (as cells train), and every column of the replayed `episodes.csv` rows is
+//! compared as text with the committed file, which holds exact round-trip floats. The same
+//! bits on another CPU are the portable-numerics promise (`docs/campaigns.md`); a cell of an
+//! accepted earlier numerics generation cannot replay under this code, and verify says which
+//! commit and CPU kind replay it instead.
+
+use crate::experiments::campaign::cell::{
+    CampaignDirs, CellRecord, CellState, EPISODES, episodes_csv,
+};
+use crate::experiments::campaign::runner::single_thread_pool;
+use crate::experiments::campaign::spec::{Campaign, Cell};
+use crate::experiments::run::ArmTrainer;
+use crate::rl::env::ArmEnv;
+use crate::rl::train::TrainError;
+
+/// Errors of a replay.
+#[derive(Debug, thiserror::Error)]
+pub enum VerifyError {
+    #[error("reading {path}: {source}")]
+    Read {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Train(#[from] TrainError),
+}
+
+/// What replaying one cell showed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Replay {
+    /// The first `episodes` rows are identical.
+    Identical { episodes: usize },
+    /// Row `episode` (1-based) differs: the committed and the replayed line.
+    Differs {
+        episode: usize,
+        committed: String,
+        replayed: String,
+    },
+    /// An accepted earlier numerics generation: not replayable by this code.
+    EarlierNumerics {
+        fingerprint: String,
+        commit: String,
+        cpu: String,
+    },
+}
+
+impl Replay {
+    pub fn is_difference(&self) -> bool {
+        matches!(self, Replay::Differs { .. })
+    }
+}
+
+/// The finished cells of `states` that this code can replay (fingerprint `prints[arm]`), and
+/// those of an accepted earlier generation, in cell order.
+pub fn finished_cells<'a>(
+    states: &'a [(Cell, CellState)],
+    prints: &[String],
+) -> Vec<(Cell, &'a CellRecord, bool)> {
+    states
+        .iter()
+        .filter_map(|(cell, s)| match s {
+            CellState::Done(rec) => {
+                Some((*cell, &**rec, rec.summary.fingerprint == prints[cell.arm]))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+/// Replays the first `episodes` episodes of `cell` (finished, `rec`) and compares them with
+/// its `episodes.csv`.
+pub fn replay_cell(
+    campaign: &Campaign,
+    dirs: &CampaignDirs,
+    cell: Cell,
+    rec: &CellRecord,
+    current: bool,
+    episodes: usize,
+) -> Result<Replay, VerifyError> {
+    if !current {
+        let acc = campaign
+            .accepted(cell.arm, &rec.summary.fingerprint)
+            .expect("a counted cell of other numerics is of an accepted generation");
+        return Ok(Replay::EarlierNumerics {
+            fingerprint: acc.fingerprint.clone(),
+            commit: acc.commit.clone(),
+            cpu: acc.cpu.clone(),
+        });
+    }
+    let episodes = episodes.min(rec.returns.len());
+    let config = campaign.cell_config(cell);
+    let path = dirs.cell(campaign, cell).join(EPISODES);
+    let committed = std::fs::read_to_string(&path).map_err(|source| VerifyError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    let log = single_thread_pool().install(|| -> Result<_, TrainError> {
+        let env = ArmEnv::new(config.env.clone(), config.train.seed)?;
+        let mut tr = ArmTrainer::new(config, env)?;
+        for _ in 0..episodes {
+            tr.run_episode()?;
+        }
+        Ok(tr.log)
+    })?;
+    let replayed = episodes_csv(&log);
+    for (i, (c, r)) in committed.lines().zip(replayed.lines()).enumerate() {
+        if c != r {
+            return Ok(Replay::Differs {
+                episode: i,
+                committed: c.to_string(),
+                replayed: r.to_string(),
+            });
+        }
+    }
+    Ok(Replay::Identical { episodes })
+}
