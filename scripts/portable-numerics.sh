@@ -22,15 +22,22 @@ if ! command -v qemu-x86_64 >/dev/null; then
         exit 1
     fi
 fi
-qemu=(qemu-x86_64 -cpu Haswell)
+# Haswell: AVX2 + FMA, no AVX-512. The features listed off are ones TCG cannot emulate (it
+# warns once per thread otherwise); none is used by this code or its libraries' numerics.
+qemu=(qemu-x86_64 -cpu Haswell,-hle,-rtm,-invpcid,-pcid,-x2apic,-tsc-deadline)
 
 # 1. Unit tests under qemu.
-mapfile -t bins < <(cargo test --release -p qsac-autodiff -p qsac-circuits --lib --no-run \
-    --message-format=json 2>/dev/null | python3 -c '
+# The workspace's own test build (as `cargo test --workspace --release` left it: selecting
+# packages with -p would unify features otherwise and rebuild them).
+mapfile -t bins < <(cargo test --workspace --release --no-run --message-format=json \
+    2>/dev/null | python3 -c '
 import json, sys
 for line in sys.stdin:
     m = json.loads(line)
-    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["profile"]["test"]:
+    t = m.get("target", {})
+    if (m.get("reason") == "compiler-artifact" and m.get("executable")
+            and m["profile"]["test"] and "lib" in t.get("kind", [])
+            and t.get("name") in ("qsac_autodiff", "qsac_circuits")):
         print(m["executable"])')
 if [ "${#bins[@]}" -ne 2 ]; then
     echo "portable-numerics: expected the 2 unit-test binaries, found ${#bins[@]}" >&2
