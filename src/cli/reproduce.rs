@@ -30,6 +30,7 @@ pub struct ReproduceArgs {
     /// Deterministic-policy episodes per trained run for the return distribution.
     #[arg(long, default_value_t = 1000)]
     pub eval_episodes: usize,
+    /// Episodes of the deterministic benchmark behind the solved test (at least 2).
     #[arg(long, default_value_t = REFERENCE_EPISODES)]
     pub benchmark_episodes: usize,
     /// Worker threads (default: all cores).
@@ -50,6 +51,8 @@ pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
         config.sac.validate().context("--batch-size")?;
     }
     let episodes = args.episodes.unwrap_or(config.train.episodes);
+    crate::experiments::reference::check_reference_episodes(args.benchmark_episodes)
+        .context("--benchmark-episodes")?;
     if args.runs == 0 || episodes == 0 || args.eval_episodes == 0 {
         bail!("--runs, --episodes and --eval-episodes must be at least 1");
     }

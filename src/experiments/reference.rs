@@ -13,6 +13,39 @@ use crate::rl::train::SolvedCriterion;
 /// Episodes of the reference benchmark (the paper's table 2 uses 8000).
 pub const REFERENCE_EPISODES: usize = 8000;
 
+/// The fewest benchmark episodes that give a standard deviation (one episode's is NaN).
+pub const MIN_REFERENCE_EPISODES: usize = 2;
+
+/// Errors of the benchmark reference.
+#[derive(Debug, thiserror::Error)]
+pub enum ReferenceError {
+    #[error(
+        "the benchmark reference needs at least {MIN_REFERENCE_EPISODES} episodes for its \
+         sigma, got {episodes}"
+    )]
+    TooFewEpisodes { episodes: usize },
+    #[error(
+        "the benchmark reference over {episodes} episodes is mu = {mu}, sigma = {sigma}: both \
+         must be finite"
+    )]
+    NonFinite {
+        episodes: usize,
+        mu: f64,
+        sigma: f64,
+    },
+    #[error(transparent)]
+    Env(#[from] EnvError),
+}
+
+/// Refuses a benchmark length that cannot give a reference (fewer than
+/// [`MIN_REFERENCE_EPISODES`]), before anything runs.
+pub fn check_reference_episodes(episodes: usize) -> Result<(), ReferenceError> {
+    if episodes < MIN_REFERENCE_EPISODES {
+        return Err(ReferenceError::TooFewEpisodes { episodes });
+    }
+    Ok(())
+}
+
 /// The benchmark's return statistics and how they were computed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BenchmarkReference {
@@ -26,6 +59,21 @@ pub struct BenchmarkReference {
 }
 
 impl BenchmarkReference {
+    /// Refuses a reference that the solved test cannot use and a file cannot hold: too few
+    /// episodes, or a mu or sigma that is not finite (JSON has no NaN: it would be written as
+    /// `null` and never read back).
+    pub fn validate(&self) -> Result<(), ReferenceError> {
+        check_reference_episodes(self.episodes)?;
+        if !(self.mu.is_finite() && self.sigma.is_finite()) {
+            return Err(ReferenceError::NonFinite {
+                episodes: self.episodes,
+                mu: self.mu,
+                sigma: self.sigma,
+            });
+        }
+        Ok(())
+    }
+
     /// The paper's solved test around this reference.
     pub fn criterion(&self) -> SolvedCriterion {
         SolvedCriterion::paper(self.mu, self.sigma)
@@ -34,11 +82,13 @@ impl BenchmarkReference {
 
 static CACHE: Mutex<Vec<(ArmConfig, usize, BenchmarkReference)>> = Mutex::new(Vec::new());
 
-/// Runs (or returns the cached) benchmark of `episodes` episodes on `config`.
+/// Runs (or returns the cached) benchmark of `episodes` episodes on `config`; a reference
+/// that fails [`BenchmarkReference::validate`] is an error.
 pub fn benchmark_reference(
     config: &ArmConfig,
     episodes: usize,
-) -> Result<BenchmarkReference, EnvError> {
+) -> Result<BenchmarkReference, ReferenceError> {
+    check_reference_episodes(episodes)?;
     let mut cache = CACHE.lock().unwrap_or_else(|p| p.into_inner());
     if let Some((_, _, r)) = cache.iter().find(|(c, n, _)| c == config && *n == episodes) {
         return Ok(r.clone());
@@ -54,6 +104,44 @@ pub fn benchmark_reference(
         sigma: report.ret.std,
         steps_mean: report.steps.mean,
     };
+    r.validate()?;
     cache.push((config.clone(), episodes, r.clone()));
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn references_of_fewer_than_two_episodes_are_refused_before_running() {
+        for episodes in [0, 1] {
+            let err = benchmark_reference(&ArmConfig::default(), episodes).unwrap_err();
+            assert!(
+                matches!(err, ReferenceError::TooFewEpisodes { episodes: e } if e == episodes),
+                "{err}"
+            );
+            assert!(err.to_string().contains("at least 2 episodes"), "{err}");
+        }
+        let r = benchmark_reference(&ArmConfig::default(), 2).unwrap();
+        assert!(r.mu.is_finite() && r.sigma.is_finite());
+    }
+
+    #[test]
+    fn a_non_finite_reference_is_refused() {
+        let r = BenchmarkReference {
+            episodes: 10,
+            seed: 0,
+            c1: DEFAULT_C1,
+            c2: DEFAULT_C2,
+            mu: 1.0,
+            sigma: f64::NAN,
+            steps_mean: 1.0,
+        };
+        let err = r.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("sigma = NaN") && err.contains("finite"),
+            "{err}"
+        );
+    }
 }

@@ -135,6 +135,7 @@ pub fn reproduce(
         eval_failed: failed,
         eval_episodes: trained.len(),
     };
+    crate::rl::train::check_finite("the mean evaluation return", summary.eval_return_mean)?;
     let text = serde_json::to_string_pretty(&summary).expect("serialisable");
     write_atomic(&out.join("summary.json"), text.as_bytes())?;
     Ok(summary)

@@ -13,15 +13,15 @@ use qsac_autodiff::nn::Module;
 use qsac_circuits::NoiseModel;
 use serde::Serialize;
 
-use crate::experiments::reference::BenchmarkReference;
+use crate::experiments::reference::{BenchmarkReference, ReferenceError};
 use crate::models::{LayerSpec, Model};
 use crate::plot::PlotError;
 use crate::rl::env::{ArmEnv, EnvError};
 use crate::rl::eval::evaluate_arm;
 use crate::rl::sac::SquashedGaussian;
 use crate::rl::train::{
-    RunConfig, TrainError, Trainer, log_csv, read_checkpoint_policy, read_trained_actor,
-    write_atomic,
+    RunConfig, TrainError, Trainer, check_finite, log_csv, read_checkpoint_policy,
+    read_trained_actor, write_atomic,
 };
 
 /// The arm trainer with the networks the CLI uses.
@@ -41,6 +41,8 @@ pub enum RunError {
     Train(#[from] TrainError),
     #[error(transparent)]
     Env(#[from] EnvError),
+    #[error(transparent)]
+    Reference(#[from] ReferenceError),
     #[error(transparent)]
     Plot(#[from] PlotError),
     #[error("{path}: {source}")]
@@ -86,6 +88,23 @@ pub struct RunOutcome {
 }
 
 impl RunOutcome {
+    /// Refuses an outcome whose floats JSON cannot hold (see [`check_finite`]).
+    pub fn check_serialisable(&self) -> Result<(), TrainError> {
+        check_finite("the run's wall seconds", self.wall_s)?;
+        check_finite("the run's CPU seconds", self.cpu_s)?;
+        check_finite("the run's env steps per second", self.env_steps_per_s)?;
+        check_finite(
+            "the last window's mean return",
+            self.last_window_mean_return,
+        )?;
+        if let Some(r) = &self.reference {
+            check_finite("the benchmark reference's mu", r.mu)?;
+            check_finite("the benchmark reference's sigma", r.sigma)?;
+            check_finite("the benchmark reference's mean steps", r.steps_mean)?;
+        }
+        Ok(())
+    }
+
     fn of(tr: &ArmTrainer, reference: Option<&BenchmarkReference>) -> Self {
         let w = tr.log.len().min(1000);
         let tail = &tr.log[tr.log.len() - w..];
@@ -119,6 +138,52 @@ pub const CHECKPOINT: &str = "checkpoint.qsac";
 pub const LOG: &str = "log.csv";
 /// The advisory lock a process holds on a run directory while it trains into it.
 pub const RUN_LOCK: &str = "run.lock";
+
+/// What a run leaves in its directory besides the log and the checkpoint: `--overwrite`
+/// removes these too, so that nothing of the old run is mistaken for the new one's.
+const RUN_OUTPUTS: [&str; 4] = [
+    "summary.json",
+    "run.json",
+    "learning_curve.png",
+    "learning_curve.svg",
+];
+
+/// The files of a run that `dir` already holds: `log.csv` with at least one episode, the
+/// checkpoint, `summary.json`. Empty when `dir` is missing, empty, or holds only a run
+/// killed before its first episode (a log of just the header, a lock).
+pub fn existing_run(dir: &Path) -> Vec<&'static str> {
+    let mut found = Vec::new();
+    let log = std::fs::read(dir.join(LOG)).unwrap_or_default();
+    // A row after the header line.
+    if log
+        .iter()
+        .position(|&b| b == b'\n')
+        .is_some_and(|i| i + 1 < log.len())
+    {
+        found.push(LOG);
+    }
+    for name in [CHECKPOINT, RUN_OUTPUTS[0]] {
+        if dir.join(name).exists() {
+            found.push(name);
+        }
+    }
+    found
+}
+
+/// Removes the run in `dir` (log, checkpoint, summary, run info, learning curve), holding
+/// its lock meanwhile, so a run that another process is training is never touched.
+pub fn remove_run(dir: &Path) -> Result<(), RunError> {
+    let _lock = RunDirLock::acquire(dir)?;
+    for name in [LOG, CHECKPOINT].into_iter().chain(RUN_OUTPUTS) {
+        let path = dir.join(name);
+        match std::fs::remove_file(&path) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io(&path)(e)),
+        }
+    }
+    Ok(())
+}
 
 /// Builds the config's environment, networks and agent without training: what fails late
 /// otherwise (a model that does not build, a wrong width) fails here, before any benchmark,
@@ -214,6 +279,11 @@ pub fn train_to_dir(
     reference: Option<&BenchmarkReference>,
     on_episode: &mut dyn FnMut(&ArmTrainer) -> ControlFlow<()>,
 ) -> Result<Trained, RunError> {
+    // A reference the solved test cannot use, or that the checkpoint and summary could not
+    // hold, fails before the directory is touched.
+    if let Some(r) = reference {
+        r.validate()?;
+    }
     let _lock = RunDirLock::acquire(out)?;
     let ckpt = out.join(CHECKPOINT);
     let csv = out.join(LOG);
@@ -272,6 +342,7 @@ pub fn train_to_dir(
     file.flush().map_err(io(&csv))?;
     tr.save_checkpoint(&ckpt)?;
     let outcome = RunOutcome::of(&tr, reference);
+    outcome.check_serialisable()?;
     let text = serde_json::to_string_pretty(&outcome).expect("serialisable");
     write_atomic(&out.join("summary.json"), text.as_bytes())?;
     Ok(Trained::Finished(outcome))

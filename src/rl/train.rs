@@ -226,6 +226,26 @@ pub enum TrainError {
     BadPolicy { path: PathBuf, reason: String },
     #[error(transparent)]
     Integrity(#[from] IntegrityError),
+    #[error(
+        "{what} is {value}: JSON has no NaN or infinity, so a file holding it could not be read \
+         back; nothing was written"
+    )]
+    NonFinite { what: String, value: f64 },
+    #[error("refusing to write {path}: it would not read back ({reason})")]
+    Unreadable { path: PathBuf, reason: String },
+}
+
+/// Refuses a float that is about to be serialised and must read back: JSON writes NaN and
+/// infinities as `null`, which no `f64` field reads.
+pub fn check_finite(what: impl Into<String>, value: f64) -> Result<(), TrainError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(TrainError::NonFinite {
+            what: what.into(),
+            value,
+        })
+    }
 }
 
 /// A ChaCha8 generator's position, for checkpoints.
@@ -612,9 +632,40 @@ impl<E: Env> Trainer<E> {
         CHECKPOINT_FILE.seal(&payload)
     }
 
-    /// Writes the checkpoint atomically (temporary file, then rename).
+    /// Writes the checkpoint atomically (temporary file, then rename). A checkpoint that
+    /// could not be read back (a float JSON cannot hold) is an error, and nothing is written.
     pub fn save_checkpoint(&self, path: &Path) -> Result<(), TrainError> {
-        write_atomic(path, &self.checkpoint_bytes())
+        self.check_serialisable()?;
+        let bytes = self.checkpoint_bytes();
+        // The last guard: what is written is what a resume reads.
+        parse_checkpoint(path, &bytes).map_err(|e| TrainError::Unreadable {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+        write_atomic(path, &bytes)
+    }
+
+    /// The checkpoint's own floats that must be finite, each named (the networks' and
+    /// optimisers' are caught by the read-back in [`Trainer::save_checkpoint`]).
+    fn check_serialisable(&self) -> Result<(), TrainError> {
+        check_finite("the run's elapsed seconds", self.elapsed_s())?;
+        check_finite("the run's CPU seconds", self.cpu_s)?;
+        if let Some(s) = &self.solved {
+            check_finite("the solved test's mu (benchmark mean return)", s.mu)?;
+            check_finite("the solved test's sigma (benchmark return std)", s.sigma)?;
+            check_finite("the solved test's failure budget", s.max_failed_fraction)?;
+        }
+        for e in &self.log {
+            let n = e.episode;
+            check_finite(format!("the return of episode {n}"), e.ret)?;
+            check_finite(format!("the wall seconds of episode {n}"), e.wall_s)?;
+            for (what, v) in [("critic", e.critic_loss), ("actor", e.actor_loss)] {
+                if let Some(v) = v {
+                    check_finite(format!("the {what} loss of episode {n}"), v)?;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Continues the run saved at `path` on `env` (a fresh environment of the same kind).
@@ -798,6 +849,36 @@ pub fn log_csv(log: &[EpisodeLog]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_policy_file_reads_back_as_written() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/sac_3k.toml");
+        let config = crate::experiments::load_config(&path).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let actor = config.actor.build::<f32>(&mut rng).unwrap();
+        let dir = std::env::temp_dir().join(format!("qsac-policy-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("policy.qsacp");
+        write_atomic(&file, &seal_policy(config.clone(), actor.params().clone())).unwrap();
+        let (c, p) = read_policy(&file).unwrap();
+        assert_eq!(c, config);
+        assert_eq!(p.to_json(), actor.params().to_json());
+        // The same through the reader that tells policies and checkpoints apart.
+        let (c, p) = read_trained_actor(&file).unwrap();
+        assert_eq!((c, p.to_json()), (config, actor.params().to_json()));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn non_finite_floats_are_named_before_serialising() {
+        assert!(check_finite("x", 1.5).is_ok());
+        for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let e = check_finite("the solved test's sigma", v)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("the solved test's sigma") && e.contains("nothing was written"));
+        }
+    }
 
     fn ep(ret: f64, reached: bool) -> EpisodeLog {
         EpisodeLog {

@@ -308,6 +308,45 @@ fn resume_equals_uninterrupted() {
 }
 
 #[test]
+fn a_checkpoint_reads_back_as_written_and_one_that_could_not_is_never_written() {
+    use qsac::rl::train::{SolvedCriterion, read_checkpoint_policy};
+    let dir = std::env::temp_dir().join(format!("qsac-sac-readback-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("ckpt.qsac");
+    let mut tr = PmTrainer::new(point_mass_config(3, 4), PointMass::new(3)).unwrap();
+    for _ in 0..4 {
+        tr.run_episode().unwrap();
+    }
+    tr.solved = Some(SolvedCriterion::paper(-3.5, 0.25));
+    tr.save_checkpoint(&path).unwrap();
+    // Write, then read: the same config, actor, log and solved test.
+    let (config, actor, log) = read_checkpoint_policy(&path).unwrap();
+    assert_eq!(config, tr.config);
+    assert_eq!(actor.to_json(), tr.sac.actor.params().to_json());
+    assert_eq!(log, tr.log);
+    let back = PmTrainer::resume(&path, PointMass::new(0)).unwrap();
+    assert_eq!(back.solved, tr.solved);
+    assert_eq!(back.total_steps, tr.total_steps);
+    // A NaN sigma (a one-episode benchmark) would be written as `null`: refused, named, and
+    // the checkpoint on disk is left as it was.
+    let before = std::fs::read(&path).unwrap();
+    for (mu, sigma, name) in [(f64::NAN, 1.0, "mu"), (0.0, f64::NAN, "sigma")] {
+        tr.solved = Some(SolvedCriterion::paper(mu, sigma));
+        let err = tr.save_checkpoint(&path).unwrap_err().to_string();
+        assert!(err.contains(name) && err.contains("NaN"), "{err}");
+        assert_eq!(std::fs::read(&path).unwrap(), before);
+    }
+    // A non-finite parameter is caught by the read-back, before anything is written.
+    tr.solved = None;
+    let id = tr.sac.actor.params().ids().next().unwrap();
+    tr.sac.actor.params_mut().get_mut(id).data_mut()[0] = f32::INFINITY;
+    let err = tr.save_checkpoint(&path).unwrap_err().to_string();
+    assert!(err.contains("would not read back"), "{err}");
+    assert_eq!(std::fs::read(&path).unwrap(), before);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn table_examples_quick_mode_runs_the_classical_columns() {
     use qsac::experiments::tables::{Size, TABLE1, TABLE2, run_comparison};
     let dir = std::env::temp_dir().join(format!("qsac-tables-{}", std::process::id()));

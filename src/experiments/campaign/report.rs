@@ -44,6 +44,8 @@ pub enum ReportError {
     #[error(transparent)]
     Env(#[from] EnvError),
     #[error(transparent)]
+    Reference(#[from] crate::experiments::reference::ReferenceError),
+    #[error(transparent)]
     Train(#[from] TrainError),
     #[error(transparent)]
     Plot(#[from] PlotError),
@@ -610,11 +612,15 @@ pub fn markdown(campaign: &Campaign, r: &Report) -> String {
             let (g, gn) = a
                 .generations
                 .get(i)
-                .map_or((String::new(), String::new()), |(g, n)| (g.clone(), n.to_string()));
+                .map_or((String::new(), String::new()), |(g, n)| {
+                    (g.clone(), n.to_string())
+                });
             let (c, cn) = a
                 .cpus
                 .get(i)
-                .map_or((String::new(), String::new()), |(c, n)| (c.clone(), n.to_string()));
+                .map_or((String::new(), String::new()), |(c, n)| {
+                    (c.clone(), n.to_string())
+                });
             let name = if i == 0 { a.arm.as_str() } else { "" };
             s += &format!("| {name} | {g} | {gn} | {c} | {cn} |\n");
         }

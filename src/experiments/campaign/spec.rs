@@ -303,11 +303,13 @@ impl Campaign {
         if file.episodes == 0 {
             return Err(invalid("episodes".into(), "must be at least 1".into()));
         }
-        if file.eval_episodes == 0 || file.reference_episodes == 0 {
-            return Err(invalid(
-                "eval_episodes / reference_episodes".into(),
-                "must be at least 1".into(),
-            ));
+        if file.eval_episodes == 0 {
+            return Err(invalid("eval_episodes".into(), "must be at least 1".into()));
+        }
+        if let Err(e) =
+            crate::experiments::reference::check_reference_episodes(file.reference_episodes)
+        {
+            return Err(invalid("reference_episodes".into(), e.to_string()));
         }
         if file.seeds.is_empty() {
             return Err(invalid("seeds".into(), "no seeds".into()));
@@ -588,5 +590,30 @@ mod tests {
             let e = Campaign::parse(&text, &p).unwrap_err().to_string();
             assert!(e.contains(key) && e.contains("x.toml"), "{key}: {e}");
         }
+    }
+
+    #[test]
+    fn a_reference_of_fewer_than_two_episodes_is_refused() {
+        // One episode has no sigma: the solved test and the checkpoint would hold NaN.
+        for n in [0, 1] {
+            let text = OK.replace(
+                "episodes = 3",
+                &format!("episodes = 3\nreference_episodes = {n}"),
+            );
+            let e = Campaign::parse(&text, &configs_dir())
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("reference_episodes") && e.contains("at least 2"),
+                "{n}: {e}"
+            );
+        }
+        let text = OK.replace("episodes = 3", "episodes = 3\nreference_episodes = 2");
+        assert_eq!(
+            Campaign::parse(&text, &configs_dir())
+                .unwrap()
+                .reference_episodes,
+            2
+        );
     }
 }
