@@ -2,7 +2,7 @@
 //! checkpoints and the paper's solved test; `--resume` continues a run bit-identically.
 
 use std::ops::ControlFlow;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use clap::Args;
@@ -10,8 +10,12 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::experiments::load_config;
 use crate::experiments::plots::{curve_over_runs, learning_curve};
-use crate::experiments::reference::{REFERENCE_EPISODES, benchmark_reference};
-use crate::experiments::run::{ArmTrainer, CHECKPOINT, check_config_builds, train_to_dir};
+use crate::experiments::reference::{
+    REFERENCE_EPISODES, benchmark_reference, check_reference_episodes,
+};
+use crate::experiments::run::{
+    ArmTrainer, CHECKPOINT, check_config_builds, existing_run, remove_run, train_to_dir,
+};
 use crate::rl::train::read_checkpoint_policy;
 
 #[derive(Args, Debug)]
@@ -28,6 +32,10 @@ pub struct TrainArgs {
     /// Run directory (default: runs/<config name>).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace the run that the output directory already holds (its log, checkpoint and
+    /// summary are removed when training starts); without it such a directory is refused.
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
     /// Continue the run in this directory from its checkpoint.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "seed"])]
     pub resume: Option<PathBuf>,
@@ -38,12 +46,28 @@ pub struct TrainArgs {
     /// code used 32).
     #[arg(long, conflicts_with = "resume")]
     pub batch_size: Option<usize>,
-    /// Episodes of the deterministic benchmark behind the solved test.
+    /// Episodes of the deterministic benchmark behind the solved test (at least 2).
     #[arg(long, default_value_t = REFERENCE_EPISODES)]
     pub benchmark_episodes: usize,
     /// No progress bar (logs still written).
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// A fresh run never lands on top of another: a directory that holds a run is refused
+/// (naming the ways out) unless `overwrite`.
+fn refuse_existing_run(out: &Path, overwrite: bool) -> anyhow::Result<()> {
+    let found = existing_run(out);
+    if found.is_empty() || overwrite {
+        return Ok(());
+    }
+    bail!(
+        "{dir} already holds a run ({files}); nothing was changed. Continue it with \
+         `qsac train --resume {dir}`, train into a new directory with `--out DIR`, or replace \
+         it with `--overwrite`",
+        dir = out.display(),
+        files = found.join(", ")
+    )
 }
 
 fn bar_message(tr: &ArmTrainer, rate: f64) -> String {
@@ -59,6 +83,7 @@ fn bar_message(tr: &ArmTrainer, rate: f64) -> String {
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    check_reference_episodes(args.benchmark_episodes).context("--benchmark-episodes")?;
     let (mut config, out, resume) = match &args.resume {
         Some(dir) => {
             let ckpt = dir.join(CHECKPOINT);
@@ -83,6 +108,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 .out
                 .clone()
                 .unwrap_or_else(|| PathBuf::from("runs").join(&c.name));
+            refuse_existing_run(&out, args.overwrite)?;
             (c, out, false)
         }
     };
@@ -133,6 +159,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         reference.mu,
         reference.sigma
     );
+    if args.overwrite && !existing_run(&out).is_empty() {
+        remove_run(&out)
+            .with_context(|| format!("--overwrite: removing the run in {}", out.display()))?;
+        eprintln!("--overwrite: removed the earlier run in {}", out.display());
+    }
     let pb = if args.quiet {
         ProgressBar::hidden()
     } else {

@@ -106,6 +106,8 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
                 "20",
             ]);
         } else {
+            // Killed before its first checkpoint: nothing to resume, so start it again
+            // (a log with episodes in it is refused without `--overwrite`).
             cmd.args([
                 "train",
                 "--quiet",
@@ -115,6 +117,7 @@ fn sigkill_at_random_moments_then_resume_equals_an_uninterrupted_run() {
                 k,
                 "--benchmark-episodes",
                 "20",
+                "--overwrite",
             ]);
         }
         let mut child = cmd
@@ -310,5 +313,153 @@ fn one_writer_per_run_directory_and_damaged_checkpoints_are_refused() {
         cfg_path.to_str().unwrap(),
     ]);
     assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_fresh_run_into_a_directory_that_holds_a_run_is_refused_unless_overwrite() {
+    let dir = fresh_dir("existing");
+    let cfg = tiny_config(&dir, 3);
+    let cfg = cfg.to_str().unwrap();
+    let run_dir = dir.join("run");
+    let r = run_dir.to_str().unwrap();
+    train_ok(cfg, &run_dir);
+    let files = ["log.csv", CHECKPOINT, "summary.json", "run.json"];
+    let before: Vec<Vec<u8>> = files
+        .iter()
+        .map(|f| std::fs::read(run_dir.join(f)).unwrap())
+        .collect();
+    let train = |extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--quiet",
+            "--config",
+            cfg,
+            "--out",
+            r,
+            "--benchmark-episodes",
+            "20",
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    // Refused before any work, naming the directory and the three ways out; nothing changed.
+    let out = train(&["--episodes", "2"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    for needle in [r, "already holds a run", "--resume", "--out", "--overwrite"] {
+        assert!(err.contains(needle), "{needle}: {err}");
+    }
+    assert!(!err.contains("deterministic benchmark"), "{err}");
+    for (f, b) in files.iter().zip(&before) {
+        assert_eq!(&std::fs::read(run_dir.join(f)).unwrap(), b, "{f} changed");
+    }
+    // --resume continues it.
+    let out = run(&["train", "--quiet", "--resume", r, "--episodes", "5"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(final_state(&run_dir).1, 5);
+    assert_eq!(log_rows(&run_dir).len(), 1 + 5);
+    // --overwrite replaces it: a fresh two-episode run, nothing of the old one left.
+    let out = train(&["--episodes", "2", "--overwrite"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(final_state(&run_dir).1, 2);
+    assert_eq!(log_rows(&run_dir).len(), 1 + 2);
+    // and equals a fresh run of two episodes elsewhere.
+    let fresh = dir.join("fresh");
+    let out = run(&[
+        "train",
+        "--quiet",
+        "--config",
+        cfg,
+        "--out",
+        fresh.to_str().unwrap(),
+        "--benchmark-episodes",
+        "20",
+        "--episodes",
+        "2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(log_rows(&run_dir), log_rows(&fresh));
+    assert_eq!(final_state(&run_dir), final_state(&fresh));
+    // --overwrite and --resume contradict each other.
+    let out = run(&["train", "--resume", r, "--overwrite"]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_benchmark_reference_of_fewer_than_two_episodes_is_refused_up_front() {
+    // One episode has no sigma (NaN), which no checkpoint could hold.
+    let dir = fresh_dir("reference");
+    let cfg = tiny_config(&dir, 2);
+    let cfg = cfg.to_str().unwrap();
+    for n in ["0", "1"] {
+        let out_dir = dir.join(format!("run{n}"));
+        let o = out_dir.to_str().unwrap();
+        let runs = [
+            vec!["train", "--quiet", "--config", cfg, "--out", o],
+            vec![
+                "reproduce",
+                "--quiet",
+                "--config",
+                cfg,
+                "--out",
+                o,
+                "--runs",
+                "1",
+            ],
+        ];
+        for mut args in runs {
+            args.extend(["--benchmark-episodes", n]);
+            let out = run(&args);
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+            assert!(
+                err.contains("--benchmark-episodes") && err.contains("at least 2"),
+                "{args:?}: {err}"
+            );
+            assert!(!out_dir.exists(), "{args:?} made {o}");
+        }
+    }
+    // Two episodes: a finite reference, a checkpoint that reads back, a summary holding it.
+    let run_dir = dir.join("run2");
+    let out = run(&[
+        "train",
+        "--quiet",
+        "--config",
+        cfg,
+        "--out",
+        run_dir.to_str().unwrap(),
+        "--benchmark-episodes",
+        "2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json = |f: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(run_dir.join(f)).unwrap()).unwrap()
+    };
+    let (summary, info) = (json("summary.json"), json("run.json"));
+    for key in ["mu", "sigma"] {
+        let v = summary["reference"][key].as_f64().expect("a number");
+        assert!(v.is_finite());
+        assert_eq!(info["reference"][key].as_f64(), Some(v));
+    }
+    assert_eq!(summary["episodes"].as_u64(), Some(2));
+    assert_eq!(final_state(&run_dir).1, 2);
     std::fs::remove_dir_all(&dir).unwrap();
 }
