@@ -15,6 +15,8 @@ use qsac_circuits::sampling::{self, Shots};
 use qsac_circuits::{NoiseModel, Observable, Parallelism, density, evaluate, observable, qasm};
 use std::path::{Path, PathBuf};
 
+use crate::cli::limits;
+
 #[derive(Subcommand)]
 pub enum CircuitCommand {
     /// Evaluate a circuit file: prints {"z", "expectation", "gradient", "method"} as JSON.
@@ -107,7 +109,20 @@ pub fn run(cmd: CircuitCommand) -> anyhow::Result<()> {
             seed,
             noise,
         } => {
+            if let Some(s) = shots {
+                limits::check_shots("--shots", s)?;
+            }
             let f = load(&file)?;
+            // The state (with the adjoint's or the shifts' working copies) must fit in memory:
+            // 30 qubits pass the statevector's limit and need 16 GiB a copy.
+            let density = f.circuit.has_channels() || noise.is_some();
+            limits::check_state_memory(
+                f.circuit.n_qubits(),
+                density,
+                3,
+                limits::available_memory(),
+            )
+            .with_context(|| format!("in {}", file.display()))?;
             let sampler = match (shots, trajectories) {
                 (Some(_), Some(_)) => bail!(
                     "--shots and --trajectories are two ways to sample; give one (shots with channels are drawn from the exact density matrix)"

@@ -50,6 +50,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         Some(text) => Some(text.parse().with_context(|| format!("--noise {text:?}"))?),
         None => None,
     };
+    if let Some(s) = args.shots {
+        crate::cli::limits::check_shots("--shots", s)?;
+    }
     match (args.shots, args.trajectories) {
         (Some(_), Some(_)) => bail!("--shots and --trajectories are two ways to sample; give one"),
         (Some(0), _) => bail!("--shots must be at least 1"),

@@ -8,6 +8,7 @@ pub mod circuit;
 pub mod compare;
 pub mod eval;
 pub mod heap;
+pub mod limits;
 pub mod models;
 pub mod plot;
 pub mod reproduce;

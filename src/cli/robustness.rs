@@ -34,6 +34,9 @@ pub struct RobustnessArgs {
 }
 
 pub fn run(args: RobustnessArgs) -> anyhow::Result<()> {
+    for &s in &args.shots {
+        crate::cli::limits::check_shots("--shots", s)?;
+    }
     let mut policies = Vec::new();
     for p in &args.policies {
         let Some((label, path)) = p.split_once('=') else {

@@ -38,6 +38,13 @@ pub fn parse_config(text: &str, path: &Path) -> Result<RunConfig, ConfigError> {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
+    // Every size of the networks, before anything is allocated for them.
+    for (net, spec) in [("actor", &config.actor), ("critic", &config.critic)] {
+        spec.check_sizes().map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: format!("{net}: {e}"),
+        })?;
+    }
     let n = config.env.n_links;
     let (obs, act) = (4 + n, n);
     let invalid = |key, value: usize, reason: String| ConfigError::Invalid {

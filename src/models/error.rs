@@ -51,6 +51,28 @@ pub enum ModelError {
         qubits: usize,
         max: usize,
     },
+    #[error("the model's input width {input} is more than the limit {max}")]
+    InputTooWide { input: usize, max: usize },
+    #[error("layer {layer} ({kind}): {key} = {value} is more than the limit {max}")]
+    TooLarge {
+        layer: usize,
+        kind: &'static str,
+        key: &'static str,
+        value: usize,
+        max: usize,
+    },
+    #[error(
+        "layer {layer} ({kind}): {key} = {value} brings the model to {params} parameters, more \
+         than the limit {max} (2^28)"
+    )]
+    TooManyParams {
+        layer: usize,
+        kind: &'static str,
+        key: &'static str,
+        value: usize,
+        params: u64,
+        max: usize,
+    },
     #[error("layer {layer} (vqc): template \"custom\" needs a `circuit`")]
     MissingCircuit { layer: usize },
     #[error("layer {layer} (vqc): a `circuit` is given with template {template}; use \"custom\"")]

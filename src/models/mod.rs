@@ -12,5 +12,8 @@ pub mod vqc_maps;
 pub use builder::{ModelBuilder, Vqc};
 pub use error::{MAX_VQC_QUBITS, ModelError};
 pub use model::{GatePath, Model};
-pub use spec::{Encoding, Entangler, LayerSpec, ModelSpec, Readout, Squash, VqcSpec, VqcTemplate};
+pub use spec::{
+    Encoding, Entangler, LayerSpec, MAX_PARAMS, MAX_SHOTS, MAX_UNITS, MAX_VQC_LAYERS, ModelSpec,
+    Readout, Squash, VqcSpec, VqcTemplate,
+};
 pub use vqc_maps::Rescale;

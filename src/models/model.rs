@@ -196,6 +196,7 @@ impl ModelSpec {
         if self.layers.is_empty() {
             return Err(ModelError::NoLayers);
         }
+        self.check_sizes()?;
         let mut store = ParamStore::new();
         let mut layers = Vec::new();
         let mut widths = Vec::new();

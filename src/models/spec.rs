@@ -36,12 +36,112 @@
 use qsac_autodiff::nn::Activation;
 use serde::{Deserialize, Serialize};
 
+use crate::models::error::{MAX_VQC_QUBITS, ModelError};
+
+/// The most parameters a model may have: 2^28, 1 GiB of `f32` values (the gradients, the two
+/// Adam moments and the target copies take several times that again).
+pub const MAX_PARAMS: usize = 1 << 28;
+/// The widest dense or heads layer (and model input): 2^20 units (a batch of 256 activations
+/// of that width is already 1 GiB in `f32`).
+pub const MAX_UNITS: usize = 1 << 20;
+/// The deepest VQC: 10 000 layers (the paper's have 20).
+pub const MAX_VQC_LAYERS: usize = 10_000;
+/// The most shots per term a sampled VQC layer or evaluation may draw: 2^27 (each outcome is
+/// held until counted, 8 bytes: 1 GiB).
+pub const MAX_SHOTS: usize = 1 << 27;
+
 /// A whole model: input width and layers.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSpec {
     pub input: usize,
     pub layers: Vec<LayerSpec>,
+}
+
+impl ModelSpec {
+    /// Bounds every size in the spec before anything is allocated: the input width, units,
+    /// qubits, VQC layers and shots, and the total parameter count ([`MAX_PARAMS`]). The
+    /// error names the layer, the key, the value and the limit. (Widths that do not fit
+    /// together are [`ModelSpec::build`]'s errors.)
+    pub fn check_sizes(&self) -> Result<(), ModelError> {
+        if self.input > MAX_UNITS {
+            return Err(ModelError::InputTooWide {
+                input: self.input,
+                max: MAX_UNITS,
+            });
+        }
+        // Widths are at most 2^20 here, so products of two fit a u64.
+        let mut width = self.input as u64;
+        let mut params = 0u64;
+        for (layer, l) in self.layers.iter().enumerate() {
+            let too_large = |kind, key, value, max| {
+                Err(ModelError::TooLarge {
+                    layer,
+                    kind,
+                    key,
+                    value,
+                    max,
+                })
+            };
+            // (kind, the key that sets the layer's size, its value, output width, parameters)
+            let (kind, key, value, out, p) = match l {
+                LayerSpec::Dense { units, .. } => {
+                    if *units > MAX_UNITS {
+                        return too_large("dense", "units", *units, MAX_UNITS);
+                    }
+                    let u = *units as u64;
+                    ("dense", "units", *units, u, width * u + u)
+                }
+                LayerSpec::Heads { units } => {
+                    let total = units.iter().fold(0usize, |a, &u| a.saturating_add(u));
+                    if total > MAX_UNITS {
+                        return too_large("heads", "units", total, MAX_UNITS);
+                    }
+                    let u = total as u64;
+                    ("heads", "units", total, u, width * u + u)
+                }
+                LayerSpec::Standin { qubits } => {
+                    if *qubits > MAX_UNITS {
+                        return too_large("standin", "qubits", *qubits, MAX_UNITS);
+                    }
+                    let q = *qubits as u64;
+                    ("standin", "qubits", *qubits, q, q * q + q)
+                }
+                LayerSpec::Vqc(v) => {
+                    if v.qubits > MAX_VQC_QUBITS {
+                        return Err(ModelError::TooManyQubits {
+                            layer,
+                            qubits: v.qubits,
+                            max: MAX_VQC_QUBITS,
+                        });
+                    }
+                    if v.layers > MAX_VQC_LAYERS {
+                        return too_large("vqc", "layers", v.layers, MAX_VQC_LAYERS);
+                    }
+                    if let Some(shots) = v.shots.filter(|&s| s > MAX_SHOTS) {
+                        return too_large("vqc", "shots", shots, MAX_SHOTS);
+                    }
+                    // At most three angles and one input weight per qubit and layer, and the
+                    // readout's scale and bias.
+                    let (q, d) = (v.qubits as u64, v.layers as u64 + 1);
+                    ("vqc", "layers", v.layers, q, 4 * q * d + 2 * q)
+                }
+            };
+            params += p;
+            if params > MAX_PARAMS as u64 {
+                return Err(ModelError::TooManyParams {
+                    layer,
+                    kind,
+                    key,
+                    value,
+                    params,
+                    max: MAX_PARAMS,
+                });
+            }
+            width = out;
+        }
+        Ok(())
+    }
 }
 
 /// One layer of a [`ModelSpec`].
@@ -269,6 +369,63 @@ mod tests {
         let text = "input = 8\nlayers = [{ vqc = { qubits = 8, layers = 2, rescale = \"yes\" } }]";
         let err = toml::from_str::<ModelSpec>(text).unwrap_err().to_string();
         assert!(err.contains("rescale") && err.contains("boolean"), "{err}");
+    }
+
+    fn spec(text: &str) -> ModelSpec {
+        toml::from_str(text).unwrap_or_else(|e| panic!("{text}: {e}"))
+    }
+
+    #[test]
+    fn sizes_beyond_the_limits_are_refused_naming_the_key_value_and_limit() {
+        let cases = [
+            (
+                "input = 8\nlayers = [{ dense = { units = 100000000 } }]",
+                "layer 0 (dense): units = 100000000 is more than the limit 1048576",
+            ),
+            (
+                "input = 8\nlayers = [{ dense = { units = 8 } }, \
+                 { vqc = { qubits = 8, layers = 100000000 } }]",
+                "layer 1 (vqc): layers = 100000000 is more than the limit 10000",
+            ),
+            (
+                "input = 8\nlayers = [{ vqc = { qubits = 21, layers = 2 } }]",
+                "layer 0 (vqc): 21 qubits is more than the supported 20",
+            ),
+            (
+                "input = 8\nlayers = [{ vqc = { qubits = 8, layers = 2, shots = 1000000000000 } }]",
+                "layer 0 (vqc): shots = 1000000000000 is more than the limit 134217728",
+            ),
+            (
+                "input = 8\nlayers = [{ heads = { units = [1000000, 1000000] } }]",
+                "layer 0 (heads): units = 2000000 is more than the limit 1048576",
+            ),
+            (
+                // 2^20 x 2^10: each layer fits, together more than 2^28 parameters.
+                "input = 8\nlayers = [{ dense = { units = 1048576 } }, \
+                 { dense = { units = 1024 } }]",
+                "layer 1 (dense): units = 1024 brings the model to 1083180032 parameters, \
+                 more than the limit 268435456 (2^28)",
+            ),
+            (
+                "input = 2000000\nlayers = [{ dense = { units = 1 } }]",
+                "input width 2000000 is more than the limit 1048576",
+            ),
+        ];
+        for (text, message) in cases {
+            let err = spec(text).check_sizes().unwrap_err().to_string();
+            assert!(err.contains(message), "{err}");
+            // `build` refuses it too, before allocating anything.
+            let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+            let Err(err) = spec(text).build::<f32>(&mut rng) else {
+                panic!("{text}: built");
+            };
+            assert!(err.to_string().contains(message), "{err}");
+        }
+        // At the limits (and the shipped sizes) it passes.
+        let ok = "input = 8\nlayers = [{ dense = { units = 256 } }, \
+                  { vqc = { qubits = 8, layers = 10000, shots = 134217728 } }, \
+                  { dense = { units = 1 } }]";
+        spec(ok).check_sizes().unwrap();
     }
 
     #[test]

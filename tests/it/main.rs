@@ -9,6 +9,7 @@ mod env;
 mod faults;
 mod fuzz_corpus;
 mod hybrid;
+mod limits_cli;
 mod noise;
 mod plot_cli;
 mod sac;
