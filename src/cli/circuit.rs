@@ -112,6 +112,9 @@ pub fn run(cmd: CircuitCommand) -> anyhow::Result<()> {
             if let Some(s) = shots {
                 limits::check_shots("--shots", s)?;
             }
+            if let Some(n) = trajectories {
+                limits::check_trajectories("--trajectories", n)?;
+            }
             let f = load(&file)?;
             // The state (with the adjoint's or the shifts' working copies) must fit in memory:
             // 30 qubits pass the statevector's limit and need 16 GiB a copy.

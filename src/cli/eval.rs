@@ -53,6 +53,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if let Some(s) = args.shots {
         crate::cli::limits::check_shots("--shots", s)?;
     }
+    if let Some(n) = args.trajectories {
+        crate::cli::limits::check_trajectories("--trajectories", n)?;
+    }
     match (args.shots, args.trajectories) {
         (Some(_), Some(_)) => bail!("--shots and --trajectories are two ways to sample; give one"),
         (Some(0), _) => bail!("--shots must be at least 1"),

@@ -4,7 +4,7 @@
 
 use anyhow::bail;
 
-use crate::models::MAX_SHOTS;
+use crate::models::{MAX_SHOTS, MAX_TRAJECTORIES};
 
 /// The memory assumed available where `/proc/meminfo` cannot be read: 8 GiB.
 pub const FALLBACK_MEMORY: u64 = 8 << 30;
@@ -15,6 +15,17 @@ pub fn check_shots(flag: &str, shots: usize) -> anyhow::Result<()> {
         bail!(
             "{flag} {shots} is more than the limit {MAX_SHOTS} (2^27; each shot's outcome is held \
              until counted, 8 bytes a shot)"
+        );
+    }
+    Ok(())
+}
+
+/// Refuses `flag`'s `trajectories` above [`MAX_TRAJECTORIES`] (0 is the caller's to judge).
+pub fn check_trajectories(flag: &str, trajectories: usize) -> anyhow::Result<()> {
+    if trajectories > MAX_TRAJECTORIES {
+        bail!(
+            "{flag} {trajectories} is more than the limit {MAX_TRAJECTORIES} (2^24; each is a \
+             whole statevector simulation)"
         );
     }
     Ok(())
@@ -95,6 +106,11 @@ mod tests {
     #[test]
     fn shots_above_the_limit_are_named() {
         check_shots("--shots", MAX_SHOTS).unwrap();
+        check_trajectories("--trajectories", MAX_TRAJECTORIES).unwrap();
+        let e = check_trajectories("--trajectories", usize::MAX)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--trajectories 18446744073709551615") && e.contains("16777216"));
         let e = check_shots("--shots", usize::MAX).unwrap_err().to_string();
         assert!(
             e.contains("--shots 18446744073709551615") && e.contains("134217728"),

@@ -13,7 +13,7 @@ pub use builder::{ModelBuilder, Vqc};
 pub use error::{MAX_VQC_QUBITS, ModelError};
 pub use model::{GatePath, Model};
 pub use spec::{
-    Encoding, Entangler, LayerSpec, MAX_PARAMS, MAX_SHOTS, MAX_UNITS, MAX_VQC_LAYERS, ModelSpec,
-    Readout, Squash, VqcSpec, VqcTemplate,
+    Encoding, Entangler, LayerSpec, MAX_PARAMS, MAX_SHOTS, MAX_TRAJECTORIES, MAX_UNITS,
+    MAX_VQC_LAYERS, ModelSpec, Readout, Squash, VqcSpec, VqcTemplate,
 };
 pub use vqc_maps::Rescale;

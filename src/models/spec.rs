@@ -49,6 +49,9 @@ pub const MAX_VQC_LAYERS: usize = 10_000;
 /// The most shots per term a sampled VQC layer or evaluation may draw: 2^27 (each outcome is
 /// held until counted, 8 bytes: 1 GiB).
 pub const MAX_SHOTS: usize = 1 << 27;
+/// The most Monte Carlo trajectories per sample a noisy VQC layer or evaluation may run:
+/// 2^24 (each is a whole statevector simulation, and their inputs are held together).
+pub const MAX_TRAJECTORIES: usize = 1 << 24;
 
 /// A whole model: input width and layers.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -120,6 +123,9 @@ impl ModelSpec {
                     }
                     if let Some(shots) = v.shots.filter(|&s| s > MAX_SHOTS) {
                         return too_large("vqc", "shots", shots, MAX_SHOTS);
+                    }
+                    if let Some(n) = v.trajectories.filter(|&n| n > MAX_TRAJECTORIES) {
+                        return too_large("vqc", "trajectories", n, MAX_TRAJECTORIES);
                     }
                     // At most three angles and one input weight per qubit and layer, and the
                     // readout's scale and bias.
@@ -421,6 +427,13 @@ mod tests {
             };
             assert!(err.to_string().contains(message), "{err}");
         }
+        let text =
+            "input = 8\nlayers = [{ vqc = { qubits = 8, layers = 2, trajectories = 16777217 } }]";
+        let err = spec(text).check_sizes().unwrap_err().to_string();
+        assert!(
+            err.contains("trajectories = 16777217 is more than the limit 16777216"),
+            "{err}"
+        );
         // At the limits (and the shipped sizes) it passes.
         let ok = "input = 8\nlayers = [{ dense = { units = 256 } }, \
                   { vqc = { qubits = 8, layers = 10000, shots = 134217728 } }, \

@@ -1,5 +1,5 @@
 //! Sizes that come from input are bounded before anything is allocated: `--shots` of
-//! `circuit eval`, `eval` and `robustness`; a statevector against the machine's available
+//! `circuit eval`, `eval` and `robustness`, and `--trajectories`; a statevector against the machine's available
 //! memory; `units` and VQC `layers` of a config, in `train` and `campaign status`. Each is
 //! exit status 2 with a message naming the size and the limit (never a panic or an abort).
 
@@ -72,6 +72,15 @@ fn shots_beyond_the_limit_are_refused_in_every_command() {
             &want,
         );
     }
+    // --trajectories likewise (it panicked with "capacity overflow").
+    let huge = "18446744073709551615";
+    let want = ["--trajectories 18446744073709551615", "limit 16777216"];
+    let noisy = ["--noise", "depolarizing=0.1", "--trajectories", huge];
+    fails_with(&[&["circuit", "eval", f][..], &noisy].concat(), &want);
+    fails_with(
+        &[&["eval", "--checkpoint", "/nonexistent/c.qsac"][..], &noisy].concat(),
+        &want,
+    );
     // At the limit, it runs.
     let out = qsac(&["circuit", "eval", f, "--shots", "1000"]);
     assert!(
