@@ -44,6 +44,8 @@ pub enum ReportError {
     #[error(transparent)]
     Env(#[from] EnvError),
     #[error(transparent)]
+    Reference(#[from] crate::experiments::reference::ReferenceError),
+    #[error(transparent)]
     Train(#[from] TrainError),
     #[error(transparent)]
     Plot(#[from] PlotError),
