@@ -53,7 +53,9 @@ cargo build --release --bin qsac -q
 qsac=target/release/qsac
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-status=(campaign status campaigns/paper.toml --fingerprints)
+# A snapshot of the cells, so that a runner finishing one meanwhile changes none of the three.
+cp -r results/campaigns "$out/results"
+status=(campaign status campaigns/paper.toml --fingerprints --results "$out/results" --runs "$out/runs")
 "$qsac" "${status[@]}" >"$out/native"
 "${qemu[@]}" "$qsac" "${status[@]}" >"$out/qemu"
 QSAC_SIMD=scalar "$qsac" "${status[@]}" >"$out/scalar"
