@@ -13,4 +13,5 @@ mod limits_cli;
 mod noise;
 mod plot_cli;
 mod sac;
+mod sample_circuits;
 mod sampled;
