@@ -90,6 +90,19 @@ impl CampaignDirs {
         }
     }
 
+    /// The directories of `other` beside this campaign's (same roots): where a borrowed
+    /// arm's cells are.
+    pub fn for_campaign(&self, other: &Campaign) -> Self {
+        let root = |p: &Path| {
+            p.parent()
+                .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+        };
+        Self {
+            results: root(&self.results).join(&other.name),
+            work: root(&self.work).join(&other.name),
+        }
+    }
+
     pub fn cell(&self, campaign: &Campaign, cell: Cell) -> PathBuf {
         self.results
             .join(&campaign.arms[cell.arm].name)
@@ -158,6 +171,8 @@ pub struct CellSummary {
 pub struct CellRecord {
     pub summary: CellSummary,
     pub returns: Vec<f64>,
+    /// Per episode: the target was reached (`episodes.csv`'s last column).
+    pub reached: Vec<bool>,
     pub eval_returns: Vec<f64>,
 }
 
@@ -209,13 +224,21 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord, CellError> {
     let text =
         std::str::from_utf8(&bytes[EPISODES]).map_err(|e| damaged(EPISODES, e.to_string()))?;
     let mut returns = Vec::with_capacity(summary.episodes);
+    let mut reached = Vec::with_capacity(summary.episodes);
     for (i, line) in text.lines().skip(1).enumerate() {
-        let ret = line
-            .split(',')
-            .nth(2)
+        let malformed = || damaged(EPISODES, format!("row {} is malformed: {line:?}", i + 1));
+        let mut cols = line.split(',').skip(2);
+        let ret = cols
+            .next()
             .and_then(|r| r.parse::<f64>().ok())
-            .ok_or_else(|| damaged(EPISODES, format!("row {} is malformed: {line:?}", i + 1)))?;
+            .ok_or_else(malformed)?;
+        let hit = match cols.next() {
+            Some("1") => true,
+            Some("0") => false,
+            _ => return Err(malformed()),
+        };
         returns.push(ret);
+        reached.push(hit);
     }
     if returns.len() != summary.episodes || eval.returns.len() != summary.eval.episodes {
         return Err(damaged(
@@ -232,6 +255,7 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord, CellError> {
     Ok(CellRecord {
         summary,
         returns,
+        reached,
         eval_returns: eval.returns,
     })
 }
@@ -248,6 +272,10 @@ pub struct Progress {
 #[derive(Serialize, Deserialize)]
 struct Started {
     fingerprint: String,
+    /// The config the run started with; absent in work directories from before it was
+    /// recorded (then the checkpoint itself says).
+    #[serde(default)]
+    config: Option<RunConfig>,
 }
 
 /// Where a cell stands.
@@ -263,6 +291,9 @@ pub enum CellState {
     Running(Option<Progress>),
     /// Started and checkpointed, nobody running it.
     Paused(Progress),
+    /// Checkpointed under another config than the cell's (the campaign or config file was
+    /// edited since): it cannot resume; `run` moves the checkpoint aside and starts again.
+    Restart(Progress),
     ToDo,
 }
 
@@ -291,7 +322,50 @@ pub fn staleness(
     if &summary.config != config {
         return Some("its config differs from the campaign's".into());
     }
+    // The settings outside the config that change a cell's numbers, all recorded in its
+    // summary (every cell format has them): the evaluation and the solved test's reference.
+    if summary.eval.episodes != campaign.eval_episodes || summary.eval.seed != EVAL_SEED {
+        return Some(format!(
+            "evaluated over {} episodes from seed {} (the campaign: {} from seed {EVAL_SEED})",
+            summary.eval.episodes, summary.eval.seed, campaign.eval_episodes
+        ));
+    }
+    if summary.reference.episodes != campaign.reference_episodes {
+        return Some(format!(
+            "its solved test's reference has {} episodes (the campaign: {})",
+            summary.reference.episodes, campaign.reference_episodes
+        ));
+    }
     None
+}
+
+/// Whether the checkpoint in `work` was written for another config than `config`: from
+/// `started.json` where it records the config, else from the checkpoint itself.
+fn checkpoint_for_other_config(work: &Path, config: &RunConfig) -> Result<bool, CellError> {
+    let started = std::fs::read(work.join(STARTED))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Started>(&b).ok());
+    if let Some(saved) = started.and_then(|s| s.config) {
+        return Ok(&saved != config);
+    }
+    let (saved, _, _) = read_checkpoint_policy(&work.join(CHECKPOINT)).map_err(RunError::from)?;
+    Ok(&saved != config)
+}
+
+/// Moves the work directory's checkpoint and run state aside (`<name>.other-config-<stamp>`),
+/// so that the cell starts again and nothing is deleted.
+fn move_checkpoint_aside(work: &Path) -> Result<(), CellError> {
+    let stamp = SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    for name in [CHECKPOINT, STARTED, PROGRESS] {
+        let from = work.join(name);
+        if from.exists() {
+            let to = work.join(format!("{name}.other-config-{stamp}"));
+            std::fs::rename(&from, &to).map_err(io(&from))?;
+        }
+    }
+    Ok(())
 }
 
 fn lock_held(work: &Path) -> bool {
@@ -313,6 +387,9 @@ pub fn cell_state(
     cell: Cell,
     fingerprint: &str,
 ) -> CellState {
+    if let Some((lender, there)) = campaign.lent_cell(cell) {
+        return cell_state(lender, &dirs.for_campaign(lender), there, fingerprint);
+    }
     let dir = dirs.cell(campaign, cell);
     let work = dirs.work_cell(campaign, cell);
     if dir.exists() {
@@ -334,7 +411,13 @@ pub fn cell_state(
         return CellState::Running(read_progress(&work));
     }
     match read_progress(&work) {
-        Some(p) if work.join(CHECKPOINT).exists() => CellState::Paused(p),
+        Some(p) if work.join(CHECKPOINT).exists() => {
+            match checkpoint_for_other_config(&work, &campaign.cell_config(cell)) {
+                Ok(false) => CellState::Paused(p),
+                Ok(true) => CellState::Restart(p),
+                Err(e) => CellState::Corrupt(format!("its checkpoint does not read: {e}")),
+            }
+        }
         _ => CellState::ToDo,
     }
 }
@@ -424,6 +507,10 @@ pub fn run_cell(
     opts: &CellOptions,
     on_episode: &mut dyn FnMut(&ArmTrainer),
 ) -> Result<CellRun, CellError> {
+    // A borrowed cell is its own campaign's cell, run (where not done) as that one.
+    if let Some((lender, there)) = campaign.lent_cell(cell) {
+        return run_cell(lender, &dirs.for_campaign(lender), there, opts, on_episode);
+    }
     let work = dirs.work_cell(campaign, cell);
     std::fs::create_dir_all(&work).map_err(io(&work))?;
     let lock_path = work.join(LOCK);
@@ -453,6 +540,12 @@ pub fn run_cell(
     }
     let ckpt = work.join(CHECKPOINT);
     let started = work.join(STARTED);
+    if ckpt.exists() && checkpoint_for_other_config(&work, &config)? {
+        // Written for another config (the files were edited since, or the finished run's
+        // checkpoint of a stale cell): it can never resume this cell. Start again, keeping
+        // it beside the new run.
+        move_checkpoint_aside(&work)?;
+    }
     let mut resume = ckpt.exists();
     if resume {
         let (saved, _, _) = read_checkpoint_policy(&ckpt).map_err(RunError::from)?;
@@ -474,6 +567,7 @@ pub fn run_cell(
     if !resume {
         let s = serde_json::to_vec(&Started {
             fingerprint: opts.fingerprint.to_string(),
+            config: Some(config.clone()),
         })
         .expect("serialisable");
         write_atomic(&started, &s).map_err(RunError::from)?;
@@ -498,7 +592,7 @@ pub fn run_cell(
         config.clone(),
         &work,
         resume,
-        campaign.episodes,
+        campaign.arms[cell.arm].episodes,
         Some(&reference),
         &mut |tr| {
             on_episode(tr);

@@ -181,7 +181,7 @@ pub fn run_campaign(
                     let Some(cell) = taken else { break };
                     let name = label(campaign, cell);
                     let bar = if tty {
-                        multi.add(ProgressBar::new(campaign.episodes as u64))
+                        multi.add(ProgressBar::new(campaign.arms[cell.arm].episodes as u64))
                     } else {
                         ProgressBar::hidden()
                     };
@@ -319,7 +319,10 @@ pub fn status(
                 .map(|(_, s)| s)
                 .collect();
             let mut row = ArmStatus {
-                arm: arm.name.clone(),
+                arm: match &arm.lender {
+                    Some(l) => format!("{} (from {})", arm.name, l.campaign.name),
+                    None => arm.name.clone(),
+                },
                 cells: mine.len(),
                 ..Default::default()
             };
@@ -348,11 +351,12 @@ pub fn status(
                             spent_partial += p.cpu_s;
                         }
                     }
-                    CellState::ToDo => row.todo += 1,
+                    // A checkpoint of another config cannot resume: all of it is to do.
+                    CellState::ToDo | CellState::Restart(_) => row.todo += 1,
                 }
             }
-            row.cell_cpu_s = median(&costs)
-                .or_else(|| median(&partial_pace).map(|p| p * campaign.episodes as f64));
+            row.cell_cpu_s =
+                median(&costs).or_else(|| median(&partial_pace).map(|p| p * arm.episodes as f64));
             let unfinished = row.cells - row.done;
             row.remaining_cpu_s = row
                 .cell_cpu_s
@@ -375,17 +379,33 @@ pub fn cpu_time(s: f64) -> String {
 /// The status table as text: one row per arm, then the totals and the projection on `jobs`
 /// cores.
 pub fn format_status(campaign: &Campaign, rows: &[ArmStatus], jobs: usize) -> String {
+    let longer: Vec<String> = campaign
+        .arms
+        .iter()
+        .filter(|a| a.episodes != campaign.episodes)
+        .map(|a| format!("{} {}", a.name, a.episodes))
+        .collect();
     let mut out = format!(
-        "campaign {} ({}): {} arms x {} seeds = {} cells, {} episodes each\n\n",
+        "campaign {} ({}): {} arms, {} cells, {} episodes each{} (verdicts at {}), cells in {} \
+         order\n\n",
         campaign.name,
         campaign.path.display(),
         campaign.arms.len(),
-        campaign.seeds.len(),
-        campaign.arms.len() * campaign.seeds.len(),
-        campaign.episodes
+        campaign.cells_declared(),
+        campaign.episodes,
+        if longer.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", longer.join(", "))
+        },
+        campaign.episodes,
+        match campaign.order {
+            crate::experiments::campaign::spec::CellOrder::Seeds => "seed-major",
+            crate::experiments::campaign::spec::CellOrder::Arms => "arm-major",
+        }
     );
     out += &format!(
-        "{:<26} {:>5} {:>5} {:>7} {:>6} {:>5} {:>7} {:>5}  {:>12}  {:>12}\n",
+        "{:<36} {:>5} {:>5} {:>7} {:>6} {:>5} {:>7} {:>5}  {:>12}  {:>12}\n",
         "arm",
         "cells",
         "done",
@@ -400,7 +420,7 @@ pub fn format_status(campaign: &Campaign, rows: &[ArmStatus], jobs: usize) -> St
     let (mut total, mut unknown) = (0.0, Vec::new());
     for r in rows {
         out += &format!(
-            "{:<26} {:>5} {:>5} {:>7} {:>6} {:>5} {:>7} {:>5}  {:>12}  {:>12}\n",
+            "{:<36} {:>5} {:>5} {:>7} {:>6} {:>5} {:>7} {:>5}  {:>12}  {:>12}\n",
             r.arm,
             r.cells,
             r.done,

@@ -107,6 +107,13 @@ pub enum ClaimTest {
     DoesNotSolve { arm: String },
     /// `arm` solves more often than `than`.
     SolvesMoreOften { arm: String, than: String },
+    /// `arm`'s `metric` is not lower than `than`'s (a one-sided Welch test finds no
+    /// decrease): e.g. "Full QSAC is not more stable than SAC" on a spread metric.
+    NotLower {
+        arm: String,
+        than: String,
+        metric: Metric,
+    },
     /// The two arms' `metric` is the same within `margin` (default: the benchmark's sigma).
     Similar {
         arms: [String; 2],
@@ -121,8 +128,38 @@ impl ClaimTest {
     pub fn arms(&self) -> Vec<&str> {
         match self {
             ClaimTest::Solves { arm } | ClaimTest::DoesNotSolve { arm } => vec![arm],
-            ClaimTest::SolvesMoreOften { arm, than } => vec![arm, than],
+            ClaimTest::SolvesMoreOften { arm, than } | ClaimTest::NotLower { arm, than, .. } => {
+                vec![arm, than]
+            }
             ClaimTest::Similar { arms, .. } => vec![&arms[0], &arms[1]],
+        }
+    }
+
+    /// The same test with every mention of arm `from` replaced by `to` (the "what the
+    /// verdicts depend on" table: a claim judged with a variant in its base arm's place).
+    pub fn substituted(&self, from: &str, to: &str) -> ClaimTest {
+        let sub = |a: &String| if a == from { to.to_string() } else { a.clone() };
+        match self {
+            ClaimTest::Solves { arm } => ClaimTest::Solves { arm: sub(arm) },
+            ClaimTest::DoesNotSolve { arm } => ClaimTest::DoesNotSolve { arm: sub(arm) },
+            ClaimTest::SolvesMoreOften { arm, than } => ClaimTest::SolvesMoreOften {
+                arm: sub(arm),
+                than: sub(than),
+            },
+            ClaimTest::NotLower { arm, than, metric } => ClaimTest::NotLower {
+                arm: sub(arm),
+                than: sub(than),
+                metric: *metric,
+            },
+            ClaimTest::Similar {
+                arms,
+                metric,
+                margin,
+            } => ClaimTest::Similar {
+                arms: [sub(&arms[0]), sub(&arms[1])],
+                metric: *metric,
+                margin: *margin,
+            },
         }
     }
 }
@@ -154,17 +191,71 @@ pub struct AcceptedNumerics {
     pub reason: String,
 }
 
+/// A rule declared with the campaign for cells to add once some arms' results are in
+/// (`[[follow_ups]]`): every arm of `arms` that solves at least `min_solved` of its seeds gets
+/// `add_seeds`, and `also` (in words). `status` and `report` say which arms it triggers; the
+/// cells are added to the file by hand, so that what ran stays declared.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FollowUp {
+    pub id: String,
+    /// The rule in words, as declared.
+    pub rule: String,
+    pub arms: Vec<String>,
+    pub min_solved: usize,
+    #[serde(default)]
+    pub add_seeds: Vec<u64>,
+    /// What else the rule adds, in words (e.g. "Full QSAC with that critic, seeds 0-2").
+    #[serde(default)]
+    pub also: String,
+}
+
+/// The order of a campaign's cells (`order`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CellOrder {
+    /// Every arm's first seed, then every arm's second seed, ...: a campaign stopped part way
+    /// is balanced across arms.
+    #[default]
+    Seeds,
+    /// Every seed of the first arm, then of the second, ...: the arms run in the file's order
+    /// (cheapest first, where that is how they are listed).
+    Arms,
+}
+
+/// `from = { campaign = "paper.toml", arm = "qsac_critic" }`: an arm of another campaign,
+/// counted here with its cells there.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LenderFile {
+    campaign: PathBuf,
+    /// Defaults to the arm's own name.
+    #[serde(default)]
+    arm: Option<String>,
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ArmFile {
     name: String,
-    config: PathBuf,
+    #[serde(default)]
+    config: Option<PathBuf>,
+    #[serde(default)]
+    from: Option<LenderFile>,
     #[serde(default)]
     description: String,
     #[serde(default)]
     sac: toml::Table,
     #[serde(default)]
     train: toml::Table,
+    #[serde(default)]
+    episodes: Option<usize>,
+    #[serde(default)]
+    seeds: Option<Vec<u64>>,
+    #[serde(default)]
+    base: Option<String>,
+    #[serde(default)]
+    counterpart: Option<String>,
 }
 
 fn default_eval_episodes() -> usize {
@@ -188,25 +279,53 @@ struct CampaignFile {
     #[serde(default = "default_reference_episodes")]
     reference_episodes: usize,
     #[serde(default)]
+    order: CellOrder,
+    #[serde(default)]
     overrides: Overrides,
     arms: Vec<ArmFile>,
     #[serde(default)]
     claims: Vec<Claim>,
     #[serde(default)]
+    post_hoc: Vec<Claim>,
+    #[serde(default)]
+    follow_ups: Vec<FollowUp>,
+    #[serde(default)]
     accepted_numerics: Vec<AcceptedNumerics>,
 }
 
 /// One arm: a config with the campaign's and the arm's overrides applied.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Arm {
     pub name: String,
     pub description: String,
-    /// As written in the campaign file (relative to it).
+    /// As written in the campaign file (relative to it), or the lender's.
     pub config_file: PathBuf,
     /// The campaign's overrides merged with the arm's (the arm's win).
     pub overrides: Overrides,
-    /// The resolved config; `train.episodes` is the campaign's, `train.seed` the first seed.
+    /// The resolved config; `train.episodes` is the arm's, `train.seed` its first seed.
     pub config: RunConfig,
+    /// Episodes a cell trains: the campaign's `episodes` unless the arm sets more. Verdicts
+    /// and statistics read the first `Campaign::episodes` of them.
+    pub episodes: usize,
+    /// The arm's seeds: the campaign's unless the arm lists its own.
+    pub seeds: Vec<u64>,
+    /// The arm this one is a variant of (compared at the same seeds).
+    pub base: Option<String>,
+    /// The classical arm the probability of improvement compares this one with.
+    pub counterpart: Option<String>,
+    /// Where the arm is borrowed from: its cells are the other campaign's, read (and, where
+    /// not done, run) as that campaign's cells.
+    pub lender: Option<Lender>,
+}
+
+/// An arm of another campaign counted as this campaign's own.
+#[derive(Clone, Debug)]
+pub struct Lender {
+    /// As written in this campaign's file (relative to it).
+    pub file: PathBuf,
+    pub campaign: Box<Campaign>,
+    /// The arm's index in `campaign`.
+    pub arm: usize,
 }
 
 /// One unit of work: an arm and a seed.
@@ -230,8 +349,13 @@ pub struct Campaign {
     pub eval_episodes: usize,
     /// Episodes of the deterministic benchmark behind the solved test.
     pub reference_episodes: usize,
+    pub order: CellOrder,
     pub arms: Vec<Arm>,
     pub claims: Vec<Claim>,
+    /// Claims added after the runs (labelled *post hoc* in the report, never mixed with the
+    /// declared ones).
+    pub post_hoc: Vec<Claim>,
+    pub follow_ups: Vec<FollowUp>,
     /// Earlier numerics generations whose cells still count, per arm.
     pub accepted_numerics: Vec<AcceptedNumerics>,
 }
@@ -268,6 +392,241 @@ fn merged(base: &Overrides, arm: &ArmFile) -> Overrides {
     o.sac.extend(arm.sac.clone());
     o.train.extend(arm.train.clone());
     o
+}
+
+fn invalid_at(path: &Path, key: String, reason: String) -> SpecError {
+    SpecError::Invalid {
+        path: path.to_path_buf(),
+        key,
+        reason,
+    }
+}
+
+/// The arm's seeds (its own list, or the campaign's), checked.
+fn arm_seeds(file: &CampaignFile, a: &ArmFile, path: &Path) -> Result<Vec<u64>, SpecError> {
+    let Some(seeds) = &a.seeds else {
+        return Ok(file.seeds.clone());
+    };
+    let key = format!("arms.{}.seeds", a.name);
+    if seeds.is_empty() {
+        return Err(invalid_at(path, key, "no seeds".into()));
+    }
+    let mut seen = BTreeSet::new();
+    if let Some(s) = seeds.iter().find(|s| !seen.insert(**s)) {
+        return Err(invalid_at(path, key, format!("seed {s} is listed twice")));
+    }
+    Ok(seeds.clone())
+}
+
+/// An arm trained here: its config file with the campaign's and the arm's overrides.
+fn own_arm(
+    file: &CampaignFile,
+    a: &ArmFile,
+    config_file: &Path,
+    base_dir: &Path,
+    path: &Path,
+) -> Result<Arm, SpecError> {
+    let invalid = |key: String, reason: String| invalid_at(path, key, reason);
+    for key in ["episodes", "seed"] {
+        if a.train.contains_key(key) {
+            return Err(invalid(
+                format!("arms.{}.train.{key}", a.name),
+                "is set by the campaign (episodes, seeds)".into(),
+            ));
+        }
+    }
+    let episodes = a.episodes.unwrap_or(file.episodes);
+    if episodes < file.episodes {
+        return Err(invalid(
+            format!("arms.{}.episodes", a.name),
+            format!(
+                "{episodes} is fewer than the campaign's {} episodes, which the verdicts read",
+                file.episodes
+            ),
+        ));
+    }
+    let seeds = arm_seeds(file, a, path)?;
+    let base = load_config(&base_dir.join(config_file)).map_err(|source| SpecError::Config {
+        path: path.to_path_buf(),
+        arm: a.name.clone(),
+        source: Box::new(source),
+    })?;
+    let overrides = merged(&file.overrides, a);
+    let mut config =
+        apply(&base, &overrides).map_err(|e| invalid(format!("arms.{} overrides", a.name), e))?;
+    config.train.episodes = episodes;
+    config.train.seed = seeds[0];
+    config
+        .sac
+        .validate()
+        .map_err(|e| invalid(format!("arms.{} overrides", a.name), e.to_string()))?;
+    // Build the networks and the agent once: a config that does not build fails here, not
+    // hours later in a cell.
+    check_config_builds(&config)
+        .map_err(|e| invalid(format!("arms.{}.config", a.name), e.to_string()))?;
+    Ok(Arm {
+        name: a.name.clone(),
+        description: a.description.clone(),
+        config_file: config_file.to_path_buf(),
+        overrides,
+        config,
+        episodes,
+        seeds,
+        base: a.base.clone(),
+        counterpart: a.counterpart.clone(),
+        lender: None,
+    })
+}
+
+/// An arm of another campaign (`from`): its config, overrides and episodes are the lender's;
+/// its seeds (this campaign's, or the arm's own list) must be seeds the lender declares; the
+/// two campaigns must read their cells alike (episodes, evaluation, reference).
+fn borrowed_arm(
+    file: &CampaignFile,
+    a: &ArmFile,
+    from: &LenderFile,
+    base_dir: &Path,
+    path: &Path,
+) -> Result<Arm, SpecError> {
+    let key = format!("arms.{}.from", a.name);
+    let invalid = |reason: String| invalid_at(path, key.clone(), reason);
+    if !a.sac.is_empty() || !a.train.is_empty() || a.episodes.is_some() {
+        return Err(invalid(
+            "a borrowed arm takes its config, overrides and episodes from its campaign; \
+             declare an arm with config to change them"
+                .into(),
+        ));
+    }
+    let lender_path = base_dir.join(&from.campaign);
+    // Borrowing is one level deep: a lender that borrows would allow circles.
+    let text = std::fs::read_to_string(&lender_path).map_err(|source| SpecError::Read {
+        path: lender_path.clone(),
+        source,
+    })?;
+    let peek: CampaignFile = toml::from_str(&text).map_err(|e| SpecError::Parse {
+        path: lender_path.clone(),
+        message: e.to_string(),
+    })?;
+    if peek.arms.iter().any(|x| x.from.is_some()) {
+        return Err(invalid(format!(
+            "{} borrows arms itself; borrow from the campaign that trains the arm",
+            lender_path.display()
+        )));
+    }
+    let lender = Campaign::parse(&text, &lender_path)?;
+    let arm_name = from.arm.clone().unwrap_or_else(|| a.name.clone());
+    let Some(idx) = lender.arm_index(&arm_name) else {
+        return Err(invalid(format!(
+            "{} has no arm {arm_name:?} (arms: {})",
+            lender_path.display(),
+            lender
+                .arms
+                .iter()
+                .map(|x| x.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    };
+    for (what, mine, theirs) in [
+        ("episodes", file.episodes, lender.episodes),
+        ("eval_episodes", file.eval_episodes, lender.eval_episodes),
+        (
+            "reference_episodes",
+            file.reference_episodes,
+            lender.reference_episodes,
+        ),
+    ] {
+        if mine != theirs {
+            return Err(invalid(format!(
+                "{what} is {mine} here and {theirs} in {}: the borrowed cells would be read \
+                 otherwise than this campaign's",
+                lender_path.display()
+            )));
+        }
+    }
+    let seeds = arm_seeds(file, a, path)?;
+    let lent = &lender.arms[idx];
+    if let Some(s) = seeds.iter().find(|s| !lent.seeds.contains(s)) {
+        return Err(invalid(format!(
+            "seed {s} is not a seed of {}'s arm {arm_name} (its seeds: {:?})",
+            lender_path.display(),
+            lent.seeds
+        )));
+    }
+    Ok(Arm {
+        name: a.name.clone(),
+        description: if a.description.is_empty() {
+            lent.description.clone()
+        } else {
+            a.description.clone()
+        },
+        config_file: lent.config_file.clone(),
+        overrides: lent.overrides.clone(),
+        config: lent.config.clone(),
+        episodes: lent.episodes,
+        seeds,
+        base: a.base.clone(),
+        counterpart: a.counterpart.clone(),
+        lender: Some(Lender {
+            file: from.campaign.clone(),
+            arm: idx,
+            campaign: Box::new(lender),
+        }),
+    })
+}
+
+/// Checks the claims of `section` (`claims` or `post_hoc`) against the arms' `names`.
+fn check_claims(
+    claims: &[Claim],
+    section: &str,
+    names: &BTreeSet<String>,
+    path: &Path,
+) -> Result<(), SpecError> {
+    let invalid = |key: String, reason: String| invalid_at(path, key, reason);
+    let mut ids = BTreeSet::new();
+    for c in claims {
+        if !ids.insert(c.id.clone()) {
+            return Err(invalid(
+                format!("{section}.{}", c.id),
+                "two claims have this id".into(),
+            ));
+        }
+        if c.tests.is_empty() {
+            return Err(invalid(
+                format!("{section}.{}.tests", c.id),
+                "no tests".into(),
+            ));
+        }
+        for t in &c.tests {
+            for arm in t.arms() {
+                if !names.contains(arm) {
+                    return Err(invalid(
+                        format!("{section}.{}.tests", c.id),
+                        format!(
+                            "names the arm {arm:?}, which the campaign does not have (arms: {})",
+                            names.iter().cloned().collect::<Vec<_>>().join(", ")
+                        ),
+                    ));
+                }
+            }
+            let two = t.arms();
+            if two.len() == 2 && two[0] == two[1] {
+                return Err(invalid(
+                    format!("{section}.{}.tests", c.id),
+                    format!("compares the arm {:?} with itself", two[0]),
+                ));
+            }
+            if let ClaimTest::Similar { margin, .. } = t {
+                if margin.is_some_and(|m| !(m >= 0.0 && m.is_finite())) {
+                    return Err(invalid(
+                        format!("{section}.{}.tests.margin", c.id),
+                        "must be a non-negative number".into(),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 impl Campaign {
@@ -345,79 +704,70 @@ impl Campaign {
                     "two arms have this name".into(),
                 ));
             }
-            for key in ["episodes", "seed"] {
-                if a.train.contains_key(key) {
+            let arm = match (&a.config, &a.from) {
+                (Some(config), None) => own_arm(&file, a, config, base_dir, path)?,
+                (None, Some(from)) => borrowed_arm(&file, a, from, base_dir, path)?,
+                (Some(_), Some(_)) => {
                     return Err(invalid(
-                        format!("arms.{}.train.{key}", a.name),
-                        "is set by the campaign (episodes, seeds)".into(),
+                        format!("arms.{}", a.name),
+                        "has both config and from: an arm is trained here from a config, or \
+                         borrowed from another campaign"
+                            .into(),
                     ));
                 }
-            }
-            let config_path = base_dir.join(&a.config);
-            let base = load_config(&config_path).map_err(|source| SpecError::Config {
-                path: path.to_path_buf(),
-                arm: a.name.clone(),
-                source: Box::new(source),
-            })?;
-            let overrides = merged(&file.overrides, a);
-            let mut config = apply(&base, &overrides)
-                .map_err(|e| invalid(format!("arms.{} overrides", a.name), e))?;
-            config.train.episodes = file.episodes;
-            config.train.seed = file.seeds[0];
-            config
-                .sac
-                .validate()
-                .map_err(|e| invalid(format!("arms.{} overrides", a.name), e.to_string()))?;
-            // Build the networks and the agent once: a config that does not build fails here,
-            // not hours later in a cell.
-            check_config_builds(&config)
-                .map_err(|e| invalid(format!("arms.{}.config", a.name), e.to_string()))?;
-            arms.push(Arm {
-                name: a.name.clone(),
-                description: a.description.clone(),
-                config_file: a.config.clone(),
-                overrides,
-                config,
-            });
+                (None, None) => {
+                    return Err(invalid(
+                        format!("arms.{}", a.name),
+                        "needs config (a config file) or from (another campaign's arm)".into(),
+                    ));
+                }
+            };
+            arms.push(arm);
         }
-        let mut ids = BTreeSet::new();
-        for c in &file.claims {
-            if !ids.insert(c.id.clone()) {
-                return Err(invalid(
-                    format!("claims.{}", c.id),
-                    "two claims have this id".into(),
-                ));
-            }
-            if c.tests.is_empty() {
-                return Err(invalid(format!("claims.{}.tests", c.id), "no tests".into()));
-            }
-            for t in &c.tests {
-                for arm in t.arms() {
-                    if !names.contains(arm) {
+        let names_list = || names.iter().cloned().collect::<Vec<_>>().join(", ");
+        for a in &file.arms {
+            for (key, other) in [("base", &a.base), ("counterpart", &a.counterpart)] {
+                if let Some(other) = other {
+                    if !names.contains(other) || other == &a.name {
                         return Err(invalid(
-                            format!("claims.{}.tests", c.id),
+                            format!("arms.{}.{key}", a.name),
                             format!(
-                                "names the arm {arm:?}, which the campaign does not have \
-                                 (arms: {})",
-                                names.iter().cloned().collect::<Vec<_>>().join(", ")
+                                "{other:?} is not another arm of this campaign (arms: {})",
+                                names_list()
                             ),
                         ));
                     }
                 }
-                if let ClaimTest::Similar { arms, margin, .. } = t {
-                    if arms[0] == arms[1] {
-                        return Err(invalid(
-                            format!("claims.{}.tests", c.id),
-                            "similar compares an arm with itself".into(),
-                        ));
-                    }
-                    if margin.is_some_and(|m| !(m >= 0.0 && m.is_finite())) {
-                        return Err(invalid(
-                            format!("claims.{}.tests.margin", c.id),
-                            "must be a non-negative number".into(),
-                        ));
-                    }
-                }
+            }
+        }
+        check_claims(&file.claims, "claims", &names, path)?;
+        check_claims(&file.post_hoc, "post_hoc", &names, path)?;
+        if let Some(c) = file
+            .post_hoc
+            .iter()
+            .find(|p| file.claims.iter().any(|c| c.id == p.id))
+        {
+            return Err(invalid(
+                format!("post_hoc.{}", c.id),
+                "a declared claim has this id; a post hoc claim needs its own".into(),
+            ));
+        }
+        for f in &file.follow_ups {
+            let key = format!("follow_ups.{}", f.id);
+            if let Some(arm) = f.arms.iter().find(|a| !names.contains(*a)) {
+                return Err(invalid(
+                    format!("{key}.arms"),
+                    format!(
+                        "names the arm {arm:?}, which the campaign does not have (arms: {})",
+                        names_list()
+                    ),
+                ));
+            }
+            if f.arms.is_empty() || f.min_solved == 0 {
+                return Err(invalid(
+                    key,
+                    "needs arms to watch and min_solved of at least 1".into(),
+                ));
             }
         }
         for (i, acc) in file.accepted_numerics.iter().enumerate() {
@@ -456,8 +806,11 @@ impl Campaign {
             seeds: file.seeds,
             eval_episodes: file.eval_episodes,
             reference_episodes: file.reference_episodes,
+            order: file.order,
             arms,
             claims: file.claims,
+            post_hoc: file.post_hoc,
+            follow_ups: file.follow_ups,
             accepted_numerics: file.accepted_numerics,
         })
     }
@@ -470,21 +823,55 @@ impl Campaign {
             .find(|a| &a.arm == name && a.fingerprint == fingerprint)
     }
 
-    /// Every cell, seed-major: every arm's first seed, then every arm's second seed, ... so
-    /// that a campaign stopped part way is balanced across arms.
+    /// Every cell in the campaign's `order`: seed-major (every arm's first seed, then every
+    /// arm's second seed, ... so that a campaign stopped part way is balanced across arms;
+    /// an arm's own extra seeds come after the campaign's) or arm-major.
     pub fn cells(&self) -> Vec<Cell> {
-        let n = self.arms.len();
-        self.seeds
-            .iter()
+        let pairs: Vec<(usize, u64)> = match self.order {
+            CellOrder::Seeds => {
+                let mut seeds = self.seeds.clone();
+                for a in &self.arms {
+                    for s in &a.seeds {
+                        if !seeds.contains(s) {
+                            seeds.push(*s);
+                        }
+                    }
+                }
+                seeds
+                    .iter()
+                    .flat_map(|seed| {
+                        self.arms
+                            .iter()
+                            .enumerate()
+                            .filter(|(_, a)| a.seeds.contains(seed))
+                            .map(|(arm, _)| (arm, *seed))
+                    })
+                    .collect()
+            }
+            CellOrder::Arms => self
+                .arms
+                .iter()
+                .enumerate()
+                .flat_map(|(arm, a)| a.seeds.iter().map(move |s| (arm, *s)))
+                .collect(),
+        };
+        pairs
+            .into_iter()
             .enumerate()
-            .flat_map(|(s, &seed)| {
-                (0..n).map(move |arm| Cell {
-                    index: s * n + arm,
-                    arm,
-                    seed,
-                })
-            })
+            .map(|(index, (arm, seed))| Cell { index, arm, seed })
             .collect()
+    }
+
+    /// A borrowed cell as its own campaign's cell: that campaign and the cell there.
+    pub fn lent_cell(&self, cell: Cell) -> Option<(&Campaign, Cell)> {
+        let lender = self.arms[cell.arm].lender.as_ref()?;
+        let there = lender
+            .campaign
+            .cells()
+            .into_iter()
+            .find(|c| c.arm == lender.arm && c.seed == cell.seed)
+            .expect("a borrowed arm's seeds are its lender's (checked on load)");
+        Some((&lender.campaign, there))
     }
 
     /// The cell at `index`, if there is one.
@@ -502,6 +889,11 @@ impl Campaign {
         let mut c = self.arms[cell.arm].config.clone();
         c.train.seed = cell.seed;
         c
+    }
+
+    /// Cells declared: every arm's seeds.
+    pub fn cells_declared(&self) -> usize {
+        self.arms.iter().map(|a| a.seeds.len()).sum()
     }
 
     /// Whether any overrides apply (for the report).

@@ -80,6 +80,17 @@ pub fn replay_cell(
     current: bool,
     episodes: usize,
 ) -> Result<Replay, VerifyError> {
+    // A borrowed cell is its lender's: that campaign accepts its generations and holds it.
+    if let Some((lender, there)) = campaign.lent_cell(cell) {
+        return replay_cell(
+            lender,
+            &dirs.for_campaign(lender),
+            there,
+            rec,
+            current,
+            episodes,
+        );
+    }
     if !current {
         let acc = campaign
             .accepted(cell.arm, &rec.summary.fingerprint)
