@@ -102,9 +102,14 @@ pub enum CampaignCommand {
         roots: Roots,
     },
     /// Write `README.md`, `claims.json` and the figures of the finished cells: solve counts
-    /// with Wilson intervals, each declared claim's verdict by the stated rule.
+    /// with Wilson intervals, each declared claim's verdict by the stated rule. A report that
+    /// counted more fresh cells than this one would is kept unless --force.
     Report {
         file: PathBuf,
+        /// Replace the report even where it counted more fresh cells than are found now (the
+        /// cells look stale or missing here: another build, another machine).
+        #[arg(long)]
+        force: bool,
         #[command(flatten)]
         roots: Roots,
     },
@@ -188,6 +193,11 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                 let what = match s {
                     CellState::Stale(_, why) => format!("stale: {why}"),
                     CellState::Corrupt(why) => format!("corrupt: {why}"),
+                    CellState::Restart(p) => format!(
+                        "checkpointed at episode {} under another config: cannot resume; \
+                         `run` moves the checkpoint aside and starts the cell again",
+                        p.episodes
+                    ),
                     _ => continue,
                 };
                 println!(
@@ -195,6 +205,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                     cell.index, c.arms[cell.arm].name, cell.seed
                 );
             }
+            print_follow_ups(&c, &states);
             Ok(())
         }
         CampaignCommand::Run {
@@ -298,13 +309,21 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             episodes,
             roots,
         } => verify(&file, cell, random, draw_seed, episodes, &roots),
-        CampaignCommand::Report { file, roots } => {
+        CampaignCommand::Report { file, force, roots } => {
             let c = load(&file)?;
             let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
             let prints = fingerprints(&c)?;
-            let r = write_report(&c, &dirs, &prints)?;
+            let r = write_report(&c, &dirs, &prints, force)?;
             for claim in &r.claims {
                 println!("{}: {}", claim.id, claim.verdict.word());
+            }
+            for claim in &r.post_hoc {
+                println!("{} (post hoc): {}", claim.id, claim.verdict.word());
+            }
+            for f in &r.follow_ups {
+                if !f.triggered.is_empty() {
+                    println!("follow-up {} triggered by {}", f.id, f.triggered.join(", "));
+                }
             }
             println!(
                 "{} of {} cells; report in {}",
@@ -397,6 +416,39 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                 );
             }
             Ok(())
+        }
+    }
+}
+
+/// The declared follow-up rules and what the finished cells now trigger.
+fn print_follow_ups(
+    c: &Campaign,
+    states: &[(
+        crate::experiments::campaign::Cell,
+        crate::experiments::campaign::CellState,
+    )],
+) {
+    use crate::experiments::campaign::CellState;
+    use crate::experiments::campaign::readings::{Reading, at_horizon};
+    use crate::experiments::campaign::report::follow_up_outcomes;
+    if c.follow_ups.is_empty() {
+        return;
+    }
+    let cells = |name: &str| {
+        states
+            .iter()
+            .filter(|(cell, _)| c.arms[cell.arm].name == name)
+            .filter_map(|(_, s)| match s {
+                CellState::Done(r) => Some(at_horizon(r, c.episodes, Reading::FirstWindow)),
+                _ => None,
+            })
+            .collect()
+    };
+    println!();
+    for f in follow_up_outcomes(c, &cells) {
+        println!("follow-up {}: {}", f.id, f.rule);
+        for line in &f.lines {
+            println!("  {}", line.replace("**", ""));
         }
     }
 }

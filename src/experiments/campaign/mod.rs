@@ -6,11 +6,15 @@
 //! - [`cell`]: one cell trained under a lock, resumable, written as a checksummed directory;
 //! - [`runner`]: running cells N at a time, numerics fingerprints, the status table;
 //! - [`report`]: the claims' verdicts, the per-arm statistics and the figures;
+//! - [`readings`]: a cell at the verdict horizon, and the two readings of "solved";
+//! - [`rliable`]: the interquartile mean, performance profiles and probability of improvement;
 //! - [`slurm`]: a Slurm job array over the cells and the aggregation job after it;
 //! - [`verify`]: finished cells replayed from scratch and compared bit for bit.
 
 pub mod cell;
+pub mod readings;
 pub mod report;
+pub mod rliable;
 pub mod runner;
 pub mod slurm;
 pub mod spec;
