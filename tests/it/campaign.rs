@@ -20,11 +20,11 @@ use qsac::experiments::campaign::runner::{
 use qsac::experiments::campaign::spec::{ClaimTest, Metric};
 use qsac::experiments::campaign::{Campaign, CampaignDirs, CellRun, CellState};
 
-fn configs() -> PathBuf {
+pub(crate) fn configs() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("configs")
 }
 
-fn tiny(name: &str, extra_sac: &str) -> String {
+pub(crate) fn tiny(name: &str, extra_sac: &str) -> String {
     let c = configs();
     format!(
         r#"
@@ -52,7 +52,7 @@ tests = [{{ solves_more_often = {{ arm = "full_qsac", than = "sac" }} }}]
 }
 
 /// A fresh directory holding `campaign.toml` with `text`.
-fn setup(tag: &str, text: &str) -> (PathBuf, Campaign, CampaignDirs) {
+pub(crate) fn setup(tag: &str, text: &str) -> (PathBuf, Campaign, CampaignDirs) {
     let dir = std::env::temp_dir().join(format!("qsac-campaign-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -68,7 +68,7 @@ fn setup(tag: &str, text: &str) -> (PathBuf, Campaign, CampaignDirs) {
 }
 
 /// Every arm, two cells at a time, no deadline.
-fn all() -> RunOptions {
+pub(crate) fn all() -> RunOptions {
     RunOptions {
         jobs: 2,
         deadline: None,
@@ -276,7 +276,7 @@ fn other_numerics_or_another_config_make_a_cell_stale_and_damage_is_reported() {
 }
 
 /// `n` copies of a real cell record with the solved flags and metric values set by hand.
-fn records(base: &CellRecord, solved: &[bool], final_std: &[f64]) -> Vec<CellRecord> {
+pub(crate) fn records(base: &CellRecord, solved: &[bool], final_std: &[f64]) -> Vec<CellRecord> {
     solved
         .iter()
         .zip(final_std)
@@ -370,7 +370,7 @@ fn verdicts_follow_the_declared_rules_on_hand_computed_statistics() {
     );
 }
 
-fn qsac(dir: &Path, args: &[&str]) -> Output {
+pub(crate) fn qsac(dir: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_qsac"))
         .current_dir(dir)
         .args(args)

@@ -4,6 +4,7 @@ mod amplitude;
 mod autodiff;
 mod bench_cli;
 mod campaign;
+mod campaign_sensitivity;
 mod circuit_cli;
 mod env;
 mod faults;

@@ -596,7 +596,7 @@ fn judge_claims(
         .collect()
 }
 
-/// Per variant (an arm with a `base`), every declared claim that names the base and not the
+/// Per variant (an arm with a `base`), every declared claim that names the base and no
 /// variant, judged with the variant in the base's place.
 pub fn depends_on(
     campaign: &Campaign,
@@ -613,7 +613,14 @@ pub fn depends_on(
                 .iter()
                 .map(|c| {
                     let names: Vec<&str> = c.tests.iter().flat_map(|t| t.arms()).collect();
-                    let applies = names.contains(&base) && !names.contains(&arm.name.as_str());
+                    // A claim that names a variant (S1, C6) compares variants with their
+                    // bases already: substituting into it would compare two variants.
+                    let names_a_variant = names.iter().any(|n| {
+                        campaign
+                            .arm_index(n)
+                            .is_some_and(|i| campaign.arms[i].base.is_some())
+                    });
+                    let applies = names.contains(&base) && !names_a_variant;
                     let v = applies.then(|| {
                         let tests: Vec<Verdict> = c
                             .tests
@@ -1021,7 +1028,7 @@ fn depends_on_section(r: &Report) -> String {
     let ids: Vec<&str> = r.claims.iter().map(|c| c.id.as_str()).collect();
     let mut s = "## What the verdicts depend on\n\nEach declared claim judged again with a \
                  variant arm in its base arm's place (same rules, same seeds); \"-\" where the \
-                 claim does not name the variant's base, or names the variant itself.\n\n"
+                 claim does not name the variant's base, or names a variant itself.\n\n"
         .to_string();
     s += &format!("| arm | in place of | {} |\n", ids.join(" | "));
     s += &format!("| --- | --- |{}\n", " --- |".repeat(ids.len()));

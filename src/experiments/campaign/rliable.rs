@@ -146,8 +146,9 @@ mod tests {
 
     #[test]
     fn iqm_cuts_a_quarter_from_each_end() {
-        // n = 8: cut 2 each side, mean of 3, 4, 5, 6 = 4.5, whatever the outliers.
-        assert_eq!(iqm(&[1.0, 100.0, 3.0, 4.0, -50.0, 5.0, 6.0, 2.0]), 4.5);
+        // n = 8, sorted -50, 1, 2, 3, 4, 5, 6, 100: cut 2 each side, mean of 2, 3, 4, 5 = 3.5,
+        // whatever the outliers.
+        assert_eq!(iqm(&[1.0, 100.0, 3.0, 4.0, -50.0, 5.0, 6.0, 2.0]), 3.5);
         // n = 3: nothing is cut (floor(3 / 4) = 0): the mean.
         assert_eq!(iqm(&[1.0, 2.0, 6.0]), 3.0);
         // n = 5: one each side: mean of 2, 3, 4.

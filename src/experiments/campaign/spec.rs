@@ -944,6 +944,32 @@ mod tests {
     }
 
     #[test]
+    fn an_arms_own_seeds_come_after_the_campaigns_in_seed_major_order() {
+        let text = OK.replace(
+            "sac = { batch_size = 16, warmup_steps = 10 }",
+            "sac = { batch_size = 16, warmup_steps = 10 }\nseeds = [7, 9]",
+        );
+        let c = Campaign::parse(&text, &configs_dir()).unwrap();
+        let cells: Vec<(usize, usize, u64)> =
+            c.cells().iter().map(|c| (c.index, c.arm, c.seed)).collect();
+        // The campaign's seeds 4, 7, then b's own 9; a has no 9, b no 4.
+        assert_eq!(cells, vec![(0, 0, 4), (1, 0, 7), (2, 1, 7), (3, 1, 9)]);
+        assert_eq!(c.cells_declared(), 4);
+        assert_eq!(c.arms[1].config.train.seed, 7);
+        assert_eq!(c.arms[1].episodes, 3);
+    }
+
+    #[test]
+    fn a_substituted_test_names_the_variant_in_the_base_arms_place() {
+        let t = ClaimTest::SolvesMoreOften {
+            arm: "full_qsac".into(),
+            than: "sac_3k".into(),
+        };
+        assert_eq!(t.substituted("full_qsac", "v").arms(), vec!["v", "sac_3k"]);
+        assert_eq!(t.substituted("nobody", "v"), t);
+    }
+
+    #[test]
     fn bad_input_names_the_file_and_the_key() {
         let p = configs_dir();
         let cases = [
