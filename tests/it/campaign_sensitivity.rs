@@ -109,6 +109,35 @@ fn a_borrowed_arm_is_its_lenders_cells_and_a_longer_arm_is_read_at_the_horizon()
     let mean3 = long.returns[..3].iter().sum::<f64>() / 3.0;
     assert!((cut.summary.last1000_mean_return - mean3).abs() < 1e-12);
     assert!((cut.summary.mean_return_all - mean3).abs() < 1e-12);
+
+    // The report counts the borrowed cell, and says when the longer arm passes after the
+    // horizon (never, in 5 episodes), with the rliable statistics and the profile figure.
+    let report = write_report(&c, &dirs, &fingerprints(&c).unwrap(), false).unwrap();
+    assert_eq!(report.cells_done, 3);
+    assert_eq!(report.arms[0].borrowed_from.as_deref(), Some("lender"));
+    assert_eq!(
+        report.arms[1].first_pass_after_horizon,
+        vec![(0, None), (1, None)]
+    );
+    let iqm = report.arms[1].final_mean_iqm.unwrap();
+    assert!(iqm.lo <= iqm.value && iqm.value <= iqm.hi);
+    let md = std::fs::read_to_string(dirs.results.join("README.md")).unwrap();
+    for section in [
+        "## Solved: both readings",
+        "## Past the verdict horizon",
+        "## RL reporting conventions (rliable)",
+        "## What the verdicts depend on",
+        "base (from `lender`)",
+    ] {
+        assert!(md.contains(section), "{section}");
+    }
+    for ext in ["png", "svg"] {
+        assert!(
+            dirs.results
+                .join(format!("figures/performance_profile.{ext}"))
+                .exists()
+        );
+    }
 }
 
 #[test]

@@ -15,8 +15,17 @@
 //!   t-test. Supported when p >= 0.05 and |mean difference| <= margin; contradicted when
 //!   p < 0.05 and |mean difference| > margin; inconclusive otherwise (also with fewer than two
 //!   seeds in an arm). The margin defaults to the deterministic benchmark's sigma.
+//! - `not_lower A B metric` (for post hoc claims): contradicted when the one-sided Welch test
+//!   of "A's metric is lower than B's" gives p < 0.05, supported otherwise (inconclusive with
+//!   fewer than two seeds in an arm).
 //! - A claim is contradicted if any of its tests is, supported if all are, inconclusive
 //!   otherwise; "no data" while one of its arms has no fresh cell.
+//!
+//! Beside the verdicts: both readings of "solved" ([`readings`](super::readings)) and the
+//! verdicts the final-window reading changes, the post hoc claims, rliable's statistics
+//! ([`rliable`](super::rliable)), the verdicts with each variant in its base arm's place, and
+//! the follow-up rules. Every arm is read at the campaign's `episodes` (an arm may train
+//! longer).
 
 use std::path::PathBuf;
 
@@ -727,14 +736,14 @@ pub fn write_report(
     }
     let cells_done: usize = fresh.iter().map(Vec::len).sum();
     let claims_path = dirs.results.join("claims.json");
-    if let Some(before) = committed_cells_done(&claims_path).filter(|b| *b > cells_done) {
-        if !force {
-            return Err(ReportError::WouldLoseCells {
-                path: claims_path,
-                before,
-                now: cells_done,
-            });
-        }
+    if let Some(before) = committed_cells_done(&claims_path).filter(|b| *b > cells_done)
+        && !force
+    {
+        return Err(ReportError::WouldLoseCells {
+            path: claims_path,
+            before,
+            now: cells_done,
+        });
     }
     let cells = ArmCells::new(campaign, fresh);
     let env = &campaign.arms[0].config.env;

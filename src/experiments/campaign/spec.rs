@@ -616,13 +616,13 @@ fn check_claims(
                     format!("compares the arm {:?} with itself", two[0]),
                 ));
             }
-            if let ClaimTest::Similar { margin, .. } = t {
-                if margin.is_some_and(|m| !(m >= 0.0 && m.is_finite())) {
-                    return Err(invalid(
-                        format!("{section}.{}.tests.margin", c.id),
-                        "must be a non-negative number".into(),
-                    ));
-                }
+            if let ClaimTest::Similar { margin, .. } = t
+                && margin.is_some_and(|m| !(m >= 0.0 && m.is_finite()))
+            {
+                return Err(invalid(
+                    format!("{section}.{}.tests.margin", c.id),
+                    "must be a non-negative number".into(),
+                ));
             }
         }
     }
@@ -727,16 +727,16 @@ impl Campaign {
         let names_list = || names.iter().cloned().collect::<Vec<_>>().join(", ");
         for a in &file.arms {
             for (key, other) in [("base", &a.base), ("counterpart", &a.counterpart)] {
-                if let Some(other) = other {
-                    if !names.contains(other) || other == &a.name {
-                        return Err(invalid(
-                            format!("arms.{}.{key}", a.name),
-                            format!(
-                                "{other:?} is not another arm of this campaign (arms: {})",
-                                names_list()
-                            ),
-                        ));
-                    }
+                if let Some(other) = other
+                    && (!names.contains(other) || other == &a.name)
+                {
+                    return Err(invalid(
+                        format!("arms.{}.{key}", a.name),
+                        format!(
+                            "{other:?} is not another arm of this campaign (arms: {})",
+                            names_list()
+                        ),
+                    ));
                 }
             }
         }
