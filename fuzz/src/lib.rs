@@ -130,7 +130,7 @@ pub fn config_toml(data: &[u8]) -> Outcome {
 }
 
 /// `qsac::experiments::campaign::Campaign::parse` (which loads and builds every arm), then on
-/// an accepted campaign: its cells are arms x seeds. `path` names the campaign file; arm
+/// an accepted campaign: its cells are every arm's seeds, each once. `path` names the campaign file; arm
 /// configs resolve against its directory (the callers pass `<repo>/campaigns/fuzz.toml`, so
 /// `../configs/sac.toml` names a real config of the repository).
 pub fn campaign_toml(data: &[u8], path: &Path) -> Outcome {
@@ -139,7 +139,12 @@ pub fn campaign_toml(data: &[u8], path: &Path) -> Outcome {
     };
     match qsac::experiments::campaign::Campaign::parse(text, path) {
         Ok(c) => {
-            assert_eq!(c.cells().len(), c.arms.len() * c.seeds.len(), "cells");
+            let cells = c.cells();
+            assert_eq!(cells.len(), c.cells_declared(), "cells");
+            for (k, cell) in cells.iter().enumerate() {
+                assert_eq!(cell.index, k, "cell index");
+                assert!(c.arms[cell.arm].seeds.contains(&cell.seed), "cell seed");
+            }
             Outcome::Accepted
         }
         Err(e) => reject(e),
