@@ -3,6 +3,7 @@
 
 pub mod cli;
 pub mod experiments;
+pub mod input;
 pub mod integrity;
 pub mod models;
 pub mod plot;

@@ -74,7 +74,7 @@ impl Method {
 /// Read and parse a circuit file (also `qsac bench gradients --circuit`'s loader).
 pub(crate) fn load(path: &Path) -> anyhow::Result<NoisyCircuitFile> {
     let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        crate::input::read_text(path).with_context(|| format!("reading {}", path.display()))?;
     json::parse_noisy(&text).with_context(|| format!("in {}", path.display()))
 }
 

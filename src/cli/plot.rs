@@ -95,8 +95,8 @@ fn default_label(log: &Path) -> String {
 
 /// The `return` column of a CSV training log; every row must have a finite value.
 fn read_returns(log: &Path) -> anyhow::Result<Vec<f64>> {
-    let mut reader =
-        csv::Reader::from_path(log).with_context(|| format!("reading {}", log.display()))?;
+    let text = crate::input::read_text(log).with_context(|| format!("reading {}", log.display()))?;
+    let mut reader = csv::Reader::from_reader(text.as_bytes());
     let headers = reader
         .headers()
         .with_context(|| format!("reading {}", log.display()))?

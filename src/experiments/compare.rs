@@ -101,7 +101,7 @@ fn run_dirs(dir: &Path) -> Result<Vec<PathBuf>, RunError> {
 fn eval_returns(dir: &Path, runs: &[PathBuf], episodes: usize) -> Result<EvalReturns, RunError> {
     let path = dir.join(EVAL_RETURNS);
     if path.is_file() {
-        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        let text = crate::input::read_text(&path).map_err(io(&path))?;
         // A damaged cache is an error, not a silent recomputation: the file says what the
         // directory's runs did, and removing it recomputes it from the checkpoints.
         let body = EVAL_RETURNS_FILE.open(&path, &text).map_err(|e| {

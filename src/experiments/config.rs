@@ -83,7 +83,7 @@ pub fn parse_config(text: &str, path: &Path) -> Result<RunConfig, ConfigError> {
 
 /// Reads and parses a config file.
 pub fn load_config(path: &Path) -> Result<RunConfig, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+    let text = crate::input::read_text(path).map_err(|source| ConfigError::Read {
         path: path.to_path_buf(),
         source,
     })?;

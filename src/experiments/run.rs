@@ -153,7 +153,12 @@ const RUN_OUTPUTS: [&str; 4] = [
 /// killed before its first episode (a log of just the header, a lock).
 pub fn existing_run(dir: &Path) -> Vec<&'static str> {
     let mut found = Vec::new();
-    let log = std::fs::read(dir.join(LOG)).unwrap_or_default();
+    // Unreadable (or not a file, or huge) counts as holding a run: refused, never replaced.
+    let log = match crate::input::read_text(&dir.join(LOG)) {
+        Ok(text) => text.into_bytes(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(_) => b"?\n?".to_vec(),
+    };
     // A row after the header line.
     if log
         .iter()

@@ -902,7 +902,7 @@ impl<T: Scalar> Model<T> {
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, ModelError> {
         let path = path.as_ref();
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+        let text = crate::input::read_text(path).map_err(|source| ModelError::Io {
             path: p.clone(),
             source,
         })?;

@@ -670,7 +670,7 @@ impl<E: Env> Trainer<E> {
 
     /// Continues the run saved at `path` on `env` (a fresh environment of the same kind).
     pub fn resume(path: &Path, env: E) -> Result<Self, TrainError> {
-        let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+        let bytes = crate::input::read_binary(path).map_err(|source| TrainError::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -759,7 +759,7 @@ pub fn check_checkpoint_bytes(path: &Path, bytes: &[u8]) -> Result<(RunConfig, u
 pub fn read_checkpoint_policy(
     path: &Path,
 ) -> Result<(RunConfig, ParamStore<f32>, Vec<EpisodeLog>), TrainError> {
-    let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+    let bytes = crate::input::read_binary(path).map_err(|source| TrainError::Io {
         path: path.to_path_buf(),
         source,
     })?;
@@ -791,11 +791,16 @@ pub fn seal_policy(config: RunConfig, actor: ParamStore<f32>) -> Vec<u8> {
 
 /// The run config and actor parameters of a policy file.
 pub fn read_policy(path: &Path) -> Result<(RunConfig, ParamStore<f32>), TrainError> {
-    let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+    let bytes = crate::input::read_binary(path).map_err(|source| TrainError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let payload = POLICY_FILE.open(path, &bytes)?;
+    policy_of_bytes(path, &bytes)
+}
+
+/// The run config and actor parameters of policy file `bytes` (read from `path`).
+fn policy_of_bytes(path: &Path, bytes: &[u8]) -> Result<(RunConfig, ParamStore<f32>), TrainError> {
+    let payload = POLICY_FILE.open(path, bytes)?;
     let p: PolicyPayload = serde_json::from_slice(payload).map_err(|e| TrainError::BadPolicy {
         path: path.to_path_buf(),
         reason: e.to_string(),
@@ -806,15 +811,16 @@ pub fn read_policy(path: &Path) -> Result<(RunConfig, ParamStore<f32>), TrainErr
 /// The run config and actor parameters of a checkpoint or of a policy file, told apart by
 /// their magic bytes: what evaluating a trained actor needs.
 pub fn read_trained_actor(path: &Path) -> Result<(RunConfig, ParamStore<f32>), TrainError> {
-    let mut magic = [0u8; 8];
-    let is_policy = std::fs::File::open(path)
-        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
-        .is_ok()
-        && &magic == POLICY_FILE.magic;
-    if is_policy {
-        read_policy(path)
+    // Read once (capped, a regular file), then told apart by the magic.
+    let bytes = crate::input::read_binary(path).map_err(|source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if bytes.starts_with(POLICY_FILE.magic) {
+        policy_of_bytes(path, &bytes)
     } else {
-        read_checkpoint_policy(path).map(|(config, actor, _)| (config, actor))
+        let (state, _) = parse_checkpoint(path, &bytes)?;
+        Ok((state.config, state.actor))
     }
 }
 

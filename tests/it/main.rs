@@ -12,5 +12,6 @@ mod hybrid;
 mod limits_cli;
 mod noise;
 mod plot_cli;
+mod reliability_cli;
 mod sac;
 mod sampled;

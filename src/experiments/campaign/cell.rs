@@ -168,7 +168,7 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord, CellError> {
         reason,
     };
     let sums_path = dir.join(CHECKSUMS);
-    let sums = std::fs::read_to_string(&sums_path).map_err(io(&sums_path))?;
+    let sums = crate::input::read_text(&sums_path).map_err(io(&sums_path))?;
     let mut listed = Vec::new();
     for line in sums.lines() {
         let (hash, name) = line
@@ -182,7 +182,7 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord, CellError> {
             return Err(damaged(CHECKSUMS, format!("does not list {file}")));
         };
         let path = dir.join(file);
-        let b = std::fs::read(&path).map_err(io(&path))?;
+        let b = crate::input::read_binary(&path).map_err(io(&path))?;
         let got = xxh3_hex(&b);
         if &got != hash {
             return Err(damaged(
@@ -302,8 +302,8 @@ fn lock_held(work: &Path) -> bool {
 }
 
 fn read_progress(work: &Path) -> Option<Progress> {
-    let text = std::fs::read(work.join(PROGRESS)).ok()?;
-    serde_json::from_slice(&text).ok()
+    let text = crate::input::read_text(&work.join(PROGRESS)).ok()?;
+    serde_json::from_str(&text).ok()
 }
 
 /// The state of `cell` (reads its directories; takes no lock).
@@ -459,9 +459,9 @@ pub fn run_cell(
         if saved != config {
             return Err(CellError::CheckpointMismatch { path: ckpt });
         }
-        let same_numerics = std::fs::read(&started)
+        let same_numerics = crate::input::read_text(&started)
             .ok()
-            .and_then(|b| serde_json::from_slice::<Started>(&b).ok())
+            .and_then(|b| serde_json::from_str::<Started>(&b).ok())
             .is_some_and(|s| s.fingerprint == opts.fingerprint);
         if !same_numerics {
             // Begun under other numerics: a continuation would mix two codes. Start again,

@@ -273,7 +273,7 @@ fn merged(base: &Overrides, arm: &ArmFile) -> Overrides {
 impl Campaign {
     /// Reads and checks a campaign file (see the module docs).
     pub fn load(path: &Path) -> Result<Self, SpecError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SpecError::Read {
+        let text = crate::input::read_text(path).map_err(|source| SpecError::Read {
             path: path.to_path_buf(),
             source,
         })?;

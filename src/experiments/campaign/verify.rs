@@ -93,7 +93,7 @@ pub fn replay_cell(
     let episodes = episodes.min(rec.returns.len());
     let config = campaign.cell_config(cell);
     let path = dirs.cell(campaign, cell).join(EPISODES);
-    let committed = std::fs::read_to_string(&path).map_err(|source| VerifyError::Read {
+    let committed = crate::input::read_text(&path).map_err(|source| VerifyError::Read {
         path: path.clone(),
         source,
     })?;
