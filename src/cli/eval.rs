@@ -1,7 +1,7 @@
 //! `qsac eval`: the deterministic (mean) policy of a checkpoint on the benchmark's episodes:
 //! the statistics table of the deterministic benchmark and a return histogram.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use clap::Args;
@@ -9,6 +9,8 @@ use qsac_circuits::NoiseModel;
 
 use crate::experiments::run::{ActorReadout, evaluate_checkpoint_sampled};
 use crate::plot::{Labels, histogram};
+use crate::rl::benchmark::BenchmarkReport;
+use crate::rl::train::read_trained_actor;
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
@@ -21,7 +23,8 @@ pub struct EvalArgs {
     /// Seed of the episode targets (0: the benchmark's episodes).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Return histogram PNG (default: eval_returns.png next to the checkpoint).
+    /// Return histogram PNG (default: runs/eval/<config name>/eval_returns.png under the
+    /// current directory; never next to the checkpoint, which may be a committed result).
     #[arg(long)]
     pub histogram: Option<PathBuf>,
     /// Print JSON instead of the table.
@@ -47,7 +50,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         bail!("--episodes must be at least 1");
     }
     let noise: Option<NoiseModel> = match &args.noise {
-        Some(text) => Some(text.parse().with_context(|| format!("--noise {text:?}"))?),
+        Some(text) => Some(
+            crate::cli::noise_arg::parse(text)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("--noise {text:?}"))?,
+        ),
         None => None,
     };
     if let Some(s) = args.shots {
@@ -70,14 +77,27 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         shots: args.shots,
         trajectories: args.trajectories,
     };
+    let hist = match &args.histogram {
+        Some(h) => h.clone(),
+        None => {
+            let (config, _) = read_trained_actor(&args.checkpoint)?;
+            Path::new("runs/eval")
+                .join(&config.name)
+                .join("eval_returns.png")
+        }
+    };
     let report = evaluate_checkpoint_sampled(&args.checkpoint, args.episodes, args.seed, &readout)?;
-    let hist = args.histogram.clone().unwrap_or_else(|| {
-        args.checkpoint
-            .parent()
-            .unwrap_or(std::path::Path::new("."))
-            .join("eval_returns.png")
-    });
+    // What was computed is printed first: a figure that cannot be written loses nothing.
+    print_report(&args, &report, &hist)?;
     let returns: Vec<f64> = report.episodes.iter().map(|e| e.ret).collect();
+    if let Some(dir) = hist.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| {
+            format!(
+                "creating the histogram's directory {} (the evaluation is printed above)",
+                dir.display()
+            )
+        })?;
+    }
     histogram(
         &hist,
         &Labels {
@@ -87,7 +107,18 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         },
         &returns,
         40,
-    )?;
+    )
+    .with_context(|| {
+        format!(
+            "writing the histogram {} (the evaluation is printed above)",
+            hist.display()
+        )
+    })?;
+    Ok(())
+}
+
+/// The statistics table (or the JSON report) on stdout.
+fn print_report(args: &EvalArgs, report: &BenchmarkReport, hist: &Path) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -116,5 +147,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         print!("{}", report.table());
         println!("histogram: {}", hist.display());
     }
+    // Flushed now, so that it is out before any error about the figure.
+    std::io::Write::flush(&mut std::io::stdout()).context("writing to stdout")?;
     Ok(())
 }

@@ -597,12 +597,15 @@ fn train_then_eval_cli_writes_log_checkpoint_table_and_histogram() {
     assert_eq!(lines.len(), 3);
     assert!(dir.join("learning_curve.png").exists());
     let ckpt = dir.join("checkpoint.qsac");
+    let hist = dir.join("eval_returns.png");
     let table = run(&[
         "eval",
         "--checkpoint",
         ckpt.to_str().unwrap(),
         "--episodes",
         "4",
+        "--histogram",
+        hist.to_str().unwrap(),
     ]);
     assert!(
         table.contains("count") && table.contains("failed"),
