@@ -89,6 +89,11 @@ fn main() {
         Command::Plot(cmd) => cli::plot::run(cmd),
     };
     if let Err(err) = result {
+        // A run stopped by SIGTERM / SIGINT after its checkpoint: the conventional status.
+        if let Some(stopped) = err.downcast_ref::<cli::signals::Interrupted>() {
+            eprintln!("{stopped}");
+            std::process::exit(stopped.exit_status());
+        }
         // Bad input (files, flags, configs) is the common failure: exit 2, never a panic.
         eprintln!("error: {}", error_chain(&err));
         std::process::exit(2);

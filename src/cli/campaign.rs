@@ -7,6 +7,7 @@ use std::time::SystemTime;
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 
+use crate::cli::signals::{Interrupted, StopSignal};
 use crate::experiments::campaign::cell::CampaignDirs;
 use crate::experiments::campaign::report::{report_path, write_report};
 use crate::experiments::campaign::runner::{
@@ -195,6 +196,20 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                     cell.index, c.arms[cell.arm].name, cell.seed
                 );
             }
+            let corrupt = states
+                .iter()
+                .filter(|(_, s)| matches!(s, crate::experiments::campaign::CellState::Corrupt(_)))
+                .count();
+            if corrupt > 0 {
+                // A status is a check too (scripts and CI read the exit status): as `verify`,
+                // exit 1 when the results are not whole.
+                eprintln!(
+                    "campaign {}: {corrupt} corrupt cells (listed above); they are trained \
+                     again by `qsac campaign run`, their files kept beside the new ones",
+                    c.name
+                );
+                std::process::exit(1);
+            }
             Ok(())
         }
         CampaignCommand::Run {
@@ -220,6 +235,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                 bail!("--jobs must be at least 1");
             }
             let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+            let signals = StopSignal::install()?;
             let report = run_campaign(
                 &c,
                 &dirs,
@@ -229,6 +245,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                     arms,
                     rerun_stale,
                     start_any,
+                    stop: Some(signals.flag().clone()),
                 },
             )?;
             eprintln!(
@@ -241,6 +258,18 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                 report.deferred.len(),
                 report.failed.len()
             );
+            if let Some(signal) = signals.caught() {
+                return Err(Interrupted {
+                    signal,
+                    message: format!(
+                        "stopped: {} running cells checkpointed, no new cell started; `qsac \
+                         campaign run {}` continues them",
+                        report.paused.len(),
+                        file.display()
+                    ),
+                }
+                .into());
+            }
             if !report.failed.is_empty() {
                 bail!(
                     "{} cells failed: {}",
@@ -276,7 +305,19 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                 "cell {index} ({} seed {})",
                 c.arms[cell.arm].name, cell.seed
             );
-            match run_one_cell(&c, &dirs, cell, deadline)? {
+            let signals = StopSignal::install()?;
+            let ran = run_one_cell(&c, &dirs, cell, deadline, Some(signals.flag()))?;
+            if let (CellRun::Paused(e), Some(signal)) = (&ran, signals.caught()) {
+                return Err(Interrupted {
+                    signal,
+                    message: format!(
+                        "{name}: stopped at episode {e}, checkpointed; the same `qsac campaign \
+                         cell` continues it"
+                    ),
+                }
+                .into());
+            }
+            match ran {
                 CellRun::Finished(s) => eprintln!(
                     "{name}: finished, {} episodes in {:.0} CPU s",
                     s.episodes, s.cpu_s

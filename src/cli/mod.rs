@@ -13,4 +13,5 @@ pub mod models;
 pub mod plot;
 pub mod reproduce;
 pub mod robustness;
+pub mod signals;
 pub mod train;

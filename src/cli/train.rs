@@ -1,5 +1,6 @@
 //! `qsac train`: one SAC run on the arm from a config file, with a progress bar, the CSV log,
 //! checkpoints and the paper's solved test; `--resume` continues a run bit-identically.
+//! SIGTERM / SIGINT stop it after the current episode with a checkpoint (exit 143 / 130).
 
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -8,15 +9,17 @@ use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::cli::signals::{Interrupted, StopSignal};
 use crate::experiments::load_config;
 use crate::experiments::plots::{curve_over_runs, learning_curve};
 use crate::experiments::reference::{
-    REFERENCE_EPISODES, benchmark_reference, check_reference_episodes,
+    BenchmarkReference, REFERENCE_EPISODES, benchmark_reference, check_reference_episodes,
 };
 use crate::experiments::run::{
-    ArmTrainer, CHECKPOINT, check_config_builds, existing_run, remove_run, train_to_dir,
+    ArmTrainer, CHECKPOINT, RUN_JSON, Trained, check_config_builds, existing_run, read_run_record,
+    remove_run, train_to_dir,
 };
-use crate::rl::train::read_checkpoint_policy;
+use crate::rl::train::{RunConfig, never_updates, read_checkpoint_policy};
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
@@ -39,16 +42,18 @@ pub struct TrainArgs {
     /// Continue the run in this directory from its checkpoint.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "seed"])]
     pub resume: Option<PathBuf>,
-    /// Checkpoint every this many episodes (default: the config's `train.checkpoint_every`).
+    /// Checkpoint every this many episodes (default: the config's `train.checkpoint_every`;
+    /// 0: only at the end, and on SIGTERM / SIGINT).
     #[arg(long)]
     pub checkpoint_every: Option<usize>,
     /// SAC minibatch size (default: the config's `sac.batch_size`; the paper's reference
     /// code used 32).
     #[arg(long, conflicts_with = "resume")]
     pub batch_size: Option<usize>,
-    /// Episodes of the deterministic benchmark behind the solved test (at least 2).
-    #[arg(long, default_value_t = REFERENCE_EPISODES)]
-    pub benchmark_episodes: usize,
+    /// Episodes of the deterministic benchmark behind the solved test (at least 2; default
+    /// 8000). A resumed run keeps the reference its run.json records.
+    #[arg(long)]
+    pub benchmark_episodes: Option<usize>,
     /// No progress bar (logs still written).
     #[arg(long)]
     pub quiet: bool,
@@ -82,13 +87,51 @@ fn bar_message(tr: &ArmTrainer, rate: f64) -> String {
     )
 }
 
+/// The benchmark reference of the solved test: a resumed run's own (what its `run.json`
+/// records; another `--benchmark-episodes` is refused), else computed over `episodes`
+/// (default [`REFERENCE_EPISODES`]).
+fn solved_test_reference(
+    config: &RunConfig,
+    out: &Path,
+    resume: bool,
+    episodes: Option<usize>,
+) -> anyhow::Result<BenchmarkReference> {
+    if resume && let Some(recorded) = read_run_record(out)?.and_then(|r| r.reference) {
+        if let Some(n) = episodes.filter(|&n| n != recorded.episodes) {
+            bail!(
+                "--benchmark-episodes {n}: the run in {} was started with a reference over {} \
+                 episodes (its {RUN_JSON}), and a resumed run keeps its solved test; leave the \
+                 flag out",
+                out.display(),
+                recorded.episodes
+            );
+        }
+        return Ok(recorded);
+    }
+    Ok(benchmark_reference(
+        &config.env,
+        episodes.unwrap_or(REFERENCE_EPISODES),
+    )?)
+}
+
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    check_reference_episodes(args.benchmark_episodes).context("--benchmark-episodes")?;
+    if let Some(n) = args.benchmark_episodes {
+        check_reference_episodes(n).context("--benchmark-episodes")?;
+    }
     let (mut config, out, resume) = match &args.resume {
         Some(dir) => {
             let ckpt = dir.join(CHECKPOINT);
+            if !ckpt.exists() && dir.is_dir() {
+                bail!(
+                    "cannot resume the run in {}: it has no {CHECKPOINT} (none was written \
+                     before it stopped); start it again with `--config CONFIG --out {} \
+                     --overwrite`",
+                    dir.display(),
+                    dir.display()
+                );
+            }
             let (c, _, _) = read_checkpoint_policy(&ckpt)
-                .with_context(|| format!("resuming from {}", ckpt.display()))?;
+                .with_context(|| format!("resuming the run in {}", dir.display()))?;
             (c, dir.clone(), true)
         }
         None => {
@@ -138,6 +181,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             );
         }
     }
+    // A smoke run may be too short to learn (it still tests the pipeline): said, not refused.
+    // A campaign refuses it (its cells are experiments).
+    if let Some(why) = never_updates(&config, episodes) {
+        eprintln!("note: {why}");
+    }
     // Everything that can fail before training fails here, before the benchmark runs and
     // before any directory or file is made.
     check_config_builds(&config)?;
@@ -145,7 +193,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     // after the benchmark; the directory is the first thing the run leaves on disk.
     std::fs::create_dir_all(&out)
         .with_context(|| format!("creating the run directory {}", out.display()))?;
-    let reference = benchmark_reference(&config.env, args.benchmark_episodes)?;
+    let reference = solved_test_reference(&config, &out, resume, args.benchmark_episodes)?;
     eprintln!(
         "{}: {} episodes, seed {}, into {}\nsolved test: deterministic benchmark over {} \
          episodes (run_benchmark, c1 = {}, c2 = {}): return mu = {:.3}, sigma = {:.3}",
@@ -183,27 +231,44 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new()
         .build()
         .context("starting the thread pool")?;
-    let outcome = pool
-        .install(|| {
-            train_to_dir(
-                config,
-                &out,
-                resume,
-                episodes,
-                Some(&reference),
-                &mut |tr| {
-                    let s0 = *steps0.get_or_insert(tr.total_steps);
-                    let rate =
-                        (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-                    pb.set_position(tr.episodes_done() as u64);
-                    pb.set_message(bar_message(tr, rate));
-                    ControlFlow::Continue(())
-                },
-            )
-        })?
-        .finished()
-        .context("the run stopped before its last episode")?;
+    let signals = StopSignal::install()?;
+    let trained = pool.install(|| {
+        train_to_dir(
+            config,
+            &out,
+            resume,
+            episodes,
+            Some(&reference),
+            &mut |tr| {
+                let s0 = *steps0.get_or_insert(tr.total_steps);
+                let rate = (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
+                pb.set_position(tr.episodes_done() as u64);
+                pb.set_message(bar_message(tr, rate));
+                // A signal stops the run after this episode, checkpointed.
+                match signals.caught() {
+                    Some(_) => ControlFlow::Break(()),
+                    None => ControlFlow::Continue(()),
+                }
+            },
+        )
+    })?;
     pb.finish_and_clear();
+    let outcome = match trained {
+        Trained::Finished(outcome) => outcome,
+        Trained::Paused { episodes: done } => {
+            let signal = signals.caught().unwrap_or(signal_hook::consts::SIGTERM);
+            return Err(Interrupted {
+                signal,
+                message: format!(
+                    "stopped after episode {done} of {episodes}, checkpointed in {}; continue \
+                     with `qsac train --resume {}`",
+                    out.join(CHECKPOINT).display(),
+                    out.display()
+                ),
+            }
+            .into());
+        }
+    };
     println!(
         "{}: {} episodes, {} env steps in {:.1} s ({:.0} steps/s), {} parameters",
         outcome.name,

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use qsac_autodiff::nn::Module;
 use qsac_circuits::NoiseModel;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::experiments::reference::{BenchmarkReference, ReferenceError};
 use crate::models::{LayerSpec, Model};
@@ -20,7 +20,7 @@ use crate::rl::env::{ArmEnv, EnvError};
 use crate::rl::eval::evaluate_arm;
 use crate::rl::sac::SquashedGaussian;
 use crate::rl::train::{
-    RunConfig, TrainError, Trainer, check_finite, log_csv, read_checkpoint_policy,
+    RunConfig, TMP_SUFFIX, TrainError, Trainer, check_finite, log_csv, read_checkpoint_policy,
     read_trained_actor, write_atomic,
 };
 
@@ -58,6 +58,32 @@ pub enum RunError {
          or trajectories have nothing to act on"
     )]
     NoQuantumLayer { checkpoint: PathBuf, config: String },
+    #[error(
+        "{checkpoint} was written for config {found:?} and {run_json} records config \
+         {recorded:?} for this run ({differs}); refusing to resume another run's checkpoint: \
+         put the run's own checkpoint back, or train the other config into a new directory"
+    )]
+    CheckpointOfAnotherRun {
+        checkpoint: PathBuf,
+        run_json: PathBuf,
+        found: String,
+        recorded: String,
+        differs: String,
+    },
+    #[error(
+        "{run_json} records the solved test's benchmark reference over {recorded} episodes \
+         (mu = {recorded_mu}); resuming with another reference ({given} episodes, mu = \
+         {given_mu}) would change the test in the middle of the run"
+    )]
+    ReferenceChanged {
+        run_json: PathBuf,
+        recorded: usize,
+        recorded_mu: f64,
+        given: usize,
+        given_mu: f64,
+    },
+    #[error("{path} is not this run's record: {reason}")]
+    BadRunRecord { path: PathBuf, reason: String },
 }
 
 pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -126,6 +152,116 @@ impl RunOutcome {
     }
 }
 
+/// What `run.json` records of a run and a resume reads back: the config the run was
+/// started with and the benchmark reference of its solved test.
+#[derive(Clone, Debug, Deserialize)]
+pub struct RunRecord {
+    pub config: RunConfig,
+    pub reference: Option<BenchmarkReference>,
+}
+
+/// The file a run records its config and reference in.
+pub const RUN_JSON: &str = "run.json";
+
+/// `run.json` of the run in `dir`, or `None` when it has none (a run from before it was
+/// written, or killed before it was).
+pub fn read_run_record(dir: &Path) -> Result<Option<RunRecord>, RunError> {
+    let path = dir.join(RUN_JSON);
+    let text = match crate::input::read_text(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(io(&path)(e)),
+    };
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| RunError::BadRunRecord {
+            path,
+            reason: e.to_string(),
+        })
+}
+
+/// The keys where two configs differ (`sac.lr`, `actor`, ...), at most a few, for messages.
+fn config_differences(a: &RunConfig, b: &RunConfig) -> String {
+    let (a, b) = (
+        serde_json::to_value(a).expect("serialisable"),
+        serde_json::to_value(b).expect("serialisable"),
+    );
+    let mut keys = Vec::new();
+    if let (Some(a), Some(b)) = (a.as_object(), b.as_object()) {
+        for (k, va) in a {
+            let vb = b.get(k).unwrap_or(&serde_json::Value::Null);
+            match (va.as_object(), vb.as_object()) {
+                (Some(ta), Some(tb)) if k != "actor" && k != "critic" => {
+                    for (kk, x) in ta {
+                        if tb.get(kk) != Some(x) {
+                            keys.push(format!("{k}.{kk}"));
+                        }
+                    }
+                    for kk in tb.keys().filter(|kk| !ta.contains_key(*kk)) {
+                        keys.push(format!("{k}.{kk}"));
+                    }
+                }
+                _ if va != vb => keys.push(k.clone()),
+                _ => {}
+            }
+        }
+    }
+    let n = keys.len();
+    keys.truncate(5);
+    let more = if n > 5 { ", ..." } else { "" };
+    format!("they differ in {}{more}", keys.join(", "))
+}
+
+/// Refuses a checkpoint whose config is not the one `run.json` records for the run in
+/// `dir` (a checkpoint copied in from another run). The length of the run (`train.episodes`,
+/// `train.checkpoint_every`) may differ: those are what a resume changes.
+fn check_checkpoint_is_this_runs(
+    dir: &Path,
+    checkpoint: &RunConfig,
+    record: &RunRecord,
+) -> Result<(), RunError> {
+    let length_free = |c: &RunConfig| {
+        let mut c = c.clone();
+        c.train.episodes = 0;
+        c.train.checkpoint_every = 0;
+        c
+    };
+    let (found, recorded) = (length_free(checkpoint), length_free(&record.config));
+    if found == recorded {
+        return Ok(());
+    }
+    Err(RunError::CheckpointOfAnotherRun {
+        checkpoint: dir.join(CHECKPOINT),
+        run_json: dir.join(RUN_JSON),
+        found: checkpoint.name.clone(),
+        recorded: record.config.name.clone(),
+        differs: config_differences(&found, &recorded),
+    })
+}
+
+/// Removes what interrupted atomic writes of another process left in `dir`
+/// (`checkpoint.qsac.tmp-<pid>`, `log.csv.tmp-<pid>`, ...). Called under the run's lock, so
+/// no process that could still finish such a write is running.
+fn remove_stale_temporaries(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let own = format!("{TMP_SUFFIX}{}", std::process::id());
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        let ours = [LOG, CHECKPOINT, RUN_JSON, RUN_OUTPUTS[0]].iter().any(|f| {
+            name.strip_prefix(f)
+                .and_then(|rest| rest.strip_prefix(TMP_SUFFIX))
+                .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+        });
+        if ours && !name.ends_with(&own) {
+            // A leftover that cannot be removed is only clutter: it is never read.
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
 #[derive(Serialize)]
 struct RunInfo<'a> {
     config: &'a RunConfig,
@@ -153,10 +289,12 @@ const RUN_OUTPUTS: [&str; 4] = [
 /// killed before its first episode (a log of just the header, a lock).
 pub fn existing_run(dir: &Path) -> Vec<&'static str> {
     let mut found = Vec::new();
-    // Unreadable (or not a file, or huge) counts as holding a run: refused, never replaced.
-    let log = match crate::input::read_text(&dir.join(LOG)) {
+    // A log that is there but unreadable (not a file, huge) counts as holding a run:
+    // refused, never replaced.
+    let path = dir.join(LOG);
+    let log = match crate::input::read_text(&path) {
         Ok(text) => text.into_bytes(),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(_) if std::fs::symlink_metadata(&path).is_err() => Vec::new(),
         Err(_) => b"?\n?".to_vec(),
     };
     // A row after the header line.
@@ -292,18 +430,26 @@ pub fn train_to_dir(
     let _lock = RunDirLock::acquire(out)?;
     let ckpt = out.join(CHECKPOINT);
     let csv = out.join(LOG);
+    let mut reference = reference.cloned();
     let mut tr = if resume {
         let env_cfg = read_checkpoint_policy(&ckpt)?.0.env;
         let tr = ArmTrainer::resume(&ckpt, ArmEnv::new(env_cfg, 0)?)?;
+        if let Some(record) = read_run_record(out)? {
+            check_checkpoint_is_this_runs(out, &tr.config, &record)?;
+            reference = reuse_recorded_reference(out, &record, reference)?;
+        }
+        remove_stale_temporaries(out);
         // Rows after the checkpoint belong to the interrupted continuation: drop them.
         write_atomic(&csv, log_csv(&tr.log).as_bytes())?;
         tr
     } else {
         let seed = config.train.seed;
         let tr = ArmTrainer::new(config.clone(), ArmEnv::new(config.env.clone(), seed)?)?;
+        remove_stale_temporaries(out);
         write_atomic(&csv, log_csv(&[]).as_bytes())?;
         tr
     };
+    let reference = reference.as_ref();
     tr.solved = reference.map(BenchmarkReference::criterion);
     let info = RunInfo {
         config: &tr.config,
@@ -314,7 +460,7 @@ pub fn train_to_dir(
         truncation: "time-limit truncation is not terminal: targets bootstrap through it",
     };
     let info = serde_json::to_string_pretty(&info).expect("serialisable");
-    write_atomic(&out.join("run.json"), info.as_bytes())?;
+    write_atomic(&out.join(RUN_JSON), info.as_bytes())?;
 
     let mut file = std::fs::OpenOptions::new()
         .append(true)
@@ -351,6 +497,26 @@ pub fn train_to_dir(
     let text = serde_json::to_string_pretty(&outcome).expect("serialisable");
     write_atomic(&out.join("summary.json"), text.as_bytes())?;
     Ok(Trained::Finished(outcome))
+}
+
+/// The reference a resumed run goes on with: the one its `run.json` records (the solved
+/// test must not change in the middle of a run). A different `given` one is refused.
+fn reuse_recorded_reference(
+    dir: &Path,
+    record: &RunRecord,
+    given: Option<BenchmarkReference>,
+) -> Result<Option<BenchmarkReference>, RunError> {
+    match (&record.reference, given) {
+        (Some(r), Some(g)) if *r != g => Err(RunError::ReferenceChanged {
+            run_json: dir.join(RUN_JSON),
+            recorded: r.episodes,
+            recorded_mu: r.mu,
+            given: g.episodes,
+            given_mu: g.mu,
+        }),
+        (Some(r), _) => Ok(Some(r.clone())),
+        (None, g) => Ok(g),
+    }
 }
 
 /// The actor and policy of a checkpoint, for evaluation.

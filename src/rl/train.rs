@@ -42,7 +42,8 @@ use crate::rl::sac::{EntropyTuning, Sac, SacConfig, SacError};
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     pub episodes: usize,
-    /// Checkpoint every this many episodes (and at the end); 0: only at the end.
+    /// Checkpoint every this many episodes (and at the end); 0: only at the end (and when the
+    /// CLI stops the run on a signal). A run killed with SIGKILL loses the episodes since.
     pub checkpoint_every: usize,
     pub seed: u64,
 }
@@ -185,6 +186,37 @@ impl SolvedCriterion {
     pub fn first_solved_strict(&self, log: &[EpisodeLog]) -> Option<usize> {
         (self.window..=log.len().min(self.deadline)).find(|&n| self.holds_strict(&log[..n]))
     }
+}
+
+/// Why a run of `config` over `episodes` episodes could never update its networks: the
+/// replay memory must hold a batch and the warm-up must be over, and `episodes` episodes of
+/// at most `env.max_steps` steps give at most their product in transitions. `None` when it
+/// can update.
+pub fn never_updates(config: &RunConfig, episodes: usize) -> Option<String> {
+    batch_never_fills(config, episodes).or_else(|| {
+        too_short_for(
+            config,
+            episodes,
+            "sac.warmup_steps",
+            config.sac.warmup_steps,
+        )
+    })
+}
+
+/// [`never_updates`]'s first half: the replay memory could never hold one batch.
+pub fn batch_never_fills(config: &RunConfig, episodes: usize) -> Option<String> {
+    too_short_for(config, episodes, "sac.batch_size", config.sac.batch_size)
+}
+
+fn too_short_for(config: &RunConfig, episodes: usize, key: &str, need: usize) -> Option<String> {
+    let most = episodes.saturating_mul(config.env.max_steps);
+    (need > most).then(|| {
+        format!(
+            "{key} = {need}: {episodes} episodes of at most {} steps give at most {most} \
+             transitions, so the networks would never be updated",
+            config.env.max_steps
+        )
+    })
 }
 
 /// Errors of training.
@@ -831,15 +863,24 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
         source,
     };
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".tmp-{}", std::process::id()));
+    tmp.push(format!("{TMP_SUFFIX}{}", std::process::id()));
     let tmp = PathBuf::from(tmp);
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(bytes).map_err(io)?;
-        f.sync_all().map_err(io)?;
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        // A full disk or a failed rename leaves no partial file behind (the error is the
+        // write's; a failed removal only leaves what a crash would).
+        let _ = std::fs::remove_file(&tmp);
     }
-    std::fs::rename(&tmp, path).map_err(io)
+    written.map_err(io)
 }
+
+/// What [`write_atomic`] appends to a file's name for its temporary file, before the pid.
+pub const TMP_SUFFIX: &str = ".tmp-";
 
 /// The whole log as CSV text (header and one row per episode).
 pub fn log_csv(log: &[EpisodeLog]) -> String {

@@ -72,6 +72,7 @@ fn all() -> RunOptions {
     RunOptions {
         jobs: 2,
         deadline: None,
+        stop: None,
         arms: vec![],
         rerun_stale: false,
         start_any: false,
@@ -134,6 +135,7 @@ fn finished_cells_are_skipped_and_a_paused_cell_resumes_bit_identically() {
         let past = CellOptions {
             fingerprint: &prints[cell.arm],
             deadline: Some(SystemTime::UNIX_EPOCH),
+            stop: None,
             rerun_stale: false,
             provenance: &provenance,
             threads: 1,
@@ -187,6 +189,7 @@ fn a_locked_cell_is_skipped_and_shown_running() {
     let opts = CellOptions {
         fingerprint: &prints[0],
         deadline: None,
+        stop: None,
         rerun_stale: false,
         provenance: &provenance,
         threads: 1,
@@ -226,6 +229,7 @@ fn other_numerics_or_another_config_make_a_cell_stale_and_damage_is_reported() {
     let opts = CellOptions {
         fingerprint: &fake[0],
         deadline: None,
+        stop: None,
         rerun_stale: false,
         provenance: &provenance,
         threads: 1,

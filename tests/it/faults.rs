@@ -1,7 +1,7 @@
 //! Faults injected into training: `qsac train` killed with SIGKILL at many moments (the
 //! checkpoint is written after every episode, so kills land in writes too) and resumed each
-//! time, against an uninterrupted run; a crash's half-written temporary file; a disk that is
-//! full when the checkpoint is written; two processes on one run directory; a damaged
+//! time, against an uninterrupted run; a crash's half-written temporary files (removed by the
+//! next resume); a disk that is full when the checkpoint is written (no temporary file left); two processes on one run directory; a damaged
 //! checkpoint; and what `--resume` refuses.
 
 use std::path::{Path, PathBuf};
@@ -189,11 +189,13 @@ fn a_full_disk_at_checkpoint_time_is_a_clear_error_and_the_last_checkpoint_survi
     let before = std::fs::read(run_dir.join(CHECKPOINT)).unwrap();
     // What a crash in the middle of a write leaves: a partial temporary file of another
     // process. It is never read.
-    std::fs::write(
+    let leftovers = [
         run_dir.join(format!("{CHECKPOINT}.tmp-999999")),
-        &before[..100],
-    )
-    .unwrap();
+        run_dir.join(format!("{LOG}.tmp-999998")),
+    ];
+    for f in &leftovers {
+        std::fs::write(f, &before[..100]).unwrap();
+    }
     // The next checkpoint's temporary file goes to a full disk.
     let tmp = run_dir.join(format!("{CHECKPOINT}.tmp-{}", std::process::id()));
     std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
@@ -207,13 +209,22 @@ fn a_full_disk_at_checkpoint_time_is_a_clear_error_and_the_last_checkpoint_survi
         "{err}"
     );
     assert_eq!(std::fs::read(run_dir.join(CHECKPOINT)).unwrap(), before);
-    // With space again, the run resumes from the surviving checkpoint to the end.
-    std::fs::remove_file(&tmp).unwrap();
+    // The failed write removed its temporary file (here the link to the full disk).
+    assert!(
+        std::fs::symlink_metadata(&tmp).is_err(),
+        "{} left behind",
+        tmp.display()
+    );
+    // With space again, the run resumes from the surviving checkpoint to the end, and the
+    // leftovers of the crashed process are gone.
     train_to_dir(cfg, &run_dir, true, 4, None, &mut |_| {
         std::ops::ControlFlow::Continue(())
     })
     .unwrap();
     assert_eq!(final_state(&run_dir).1, 4);
+    for f in &leftovers {
+        assert!(!f.exists(), "{} left behind", f.display());
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -461,5 +472,82 @@ fn a_benchmark_reference_of_fewer_than_two_episodes_is_refused_up_front() {
     }
     assert_eq!(summary["episodes"].as_u64(), Some(2));
     assert_eq!(final_state(&run_dir).1, 2);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Rows of `dir`'s log (header excluded), waiting up to a minute for at least `n`.
+fn wait_for_rows(dir: &Path, n: usize) {
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < Duration::from_secs(60) {
+        let rows = std::fs::read_to_string(dir.join(LOG)).map_or(0, |t| t.lines().count());
+        if rows > n {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("{}: fewer than {n} episodes after a minute", dir.display());
+}
+
+#[test]
+fn sigterm_and_sigint_checkpoint_after_the_episode_and_resume_to_the_same_bits() {
+    let dir = fresh_dir("signal");
+    let episodes = 40;
+    // No periodic checkpoint: what the signal writes is the only one.
+    let text = std::fs::read_to_string(tiny_config(&dir, episodes))
+        .unwrap()
+        .replace("checkpoint_every = 1", "checkpoint_every = 0");
+    let cfg = dir.join("signal.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let cfg = cfg.to_str().unwrap();
+    let straight = dir.join("straight");
+    train_ok(cfg, &straight);
+
+    let stopped = dir.join("stopped");
+    let s = stopped.to_str().unwrap();
+    let fresh = [
+        "train",
+        "--quiet",
+        "--config",
+        cfg,
+        "--out",
+        s,
+        "--benchmark-episodes",
+        "20",
+    ];
+    let resume = ["train", "--quiet", "--resume", s];
+    for (args, signal, status, after) in [
+        (&fresh[..], libc::SIGTERM, 143, 3),
+        (&resume[..], libc::SIGINT, 130, 12),
+    ] {
+        let child = qsac()
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        wait_for_rows(&stopped, after);
+        // SAFETY: kill(2) on the pid of a child this test spawned and has not reaped.
+        assert_eq!(unsafe { libc::kill(child.id() as i32, signal) }, 0);
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(status), "{err}");
+        assert!(
+            err.contains("stopped after episode") && err.contains("--resume"),
+            "{err}"
+        );
+        let (_, done) = final_state(&stopped);
+        assert!(done >= after && done < episodes, "{done} episodes: {err}");
+        // The log ends where the checkpoint does, and the lock is free.
+        assert_eq!(log_rows(&stopped).len(), done + 1);
+        RunDirLock::acquire(&stopped).expect("the lock was released");
+    }
+    let out = run(&resume);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(log_rows(&stopped), log_rows(&straight));
+    assert_eq!(final_state(&stopped), final_state(&straight));
     std::fs::remove_dir_all(&dir).unwrap();
 }

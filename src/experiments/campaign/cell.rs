@@ -15,6 +15,7 @@ use std::fs::{File, OpenOptions, TryLockError};
 use std::io::Write;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::SystemTime;
 
 use serde::{Deserialize, Serialize};
@@ -408,6 +409,9 @@ pub fn cpu_isa() -> &'static str {
 pub struct CellOptions<'a> {
     pub fingerprint: &'a str,
     pub deadline: Option<SystemTime>,
+    /// When set (a signal caught by the CLI), the cell pauses after its episode, as at the
+    /// deadline.
+    pub stop: Option<&'a AtomicBool>,
     pub rerun_stale: bool,
     pub provenance: &'a Provenance,
     /// Threads of the pool the cell runs on (recorded; the caller installs the pool).
@@ -502,7 +506,8 @@ pub fn run_cell(
         Some(&reference),
         &mut |tr| {
             on_episode(tr);
-            let past = opts.deadline.is_some_and(|d| SystemTime::now() >= d);
+            let past = opts.deadline.is_some_and(|d| SystemTime::now() >= d)
+                || opts.stop.is_some_and(|s| s.load(Ordering::SeqCst));
             if past || tr.episodes_done() % 25 == 0 {
                 write_progress(tr);
             }

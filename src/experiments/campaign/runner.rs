@@ -4,7 +4,8 @@
 //! measured CPU cost of finished cells.
 
 use std::io::IsTerminal;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::SystemTime;
 
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -63,6 +64,9 @@ pub struct RunOptions {
     /// it. Off by default: a checkpoint left at the deadline is lost where `runs/` does not
     /// outlive the machine, so the runner takes the next cell that fits instead.
     pub start_any: bool,
+    /// Set (by the CLI's SIGTERM / SIGINT handler): every running cell checkpoints after its
+    /// episode, as at the deadline, and no new cell starts.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// The margin on a cell's projected CPU time before it counts as fitting before the
@@ -161,6 +165,9 @@ pub fn run_campaign(
             scope.spawn(|| {
                 let pool = single_thread_pool();
                 loop {
+                    if stopped(opts.stop.as_deref()) {
+                        break;
+                    }
                     let left_s = match opts.deadline {
                         Some(d) => match d.duration_since(SystemTime::now()) {
                             Ok(left) => left.as_secs_f64(),
@@ -190,6 +197,7 @@ pub fn run_campaign(
                     let cell_opts = CellOptions {
                         fingerprint: &prints[cell.arm],
                         deadline: opts.deadline,
+                        stop: opts.stop.as_deref(),
                         rerun_stale: opts.rerun_stale,
                         provenance: &provenance,
                         threads: 1,
@@ -261,18 +269,26 @@ pub fn run_campaign(
     Ok(report)
 }
 
-/// Runs exactly one cell (what a cluster task runs), on one thread.
+/// Whether `stop` is set.
+fn stopped(stop: Option<&AtomicBool>) -> bool {
+    stop.is_some_and(|s| s.load(Ordering::SeqCst))
+}
+
+/// Runs exactly one cell (what a cluster task runs), on one thread; `stop` (when set)
+/// pauses it after its episode, checkpointed.
 pub fn run_one_cell(
     campaign: &Campaign,
     dirs: &CampaignDirs,
     cell: Cell,
     deadline: Option<SystemTime>,
+    stop: Option<&AtomicBool>,
 ) -> Result<CellRun, CellError> {
     let prints = fingerprints(campaign).map_err(crate::experiments::run::RunError::from)?;
     let provenance = Provenance::detect();
     let opts = CellOptions {
         fingerprint: &prints[cell.arm],
         deadline,
+        stop,
         rerun_stale: false,
         provenance: &provenance,
         threads: 1,

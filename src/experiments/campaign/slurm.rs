@@ -26,6 +26,11 @@ pub enum SlurmError {
     Command { command: String, reason: String },
     #[error("--time {0:?}: expected minutes, HH:MM:SS or D-HH:MM:SS")]
     BadTime(String),
+    #[error(
+        "campaign {campaign}: all {cells} cells are done, so there is no job array to write \
+         (nothing was written); `qsac campaign report` aggregates them"
+    )]
+    NothingToDo { campaign: String, cells: usize },
     #[error("Slurm job {job} ended {state}; its output is in {logs}")]
     JobFailed {
         job: String,
@@ -62,6 +67,11 @@ pub struct SlurmScripts {
     /// How the time limit was chosen.
     pub time_reason: String,
 }
+
+/// Seconds ahead of a task's time limit that Slurm sends it SIGTERM (`#SBATCH --signal`):
+/// time to finish the episode it is in and write the checkpoint (an episode of the
+/// costliest arm takes seconds; a checkpoint of its replay memory well under a minute).
+pub const GRACE_S: u32 = 300;
 
 /// `0-3,5,7-9` for `[0, 1, 2, 3, 5, 7, 8, 9]` (sorted input).
 pub fn array_spec(indices: &[usize]) -> String {
@@ -119,6 +129,13 @@ pub fn write_scripts(
         .filter(|(_, s)| !s.is_done())
         .map(|(c, _)| c.index)
         .collect();
+    if indices.is_empty() {
+        // An empty `--array=` is a script sbatch rejects with a message about its syntax.
+        return Err(SlurmError::NothingToDo {
+            campaign: campaign.name.clone(),
+            cells: states.len(),
+        });
+    }
     let measured = rows
         .iter()
         .filter_map(|r| r.cell_cpu_s)
@@ -166,8 +183,10 @@ pub fn write_scripts(
         )
     };
     let cells_text = format!(
-        "{}#SBATCH --array={}\n#SBATCH --time={time}\n# Time limit: {time_reason}. A task \
-         killed at its limit resumes from its checkpoint when submitted again.\nset -euo \
+        "{}#SBATCH --array={}\n#SBATCH --time={time}\n# Time limit: {time_reason}. SIGTERM \
+         {GRACE_S} s ahead of it (to qsac itself: `exec` makes it the batch shell) checkpoints \
+         the cell after its episode; a task stopped so resumes from its checkpoint when \
+         submitted again.\n#SBATCH --signal=B:TERM@{GRACE_S}\nset -euo \
          pipefail\nexport RAYON_NUM_THREADS=1\nexec {} campaign cell {args} --index \
          \"$SLURM_ARRAY_TASK_ID\"\n",
         head("cells", "cell_%a.out"),
