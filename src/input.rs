@@ -103,7 +103,20 @@ pub fn read_bytes(path: &Path, limit: u64, what: &'static str) -> std::io::Resul
 /// The text of the regular file `path` (at most [`MAX_TEXT_BYTES`], UTF-8, a leading byte
 /// order mark dropped).
 pub fn read_text(path: &Path) -> std::io::Result<String> {
-    let bytes = read_bytes(path, MAX_TEXT_BYTES, "a text input")?;
+    text_of_bytes(read_bytes(path, MAX_TEXT_BYTES, "a text input")?)
+}
+
+/// What [`read_text`] makes of a file's `bytes`: at most [`MAX_TEXT_BYTES`], UTF-8, a leading
+/// byte order mark dropped (also what the fuzz targets of the text readers call first).
+pub fn text_of_bytes(bytes: Vec<u8>) -> std::io::Result<String> {
+    if bytes.len() as u64 > MAX_TEXT_BYTES {
+        return Err(InputError::TooLarge {
+            len: bytes.len() as u64,
+            limit: MAX_TEXT_BYTES,
+            what: "a text input",
+        }
+        .into());
+    }
     let mut text = String::from_utf8(bytes).map_err(|e| InputError::NotUtf8 {
         offset: e.utf8_error().valid_up_to(),
     })?;

@@ -28,6 +28,15 @@ fn reject(e: impl std::fmt::Display) -> Outcome {
     Outcome::Rejected(e.to_string())
 }
 
+/// The input as the CLI's file readers see it (`qsac::input::text_of_bytes`: the 64 MiB cap,
+/// UTF-8, a byte order mark dropped): the text, or what the reader said.
+fn as_read_text(data: &[u8]) -> Result<String, Outcome> {
+    qsac::input::text_of_bytes(data.to_vec()).map_err(|e| match e.kind() {
+        std::io::ErrorKind::InvalidData => Outcome::NotText,
+        _ => reject(e),
+    })
+}
+
 /// Circuits up to this size are also simulated and differentiated (the `qsac circuit eval`
 /// path); larger ones only parse, export and re-import (a 30-qubit state is 16 GiB).
 pub const SIMULATE_MAX_QUBITS: usize = 8;
@@ -114,13 +123,15 @@ pub fn qasm_import(data: &[u8]) -> Outcome {
     Outcome::Accepted
 }
 
-/// `qsac::experiments::parse_config`, then on an accepted config: the `[sac]` check the
-/// trainer runs (`SacConfig::validate`, Ok or Err).
+/// The text as `load_config` reads it ([`as_read_text`]), `qsac::experiments::parse_config`,
+/// then on an accepted config: the `[sac]` check the trainer runs (`SacConfig::validate`, Ok
+/// or Err).
 pub fn config_toml(data: &[u8]) -> Outcome {
-    let Ok(text) = std::str::from_utf8(data) else {
-        return Outcome::NotText;
+    let text = match as_read_text(data) {
+        Ok(t) => t,
+        Err(out) => return out,
     };
-    match qsac::experiments::parse_config(text, Path::new("fuzz.toml")) {
+    match qsac::experiments::parse_config(&text, Path::new("fuzz.toml")) {
         Ok(c) => match c.sac.validate() {
             Ok(()) => Outcome::Accepted,
             Err(e) => reject(e),
@@ -134,10 +145,12 @@ pub fn config_toml(data: &[u8]) -> Outcome {
 /// configs resolve against its directory (the callers pass `<repo>/campaigns/fuzz.toml`, so
 /// `../configs/sac.toml` names a real config of the repository).
 pub fn campaign_toml(data: &[u8], path: &Path) -> Outcome {
-    let Ok(text) = std::str::from_utf8(data) else {
-        return Outcome::NotText;
+    // As `Campaign::load` reads it: see [`as_read_text`].
+    let text = match as_read_text(data) {
+        Ok(t) => t,
+        Err(out) => return out,
     };
-    match qsac::experiments::campaign::Campaign::parse(text, path) {
+    match qsac::experiments::campaign::Campaign::parse(&text, path) {
         Ok(c) => {
             assert_eq!(c.cells().len(), c.arms.len() * c.seeds.len(), "cells");
             Outcome::Accepted

@@ -208,7 +208,7 @@ pub struct GradientsArgs {
     pub memory: bool,
     /// Run the circuit under this noise model on the density-matrix backend (e.g.
     /// `depolarizing=0.01,depolarizing2=0.01`, the keys of `qsac circuit eval --noise`).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cli::noise_arg::parse)]
     pub noise: Option<NoiseModel>,
     /// With `--noise`: this many Monte Carlo trajectories per sample on the statevector
     /// instead of the density matrix (forward: the trajectory mean of `<Z_q>`; gradient:

@@ -44,7 +44,7 @@ pub enum CircuitCommand {
         /// `depolarizing=0.01,depolarizing2=0.02,readout=0.02` (keys: depolarizing,
         /// depolarizing2, amplitude_damping, phase_damping, readout, readout_p01,
         /// readout_p10); runs on the density-matrix backend.
-        #[arg(long)]
+        #[arg(long, value_parser = crate::cli::noise_arg::parse)]
         noise: Option<NoiseModel>,
     },
     /// Print the circuit as OpenQASM 2.0 with its parameters bound.

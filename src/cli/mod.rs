@@ -10,6 +10,7 @@ pub mod eval;
 pub mod heap;
 pub mod limits;
 pub mod models;
+pub mod noise_arg;
 pub mod plot;
 pub mod reproduce;
 pub mod robustness;

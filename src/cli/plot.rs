@@ -2,6 +2,9 @@
 //! `qsac train`, `episodes.csv` of a campaign cell), without rerunning anything. Logs that
 //! share a label are runs of one curve (mean and one-std band over them); the deterministic
 //! benchmark's mean is the reference line, as in the figures `train` and `reproduce` draw.
+//! A log's default label is its run's name: the arm of a campaign cell (its `summary.json`),
+//! the config of a `train` run (its `run.json`), else the directory's name. Logs under one
+//! label whose runs record different configs are refused: their mean would be no one's.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -25,7 +28,8 @@ pub struct CurveArgs {
     #[arg(required = true)]
     pub logs: Vec<PathBuf>,
     /// One label per log (logs with the same label are averaged as runs of one curve);
-    /// default: each log's directory name.
+    /// default: the arm (campaign cell) or config name (`train` run) its directory records,
+    /// else the directory's name.
     #[arg(long = "label")]
     pub labels: Vec<String>,
     /// Output path without extension: writes `<out>.png` and `<out>.svg`.
@@ -58,11 +62,31 @@ fn curve(args: CurveArgs) -> anyhow::Result<()> {
     // Every log is read and checked before anything is drawn.
     let mut runs: BTreeMap<String, Vec<Vec<f64>>> = BTreeMap::new();
     let mut order: Vec<String> = Vec::new();
+    // The first log of each label that records its config, and that config.
+    let mut configs: BTreeMap<String, (&Path, serde_json::Value)> = BTreeMap::new();
     for (i, log) in args.logs.iter().enumerate() {
-        let label = match args.labels.get(i) {
-            Some(l) => l.clone(),
-            None => default_label(log),
+        let recorded = recorded_run(log)?;
+        let label = match (args.labels.get(i), &recorded) {
+            (Some(l), _) => l.clone(),
+            (None, Some(r)) => r.name.clone(),
+            (None, None) => default_label(log),
         };
+        if let Some(r) = recorded {
+            match configs.get(&label) {
+                Some((first, config)) if *config != r.config => bail!(
+                    "{} and {} are runs of different configs ({} and {}), so they cannot be \
+                     averaged as one curve {label:?}; give them different --label values",
+                    first.display(),
+                    log.display(),
+                    recorded_file(first),
+                    r.file
+                ),
+                Some(_) => {}
+                None => {
+                    configs.insert(label.clone(), (log, r.config));
+                }
+            }
+        }
         let returns = read_returns(log)?;
         if !runs.contains_key(&label) {
             order.push(label.clone());
@@ -75,13 +99,74 @@ fn curve(args: CurveArgs) -> anyhow::Result<()> {
         .collect();
     let reference = benchmark_reference(&ArmConfig::default(), REFERENCE_EPISODES)
         .context("the deterministic benchmark's reference")?;
+    // The figure's files are the stem's with the extension replaced (`curve.png` and
+    // `curve` both give curve.png and curve.svg): named as written.
+    let (png, svg) = (
+        args.out.with_extension("png"),
+        args.out.with_extension("svg"),
+    );
     learning_curve(&args.out, &args.title, &curves, reference.mu)
-        .with_context(|| format!("writing {}.png/.svg", args.out.display()))?;
+        .with_context(|| format!("writing {} and {}", png.display(), svg.display()))?;
     for label in &order {
         println!("{label}: {} run(s)", runs[label].len());
     }
-    println!("{}.png and {}.svg", args.out.display(), args.out.display());
+    println!("{} and {}", png.display(), svg.display());
     Ok(())
+}
+
+/// What the directory of a log records about its run: its name (arm or config) and its
+/// config without the seed (runs of one config differ only there).
+struct RecordedRun {
+    name: String,
+    config: serde_json::Value,
+    /// The file it was read from, for messages.
+    file: String,
+}
+
+/// The record beside `log`: a campaign cell's `summary.json` (`arm`, `config`), or a
+/// `train` run's `run.json` (`config`).
+fn recorded_file(log: &Path) -> String {
+    let dir = log.parent().unwrap_or(Path::new("."));
+    ["summary.json", "run.json"]
+        .iter()
+        .map(|f| dir.join(f))
+        .find(|p| p.is_file())
+        .map_or_else(|| "no record".into(), |p| p.display().to_string())
+}
+
+/// The run `log` belongs to, if its directory records one (see [`RecordedRun`]).
+fn recorded_run(log: &Path) -> anyhow::Result<Option<RecordedRun>> {
+    let dir = log.parent().unwrap_or(Path::new("."));
+    for file in ["summary.json", "run.json"] {
+        let path = dir.join(file);
+        if !path.is_file() {
+            continue;
+        }
+        let text = crate::input::read_text(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let Ok(serde_json::Value::Object(mut record)) = serde_json::from_str(&text) else {
+            continue;
+        };
+        let Some(mut config) = record.remove("config") else {
+            continue;
+        };
+        if let Some(train) = config.get_mut("train").and_then(|t| t.as_object_mut()) {
+            train.remove("seed");
+        }
+        let name = record
+            .get("arm")
+            .or_else(|| config.get("name"))
+            .and_then(|n| n.as_str())
+            .map(str::to_string);
+        if let Some(name) = name {
+            return Ok(Some(RecordedRun {
+                name,
+                config,
+                file: path.display().to_string(),
+            }));
+        }
+    }
+    Ok(None)
 }
 
 /// The name of the directory holding `log` (or the file's stem at the top level).
@@ -95,7 +180,8 @@ fn default_label(log: &Path) -> String {
 
 /// The `return` column of a CSV training log; every row must have a finite value.
 fn read_returns(log: &Path) -> anyhow::Result<Vec<f64>> {
-    let text = crate::input::read_text(log).with_context(|| format!("reading {}", log.display()))?;
+    let text =
+        crate::input::read_text(log).with_context(|| format!("reading {}", log.display()))?;
     let mut reader = csv::Reader::from_reader(text.as_bytes());
     let headers = reader
         .headers()

@@ -81,7 +81,7 @@ pub fn run(args: RobustnessArgs) -> anyhow::Result<()> {
         );
     })?;
     let bench = benchmark_mean(&spec)?;
-    write_sweep(&args.out, &spec, &points, bench)?;
+    let drew = write_sweep(&args.out, &spec, &points, bench)?;
     println!("policy              strength   shots  mean return   s.e.  failed");
     for p in &points {
         println!(
@@ -95,6 +95,13 @@ pub fn run(args: RobustnessArgs) -> anyhow::Result<()> {
         );
     }
     println!("IK benchmark on the same episodes: mean return {bench:.2}");
-    println!("wrote {}.csv, .png, .svg", args.out.display());
+    if drew {
+        println!("wrote {}.csv, .png, .svg", args.out.display());
+    } else {
+        println!(
+            "wrote {}.csv (no figure: every strength is 0, which a log axis cannot show)",
+            args.out.display()
+        );
+    }
     Ok(())
 }

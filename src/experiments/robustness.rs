@@ -32,6 +32,8 @@ pub enum SweepError {
     Empty { what: &'static str },
     #[error("--episodes must be at least 1")]
     NoEpisodes,
+    #[error("--noise: the key {key:?} is given twice")]
+    DuplicateKey { key: String },
     #[error("--policy {label:?} is given twice")]
     DuplicateLabel { label: String },
     #[error("policy {label:?} ({path}): {source}")]
@@ -117,6 +119,12 @@ impl SweepSpec {
         }
         if self.episodes == 0 {
             return Err(SweepError::NoEpisodes);
+        }
+        // Each strength goes to every key once: a repeated key is a typo, not a setting.
+        for (i, key) in self.keys.iter().enumerate() {
+            if self.keys[..i].contains(key) {
+                return Err(SweepError::DuplicateKey { key: key.clone() });
+            }
         }
         let mut models = Vec::new();
         for &s in &self.strengths {
@@ -226,13 +234,14 @@ pub fn sweep_csv(spec: &SweepSpec, points: &[SweepPoint]) -> String {
 /// Writes `<stem>.csv` and the figure `<stem>.png` / `.svg`: mean return (band: +- one
 /// standard error) against log10 of the strength, one line per policy and shot count, and
 /// the benchmark.
-/// Strength 0 has no place on a log axis: its values are in the CSV.
+/// Strength 0 has no place on a log axis: its values are in the CSV. Returns whether the
+/// figure was drawn (not when every strength is 0).
 pub fn write_sweep(
     stem: &Path,
     spec: &SweepSpec,
     points: &[SweepPoint],
     benchmark: f64,
-) -> Result<(), SweepError> {
+) -> Result<bool, SweepError> {
     let csv = stem.with_extension("csv");
     write_atomic(&csv, sweep_csv(spec, points).as_bytes()).map_err(RunError::from)?;
     let positive: Vec<f64> = spec
@@ -242,7 +251,7 @@ pub fn write_sweep(
         .filter(|&s| s > 0.0)
         .collect();
     if positive.is_empty() {
-        return Ok(());
+        return Ok(false);
     }
     struct Line {
         label: String,
@@ -322,7 +331,7 @@ pub fn write_sweep(
         },
         &series,
     )?;
-    Ok(())
+    Ok(true)
 }
 
 #[cfg(test)]

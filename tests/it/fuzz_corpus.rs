@@ -177,6 +177,11 @@ fn config_toml_rejects_bad_configs_naming_file_and_key() {
     let bad = sac.replace("gamma = 0.99", "gamma = nan");
     assert_names(c(bad.as_bytes()), &["gamma", "[0, 1]"]);
     assert_names(c(b"a = [[[[[[["), &["fuzz.toml"]);
+    // As the file reader sees them: a byte order mark is dropped, more than 64 MiB refused.
+    assert_eq!(c(format!("\u{feff}{sac}").as_bytes()), Outcome::Accepted);
+    let mut huge = sac.as_bytes().to_vec();
+    huge.resize((64 << 20) + 1, b'\n');
+    assert_names(c(&huge), &["67108865 bytes", "limit of 67108864 bytes"]);
 }
 
 fn campaign_path() -> PathBuf {
@@ -195,6 +200,19 @@ fn campaign_toml_rejects_bad_campaigns_naming_file_and_key() {
     let ok = "name = \"t\"\nepisodes = 3\nseeds = [4, 7]\n[[arms]]\nname = \"a\"\n\
               config = \"../configs/sac.toml\"\n";
     assert_eq!(c(ok), Outcome::Accepted);
+    assert_eq!(c(&format!("\u{feff}{ok}")), Outcome::Accepted);
+    assert_names(
+        c(&ok.replace("episodes = 3", "episodes = 1")),
+        &[
+            "arms.a overrides",
+            "sac.batch_size = 256",
+            "never be updated",
+        ],
+    );
+    assert_names(
+        c(&format!("{ok}sac = {{ lr = nan }}\n")),
+        &["arms.a overrides", "sac.lr = NaN: must be a finite number"],
+    );
     assert_names(
         c(&ok.replace("sac.toml", "nope.toml")),
         &["fuzz.toml", "arms.a.config", "nope.toml"],

@@ -256,6 +256,13 @@ fn apply(config: &RunConfig, over: &Overrides) -> Result<RunConfig, String> {
             .as_object_mut()
             .ok_or_else(|| format!("the config has no [{table}] table"))?;
         for (k, v) in keys {
+            // JSON (the merge's medium) has no NaN or infinity: it would turn `nan` into
+            // `null`, reported as "invalid type: null".
+            if let toml::Value::Float(f) = v
+                && !f.is_finite()
+            {
+                return Err(format!("{table}.{k} = {f}: must be a finite number"));
+            }
             let v = serde_json::to_value(v).map_err(|e| e.to_string())?;
             target.insert(k.clone(), v);
         }
@@ -368,6 +375,9 @@ impl Campaign {
                 .sac
                 .validate()
                 .map_err(|e| invalid(format!("arms.{} overrides", a.name), e.to_string()))?;
+            if let Some(why) = crate::rl::train::batch_never_fills(&config, file.episodes) {
+                return Err(invalid(format!("arms.{} overrides", a.name), why));
+            }
             // Build the networks and the agent once: a config that does not build fails here,
             // not hours later in a cell.
             check_config_builds(&config)
@@ -403,6 +413,17 @@ impl Campaign {
                             ),
                         ));
                     }
+                }
+                if let ClaimTest::SolvesMoreOften { arm, than } = t
+                    && arm == than
+                {
+                    return Err(invalid(
+                        format!("claims.{}.tests", c.id),
+                        format!(
+                            "solves_more_often compares the arm {arm:?} with itself (arm = \
+                             than); it could never hold"
+                        ),
+                    ));
                 }
                 if let ClaimTest::Similar { arms, margin, .. } = t {
                     if arms[0] == arms[1] {

@@ -336,6 +336,14 @@ fn validate(c: &SacConfig) -> Result<(), SacError> {
             "must hold at least one batch",
         );
     }
+    if c.updates_per_step == 0 {
+        // Accepted before, it trained nothing: a run that never learns is not a setting.
+        return bad(
+            "updates_per_step",
+            "0".into(),
+            "must be at least 1 (0 would never update the networks)",
+        );
+    }
     if c.buffer_capacity > MAX_BUFFER_CAPACITY {
         return bad(
             "buffer_capacity",
