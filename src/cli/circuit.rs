@@ -44,7 +44,7 @@ pub enum CircuitCommand {
         /// `depolarizing=0.01,depolarizing2=0.02,readout=0.02` (keys: depolarizing,
         /// depolarizing2, amplitude_damping, phase_damping, readout, readout_p01,
         /// readout_p10); runs on the density-matrix backend.
-        #[arg(long)]
+        #[arg(long, value_parser = crate::cli::noise_arg::parse)]
         noise: Option<NoiseModel>,
     },
     /// Print the circuit as OpenQASM 2.0 with its parameters bound.
@@ -74,7 +74,7 @@ impl Method {
 /// Read and parse a circuit file (also `qsac bench gradients --circuit`'s loader).
 pub(crate) fn load(path: &Path) -> anyhow::Result<NoisyCircuitFile> {
     let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        crate::input::read_text(path).with_context(|| format!("reading {}", path.display()))?;
     json::parse_noisy(&text).with_context(|| format!("in {}", path.display()))
 }
 

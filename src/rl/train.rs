@@ -42,7 +42,8 @@ use crate::rl::sac::{EntropyTuning, Sac, SacConfig, SacError};
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     pub episodes: usize,
-    /// Checkpoint every this many episodes (and at the end); 0: only at the end.
+    /// Checkpoint every this many episodes (and at the end); 0: only at the end (and when the
+    /// CLI stops the run on a signal). A run killed with SIGKILL loses the episodes since.
     pub checkpoint_every: usize,
     pub seed: u64,
 }
@@ -185,6 +186,37 @@ impl SolvedCriterion {
     pub fn first_solved_strict(&self, log: &[EpisodeLog]) -> Option<usize> {
         (self.window..=log.len().min(self.deadline)).find(|&n| self.holds_strict(&log[..n]))
     }
+}
+
+/// Why a run of `config` over `episodes` episodes could never update its networks: the
+/// replay memory must hold a batch and the warm-up must be over, and `episodes` episodes of
+/// at most `env.max_steps` steps give at most their product in transitions. `None` when it
+/// can update.
+pub fn never_updates(config: &RunConfig, episodes: usize) -> Option<String> {
+    batch_never_fills(config, episodes).or_else(|| {
+        too_short_for(
+            config,
+            episodes,
+            "sac.warmup_steps",
+            config.sac.warmup_steps,
+        )
+    })
+}
+
+/// [`never_updates`]'s first half: the replay memory could never hold one batch.
+pub fn batch_never_fills(config: &RunConfig, episodes: usize) -> Option<String> {
+    too_short_for(config, episodes, "sac.batch_size", config.sac.batch_size)
+}
+
+fn too_short_for(config: &RunConfig, episodes: usize, key: &str, need: usize) -> Option<String> {
+    let most = episodes.saturating_mul(config.env.max_steps);
+    (need > most).then(|| {
+        format!(
+            "{key} = {need}: {episodes} episodes of at most {} steps give at most {most} \
+             transitions, so the networks would never be updated",
+            config.env.max_steps
+        )
+    })
 }
 
 /// Errors of training.
@@ -670,7 +702,7 @@ impl<E: Env> Trainer<E> {
 
     /// Continues the run saved at `path` on `env` (a fresh environment of the same kind).
     pub fn resume(path: &Path, env: E) -> Result<Self, TrainError> {
-        let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+        let bytes = crate::input::read_binary(path).map_err(|source| TrainError::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -759,7 +791,7 @@ pub fn check_checkpoint_bytes(path: &Path, bytes: &[u8]) -> Result<(RunConfig, u
 pub fn read_checkpoint_policy(
     path: &Path,
 ) -> Result<(RunConfig, ParamStore<f32>, Vec<EpisodeLog>), TrainError> {
-    let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+    let bytes = crate::input::read_binary(path).map_err(|source| TrainError::Io {
         path: path.to_path_buf(),
         source,
     })?;
@@ -791,11 +823,16 @@ pub fn seal_policy(config: RunConfig, actor: ParamStore<f32>) -> Vec<u8> {
 
 /// The run config and actor parameters of a policy file.
 pub fn read_policy(path: &Path) -> Result<(RunConfig, ParamStore<f32>), TrainError> {
-    let bytes = std::fs::read(path).map_err(|source| TrainError::Io {
+    let bytes = crate::input::read_binary(path).map_err(|source| TrainError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let payload = POLICY_FILE.open(path, &bytes)?;
+    policy_of_bytes(path, &bytes)
+}
+
+/// The run config and actor parameters of policy file `bytes` (read from `path`).
+fn policy_of_bytes(path: &Path, bytes: &[u8]) -> Result<(RunConfig, ParamStore<f32>), TrainError> {
+    let payload = POLICY_FILE.open(path, bytes)?;
     let p: PolicyPayload = serde_json::from_slice(payload).map_err(|e| TrainError::BadPolicy {
         path: path.to_path_buf(),
         reason: e.to_string(),
@@ -806,15 +843,16 @@ pub fn read_policy(path: &Path) -> Result<(RunConfig, ParamStore<f32>), TrainErr
 /// The run config and actor parameters of a checkpoint or of a policy file, told apart by
 /// their magic bytes: what evaluating a trained actor needs.
 pub fn read_trained_actor(path: &Path) -> Result<(RunConfig, ParamStore<f32>), TrainError> {
-    let mut magic = [0u8; 8];
-    let is_policy = std::fs::File::open(path)
-        .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
-        .is_ok()
-        && &magic == POLICY_FILE.magic;
-    if is_policy {
-        read_policy(path)
+    // Read once (capped, a regular file), then told apart by the magic.
+    let bytes = crate::input::read_binary(path).map_err(|source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if bytes.starts_with(POLICY_FILE.magic) {
+        policy_of_bytes(path, &bytes)
     } else {
-        read_checkpoint_policy(path).map(|(config, actor, _)| (config, actor))
+        let (state, _) = parse_checkpoint(path, &bytes)?;
+        Ok((state.config, state.actor))
     }
 }
 
@@ -825,15 +863,24 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
         source,
     };
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".tmp-{}", std::process::id()));
+    tmp.push(format!("{TMP_SUFFIX}{}", std::process::id()));
     let tmp = PathBuf::from(tmp);
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(bytes).map_err(io)?;
-        f.sync_all().map_err(io)?;
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        // A full disk or a failed rename leaves no partial file behind (the error is the
+        // write's; a failed removal only leaves what a crash would).
+        let _ = std::fs::remove_file(&tmp);
     }
-    std::fs::rename(&tmp, path).map_err(io)
+    written.map_err(io)
 }
+
+/// What [`write_atomic`] appends to a file's name for its temporary file, before the pid.
+pub const TMP_SUFFIX: &str = ".tmp-";
 
 /// The whole log as CSV text (header and one row per episode).
 pub fn log_csv(log: &[EpisodeLog]) -> String {

@@ -13,6 +13,7 @@ mod hybrid;
 mod limits_cli;
 mod noise;
 mod plot_cli;
+mod reliability_cli;
 mod sac;
 mod sample_circuits;
 mod sampled;

@@ -380,6 +380,13 @@ fn apply(config: &RunConfig, over: &Overrides) -> Result<RunConfig, String> {
             .as_object_mut()
             .ok_or_else(|| format!("the config has no [{table}] table"))?;
         for (k, v) in keys {
+            // JSON (the merge's medium) has no NaN or infinity: it would turn `nan` into
+            // `null`, reported as "invalid type: null".
+            if let toml::Value::Float(f) = v
+                && !f.is_finite()
+            {
+                return Err(format!("{table}.{k} = {f}: must be a finite number"));
+            }
             let v = serde_json::to_value(v).map_err(|e| e.to_string())?;
             target.insert(k.clone(), v);
         }
@@ -460,6 +467,9 @@ fn own_arm(
         .sac
         .validate()
         .map_err(|e| invalid(format!("arms.{} overrides", a.name), e.to_string()))?;
+    if let Some(why) = crate::rl::train::batch_never_fills(&config, episodes) {
+        return Err(invalid(format!("arms.{} overrides", a.name), why));
+    }
     // Build the networks and the agent once: a config that does not build fails here, not
     // hours later in a cell.
     check_config_builds(&config)
@@ -632,7 +642,7 @@ fn check_claims(
 impl Campaign {
     /// Reads and checks a campaign file (see the module docs).
     pub fn load(path: &Path) -> Result<Self, SpecError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SpecError::Read {
+        let text = crate::input::read_text(path).map_err(|source| SpecError::Read {
             path: path.to_path_buf(),
             source,
         })?;
