@@ -49,7 +49,7 @@ for b in "${bins[@]}"; do
 done
 
 # 2. Fingerprints and status: native, qemu, scalar.
-cargo build --release --bin qsac -q
+cargo build --workspace --release --bin qsac -q
 qsac=target/release/qsac
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT

@@ -496,14 +496,120 @@ fn campaign_slurm_round_trip_is_bit_identical_to_a_local_run() {
             cell.index
         );
     }
-    // Submitted again with every cell done: only the report job runs.
+    // Submitted again with every cell done: refused (an empty `--array=` is a script sbatch
+    // rejects), naming the command that aggregates.
     let out = qsac(
         &slurm_dir,
         &["campaign", "slurm", "campaign.toml", "--submit", "--wait"],
     );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
-        out.status.success() && text.contains("array of 0 cells"),
-        "{text}"
+        err.contains("cells are done") && err.contains("campaign report"),
+        "{err}"
+    );
+}
+
+/// A campaign of one `sac` cell long enough to be stopped in the middle.
+fn one_long_cell(name: &str) -> String {
+    format!(
+        r#"
+name = "{name}"
+episodes = 40
+seeds = [0]
+eval_episodes = 4
+reference_episodes = 40
+[overrides]
+sac = {{ batch_size = 16, warmup_steps = 100 }}
+[[arms]]
+name = "sac"
+config = "{sac}"
+"#,
+        sac = configs().join("sac.toml").display(),
+    )
+}
+
+/// Slurm's time limit, as the array script asks for it (`--signal=B:TERM@...`: SIGTERM to
+/// the batch shell, which is qsac): the task checkpoints after its episode and ends; the
+/// report job, which can never run after a failed task, leaves the queue instead of waiting
+/// forever; submitting again resumes the cell, which ends with the bits of a local run.
+/// Needs a running Slurm, as the round trip above.
+#[test]
+#[ignore]
+fn campaign_slurm_sigterm_checkpoints_the_cell_and_a_resubmission_resumes_it_bit_identically() {
+    let text = one_long_cell("sig");
+    let (slurm_dir, c, slurm_dirs) = setup("slurm-sigterm", &text);
+    let cell = c.cells()[0];
+    let work = slurm_dirs.work_cell(&c, cell);
+    let child = Command::new(env!("CARGO_BIN_EXE_qsac"))
+        .current_dir(&slurm_dir)
+        .args(["campaign", "slurm", "campaign.toml", "--time", "10"])
+        .args(["--submit", "--wait"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the task has trained a few episodes, then signal it as its time limit would.
+    let t0 = std::time::Instant::now();
+    loop {
+        let episodes = std::fs::read_to_string(work.join("progress.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|p| p["episodes"].as_u64())
+            .unwrap_or(0);
+        if episodes >= 3 {
+            break;
+        }
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(120),
+            "the Slurm task trained fewer than 3 episodes in two minutes"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let scancel = Command::new("scancel")
+        .args(["--batch", "--signal=TERM", "--name=qsac-sig-cells"])
+        .output()
+        .unwrap();
+    assert!(scancel.status.success(), "{scancel:?}");
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("submitting the campaign again resumes it"),
+        "{err}"
+    );
+    let (_, states) = status(&c, &slurm_dirs, &fingerprints(&c).unwrap());
+    assert!(
+        matches!(states[0].1, CellState::Paused(_)),
+        "after SIGTERM: {:?}",
+        states[0].1
+    );
+    let out = qsac(
+        &slurm_dir,
+        &[
+            "campaign",
+            "slurm",
+            "campaign.toml",
+            "--time",
+            "10",
+            "--submit",
+            "--wait",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (local_dir, c2, local_dirs) = setup("slurm-sigterm-local", &text);
+    let out = qsac(&local_dir, &["campaign", "run", "campaign.toml"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        cell_content(&slurm_dirs.cell(&c, cell))
+            == cell_content(&local_dirs.cell(&c2, c2.cells()[0])),
+        "the cell stopped by SIGTERM under Slurm and resumed differs from a local run"
     );
 }

@@ -31,7 +31,10 @@ pub enum SlurmError {
          (nothing was written); `qsac campaign report` aggregates them"
     )]
     NothingToDo { campaign: String, cells: usize },
-    #[error("Slurm job {job} ended {state}; its output is in {logs}")]
+    #[error(
+        "Slurm job {job} ended {state}; its output is in {logs}. A cell stopped by its time \
+         limit was checkpointed first: submitting the campaign again resumes it"
+    )]
     JobFailed {
         job: String,
         state: String,
@@ -257,7 +260,11 @@ pub fn submit(scripts: &SlurmScripts) -> Result<Submitted, SlurmError> {
     let mut cmd = Command::new("sbatch");
     cmd.arg("--parsable");
     if let Some(c) = &cells {
-        cmd.arg(format!("--dependency=afterok:{c}"));
+        // A task that fails, or stops at its time limit (checkpointed: SIGTERM), can never
+        // satisfy `afterok`: without this the report job would wait in the queue forever,
+        // and so would `--wait`.
+        cmd.arg(format!("--dependency=afterok:{c}"))
+            .arg("--kill-on-invalid-dep=yes");
     }
     let report = id(run(cmd.arg(&scripts.report))?);
     Ok(Submitted { cells, report })
