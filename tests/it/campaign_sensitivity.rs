@@ -363,6 +363,7 @@ fn a_paused_cell_under_another_config_is_shown_as_restarting_and_run_starts_it_a
     let past = CellOptions {
         fingerprint: &prints[cell.arm],
         deadline: Some(SystemTime::UNIX_EPOCH),
+        stop: None,
         rerun_stale: false,
         provenance: &provenance,
         threads: 1,
@@ -488,6 +489,7 @@ also = "and a Full QSAC arm"
         &CellOptions {
             fingerprint: &fingerprints(&c).unwrap()[0],
             deadline: None,
+            stop: None,
             rerun_stale: opts.rerun_stale,
             provenance: &Provenance::detect(),
             threads: 1,
