@@ -3,9 +3,9 @@
 //!
 //! `cargo run --release --example benchmark -- [--out OUT.gif] [--seed SEED] [--frames DIR]`
 
-use qsac::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy};
 use qsac::rl::env::render::EpisodeRecorder;
 use qsac::rl::env::{ArmConfig, ArmEnv, Env};
+use qsac::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, IkPolicy};
 
 /// Render one episode of the deterministic benchmark policy.
 #[derive(clap::Parser)]

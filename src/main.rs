@@ -25,10 +25,10 @@ enum Command {
     Bench(cli::bench::BenchCommand),
     /// The paper's deterministic inverse-kinematics policy on the arm: its statistics table,
     /// figures and the gain grid search (not a timing: timings are `qsac bench`).
-    IkBenchmark(cli::benchmark::BenchmarkArgs),
+    IkBenchmark(cli::ik_benchmark::BenchmarkArgs),
     /// The old name of `ik-benchmark` (still works, with a note).
     #[command(hide = true)]
-    Benchmark(cli::benchmark::BenchmarkArgs),
+    Benchmark(cli::ik_benchmark::BenchmarkArgs),
     /// Train SAC / QSAC on the arm from a config (default: configs/full_qsac.toml).
     Train(cli::train::TrainArgs),
     /// Evaluate a checkpoint's deterministic policy (statistics table and histogram).
@@ -71,13 +71,13 @@ fn main() {
     let result = match cli.command {
         Command::Circuit(cmd) => cli::circuit::run(cmd),
         Command::Bench(cmd) => cli::bench::run(cmd),
-        Command::IkBenchmark(args) => cli::benchmark::run(args),
+        Command::IkBenchmark(args) => cli::ik_benchmark::run(args),
         Command::Benchmark(args) => {
             eprintln!(
                 "note: `qsac benchmark` is now `qsac ik-benchmark` (the IK policy's statistics; \
                  timings are `qsac bench`); the old name will be removed"
             );
-            cli::benchmark::run(args)
+            cli::ik_benchmark::run(args)
         }
         Command::Train(args) => cli::train::run(args),
         Command::Eval(args) => cli::eval::run(args),

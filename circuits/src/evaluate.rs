@@ -1,9 +1,10 @@
 //! The front door: one-shot evaluations of a [`Circuit`], each on the engine that has the
 //! pass: the compiled [`FusedCircuit`] for forward passes and the `<Z_q>` VJP, the per-gate
 //! [`crate::reference`] for the rest (the backward sweep of a general observable, sampled
-//! parameter shift), [`crate::shifted`] for exact parameter shift and finite differences. Each call compiles the circuit at most once and drops it; a caller that evaluates
+//! parameter shift), [`crate::batched_shift`] for exact parameter shift and finite differences. Each call compiles the circuit at most once and drops it; a caller that evaluates
 //! one circuit many times builds a [`FusedCircuit`] once and keeps it.
 
+use crate::batched_shift;
 use crate::circuit::Circuit;
 use crate::error::CircuitError;
 use crate::fused::FusedCircuit;
@@ -12,7 +13,6 @@ use crate::kernels::Parallelism;
 use crate::observable::Observable;
 use crate::reference::{adjoint, shift};
 use crate::sampling::Shots;
-use crate::shifted;
 use qsac_autodiff::{Scalar, StateBatch};
 
 /// The final states of `circ` from `|0...0>` for a batch: `params` (length `n_params`),
@@ -83,7 +83,7 @@ pub fn adjoint_gradient<T: Scalar>(
 }
 
 /// `<O>` per sample and its gradient by parameter shift: exact, every shifted circuit a row of
-/// one batch on the compiled engine ([`shifted::shift_gradient`]); sampled with `shots`, per
+/// one batch on the compiled engine ([`batched_shift::shift_gradient`]); sampled with `shots`, per
 /// gate ([`shift::expectation_gradient`]: each shifted circuit sampled in a fixed order from
 /// one seeded stream).
 pub fn shift_gradient<T: Scalar>(
@@ -95,13 +95,13 @@ pub fn shift_gradient<T: Scalar>(
     shots: Option<Shots>,
 ) -> Result<ExpectationGradient<T>, CircuitError> {
     match shots {
-        None => shifted::shift_gradient(circ, obs, params, inputs, batch),
+        None => batched_shift::shift_gradient(circ, obs, params, inputs, batch),
         Some(_) => shift::expectation_gradient(circ, obs, params, inputs, batch, shots),
     }
 }
 
 /// `<O>` per sample and its gradient by central differences with step `h`, every perturbed
-/// circuit a row of one batch on the compiled engine ([`shifted::finite_diff_gradient`]).
+/// circuit a row of one batch on the compiled engine ([`batched_shift::finite_diff_gradient`]).
 pub fn finite_diff_gradient<T: Scalar>(
     circ: &Circuit,
     obs: &Observable,
@@ -110,5 +110,5 @@ pub fn finite_diff_gradient<T: Scalar>(
     batch: usize,
     h: f64,
 ) -> Result<ExpectationGradient<T>, CircuitError> {
-    shifted::finite_diff_gradient(circ, obs, params, inputs, batch, h)
+    batched_shift::finite_diff_gradient(circ, obs, params, inputs, batch, h)
 }

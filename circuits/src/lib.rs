@@ -16,7 +16,7 @@
 //! - [`density`]: the batched density-matrix simulator for noisy circuits, with its
 //!   checkpointed reverse-mode gradient, parameter shift and finite differences;
 //! - [`fused`]: the compiled engine ([`FusedCircuit`]: build once, keep, run);
-//! - [`shifted`]: parameter shift and finite differences with every shifted circuit a row of
+//! - [`batched_shift`]: parameter shift and finite differences with every shifted circuit a row of
 //!   one batch on the compiled engine;
 //! - [`evaluate`]: the front door, one-shot calls that pick the engine;
 //! - [`tape_ops`] (circuits on the autodiff tape), [`tape_noise`] (a noisy circuit as one
@@ -44,6 +44,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod amplitude;
+pub mod batched_shift;
 pub mod channel;
 pub mod circuit;
 pub mod density;
@@ -60,7 +61,6 @@ pub mod observable;
 pub mod qasm;
 pub mod reference;
 pub mod sampling;
-pub mod shifted;
 pub mod tape_noise;
 pub mod tape_ops;
 pub mod templates;

@@ -9,7 +9,7 @@ use qsac_circuits::NoiseModel;
 
 use crate::experiments::run::{ActorReadout, evaluate_checkpoint_sampled};
 use crate::plot::{Labels, histogram};
-use crate::rl::benchmark::BenchmarkReport;
+use crate::rl::ik_policy::BenchmarkReport;
 use crate::rl::train::read_trained_actor;
 
 #[derive(Args, Debug)]

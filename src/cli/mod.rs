@@ -2,12 +2,12 @@
 //! here, at the edge; the library modules return `thiserror` errors.
 
 pub mod bench;
-pub mod benchmark;
 pub mod campaign;
 pub mod circuit;
 pub mod compare;
 pub mod eval;
 pub mod heap;
+pub mod ik_benchmark;
 pub mod limits;
 pub mod models;
 pub mod noise_arg;

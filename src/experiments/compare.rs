@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::experiments::plots::{curve_over_runs, learning_curve, return_distribution};
 use crate::experiments::run::{CHECKPOINT, RunError, evaluate_checkpoint, io};
 use crate::integrity::JsonKind;
-use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, Describe, IkPolicy, run_benchmark};
+use crate::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, Describe, IkPolicy, run_benchmark};
 use crate::rl::train::{read_checkpoint_policy, write_atomic};
 
 /// File name of the trained policies' evaluation returns in a reproduce directory.

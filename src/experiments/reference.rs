@@ -6,8 +6,8 @@ use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
-use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::env::{ArmConfig, EnvError};
+use crate::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::train::SolvedCriterion;
 
 /// Episodes of the reference benchmark (the paper's table 2 uses 8000).

@@ -20,7 +20,7 @@ use crate::experiments::reference::{BenchmarkReference, REFERENCE_EPISODES, benc
 use crate::experiments::run::{
     CHECKPOINT, RunError, RunOutcome, evaluate_checkpoint, train_to_dir,
 };
-use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
+use crate::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::train::{RunConfig, write_atomic};
 
 /// What `reproduce` runs.

@@ -16,7 +16,7 @@ use crate::experiments::run::{
     load_policy_with_noise,
 };
 use crate::plot::{Labels, PlotError, Series, line_chart_png_svg};
-use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
+use crate::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::train::write_atomic;
 
 /// Errors of a sweep, each naming what is wrong before any point is evaluated.

@@ -608,7 +608,7 @@ pub fn evaluate_checkpoint(
     ckpt: &Path,
     episodes: usize,
     seed: u64,
-) -> Result<crate::rl::benchmark::BenchmarkReport, RunError> {
+) -> Result<crate::rl::ik_policy::BenchmarkReport, RunError> {
     evaluate_checkpoint_with_noise(ckpt, episodes, seed, None)
 }
 
@@ -619,7 +619,7 @@ pub fn evaluate_checkpoint_with_noise(
     episodes: usize,
     seed: u64,
     noise: Option<&NoiseModel>,
-) -> Result<crate::rl::benchmark::BenchmarkReport, RunError> {
+) -> Result<crate::rl::ik_policy::BenchmarkReport, RunError> {
     let readout = ActorReadout {
         noise: noise.copied(),
         ..ActorReadout::default()
@@ -634,7 +634,7 @@ pub fn evaluate_checkpoint_sampled(
     episodes: usize,
     seed: u64,
     readout: &ActorReadout,
-) -> Result<crate::rl::benchmark::BenchmarkReport, RunError> {
+) -> Result<crate::rl::ik_policy::BenchmarkReport, RunError> {
     let (config, actor, policy) = load_policy_sampled(ckpt, readout)?;
     Ok(evaluate_arm(&config.env, &actor, &policy, episodes, seed)?)
 }

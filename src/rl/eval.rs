@@ -6,8 +6,8 @@ use qsac_autodiff::nn::Module;
 use qsac_autodiff::{Tape, Tensor};
 use rayon::prelude::*;
 
-use crate::rl::benchmark::{BenchmarkReport, EpisodeRecord, episode_seed};
 use crate::rl::env::{ArmConfig, ArmEnv, Env, EnvError};
+use crate::rl::ik_policy::{BenchmarkReport, EpisodeRecord, episode_seed};
 use crate::rl::sac::SquashedGaussian;
 
 /// Runs `episodes` episodes of the deterministic policy of `actor` (in parallel on rayon's

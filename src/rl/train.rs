@@ -31,8 +31,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::integrity::{FileKind, IntegrityError};
 use crate::models::{Model, ModelSpec};
-use crate::rl::benchmark::episode_seed;
 use crate::rl::env::{ArmConfig, Env, EnvError};
+use crate::rl::ik_policy::episode_seed;
 use crate::rl::replay::{Batch, ReplayBuffer, ReplayError};
 use crate::rl::sac::update::standard_normal;
 use crate::rl::sac::{EntropyTuning, Sac, SacConfig, SacError};

@@ -3,9 +3,9 @@
 
 use std::process::Command;
 
-use qsac::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use qsac::rl::env::render::EpisodeRecorder;
 use qsac::rl::env::{ArmConfig, ArmEnv, Env};
+use qsac::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 
 fn tmp_dir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("qsac-it-{name}-{}", std::process::id()));

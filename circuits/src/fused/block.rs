@@ -3,7 +3,9 @@
 //! constituent angle's gradient from one pass over the state (see [`super`] for the maths).
 //! The compiled circuit runs the same algebra chunk by chunk; this one runs on a whole batch.
 
-use super::cores::{AccPass, PairPass, broadcast, dagger_lanes, entries, entries_at, mul_lanes};
+use super::lane_passes::{
+    AccPass, PairPass, broadcast, dagger_lanes, entries, entries_at, mul_lanes,
+};
 use super::pauli::{from_anti, pauli_of, rotation_of, trace, turn};
 use crate::circuit::{self, Angle};
 use crate::error::CircuitError;

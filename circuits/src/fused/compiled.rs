@@ -39,7 +39,7 @@ pub struct FusedCircuit {
 
 /// Samples per chunk for `n_qubits` and `T`: about 32 KiB per state, so that the chunk stays
 /// in L1 (48 KiB here) through the whole circuit while the lane-blocked cores
-/// ([`super::cores::rot2_lanes`]) sweep its row pairs one register block at a time; at least
+/// ([`super::lane_passes::rot2_lanes`]) sweep its row pairs one register block at a time; at least
 /// one 512-bit register block (16 samples in f32). Measured on the re-uploading ansatz (f32,
 /// batch 256, one core): 8 qubits ran fastest at 16 samples, 6 qubits at 64, 8 qubits in f64
 /// at 8.

@@ -4,7 +4,7 @@
 //! ([`Relabel`]).
 
 use super::block::FusedBlock;
-use super::cores::{Axis, entries};
+use super::lane_passes::{Axis, entries};
 use crate::circuit::{Angle, Circuit};
 use crate::gate::{Gate, Matrix, Structure};
 use crate::kernels::drivers::bit_of;
@@ -334,7 +334,7 @@ pub(super) struct BlockLayout {
     pub(super) reads_inputs: bool,
     /// The block's only input angle is its first constituent's, a Pauli rotation: the
     /// inputs' gradient needs one trace at the block's input
-    /// (see [`super::cores::Accum::Probe`]).
+    /// (see [`super::lane_passes::Accum::Probe`]).
     pub(super) probe: Option<Probe>,
     pub(super) rot: Option<RotFactor>,
 }

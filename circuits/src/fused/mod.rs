@@ -51,7 +51,7 @@
 //!
 //! **Where things are**, in the order of the dependencies:
 //! - `trig`: `sin`/`cos` over lanes;
-//! - `cores`: the 2x2 lane algebra, the state cores and the `pulp`-dispatched passes over a
+//! - `lane_passes`: the 2x2 lane algebra, the state cores and the `pulp`-dispatched passes over a
 //!   chunk's row pairs, the row moves;
 //! - `pauli`: the gradient walk's algebra;
 //! - `block`: [`FusedBlock`], the public primitive (one block on a whole batch);
@@ -62,7 +62,7 @@
 //! - `sweep`: one chunk's forward pass and backward sweep;
 //! - `tiles`: cache blocking for large states: steps grouped into passes over cache-sized
 //!   tiles of one sample's state, and the split of the state into the tiles' segments;
-//! - `tile_cores`: the amplitude layout's cores (a 2x2 on a tile bit, its backward step, a CNOT);
+//! - `amplitude_passes`: the amplitude layout's cores (a 2x2 on a tile bit, its backward step, a CNOT);
 //! - `one_sample`: the amplitude layout (small batches of small states where it was measured
 //!   faster, and large states at a batch of at most one register block): one sample at a time
 //!   through the tiled passes, tiles on rayon threads, forward, backward and the `<Z_q>`
@@ -70,12 +70,13 @@
 //! - `compiled`: [`FusedCircuit`], the batch in chunks and threads, or through `one_sample`.
 //!
 //! Two `pulp` passes run on what a call evaluated rather than on the state, and so sit with
-//! what they read instead of in `cores`, which is below both: the keys' lanes and per-sample
+//! what they read instead of in `lane_passes`, which is below both: the keys' lanes and per-sample
 //! block matrices (`LanesPass`, in `plan`) and the gradient walk (`WalkPass`, in `sweep`).
 
+mod amplitude_passes;
 mod block;
 mod compiled;
-mod cores;
+mod lane_passes;
 mod layout;
 mod one_sample;
 mod pauli;
@@ -83,7 +84,6 @@ mod plan;
 #[cfg(test)]
 mod simd_level_tests;
 mod sweep;
-mod tile_cores;
 mod tiles;
 mod trig;
 

@@ -11,7 +11,7 @@
 //! the CNOT relabelling of the batch layout is not used) are grouped into passes
 //! ([`super::tiles::group_steps`]); a pass loads each tile ([`Blocking`]: `2^14` amplitudes in
 //! f64, `2^15` in f32, 256 KiB of re + im, so that ψ's and λ's tiles sit in L2 together) into
-//! a scratch buffer, applies every step of its group there ([`super::tile_cores`]) and
+//! a scratch buffer, applies every step of its group there ([`super::amplitude_passes`]) and
 //! writes it back. A state of at most one tile is one pass. Tiles are disjoint, so a pass
 //! runs them on rayon threads (amplitude parallelism) when [`Parallelism`] allows and the
 //! state has at least `min_elems` amplitudes, and the states are bit-identical whatever the
@@ -19,7 +19,7 @@
 //!
 //! **Gradients.** The backward sweep runs the groups last first, each tile uncomputing ψ and
 //! λ step by step in reverse; a block accumulates the anti-Hermitian part of `Σ ψ λ^†` over
-//! its tile (in the lane order of [`super::tile_cores`]), and an unfused op's adjoint step
+//! its tile (in the lane order of [`super::amplitude_passes`]), and an unfused op's adjoint step
 //! ([`adjoint::step`]) contracts over the tile. **Summation order**: every tile's partial
 //! sums are kept, then added in tile order (tile 0 first, the order of
 //! [`super::tiles::split`]), and each block's gradient walk ([`walk_block`]) runs once on the
@@ -41,11 +41,11 @@
 //! tables are built for large states (the cores index tile rows directly) and nothing is kept
 //! per step.
 
-use super::cores::{dagger8, entries_at};
+use super::amplitude_passes::{acc_len, back_bit, rot_bit, swap_bits};
+use super::lane_passes::{dagger8, entries_at};
 use super::layout::Step;
 use super::plan::{BlockPlan, KeyCache, LanesPass, Plan, PlanStep};
 use super::sweep::{ChunkGrads, walk_block};
-use super::tile_cores::{acc_len, back_bit, rot_bit, swap_bits};
 use super::tiles::{Group, Tile, gather, group_steps, scatter, split};
 use crate::circuit::{Angle, Circuit};
 use crate::kernels::drivers::bit_of;

@@ -1,7 +1,7 @@
 //! The algebra of a block's gradient walk in Pauli form.
 //!
 //! The backward sweep leaves, per sample, the anti-Hermitian part `A = iH` of `R` at the
-//! block's output (4 lanes, [`super::cores::acc_anti`]). Every gradient the block returns is
+//! block's output (4 lanes, [`super::lane_passes::acc_anti`]). Every gradient the block returns is
 //! `2 Im Tr(G R_j) = 2 Tr(G H_j)` for a constituent's Hermitian generator `G` (the Hermitian
 //! part of `R` adds only a real trace), and a step back through constituent `U` maps `H` to
 //! `U^† H U`. Written in the Pauli basis, `H = h0 I + h·σ` (stored doubled, `s = 2 (h0, h)`)
@@ -11,7 +11,7 @@
 //! Pauli vector read off its entries (a few adds, per chunk), a constituent costs a sample
 //! 4 + 9 FMAs; as 2x2 complex products the walk had cost 8 + 64.
 
-use super::cores::fma;
+use super::lane_passes::fma;
 use qsac_autodiff::Scalar;
 
 /// A constituent's rotation (`N = 9`) or a generator's Pauli vector (`N = 4`): one for the
@@ -86,7 +86,7 @@ pub(super) fn turn<T: Scalar>(m: &[T; 9], [x, y, z]: [T; 3]) -> [T; 3] {
 
 #[cfg(test)]
 mod tests {
-    use super::super::cores::{acc_anti, entries};
+    use super::super::lane_passes::{acc_anti, entries};
     use super::*;
     use crate::gate::Gate;
     use crate::tests::vals;

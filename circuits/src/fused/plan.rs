@@ -2,7 +2,9 @@
 //! once per call) and for one chunk of samples ([`KeyCache`]: the per-sample keys' lanes,
 //! and a block's matrix from them, [`LanesPass`]).
 
-use super::cores::{ChunkMat, RegMat, entries, lane_width, mul_chunk_lanes, mul_reg, reg_mat};
+use super::lane_passes::{
+    ChunkMat, RegMat, entries, lane_width, mul_chunk_lanes, mul_reg, reg_mat,
+};
 use super::layout::{BlockLayout, CallMat, Layout, MatSource, RotFactor, Step};
 use super::pauli::{ChunkPauli, pauli_of, rotation_of};
 use super::trig::{SIN_COS_F32_MAX, sin_cos_lanes};

@@ -1,12 +1,12 @@
 //! One chunk of samples through a compiled circuit: the forward pass from `|0..0>` and the
-//! backward sweep, step by step. A block's step is one pass of the [`super::cores`] over the
+//! backward sweep, step by step. A block's step is one pass of the [`super::lane_passes`] over the
 //! chunk's row pairs (forward: apply `M`; backward: uncompute `ψ` and `λ` by `M^†` while
 //! accumulating what the block's gradients read), then, backward, the block's gradient walk
 //! ([`WalkPass`]). A CNOT moves rows (unless the layout composes it into the relabelling), and
 //! any other op runs through the per-gate kernels, backward through the reference sweep's own
 //! step ([`adjoint::step`]).
 
-use super::cores::{
+use super::lane_passes::{
     Accum, ApplyPass, BackPass, accum_lanes, cx_swap, dagger_lanes, dagger8, entries_at,
     permute_rows,
 };
@@ -14,7 +14,7 @@ use super::layout::BlockLayout;
 use super::pauli::{ChunkPauli, from_anti, pauli_of, rotation_of, trace, turn};
 use super::plan::{BlockRef, KeyCache, LanesPass, Plan, PlanStep};
 use crate::circuit::{Angle, Circuit};
-use crate::kernels::cores::{Lane, Shared};
+use crate::kernels::structure_loops::{Lane, Shared};
 use crate::kernels::{self, Parallelism};
 use crate::reference::adjoint;
 use qsac_autodiff::{Scalar, StateBatch};

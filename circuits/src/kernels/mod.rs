@@ -4,20 +4,20 @@
 //! separate re/im; wire 0 = most significant bit).
 //!
 //! A kernel is an index driver per arity ([`drivers`]) plus a small core per matrix structure
-//! ([`cores`]); the structure comes from [`Gate::structure`], never from the gate's name.
+//! ([`structure_loops`]); the structure comes from [`Gate::structure`], never from the gate's name.
 //! Two angle modes: [`GateAngles::Shared`] (one matrix for the whole batch: trainable or
 //! constant angles) and [`GateAngles::PerSample`] (one matrix per sample: input encoding).
 //! Matrices are evaluated in `f64` and rounded to `T` once per gate (and per sample).
 //! No `2^n x 2^n` matrix is ever built here (the dense oracle lives in the tests).
 
-pub mod cores;
 #[cfg(test)]
 pub(crate) mod dense;
 pub mod drivers;
+pub mod structure_loops;
 
 use crate::gate::{Gate, Matrix, Structure};
-use cores::{Coef, Lane, Mat, Shared};
 use qsac_autodiff::{Scalar, StateBatch};
+use structure_loops::{Coef, Lane, Mat, Shared};
 
 /// How gate kernels use threads. Parallel results are bit-identical to serial ones (each
 /// amplitude is computed by the same arithmetic); contractions always run serially so that
@@ -234,7 +234,7 @@ pub fn gate_angle_derivative<T: Scalar>(
         (Prepared::Shared(m), 1) => {
             let mm = shared_mat::<T, 4>(m);
             drivers::pairs_ro(n, wires[0], |i0, i1| {
-                cores::contract::<T, _, 4, 2>(
+                structure_loops::contract::<T, _, 4, 2>(
                     mm,
                     [row(lambda, i0), row(lambda, i1)],
                     [row(psi_in, i0), row(psi_in, i1)],
@@ -245,7 +245,7 @@ pub fn gate_angle_derivative<T: Scalar>(
         (Prepared::PerSample { re, im }, 1) => {
             let mm = lane_mat::<T, 4>(re, im, batch);
             drivers::pairs_ro(n, wires[0], |i0, i1| {
-                cores::contract::<T, _, 4, 2>(
+                structure_loops::contract::<T, _, 4, 2>(
                     mm,
                     [row(lambda, i0), row(lambda, i1)],
                     [row(psi_in, i0), row(psi_in, i1)],
@@ -256,7 +256,7 @@ pub fn gate_angle_derivative<T: Scalar>(
         (Prepared::Shared(m), _) => {
             let mm = shared_mat::<T, 16>(m);
             drivers::quads_ro(n, wires[0], wires[1], |ix| {
-                cores::contract::<T, _, 16, 4>(
+                structure_loops::contract::<T, _, 16, 4>(
                     mm,
                     ix.map(|i| row(lambda, i)),
                     ix.map(|i| row(psi_in, i)),
@@ -267,7 +267,7 @@ pub fn gate_angle_derivative<T: Scalar>(
         (Prepared::PerSample { re, im }, _) => {
             let mm = lane_mat::<T, 16>(re, im, batch);
             drivers::quads_ro(n, wires[0], wires[1], |ix| {
-                cores::contract::<T, _, 16, 4>(
+                structure_loops::contract::<T, _, 16, 4>(
                     mm,
                     ix.map(|i| row(lambda, i)),
                     ix.map(|i| row(psi_in, i)),
@@ -344,16 +344,16 @@ fn apply1<T: Scalar, C: Coef<T>>(
             let skip0 = shared.is_some_and(|x| x.m[0] == ONE);
             drivers::pairs(s, w, par, |r0, r1| {
                 if !skip0 {
-                    cores::scale_row(m.re[0], m.im[0], r0);
+                    structure_loops::scale_row(m.re[0], m.im[0], r0);
                 }
-                cores::scale_row(m.re[3], m.im[3], r1);
+                structure_loops::scale_row(m.re[3], m.im[3], r1);
             })
         }
         Structure::Monomial => drivers::pairs(s, w, par, |r0, r1| {
-            cores::anti2((m.re[1], m.im[1]), (m.re[2], m.im[2]), r0, r1)
+            structure_loops::anti2((m.re[1], m.im[1]), (m.re[2], m.im[2]), r0, r1)
         }),
         Structure::Dense | Structure::Controlled => {
-            drivers::pairs(s, w, par, |r0, r1| cores::dense2(m, r0, r1))
+            drivers::pairs(s, w, par, |r0, r1| structure_loops::dense2(m, r0, r1))
         }
     }
 }
@@ -375,7 +375,7 @@ fn apply2<T: Scalar, C: Coef<T>>(
             drivers::quads(s, w0, w1, par, |rows| {
                 for (r, row) in rows.into_iter().enumerate() {
                     if !skip[r] {
-                        cores::scale_row(m.re[5 * r], m.im[5 * r], row);
+                        structure_loops::scale_row(m.re[5 * r], m.im[5 * r], row);
                     }
                 }
             })
@@ -389,14 +389,14 @@ fn apply2<T: Scalar, C: Coef<T>>(
             let anti = shared.is_some_and(|x| x.m[10].norm() == 0.0 && x.m[15].norm() == 0.0);
             drivers::quads(s, w0, w1, par, |[_, _, r2, r3]| {
                 if anti {
-                    cores::anti2(
+                    structure_loops::anti2(
                         (block.re[1], block.im[1]),
                         (block.re[2], block.im[2]),
                         r2,
                         r3,
                     )
                 } else {
-                    cores::dense2(block, r2, r3)
+                    structure_loops::dense2(block, r2, r3)
                 }
             })
         }
@@ -410,10 +410,12 @@ fn apply2<T: Scalar, C: Coef<T>>(
                 Some(perm)
             });
             match perm {
-                Some(perm) => drivers::quads(s, w0, w1, par, |rows| cores::permute4(perm, rows)),
-                None => drivers::quads(s, w0, w1, par, |rows| cores::dense4(m, rows)),
+                Some(perm) => {
+                    drivers::quads(s, w0, w1, par, |rows| structure_loops::permute4(perm, rows))
+                }
+                None => drivers::quads(s, w0, w1, par, |rows| structure_loops::dense4(m, rows)),
             }
         }
-        Structure::Dense => drivers::quads(s, w0, w1, par, |rows| cores::dense4(m, rows)),
+        Structure::Dense => drivers::quads(s, w0, w1, par, |rows| structure_loops::dense4(m, rows)),
     }
 }

@@ -45,8 +45,8 @@ use crate::experiments::stats::{
 };
 use crate::plot::PlotError;
 use crate::plot::{Labels, Series, line_chart_png_svg};
-use crate::rl::benchmark::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::env::EnvError;
+use crate::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::train::{TrainError, write_atomic};
 
 /// The significance level of every test.

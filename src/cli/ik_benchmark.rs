@@ -9,11 +9,11 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::plot::{Labels, scatter_colored};
-use crate::rl::benchmark::{
+use crate::rl::env::ArmConfig;
+use crate::rl::ik_policy::{
     BenchmarkReport, DEFAULT_C1, DEFAULT_C2, GRID_C1, GRID_C2, GridPoint, IkPolicy, best_point,
     grid_search, run_benchmark,
 };
-use crate::rl::env::ArmConfig;
 
 #[derive(Args, Debug)]
 pub struct BenchmarkArgs {

@@ -4,8 +4,8 @@
 //! [`BackPass`], [`PairPass`], [`AccPass`]), and the row moves of CNOTs and relabellings.
 
 use crate::gate::Matrix;
-use crate::kernels::cores::{Coef, Lane, Shared};
 use crate::kernels::drivers::{bit_of, insert_zero_bit};
+use crate::kernels::structure_loops::{Coef, Lane, Shared};
 use qsac_autodiff::{Scalar, StateBatch};
 
 // ---------------------------------------------------------------------------------------------

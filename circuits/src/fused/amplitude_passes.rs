@@ -4,7 +4,7 @@
 //!
 //! On tile bit `q` the pairs `(i, i + 2^q)` come in runs of `2^q` contiguous amplitudes. From
 //! `q = 3` a run fills a register block of [`OCTET`] lanes and the lane cores of
-//! [`super::cores`] run on it directly. Below, a run is shorter than a register, so the low
+//! [`super::lane_passes`] run on it directly. Below, a run is shorter than a register, so the low
 //! cores take [`OCTET`] pairs at a time out of `2 * OCTET` consecutive amplitudes (a fixed
 //! shuffle for each `q`, `Q` being a const generic), apply the same straight-line lane
 //! arithmetic, and put them back.
@@ -15,9 +15,9 @@
 //! run may hold several register blocks, offset `l` counts across the whole run), or pair `l`
 //! of each octet (below).
 
-use super::cores::{Accum, anti_terms, back2, rot2, rot2_block};
-use crate::kernels::cores::Shared;
+use super::lane_passes::{Accum, anti_terms, back2, rot2, rot2_block};
 use crate::kernels::drivers::insert_zero_bit;
+use crate::kernels::structure_loops::Shared;
 use qsac_autodiff::{Scalar, StateBatch};
 
 /// Pairs per step of the low cores: the lane width of [`rot2`]'s register blocks.
