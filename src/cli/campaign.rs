@@ -170,6 +170,7 @@ fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
+/// Runs one `qsac campaign` subcommand: each has its own function below.
 pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
     match cmd {
         CampaignCommand::Status {
@@ -177,52 +178,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             jobs,
             fingerprints: show,
             roots,
-        } => {
-            let c = load(&file)?;
-            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
-            let prints = fingerprints(&c)?;
-            let (rows, states) = status(&c, &dirs, &prints);
-            print!("{}", format_status(&c, &rows, jobs.unwrap_or_else(cores)));
-            if show {
-                println!();
-                for (arm, p) in c.arms.iter().zip(&prints) {
-                    println!("fingerprint {:<26} {p}", arm.name);
-                }
-            }
-            for (cell, s) in &states {
-                use crate::experiments::campaign::CellState;
-                let what = match s {
-                    CellState::Stale(_, why) => format!("stale: {why}"),
-                    CellState::Corrupt(why) => format!("corrupt: {why}"),
-                    CellState::Restart(p) => format!(
-                        "checkpointed at episode {} under another config: cannot resume; \
-                         `run` moves the checkpoint aside and starts the cell again",
-                        p.episodes
-                    ),
-                    _ => continue,
-                };
-                println!(
-                    "  cell {} ({} seed {}): {what}",
-                    cell.index, c.arms[cell.arm].name, cell.seed
-                );
-            }
-            print_follow_ups(&c, &states);
-            let corrupt = states
-                .iter()
-                .filter(|(_, s)| matches!(s, crate::experiments::campaign::CellState::Corrupt(_)))
-                .count();
-            if corrupt > 0 {
-                // A status is a check too (scripts and CI read the exit status): as `verify`,
-                // exit 1 when the results are not whole.
-                eprintln!(
-                    "campaign {}: {corrupt} corrupt cells (listed above); they are trained \
-                     again by `qsac campaign run`, their files kept beside the new ones",
-                    c.name
-                );
-                std::process::exit(1);
-            }
-            Ok(())
-        }
+        } => campaign_status(file, jobs, show, roots),
         CampaignCommand::Run {
             file,
             jobs,
@@ -231,117 +187,13 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             rerun_stale,
             start_any,
             roots,
-        } => {
-            let c = load(&file)?;
-            let deadline = until.as_deref().map(parse_until).transpose()?;
-            let arms = arms
-                .iter()
-                .map(|a| {
-                    c.arm_index(a)
-                        .with_context(|| format!("--arms: {} has no arm {a:?}", file.display()))
-                })
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            let jobs = jobs.unwrap_or_else(cores);
-            if jobs == 0 {
-                bail!("--jobs must be at least 1");
-            }
-            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
-            let signals = StopSignal::install()?;
-            let report = run_campaign(
-                &c,
-                &dirs,
-                &RunOptions {
-                    jobs,
-                    deadline,
-                    arms,
-                    rerun_stale,
-                    start_any,
-                    stop: Some(signals.flag().clone()),
-                },
-            )?;
-            eprintln!(
-                "campaign {}: {} cells finished, {} paused, {} skipped, {} not started (do not \
-                 fit before --until), {} failed",
-                c.name,
-                report.finished.len(),
-                report.paused.len(),
-                report.skipped.len(),
-                report.deferred.len(),
-                report.failed.len()
-            );
-            if let Some(signal) = signals.caught() {
-                return Err(Interrupted {
-                    signal,
-                    message: format!(
-                        "stopped: {} running cells checkpointed, no new cell started; `qsac \
-                         campaign run {}` continues them",
-                        report.paused.len(),
-                        file.display()
-                    ),
-                }
-                .into());
-            }
-            if !report.failed.is_empty() {
-                bail!(
-                    "{} cells failed: {}",
-                    report.failed.len(),
-                    report
-                        .failed
-                        .iter()
-                        .map(|(k, e)| format!("cell {k}: {e}"))
-                        .collect::<Vec<_>>()
-                        .join("; ")
-                );
-            }
-            Ok(())
-        }
+        } => campaign_run(file, jobs, until, arms, rerun_stale, start_any, roots),
         CampaignCommand::Cell {
             file,
             index,
             until,
             roots,
-        } => {
-            let c = load(&file)?;
-            let n = c.cells().len();
-            let cell = c.cell(index).with_context(|| {
-                format!(
-                    "--index {index}: {} has {n} cells (0..{})",
-                    file.display(),
-                    n.max(1) - 1
-                )
-            })?;
-            let deadline = until.as_deref().map(parse_until).transpose()?;
-            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
-            let name = format!(
-                "cell {index} ({} seed {})",
-                c.arms[cell.arm].name, cell.seed
-            );
-            let signals = StopSignal::install()?;
-            let ran = run_one_cell(&c, &dirs, cell, deadline, Some(signals.flag()))?;
-            if let (CellRun::Paused(e), Some(signal)) = (&ran, signals.caught()) {
-                return Err(Interrupted {
-                    signal,
-                    message: format!(
-                        "{name}: stopped at episode {e}, checkpointed; the same `qsac campaign \
-                         cell` continues it"
-                    ),
-                }
-                .into());
-            }
-            match ran {
-                CellRun::Finished(s) => eprintln!(
-                    "{name}: finished, {} episodes in {:.0} CPU s",
-                    s.episodes, s.cpu_s
-                ),
-                CellRun::Paused(e) => eprintln!("{name}: paused at episode {e}"),
-                CellRun::AlreadyDone => eprintln!("{name}: already done"),
-                CellRun::Locked => eprintln!("{name}: another process runs it, skipped"),
-                CellRun::Stale(why) => bail!(
-                    "{name}: finished under {why}; `qsac campaign run --rerun-stale` replaces it"
-                ),
-            }
-            Ok(())
-        }
+        } => campaign_cell(file, index, until, roots),
         CampaignCommand::Verify {
             file,
             cell,
@@ -350,30 +202,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             episodes,
             roots,
         } => verify(&file, cell, random, draw_seed, episodes, &roots),
-        CampaignCommand::Report { file, force, roots } => {
-            let c = load(&file)?;
-            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
-            let prints = fingerprints(&c)?;
-            let r = write_report(&c, &dirs, &prints, force)?;
-            for claim in &r.claims {
-                println!("{}: {}", claim.id, claim.verdict.word());
-            }
-            for claim in &r.post_hoc {
-                println!("{} (post hoc): {}", claim.id, claim.verdict.word());
-            }
-            for f in &r.follow_ups {
-                if !f.triggered.is_empty() {
-                    println!("follow-up {} triggered by {}", f.id, f.triggered.join(", "));
-                }
-            }
-            println!(
-                "{} of {} cells; report in {}",
-                r.cells_done,
-                r.cells_declared,
-                report_path(&dirs).display()
-            );
-            Ok(())
-        }
+        CampaignCommand::Report { file, force, roots } => campaign_report(file, force, roots),
         CampaignCommand::Slurm {
             file,
             partition,
@@ -381,84 +210,294 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             submit: do_submit,
             wait: do_wait,
             roots,
-        } => {
-            let c = load(&file)?;
-            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
-            let prints = fingerprints(&c)?;
-            let cwd = std::env::current_dir().context("the working directory")?;
-            let abs = |p: &Path| {
-                if p.is_absolute() {
-                    p.to_path_buf()
-                } else {
-                    cwd.join(p)
-                }
-            };
-            let opts = SlurmOptions {
-                partition,
-                time,
-                exe: std::env::current_exe().context("the qsac binary's path")?,
-                workdir: cwd.clone(),
-                campaign_file: abs(&file),
-                results_root: abs(&roots.results),
-                runs_root: abs(&roots.runs),
-            };
-            let scripts = write_scripts(&c, &dirs, &prints, &opts)?;
-            println!(
-                "{}: array of {} cells, time limit {} ({})
-{}: the report after it",
-                scripts.cells.display(),
-                scripts.indices.len(),
-                scripts.time,
-                scripts.time_reason,
-                scripts.report.display()
-            );
-            if do_submit {
-                let sub = submit(&scripts)?;
-                println!(
-                    "submitted: cells job {}, report job {}",
-                    sub.cells.as_deref().unwrap_or("(none: every cell is done)"),
-                    sub.report
-                );
-                if do_wait {
-                    wait(&sub, &scripts.logs, std::time::Duration::from_secs(2))?;
-                    println!(
-                        "both jobs completed; report in {}",
-                        report_path(&dirs).display()
-                    );
-                }
-            }
-            Ok(())
-        }
-        CampaignCommand::Cells { file, todo, roots } => {
-            let c = load(&file)?;
-            let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
-            let prints = if todo { fingerprints(&c)? } else { Vec::new() };
-            let exe = std::env::current_exe()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|_| "qsac".into());
-            for cell in c.cells() {
-                if todo
-                    && crate::experiments::campaign::cell::cell_state(
-                        &c,
-                        &dirs,
-                        cell,
-                        &prints[cell.arm],
-                    )
-                    .is_done()
-                {
-                    continue;
-                }
-                println!(
-                    "{exe} campaign cell {} --index {} --results {} --runs {}",
-                    file.display(),
-                    cell.index,
-                    roots.results.display(),
-                    roots.runs.display()
-                );
-            }
-            Ok(())
+        } => campaign_slurm(file, partition, time, do_submit, do_wait, roots),
+        CampaignCommand::Cells { file, todo, roots } => campaign_cells(file, todo, roots),
+    }
+}
+
+/// `qsac campaign status` (see [`CampaignCommand::Status`]).
+fn campaign_status(
+    file: PathBuf,
+    jobs: Option<usize>,
+    show: bool,
+    roots: Roots,
+) -> anyhow::Result<()> {
+    let c = load(&file)?;
+    let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+    let prints = fingerprints(&c)?;
+    let (rows, states) = status(&c, &dirs, &prints);
+    print!("{}", format_status(&c, &rows, jobs.unwrap_or_else(cores)));
+    if show {
+        println!();
+        for (arm, p) in c.arms.iter().zip(&prints) {
+            println!("fingerprint {:<26} {p}", arm.name);
         }
     }
+    for (cell, s) in &states {
+        use crate::experiments::campaign::CellState;
+        let what = match s {
+            CellState::Stale(_, why) => format!("stale: {why}"),
+            CellState::Corrupt(why) => format!("corrupt: {why}"),
+            CellState::Restart(p) => format!(
+                "checkpointed at episode {} under another config: cannot resume; \
+                 `run` moves the checkpoint aside and starts the cell again",
+                p.episodes
+            ),
+            _ => continue,
+        };
+        println!(
+            "  cell {} ({} seed {}): {what}",
+            cell.index, c.arms[cell.arm].name, cell.seed
+        );
+    }
+    print_follow_ups(&c, &states);
+    let corrupt = states
+        .iter()
+        .filter(|(_, s)| matches!(s, crate::experiments::campaign::CellState::Corrupt(_)))
+        .count();
+    if corrupt > 0 {
+        // A status is a check too (scripts and CI read the exit status): as `verify`,
+        // exit 1 when the results are not whole.
+        eprintln!(
+            "campaign {}: {corrupt} corrupt cells (listed above); they are trained \
+             again by `qsac campaign run`, their files kept beside the new ones",
+            c.name
+        );
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+/// `qsac campaign run` (see [`CampaignCommand::Run`]).
+fn campaign_run(
+    file: PathBuf,
+    jobs: Option<usize>,
+    until: Option<String>,
+    arms: Vec<String>,
+    rerun_stale: bool,
+    start_any: bool,
+    roots: Roots,
+) -> anyhow::Result<()> {
+    let c = load(&file)?;
+    let deadline = until.as_deref().map(parse_until).transpose()?;
+    let arms = arms
+        .iter()
+        .map(|a| {
+            c.arm_index(a)
+                .with_context(|| format!("--arms: {} has no arm {a:?}", file.display()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let jobs = jobs.unwrap_or_else(cores);
+    if jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+    let signals = StopSignal::install()?;
+    let report = run_campaign(
+        &c,
+        &dirs,
+        &RunOptions {
+            jobs,
+            deadline,
+            arms,
+            rerun_stale,
+            start_any,
+            stop: Some(signals.flag().clone()),
+        },
+    )?;
+    eprintln!(
+        "campaign {}: {} cells finished, {} paused, {} skipped, {} not started (do not \
+         fit before --until), {} failed",
+        c.name,
+        report.finished.len(),
+        report.paused.len(),
+        report.skipped.len(),
+        report.deferred.len(),
+        report.failed.len()
+    );
+    if let Some(signal) = signals.caught() {
+        return Err(Interrupted {
+            signal,
+            message: format!(
+                "stopped: {} running cells checkpointed, no new cell started; `qsac \
+                 campaign run {}` continues them",
+                report.paused.len(),
+                file.display()
+            ),
+        }
+        .into());
+    }
+    if !report.failed.is_empty() {
+        bail!(
+            "{} cells failed: {}",
+            report.failed.len(),
+            report
+                .failed
+                .iter()
+                .map(|(k, e)| format!("cell {k}: {e}"))
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+    }
+    Ok(())
+}
+
+/// `qsac campaign cell` (see [`CampaignCommand::Cell`]).
+fn campaign_cell(
+    file: PathBuf,
+    index: usize,
+    until: Option<String>,
+    roots: Roots,
+) -> anyhow::Result<()> {
+    let c = load(&file)?;
+    let n = c.cells().len();
+    let cell = c.cell(index).with_context(|| {
+        format!(
+            "--index {index}: {} has {n} cells (0..{})",
+            file.display(),
+            n.max(1) - 1
+        )
+    })?;
+    let deadline = until.as_deref().map(parse_until).transpose()?;
+    let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+    let name = format!(
+        "cell {index} ({} seed {})",
+        c.arms[cell.arm].name, cell.seed
+    );
+    let signals = StopSignal::install()?;
+    let ran = run_one_cell(&c, &dirs, cell, deadline, Some(signals.flag()))?;
+    if let (CellRun::Paused(e), Some(signal)) = (&ran, signals.caught()) {
+        return Err(Interrupted {
+            signal,
+            message: format!(
+                "{name}: stopped at episode {e}, checkpointed; the same `qsac campaign \
+                 cell` continues it"
+            ),
+        }
+        .into());
+    }
+    match ran {
+        CellRun::Finished(s) => eprintln!(
+            "{name}: finished, {} episodes in {:.0} CPU s",
+            s.episodes, s.cpu_s
+        ),
+        CellRun::Paused(e) => eprintln!("{name}: paused at episode {e}"),
+        CellRun::AlreadyDone => eprintln!("{name}: already done"),
+        CellRun::Locked => eprintln!("{name}: another process runs it, skipped"),
+        CellRun::Stale(why) => {
+            bail!("{name}: finished under {why}; `qsac campaign run --rerun-stale` replaces it")
+        }
+    }
+    Ok(())
+}
+
+/// `qsac campaign report` (see [`CampaignCommand::Report`]).
+fn campaign_report(file: PathBuf, force: bool, roots: Roots) -> anyhow::Result<()> {
+    let c = load(&file)?;
+    let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+    let prints = fingerprints(&c)?;
+    let r = write_report(&c, &dirs, &prints, force)?;
+    for claim in &r.claims {
+        println!("{}: {}", claim.id, claim.verdict.word());
+    }
+    for claim in &r.post_hoc {
+        println!("{} (post hoc): {}", claim.id, claim.verdict.word());
+    }
+    for f in &r.follow_ups {
+        if !f.triggered.is_empty() {
+            println!("follow-up {} triggered by {}", f.id, f.triggered.join(", "));
+        }
+    }
+    println!(
+        "{} of {} cells; report in {}",
+        r.cells_done,
+        r.cells_declared,
+        report_path(&dirs).display()
+    );
+    Ok(())
+}
+
+/// `qsac campaign slurm` (see [`CampaignCommand::Slurm`]).
+fn campaign_slurm(
+    file: PathBuf,
+    partition: Option<String>,
+    time: Option<String>,
+    do_submit: bool,
+    do_wait: bool,
+    roots: Roots,
+) -> anyhow::Result<()> {
+    let c = load(&file)?;
+    let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+    let prints = fingerprints(&c)?;
+    let cwd = std::env::current_dir().context("the working directory")?;
+    let abs = |p: &Path| {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            cwd.join(p)
+        }
+    };
+    let opts = SlurmOptions {
+        partition,
+        time,
+        exe: std::env::current_exe().context("the qsac binary's path")?,
+        workdir: cwd.clone(),
+        campaign_file: abs(&file),
+        results_root: abs(&roots.results),
+        runs_root: abs(&roots.runs),
+    };
+    let scripts = write_scripts(&c, &dirs, &prints, &opts)?;
+    println!(
+        "{}: array of {} cells, time limit {} ({})
+{}: the report after it",
+        scripts.cells.display(),
+        scripts.indices.len(),
+        scripts.time,
+        scripts.time_reason,
+        scripts.report.display()
+    );
+    if do_submit {
+        let sub = submit(&scripts)?;
+        println!(
+            "submitted: cells job {}, report job {}",
+            sub.cells.as_deref().unwrap_or("(none: every cell is done)"),
+            sub.report
+        );
+        if do_wait {
+            wait(&sub, &scripts.logs, std::time::Duration::from_secs(2))?;
+            println!(
+                "both jobs completed; report in {}",
+                report_path(&dirs).display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `qsac campaign cells` (see [`CampaignCommand::Cells`]).
+fn campaign_cells(file: PathBuf, todo: bool, roots: Roots) -> anyhow::Result<()> {
+    let c = load(&file)?;
+    let dirs = CampaignDirs::new(&c, &roots.results, &roots.runs);
+    let prints = if todo { fingerprints(&c)? } else { Vec::new() };
+    let exe = std::env::current_exe()
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|_| "qsac".into());
+    for cell in c.cells() {
+        if todo
+            && crate::experiments::campaign::cell::cell_state(&c, &dirs, cell, &prints[cell.arm])
+                .is_done()
+        {
+            continue;
+        }
+        println!(
+            "{exe} campaign cell {} --index {} --results {} --runs {}",
+            file.display(),
+            cell.index,
+            roots.results.display(),
+            roots.runs.display()
+        );
+    }
+    Ok(())
 }
 
 /// The declared follow-up rules and what the finished cells now trigger.

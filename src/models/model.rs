@@ -280,6 +280,10 @@ impl ModelSpec {
     }
 }
 
+/// Builds VQC layer `layer` (input `width`, parameters named `name.*`) in five steps: the spec
+/// checks, the trainable circuit, the encoding, the parameters (`theta` is the one draw from
+/// `rng`), and the sampling and noise the layer's evaluations use. The checks run in this
+/// order, so the first broken rule of a spec is the one reported.
 fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
     v: &VqcSpec,
     layer: usize,
@@ -288,125 +292,14 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
     store: &mut ParamStore<T>,
     rng: &mut R,
 ) -> Result<VqcLayer, ModelError> {
-    let circ_err = |source| ModelError::Circuit { layer, source };
-    if let Encoding::Linear { lo, hi } = v.encoding
-        && !(lo.is_finite() && hi.is_finite() && lo < hi)
-    {
-        return Err(ModelError::BadEncoding { layer, lo, hi });
-    }
-    if v.template != VqcTemplate::Custom && v.circuit.is_some() {
-        return Err(ModelError::UnexpectedCircuit {
-            layer,
-            template: template_name(v.template),
-        });
-    }
+    check_vqc_options(v, layer)?;
     let amplitude = v.encoding == Encoding::Amplitude;
-    let circuit = match v.template {
-        VqcTemplate::Custom => {
-            let c = v
-                .circuit
-                .clone()
-                .ok_or(ModelError::MissingCircuit { layer })?;
-            if c.n_qubits() != v.qubits {
-                return Err(ModelError::CircuitQubits {
-                    layer,
-                    circuit: c.n_qubits(),
-                    qubits: v.qubits,
-                });
-            }
-            if c.n_qubits() > MAX_VQC_QUBITS {
-                return Err(ModelError::TooManyQubits {
-                    layer,
-                    qubits: c.n_qubits(),
-                    max: MAX_VQC_QUBITS,
-                });
-            }
-            if amplitude {
-                // The trainable part after the encoding prefix (added below).
-                if c.n_inputs() != 0 {
-                    return Err(ModelError::AmplitudeCustomInputs {
-                        layer,
-                        n_inputs: c.n_inputs(),
-                    });
-                }
-            } else {
-                if c.n_inputs() == 0 {
-                    return Err(ModelError::CustomNoInputs { layer });
-                }
-                if c.n_inputs() != width {
-                    return Err(ModelError::CustomWidth {
-                        layer,
-                        n_inputs: c.n_inputs(),
-                        width,
-                    });
-                }
-            }
-            c
-        }
-        template => {
-            if v.qubits == 0 {
-                return Err(ModelError::ZeroQubits { layer });
-            }
-            if v.qubits > MAX_VQC_QUBITS {
-                return Err(ModelError::TooManyQubits {
-                    layer,
-                    qubits: v.qubits,
-                    max: MAX_VQC_QUBITS,
-                });
-            }
-            if v.layers == 0 {
-                return Err(ModelError::ZeroLayers { layer });
-            }
-            if amplitude {
-                // The trainable part after the encoding prefix (added below): the template
-                // without its encoding gates.
-                if template == VqcTemplate::Reuploading {
-                    let full = templates::reuploading_with(v.qubits, v.layers, v.entangler, true);
-                    without_inputs(&full).map_err(circ_err)?
-                } else {
-                    templates::strongly_entangling_layers(v.qubits, v.layers)
-                }
-            } else {
-                if width != v.qubits {
-                    return Err(ModelError::VqcWidth {
-                        layer,
-                        qubits: v.qubits,
-                        width,
-                    });
-                }
-                if template == VqcTemplate::Reuploading {
-                    templates::reuploading_with(v.qubits, v.layers, v.entangler, true)
-                } else {
-                    let mut c = Circuit::new(v.qubits).map_err(circ_err)?;
-                    templates::angle_embedding(&mut c, Gate::Rx, 0);
-                    c.extend(&templates::strongly_entangling_layers(v.qubits, v.layers))
-                        .map_err(circ_err)?;
-                    c
-                }
-            }
-        }
+    let trainable = match v.template {
+        VqcTemplate::Custom => custom_circuit(v, layer, width, amplitude)?,
+        template => template_circuit(v, template, layer, width, amplitude)?,
     };
     let m = width;
-    let (circuit, rounds) = if amplitude {
-        // The encoding once, then the trainable part; its inputs are the tree's angles, one
-        // round (input scaling, if on, weighs the m features before the angles are taken).
-        let needed = amplitude::min_qubits(width);
-        if needed > v.qubits {
-            return Err(ModelError::AmplitudeWidth {
-                layer,
-                width,
-                qubits: v.qubits,
-                needed,
-            });
-        }
-        let mut c = amplitude::circuit(v.qubits).map_err(circ_err)?;
-        c.extend(&circuit).map_err(circ_err)?;
-        (c, 1)
-    } else if v.input_scaling {
-        split_rounds(&circuit, m).map_err(circ_err)?
-    } else {
-        (circuit, 1)
-    };
+    let (circuit, rounds) = encoded_circuit(v, layer, width, trainable, amplitude)?;
     let theta = if circuit.n_params() > 0 {
         let two_pi = std::f64::consts::TAU;
         let t = Tensor::from_fn(1, circuit.n_params(), |_, _| {
@@ -428,45 +321,8 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
         Readout::ZEach if v.rescale => Some(Rescale::new(store, name, circuit.n_qubits())?),
         Readout::ZEach => None,
     };
-    let sampler = match (v.shots, v.trajectories) {
-        (None, None) => None,
-        (Some(_), Some(_)) => {
-            let reason = "shots and trajectories are two ways to sample; give one";
-            return Err(ModelError::Sampling { layer, reason });
-        }
-        (Some(0), _) => {
-            let reason = "shots must be at least 1";
-            return Err(ModelError::Sampling { layer, reason });
-        }
-        (_, Some(0)) => {
-            let reason = "trajectories must be at least 1";
-            return Err(ModelError::Sampling { layer, reason });
-        }
-        (_, Some(_)) if v.noise.is_none() => {
-            let reason = "trajectories need a noise model (a noiseless circuit has one trajectory)";
-            return Err(ModelError::Sampling { layer, reason });
-        }
-        (Some(n), None) => Some(Sampler::Shots(n)),
-        (None, Some(n)) => Some(Sampler::Trajectories(n)),
-    };
-    let noisy = match &v.noise {
-        None => None,
-        Some(model) => {
-            // Trajectories keep statevectors: the density backend's limit is not theirs.
-            if circuit.n_qubits() > density::MAX_DENSITY_QUBITS
-                && !matches!(sampler, Some(Sampler::Trajectories(_)))
-            {
-                return Err(circ_err(CircuitError::DensityTooManyQubits {
-                    n_qubits: circuit.n_qubits(),
-                    max: density::MAX_DENSITY_QUBITS,
-                }));
-            }
-            let noisy = model
-                .apply(&circuit)
-                .map_err(|source| ModelError::Noise { layer, source })?;
-            Some(Arc::new(noisy))
-        }
-    };
+    let sampler = vqc_sampler(v, layer)?;
+    let noisy = noisy_circuit(v, layer, &circuit, sampler)?;
     let sampled = sampler.map(|s| {
         let c = match &noisy {
             Some(n) => n.clone(),
@@ -487,6 +343,201 @@ fn build_vqc<T: Scalar, R: rand::Rng + ?Sized>(
         squash: v.squash,
         rescale,
     })
+}
+
+/// The checks of a VQC spec that need no circuit: a linear encoding's range, and a circuit
+/// given only with the custom template.
+fn check_vqc_options(v: &VqcSpec, layer: usize) -> Result<(), ModelError> {
+    if let Encoding::Linear { lo, hi } = v.encoding
+        && !(lo.is_finite() && hi.is_finite() && lo < hi)
+    {
+        return Err(ModelError::BadEncoding { layer, lo, hi });
+    }
+    if v.template != VqcTemplate::Custom && v.circuit.is_some() {
+        return Err(ModelError::UnexpectedCircuit {
+            layer,
+            template: template_name(v.template),
+        });
+    }
+    Ok(())
+}
+
+/// The custom template's circuit, checked against the spec's qubits and the layer's input
+/// `width` (with amplitude encoding it is the trainable part and reads no inputs).
+fn custom_circuit(
+    v: &VqcSpec,
+    layer: usize,
+    width: usize,
+    amplitude: bool,
+) -> Result<Circuit, ModelError> {
+    let c = v
+        .circuit
+        .clone()
+        .ok_or(ModelError::MissingCircuit { layer })?;
+    if c.n_qubits() != v.qubits {
+        return Err(ModelError::CircuitQubits {
+            layer,
+            circuit: c.n_qubits(),
+            qubits: v.qubits,
+        });
+    }
+    if c.n_qubits() > MAX_VQC_QUBITS {
+        return Err(ModelError::TooManyQubits {
+            layer,
+            qubits: c.n_qubits(),
+            max: MAX_VQC_QUBITS,
+        });
+    }
+    if amplitude {
+        // The trainable part after the encoding prefix (added by `encoded_circuit`).
+        if c.n_inputs() != 0 {
+            return Err(ModelError::AmplitudeCustomInputs {
+                layer,
+                n_inputs: c.n_inputs(),
+            });
+        }
+    } else {
+        if c.n_inputs() == 0 {
+            return Err(ModelError::CustomNoInputs { layer });
+        }
+        if c.n_inputs() != width {
+            return Err(ModelError::CustomWidth {
+                layer,
+                n_inputs: c.n_inputs(),
+                width,
+            });
+        }
+    }
+    Ok(c)
+}
+
+/// A built-in template's circuit (`reuploading` or `strongly_entangling`) at the spec's
+/// qubits and layers; with amplitude encoding, the template without its encoding gates.
+fn template_circuit(
+    v: &VqcSpec,
+    template: VqcTemplate,
+    layer: usize,
+    width: usize,
+    amplitude: bool,
+) -> Result<Circuit, ModelError> {
+    let circ_err = |source| ModelError::Circuit { layer, source };
+    if v.qubits == 0 {
+        return Err(ModelError::ZeroQubits { layer });
+    }
+    if v.qubits > MAX_VQC_QUBITS {
+        return Err(ModelError::TooManyQubits {
+            layer,
+            qubits: v.qubits,
+            max: MAX_VQC_QUBITS,
+        });
+    }
+    if v.layers == 0 {
+        return Err(ModelError::ZeroLayers { layer });
+    }
+    if amplitude {
+        // The trainable part after the encoding prefix (added by `encoded_circuit`): the
+        // template without its encoding gates.
+        return Ok(if template == VqcTemplate::Reuploading {
+            let full = templates::reuploading_with(v.qubits, v.layers, v.entangler, true);
+            without_inputs(&full).map_err(circ_err)?
+        } else {
+            templates::strongly_entangling_layers(v.qubits, v.layers)
+        });
+    }
+    if width != v.qubits {
+        return Err(ModelError::VqcWidth {
+            layer,
+            qubits: v.qubits,
+            width,
+        });
+    }
+    Ok(if template == VqcTemplate::Reuploading {
+        templates::reuploading_with(v.qubits, v.layers, v.entangler, true)
+    } else {
+        let mut c = Circuit::new(v.qubits).map_err(circ_err)?;
+        templates::angle_embedding(&mut c, Gate::Rx, 0);
+        c.extend(&templates::strongly_entangling_layers(v.qubits, v.layers))
+            .map_err(circ_err)?;
+        c
+    })
+}
+
+/// The circuit the layer runs and its number of upload rounds: with amplitude encoding the
+/// encoding prefix, then `trainable`, one round; with input scaling, `trainable`'s inputs
+/// split into rounds ([`split_rounds`]); otherwise `trainable` as it is, one round.
+fn encoded_circuit(
+    v: &VqcSpec,
+    layer: usize,
+    width: usize,
+    trainable: Circuit,
+    amplitude: bool,
+) -> Result<(Circuit, usize), ModelError> {
+    let circ_err = |source| ModelError::Circuit { layer, source };
+    if amplitude {
+        // The encoding once, then the trainable part; its inputs are the tree's angles, one
+        // round (input scaling, if on, weighs the m features before the angles are taken).
+        let needed = amplitude::min_qubits(width);
+        if needed > v.qubits {
+            return Err(ModelError::AmplitudeWidth {
+                layer,
+                width,
+                qubits: v.qubits,
+                needed,
+            });
+        }
+        let mut c = amplitude::circuit(v.qubits).map_err(circ_err)?;
+        c.extend(&trainable).map_err(circ_err)?;
+        Ok((c, 1))
+    } else if v.input_scaling {
+        split_rounds(&trainable, width).map_err(circ_err)
+    } else {
+        Ok((trainable, 1))
+    }
+}
+
+/// How the layer samples, if it does: shots or trajectories, never both, at least one, and
+/// trajectories only under a noise model.
+fn vqc_sampler(v: &VqcSpec, layer: usize) -> Result<Option<Sampler>, ModelError> {
+    let reason = match (v.shots, v.trajectories) {
+        (None, None) => return Ok(None),
+        (Some(_), Some(_)) => "shots and trajectories are two ways to sample; give one",
+        (Some(0), _) => "shots must be at least 1",
+        (_, Some(0)) => "trajectories must be at least 1",
+        (_, Some(_)) if v.noise.is_none() => {
+            "trajectories need a noise model (a noiseless circuit has one trajectory)"
+        }
+        (Some(n), None) => return Ok(Some(Sampler::Shots(n))),
+        (None, Some(n)) => return Ok(Some(Sampler::Trajectories(n))),
+    };
+    Err(ModelError::Sampling { layer, reason })
+}
+
+/// The spec's noise model applied to `circuit`, if it has one. The density backend's qubit
+/// limit applies unless the layer samples trajectories (which keep statevectors).
+fn noisy_circuit(
+    v: &VqcSpec,
+    layer: usize,
+    circuit: &Circuit,
+    sampler: Option<Sampler>,
+) -> Result<Option<Arc<NoisyCircuit>>, ModelError> {
+    let Some(model) = &v.noise else {
+        return Ok(None);
+    };
+    if circuit.n_qubits() > density::MAX_DENSITY_QUBITS
+        && !matches!(sampler, Some(Sampler::Trajectories(_)))
+    {
+        return Err(ModelError::Circuit {
+            layer,
+            source: CircuitError::DensityTooManyQubits {
+                n_qubits: circuit.n_qubits(),
+                max: density::MAX_DENSITY_QUBITS,
+            },
+        });
+    }
+    let noisy = model
+        .apply(circuit)
+        .map_err(|source| ModelError::Noise { layer, source })?;
+    Ok(Some(Arc::new(noisy)))
 }
 
 impl Encoding {

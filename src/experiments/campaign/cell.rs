@@ -24,10 +24,11 @@ use crate::experiments::campaign::spec::{Campaign, Cell, EVAL_SEED, Overrides};
 use crate::experiments::compare::EvalReturns;
 use crate::experiments::reference::{BenchmarkReference, benchmark_reference};
 use crate::experiments::run::{
-    ArmTrainer, CHECKPOINT, RunError, Trained, evaluate_checkpoint, train_to_dir,
+    ArmTrainer, CHECKPOINT, RunError, RunOutcome, Trained, evaluate_checkpoint, train_to_dir,
 };
 use crate::experiments::stats::mean_std;
 use crate::integrity::{IntegrityError, xxh3_hex};
+use crate::rl::ik_policy::BenchmarkReport;
 use crate::rl::train::{
     EpisodeLog, POLICY_FILE, RunConfig, read_checkpoint_policy, seal_policy, write_atomic,
 };
@@ -516,7 +517,60 @@ pub fn run_cell(
         return run_cell(lender, &dirs.for_campaign(lender), there, opts, on_episode);
     }
     let work = dirs.work_cell(campaign, cell);
-    std::fs::create_dir_all(&work).map_err(io(&work))?;
+    // Held (named, not `_`) until this function returns; the kernel releases it with the file.
+    let Some(_lock) = lock_cell(&work)? else {
+        return Ok(CellRun::Locked);
+    };
+    let config = campaign.cell_config(cell);
+    let dir = dirs.cell(campaign, cell);
+    if let Some(skipped) = finished_before(campaign, cell, &dir, opts, &config) {
+        return Ok(skipped);
+    }
+    let resume = prepare_resume(&work, &config, opts.fingerprint)?;
+    let reference =
+        benchmark_reference(&config.env, campaign.reference_episodes).map_err(RunError::from)?;
+    let episodes = campaign.arms[cell.arm].episodes;
+    let trained = train_cell(
+        &work, &config, resume, episodes, &reference, opts, on_episode,
+    )?;
+    let outcome = match trained {
+        Trained::Paused { episodes } => return Ok(CellRun::Paused(episodes)),
+        Trained::Finished(o) => o,
+    };
+    let ckpt = work.join(CHECKPOINT);
+    let (_, actor, log) = read_checkpoint_policy(&ckpt).map_err(RunError::from)?;
+    let eval = evaluate_checkpoint(&ckpt, campaign.eval_episodes, EVAL_SEED)?;
+    let finished = FinishedCell {
+        config: &config,
+        outcome: &outcome,
+        log: &log,
+        eval: &eval,
+        reference: &reference,
+    };
+    let summary = cell_summary(campaign, cell, opts, &finished);
+    let eval_file = EvalReturns {
+        config: summary.arm.clone(),
+        episodes_per_run: eval.episodes.len(),
+        seed: EVAL_SEED,
+        returns: eval.episodes.iter().map(|e| e.ret).collect(),
+    };
+    let files: [(&str, Vec<u8>); 4] = [
+        (
+            SUMMARY,
+            serde_json::to_vec_pretty(&summary).expect("serialisable"),
+        ),
+        (EPISODES, episodes_csv(&log).into_bytes()),
+        (POLICY, seal_policy(config, actor)),
+        (EVAL, serde_json::to_vec(&eval_file).expect("serialisable")),
+    ];
+    write_cell_dir(&dir, &files)?;
+    Ok(CellRun::Finished(Box::new(summary)))
+}
+
+/// Takes the cell's advisory lock in `work` (created if missing) and writes this process's id
+/// into it; `None` when another process holds it.
+fn lock_cell(work: &Path) -> Result<Option<File>, CellError> {
+    std::fs::create_dir_all(work).map_err(io(work))?;
     let lock_path = work.join(LOCK);
     let mut lock = OpenOptions::new()
         .create(true)
@@ -526,40 +580,55 @@ pub fn run_cell(
         .map_err(io(&lock_path))?;
     match lock.try_lock() {
         Ok(()) => {}
-        Err(TryLockError::WouldBlock) => return Ok(CellRun::Locked),
+        Err(TryLockError::WouldBlock) => return Ok(None),
         Err(TryLockError::Error(e)) => return Err(io(&lock_path)(e)),
     }
     lock.set_len(0).map_err(io(&lock_path))?;
     writeln!(lock, "pid {}", std::process::id()).map_err(io(&lock_path))?;
+    Ok(Some(lock))
+}
 
-    let config = campaign.cell_config(cell);
-    let dir = dirs.cell(campaign, cell);
-    // A damaged cell directory is trained again; its files are kept beside the new one.
-    if let Ok(rec) = read_cell(&dir) {
-        match staleness(campaign, cell.arm, &rec.summary, opts.fingerprint, &config) {
-            None => return Ok(CellRun::AlreadyDone),
-            Some(why) if !opts.rerun_stale => return Ok(CellRun::Stale(why)),
-            Some(_) => {}
-        }
+/// What a cell directory finished earlier says about running the cell again: done under these
+/// numerics and config (skip), stale without `rerun_stale` (skip, with the reason), or `None`:
+/// train it (stale and asked to rerun, or no readable directory: a damaged cell directory is
+/// trained again, its files kept beside the new one).
+fn finished_before(
+    campaign: &Campaign,
+    cell: Cell,
+    dir: &Path,
+    opts: &CellOptions,
+    config: &RunConfig,
+) -> Option<CellRun> {
+    let rec = read_cell(dir).ok()?;
+    match staleness(campaign, cell.arm, &rec.summary, opts.fingerprint, config) {
+        None => Some(CellRun::AlreadyDone),
+        Some(why) if !opts.rerun_stale => Some(CellRun::Stale(why)),
+        Some(_) => None,
     }
+}
+
+/// Whether the run in `work` resumes from its checkpoint: only one written for `config` and
+/// begun under `fingerprint`. A checkpoint that cannot resume is moved aside, not deleted.
+/// A fresh start records `started.json` (the fingerprint and config it starts under).
+fn prepare_resume(work: &Path, config: &RunConfig, fingerprint: &str) -> Result<bool, CellError> {
     let ckpt = work.join(CHECKPOINT);
     let started = work.join(STARTED);
-    if ckpt.exists() && checkpoint_for_other_config(&work, &config)? {
+    if ckpt.exists() && checkpoint_for_other_config(work, config)? {
         // Written for another config (the files were edited since, or the finished run's
         // checkpoint of a stale cell): it can never resume this cell. Start again, keeping
         // it beside the new run.
-        move_checkpoint_aside(&work)?;
+        move_checkpoint_aside(work)?;
     }
     let mut resume = ckpt.exists();
     if resume {
         let (saved, _, _) = read_checkpoint_policy(&ckpt).map_err(RunError::from)?;
-        if saved != config {
+        if saved != *config {
             return Err(CellError::CheckpointMismatch { path: ckpt });
         }
         let same_numerics = crate::input::read_text(&started)
             .ok()
             .and_then(|b| serde_json::from_str::<Started>(&b).ok())
-            .is_some_and(|s| s.fingerprint == opts.fingerprint);
+            .is_some_and(|s| s.fingerprint == fingerprint);
         if !same_numerics {
             // Begun under other numerics: a continuation would mix two codes. Start again,
             // keeping the old checkpoint beside it.
@@ -570,14 +639,27 @@ pub fn run_cell(
     }
     if !resume {
         let s = serde_json::to_vec(&Started {
-            fingerprint: opts.fingerprint.to_string(),
+            fingerprint: fingerprint.to_string(),
             config: Some(config.clone()),
         })
         .expect("serialisable");
         write_atomic(&started, &s).map_err(RunError::from)?;
     }
-    let reference =
-        benchmark_reference(&config.env, campaign.reference_episodes).map_err(RunError::from)?;
+    Ok(resume)
+}
+
+/// Trains the cell in `work` to `episodes` (resuming if `resume`), writing `progress.json`
+/// every 25 episodes and when it stops early: at the deadline or on a caught signal, after
+/// the episode, checkpointed.
+fn train_cell(
+    work: &Path,
+    config: &RunConfig,
+    resume: bool,
+    episodes: usize,
+    reference: &BenchmarkReference,
+    opts: &CellOptions,
+    on_episode: &mut dyn FnMut(&ArmTrainer),
+) -> Result<Trained, CellError> {
     let progress_path = work.join(PROGRESS);
     let write_progress = |tr: &ArmTrainer| {
         let p = Progress {
@@ -594,10 +676,10 @@ pub fn run_cell(
     };
     let trained = train_to_dir(
         config.clone(),
-        &work,
+        work,
         resume,
-        campaign.arms[cell.arm].episodes,
-        Some(&reference),
+        episodes,
+        Some(reference),
         &mut |tr| {
             on_episode(tr);
             let past = opts.deadline.is_some_and(|d| SystemTime::now() >= d)
@@ -612,20 +694,38 @@ pub fn run_cell(
             }
         },
     )?;
-    let outcome = match trained {
-        Trained::Paused { episodes } => return Ok(CellRun::Paused(episodes)),
-        Trained::Finished(o) => o,
-    };
-    let (_, actor, log) = read_checkpoint_policy(&ckpt).map_err(RunError::from)?;
-    let eval = evaluate_checkpoint(&ckpt, campaign.eval_episodes, EVAL_SEED)?;
-    let eval_returns: Vec<f64> = eval.episodes.iter().map(|e| e.ret).collect();
-    let criterion = reference.criterion();
+    Ok(trained)
+}
+
+/// What a finished cell's training and evaluation produced: the inputs of its summary.
+struct FinishedCell<'a> {
+    config: &'a RunConfig,
+    outcome: &'a RunOutcome,
+    /// Every training episode, in order.
+    log: &'a [EpisodeLog],
+    /// The final policy's evaluation episodes (seed [`EVAL_SEED`]).
+    eval: &'a BenchmarkReport,
+    reference: &'a BenchmarkReference,
+}
+
+/// The cell's `summary.json`: what ran (campaign, arm, seed, config, where and under which
+/// numerics), how training went (solved episodes, the last 1000 episodes' returns and
+/// failures), and the final policy's evaluation.
+fn cell_summary(
+    campaign: &Campaign,
+    cell: Cell,
+    opts: &CellOptions,
+    done: &FinishedCell,
+) -> CellSummary {
+    let log = done.log;
+    let eval_returns: Vec<f64> = done.eval.episodes.iter().map(|e| e.ret).collect();
+    let criterion = done.reference.criterion();
     let n = log.len();
     let tail = &log[n.saturating_sub(1000)..];
     let all_returns: Vec<f64> = log.iter().map(|e| e.ret).collect();
     let (mean_tail, std_tail) = mean_std(&all_returns[n.saturating_sub(1000)..]);
     let (eval_mean, eval_std) = mean_std(&eval_returns);
-    let summary = CellSummary {
+    CellSummary {
         format: CELL_FORMAT,
         campaign: campaign.name.clone(),
         arm: campaign.arms[cell.arm].name.clone(),
@@ -633,12 +733,12 @@ pub fn run_cell(
         seed: cell.seed,
         config_file: campaign.arms[cell.arm].config_file.clone(),
         overrides: campaign.arms[cell.arm].overrides.clone(),
-        config: config.clone(),
+        config: done.config.clone(),
         episodes: n,
-        env_steps: outcome.env_steps,
-        num_params: outcome.num_params,
-        solved_at: criterion.first_solved(&log),
-        solved_at_strict: criterion.first_solved_strict(&log),
+        env_steps: done.outcome.env_steps,
+        num_params: done.outcome.num_params,
+        solved_at: criterion.first_solved(log),
+        solved_at_strict: criterion.first_solved_strict(log),
         last1000_mean_return: mean_tail,
         last1000_std_return: std_tail,
         last1000_failed: tail.iter().filter(|e| !e.reached).count(),
@@ -649,11 +749,11 @@ pub fn run_cell(
             seed: EVAL_SEED,
             mean: eval_mean,
             std: eval_std,
-            failed: eval.failed,
+            failed: done.eval.failed,
         },
-        reference: reference.clone(),
-        wall_s: outcome.wall_s,
-        cpu_s: outcome.cpu_s,
+        reference: done.reference.clone(),
+        wall_s: done.outcome.wall_s,
+        cpu_s: done.outcome.cpu_s,
         threads: opts.threads,
         cpu_model: opts.provenance.cpu_model.clone(),
         cpu_isa: opts.provenance.cpu_isa.clone(),
@@ -663,24 +763,7 @@ pub fn run_cell(
         finished_unix_s: SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs()),
-    };
-    let eval_file = EvalReturns {
-        config: summary.arm.clone(),
-        episodes_per_run: eval_returns.len(),
-        seed: EVAL_SEED,
-        returns: eval_returns,
-    };
-    let files: [(&str, Vec<u8>); 4] = [
-        (
-            SUMMARY,
-            serde_json::to_vec_pretty(&summary).expect("serialisable"),
-        ),
-        (EPISODES, episodes_csv(&log).into_bytes()),
-        (POLICY, seal_policy(config, actor)),
-        (EVAL, serde_json::to_vec(&eval_file).expect("serialisable")),
-    ];
-    write_cell_dir(&dir, &files)?;
-    Ok(CellRun::Finished(Box::new(summary)))
+    }
 }
 
 /// `episode,steps,return,reached`, one row per episode.
