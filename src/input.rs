@@ -24,6 +24,22 @@ pub const MAX_TEXT_BYTES: u64 = 64 << 20;
 /// by the config) plus the networks' JSON; the paper's largest arm writes about 100 MiB.
 pub const MAX_BINARY_BYTES: u64 = 8 << 30;
 
+/// A byte count for messages: `16 GiB`, `512 MiB`.
+pub fn human_bytes(bytes: u128) -> String {
+    const UNITS: [&str; 6] = ["B", "KiB", "MiB", "GiB", "TiB", "PiB"];
+    let mut v = bytes as f64;
+    let mut unit = 0;
+    while v >= 1024.0 && unit + 1 < UNITS.len() {
+        v /= 1024.0;
+        unit += 1;
+    }
+    if unit == 0 {
+        format!("{bytes} B")
+    } else {
+        format!("{v:.1} {}", UNITS[unit])
+    }
+}
+
 /// Why an input file is refused (carried inside the `std::io::Error` the readers return).
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
@@ -31,7 +47,7 @@ pub enum InputError {
     NotRegular { kind: &'static str },
     #[error(
         "is {len} bytes, more than the limit of {limit} bytes ({}) for {what}",
-        crate::cli::limits::human_bytes(*.limit as u128)
+        human_bytes(*.limit as u128)
     )]
     TooLarge {
         len: u64,

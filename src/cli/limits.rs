@@ -4,6 +4,7 @@
 
 use anyhow::bail;
 
+use crate::input::human_bytes;
 use crate::models::{MAX_SHOTS, MAX_TRAJECTORIES};
 
 /// The memory assumed available where `/proc/meminfo` cannot be read: 8 GiB.
@@ -50,22 +51,6 @@ fn mem_available(meminfo: &str) -> Option<u64> {
     let line = meminfo.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     kib.checked_mul(1024)
-}
-
-/// A byte count for messages: `16 GiB`, `512 MiB`.
-pub fn human_bytes(bytes: u128) -> String {
-    const UNITS: [&str; 6] = ["B", "KiB", "MiB", "GiB", "TiB", "PiB"];
-    let mut v = bytes as f64;
-    let mut unit = 0;
-    while v >= 1024.0 && unit + 1 < UNITS.len() {
-        v /= 1024.0;
-        unit += 1;
-    }
-    if unit == 0 {
-        format!("{bytes} B")
-    } else {
-        format!("{v:.1} {}", UNITS[unit])
-    }
 }
 
 /// Refuses to simulate `n_qubits` qubits when the state (a statevector, or a density matrix

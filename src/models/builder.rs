@@ -140,6 +140,15 @@ pub struct ModelBuilder<T = f32> {
     scalar: std::marker::PhantomData<T>,
 }
 
+// The builder's entry point lives with the builder, so `model` (which it builds) never
+// imports `builder` back.
+impl<T: Scalar> Model<T> {
+    /// Start a [`ModelBuilder`] for inputs of width `input_dim`.
+    pub fn builder(input_dim: usize) -> ModelBuilder<T> {
+        ModelBuilder::new(input_dim)
+    }
+}
+
 impl<T: Scalar> ModelBuilder<T> {
     pub fn new(input_dim: usize) -> Self {
         ModelBuilder {

@@ -769,11 +769,6 @@ pub const MODEL_FILE: JsonKind = JsonKind {
 };
 
 impl<T: Scalar> Model<T> {
-    /// Start a [`crate::models::ModelBuilder`] for inputs of width `input_dim`.
-    pub fn builder(input_dim: usize) -> crate::models::ModelBuilder<T> {
-        crate::models::ModelBuilder::new(input_dim)
-    }
-
     /// The spec this model was built from.
     pub fn spec(&self) -> &ModelSpec {
         &self.spec
