@@ -4,8 +4,8 @@
 //! `scaling_layers` (6 qubits, batch 1 and 256, one thread, time against layers) and
 //! `scaling_qubits` (5 layers, batch 1, time against qubits 2-24: forward, adjoint and
 //! parameter shift on one thread, and forward and adjoint on every thread where the bench ran
-//! them, `forward_threads{T}` / `adjoint_threads{T}`, from 6 qubits). The y axis is
-//! `log10(median ms)`: the methods differ by orders of magnitude. Cells that did not run (a
+//! them, `forward_threads{T}` / `adjoint_threads{T}`, from 6 qubits). The y axis is the
+//! median in ms on a log axis: the methods differ by orders of magnitude. Cells that did not run (a
 //! partial or filtered bench) are left out of the lines. From criterion, every cell's median
 //! also goes to `medians.csv` beside them (`qubits,layers,batch,method,threads,median_ms`; a
 //! `medians.csv` without the `threads` column, as written before the threaded cells, reads
@@ -15,7 +15,9 @@
 //! (for example `-- results/gradient_scaling/medians.csv` redraws the committed figures).
 
 use anyhow::{Context, bail};
-use qsac::plot::{Labels, Series, ensure_fonts, line_chart_png_svg};
+use qsac::plot::{
+    ChartStyle, Labels, Scale, Series, display_name, ensure_fonts, line_chart_styled,
+};
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -164,7 +166,7 @@ fn thread_label(t: usize) -> String {
     }
 }
 
-/// `(x, log10 ms)` of `method` on `threads` over `cells` (x and the cell's key), where it ran.
+/// `(x, ms)` of `method` on `threads` over `cells` (x and the cell's key), where it ran.
 fn series(
     m: &Medians,
     method: &str,
@@ -175,7 +177,7 @@ fn series(
         .iter()
         .filter_map(|&(x, (n, l, b))| {
             m.get(&(n, l, b, method.to_string(), threads))
-                .map(|ms| (x, ms.log10()))
+                .map(|&ms| (x, ms))
         })
         .unzip()
 }
@@ -199,9 +201,13 @@ fn draw(
     let labels = Labels {
         title,
         x,
-        y: "log10(median ms)",
+        y: "median time (ms)",
     };
-    line_chart_png_svg(stem, &labels, &s)
+    let log_y = ChartStyle {
+        y: Scale::Log,
+        ..ChartStyle::default()
+    };
+    line_chart_styled(stem, &labels, &s, &log_y)
         .with_context(|| format!("writing {}.png/.svg", stem.display()))?;
     println!("wrote {}.png and .svg", stem.display());
     Ok(())
@@ -235,7 +241,7 @@ fn main() -> anyhow::Result<()> {
         let cells: Vec<_> = LAYERS.iter().map(|&l| (l as f64, (6, l, batch))).collect();
         for m in ["adjoint", "parameter_shift", "forward"] {
             let (x, y) = series(&medians, m, 1, &cells);
-            owned.push((format!("{m}, batch {batch}"), x, y));
+            owned.push((format!("{}, batch {batch}", display_name(m)), x, y));
         }
     }
     draw(
@@ -249,7 +255,7 @@ fn main() -> anyhow::Result<()> {
     for t in thread_counts(&medians) {
         for m in ["adjoint", "parameter_shift", "forward"] {
             let (x, y) = series(&medians, m, t, &cells);
-            owned.push((format!("{m}, {}", thread_label(t)), x, y));
+            owned.push((format!("{}, {}", display_name(m), thread_label(t)), x, y));
         }
     }
     draw(

@@ -105,8 +105,14 @@ fn curve(args: CurveArgs) -> anyhow::Result<()> {
         args.out.with_extension("png"),
         args.out.with_extension("svg"),
     );
-    learning_curve(&args.out, &args.title, &curves, reference.mu)
-        .with_context(|| format!("writing {} and {}", png.display(), svg.display()))?;
+    learning_curve(
+        &args.out,
+        &args.title,
+        &curves,
+        reference.mu,
+        reference.sigma,
+    )
+    .with_context(|| format!("writing {} and {}", png.display(), svg.display()))?;
     for label in &order {
         println!("{label}: {} run(s)", runs[label].len());
     }

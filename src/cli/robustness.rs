@@ -70,7 +70,7 @@ pub fn run(args: RobustnessArgs) -> anyhow::Result<()> {
     let points = run_sweep(&spec, &mut |p| {
         done += 1;
         eprintln!(
-            "[{done}/{total}] {} at {}{}: mean return {:.2} +- {:.2}, {} failed ({:.0} s)",
+            "[{done}/{total}] {} at {}{}: mean return {:.2} ± {:.2}, {} failed ({:.0} s)",
             p.label,
             p.strength,
             p.shots.map_or(String::new(), |s| format!(", {s} shots")),

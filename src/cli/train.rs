@@ -19,6 +19,7 @@ use crate::experiments::run::{
     ArmTrainer, CHECKPOINT, RUN_JSON, Trained, check_config_builds, existing_run, read_run_record,
     remove_run, train_to_dir,
 };
+use crate::plot::display_name;
 use crate::rl::train::{RunConfig, never_updates, read_checkpoint_policy};
 
 #[derive(Args, Debug)]
@@ -294,9 +295,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let curve = curve_over_runs(&outcome.name, &[returns], 20);
     learning_curve(
         &out.join("learning_curve"),
-        &format!("{} (seed {})", outcome.name, outcome.seed),
+        &format!("{} (seed {})", display_name(&outcome.name), outcome.seed),
         &[curve],
         reference.mu,
+        reference.sigma,
     )
     .context("writing the learning curve")?;
     println!(

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::experiments::plots::{curve_over_runs, learning_curve, return_distribution};
 use crate::experiments::run::{CHECKPOINT, RunError, evaluate_checkpoint, io};
 use crate::integrity::JsonKind;
+use crate::plot::display_name;
 use crate::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, Describe, IkPolicy, run_benchmark};
 use crate::rl::train::{read_checkpoint_policy, write_atomic};
 
@@ -187,12 +188,13 @@ pub fn compare(
         &env,
         crate::experiments::reference::REFERENCE_EPISODES,
     )?;
-    let names: Vec<&str> = configs.iter().map(|c| c.config.as_str()).collect();
+    let names: Vec<String> = configs.iter().map(|c| display_name(&c.config)).collect();
     learning_curve(
         &out.join("learning_curves"),
         &format!("Learning curves: {}", names.join(" vs ")),
         &curves,
         reference.mu,
+        reference.sigma,
     )?;
     let mut sets: Vec<(&str, &[f64])> = vec![("deterministic benchmark", &bench_returns)];
     sets.extend(

@@ -1,19 +1,14 @@
 //! The paper's figures for trained runs: the learning curve of `fig:hybridplot` (mean over runs
 //! of the 20-episode average return, a one-standard-deviation band, the deterministic
 //! benchmark's mean as a line) and the return distribution of `fig:qsac_distr` (overlaid
-//! histograms), both as PNG and SVG in the house style of [`crate::plot`].
+//! histograms), both as PNG and SVG in the house style of [`crate::plot`], the solved band
+//! `[mu - sigma, mu]` shaded on the curves.
 
 use std::path::Path;
 
-use plotters::prelude::*;
-
-fn err<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
-}
-
 use crate::plot::{
-    BENCHMARK_COLOR, FONT_FAMILY, LEGEND_WIDTH, Labels, Mark, PALETTE, PlotError, Series,
-    draw_legend, line_chart_png_svg, styled_mesh, write_png_svg_atomic,
+    ChartStyle, HBand, Histograms, Labels, PlotError, Series, bin_counts, display_name,
+    line_chart_styled, write_png_svg_atomic,
 };
 
 /// Trailing mean over the last `window` values (fewer at the start).
@@ -69,12 +64,15 @@ pub fn curve_over_runs(label: &str, returns: &[Vec<f64>], window: usize) -> Curv
 }
 
 /// Writes the learning curve as `<stem>.png` and `<stem>.svg` (both atomically): each curve
-/// with its band, and the deterministic benchmark's mean as a line.
+/// (its label a display name, see [`display_name`]) with its one-std band, the deterministic
+/// benchmark's mean `benchmark_mu` as a line, and the solved band `[mu - sigma, mu]` shaded,
+/// always in the y range.
 pub fn learning_curve(
     stem: &Path,
     title: &str,
     curves: &[Curve],
     benchmark_mu: f64,
+    benchmark_sigma: f64,
 ) -> Result<(), PlotError> {
     if curves.iter().all(|c| c.x.is_empty()) {
         return Err(PlotError::BadData {
@@ -88,17 +86,19 @@ pub fn learning_curve(
         .fold(1.0f64, |a, &b| a.max(b));
     let bench_x = [0.0, x1];
     let bench_y = [benchmark_mu; 2];
+    let names: Vec<String> = curves.iter().map(|c| display_name(&c.label)).collect();
     let mut series: Vec<Series> = curves
         .iter()
-        .map(|c| Series {
-            label: &c.label,
+        .zip(&names)
+        .map(|(c, name)| Series {
+            label: name,
             x: &c.x,
             y: &c.mean,
             band: Some((&c.lo, &c.hi)),
         })
         .collect();
     series.push(Series {
-        label: "deterministic benchmark",
+        label: "deterministic benchmark μ",
         x: &bench_x,
         y: &bench_y,
         band: None,
@@ -108,12 +108,21 @@ pub fn learning_curve(
         x: "episode",
         y: "return (20-episode average)",
     };
-    line_chart_png_svg(stem, &labels, &series)
+    let style = ChartStyle {
+        band: Some(HBand {
+            label: "solved: μ − σ to μ",
+            lo: benchmark_mu - benchmark_sigma,
+            hi: benchmark_mu,
+        }),
+        ..ChartStyle::default()
+    };
+    line_chart_styled(stem, &labels, &series, &style)
 }
 
-/// Overlaid return histograms (`(label, returns)` each; a set whose label names the benchmark
-/// gets the benchmark's colour), each normalised to a fraction of its episodes; written as
-/// `path` (PNG) and the same name with `.svg`.
+/// Overlaid return histograms (`(label, returns)` each, labels shown as display names; a set
+/// whose label names the benchmark gets the benchmark's colour), each normalised to a
+/// fraction of its episodes and drawn as an outline, so overlapping sets stay apart; written
+/// as `path` (PNG) and the same name with `.svg`.
 pub fn return_distribution(
     path: &Path,
     title: &str,
@@ -133,99 +142,35 @@ pub fn return_distribution(
             reason: "no finite returns".into(),
         });
     }
-    let (lo, hi) = if hi > lo {
+    let range = if hi > lo {
         (lo, hi)
     } else {
         (lo - 1.0, hi + 1.0)
     };
-    let bins = bins.max(1);
-    let width = (hi - lo) / bins as f64;
-    let counts: Vec<Vec<f64>> = sets
-        .iter()
-        .map(|(_, v)| {
-            let mut c = vec![0.0; bins];
-            let n = v.iter().filter(|x| x.is_finite()).count().max(1) as f64;
-            for x in v.iter().filter(|x| x.is_finite()) {
-                c[(((x - lo) / width) as usize).min(bins - 1)] += 1.0 / n;
-            }
-            c
-        })
-        .collect();
-    let top = counts.iter().flatten().fold(0.0f64, |a, &b| a.max(b)) * 1.1 + 1e-9;
-    let mut k = 0;
-    let colors: Vec<RGBColor> = sets
-        .iter()
-        .map(|(label, _)| {
-            if label.contains("benchmark") {
-                BENCHMARK_COLOR
-            } else {
-                k += 1;
-                PALETTE[(k - 1) % PALETTE.len()]
-            }
-        })
-        .collect();
-    let hist = Hist {
+    let names: Vec<String> = sets.iter().map(|(l, _)| display_name(l)).collect();
+    let labels = Labels {
         title,
-        lo,
-        hi,
-        top,
-        width,
-        counts: &counts,
-        labels: sets.iter().map(|(l, _)| *l).collect(),
-        colors,
+        x: "return",
+        y: "fraction of episodes",
+    };
+    let hist = Histograms {
+        labels: &labels,
+        range,
+        sets: sets
+            .iter()
+            .zip(&names)
+            .map(|((_, v), name)| {
+                let n = v.iter().filter(|x| x.is_finite()).count().max(1) as f64;
+                (name.as_str(), bin_counts(v, range, bins, n))
+            })
+            .collect(),
     };
     write_png_svg_atomic(
         &path.with_extension(""),
-        (1100, 600),
+        (900, 600),
         |root| hist.draw(root),
         |root| hist.draw(root),
     )
-}
-
-/// What [`return_distribution`] draws, on either backend.
-struct Hist<'a> {
-    title: &'a str,
-    lo: f64,
-    hi: f64,
-    top: f64,
-    width: f64,
-    counts: &'a [Vec<f64>],
-    labels: Vec<&'a str>,
-    colors: Vec<RGBColor>,
-}
-
-impl Hist<'_> {
-    fn draw<DB: DrawingBackend>(
-        &self,
-        root: &DrawingArea<DB, plotters::coord::Shift>,
-    ) -> Result<(), String> {
-        root.fill(&WHITE).map_err(err)?;
-        let (w, _) = root.dim_in_pixel();
-        let (main, legend) = root.split_horizontally(w.saturating_sub(LEGEND_WIDTH));
-        let mut chart = ChartBuilder::on(&main)
-            .caption(self.title, (FONT_FAMILY, 22))
-            .margin(12)
-            .x_label_area_size(44)
-            .y_label_area_size(64)
-            .build_cartesian_2d(self.lo..self.hi, 0.0..self.top)
-            .map_err(err)?;
-        styled_mesh(&mut chart, "return", "fraction of episodes")?;
-        for (c, color) in self.counts.iter().zip(&self.colors) {
-            chart
-                .draw_series(c.iter().enumerate().map(|(i, &h)| {
-                    let a = self.lo + self.width * i as f64;
-                    Rectangle::new([(a, 0.0), (a + self.width, h)], color.mix(0.45).filled())
-                }))
-                .map_err(err)?;
-        }
-        let entries: Vec<(&str, RGBColor, Mark)> = self
-            .labels
-            .iter()
-            .zip(&self.colors)
-            .map(|(l, c)| (*l, *c, Mark::Block))
-            .collect();
-        draw_legend(&legend, &entries)
-    }
 }
 
 #[cfg(test)]

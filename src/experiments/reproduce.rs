@@ -20,6 +20,7 @@ use crate::experiments::reference::{BenchmarkReference, REFERENCE_EPISODES, benc
 use crate::experiments::run::{
     CHECKPOINT, RunError, RunOutcome, evaluate_checkpoint, train_to_dir,
 };
+use crate::plot::display_name;
 use crate::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::train::{RunConfig, write_atomic};
 
@@ -93,8 +94,14 @@ pub fn reproduce(
         })
         .collect::<Result<_, RunError>>()?;
     let curve = curve_over_runs(&config.name, &returns, 20);
-    let title = format!("{} ({} runs)", config.name, opts.runs);
-    learning_curve(&out.join("learning_curve"), &title, &[curve], reference.mu)?;
+    let title = format!("{} ({} runs)", display_name(&config.name), opts.runs);
+    learning_curve(
+        &out.join("learning_curve"),
+        &title,
+        &[curve],
+        reference.mu,
+        reference.sigma,
+    )?;
 
     let mut trained = Vec::new();
     let mut failed = 0;

@@ -15,7 +15,7 @@ use crate::experiments::run::{
     ActorReadout, RunError, evaluate_checkpoint_sampled, load_policy_sampled,
     load_policy_with_noise,
 };
-use crate::plot::{Labels, PlotError, Series, line_chart_png_svg};
+use crate::plot::{ChartStyle, Labels, PlotError, Scale, Series, display_name, line_chart_styled};
 use crate::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::train::write_atomic;
 
@@ -231,9 +231,9 @@ pub fn sweep_csv(spec: &SweepSpec, points: &[SweepPoint]) -> String {
     s
 }
 
-/// Writes `<stem>.csv` and the figure `<stem>.png` / `.svg`: mean return (band: +- one
-/// standard error) against log10 of the strength, one line per policy and shot count, and
-/// the benchmark.
+/// Writes `<stem>.csv` and the figure `<stem>.png` / `.svg`: mean return (band: ± one
+/// standard error) against the strength on a log axis, one line per policy and shot count
+/// (policies by display name), and the benchmark.
 /// Strength 0 has no place on a log axis: its values are in the CSV. Returns whether the
 /// figure was drawn (not when every strength is 0).
 pub fn write_sweep(
@@ -267,10 +267,11 @@ pub fn write_sweep(
         .flat_map(|p| spec.shots.iter().map(move |s| (p, s)))
     {
         let shots = (shots > 0).then_some(shots);
+        let shown = display_name(label);
         let name = match (spec.shots.len(), shots) {
-            (1, None) => label.clone(),
-            (_, None) => format!("{label}, exact"),
-            (_, Some(s)) => format!("{label}, {s} shots"),
+            (1, None) => shown,
+            (_, None) => format!("{shown}, exact"),
+            (_, Some(s)) => format!("{shown}, {s} shots"),
         };
         let mut line = Line {
             label: name,
@@ -283,23 +284,15 @@ pub fn write_sweep(
             .iter()
             .filter(|p| &p.label == label && p.shots == shots && p.strength > 0.0)
         {
-            line.x.push(p.strength.log10());
+            line.x.push(p.strength);
             line.y.push(p.mean_return);
             line.lo.push(p.mean_return - p.sem_return());
             line.hi.push(p.mean_return + p.sem_return());
         }
         lines.push(line);
     }
-    let lo_x = positive
-        .iter()
-        .copied()
-        .fold(f64::INFINITY, f64::min)
-        .log10();
-    let hi_x = positive
-        .iter()
-        .copied()
-        .fold(f64::NEG_INFINITY, f64::max)
-        .log10();
+    let lo_x = positive.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi_x = positive.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let bench_x = [lo_x, hi_x];
     let bench_y = [benchmark, benchmark];
     let mut series: Vec<Series> = lines
@@ -317,12 +310,12 @@ pub fn write_sweep(
         y: &bench_y,
         band: None,
     });
-    let x_label = format!("log10 {} strength", spec.keys.join(" = "));
+    let x_label = format!("{} strength", spec.keys.join(" = "));
     let title = format!(
-        "Deterministic policy under noise ({} episodes, mean +- s.e.)",
+        "Deterministic policy under noise ({} episodes, mean ± s.e.)",
         spec.episodes
     );
-    line_chart_png_svg(
+    line_chart_styled(
         stem,
         &Labels {
             title: &title,
@@ -330,6 +323,10 @@ pub fn write_sweep(
             y: "mean return",
         },
         &series,
+        &ChartStyle {
+            x: Scale::Log,
+            ..ChartStyle::default()
+        },
     )?;
     Ok(true)
 }

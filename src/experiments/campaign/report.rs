@@ -44,7 +44,7 @@ use crate::experiments::stats::{
     Z95, fisher_exact_greater, fisher_exact_less, mean_std, median, welch_t_test, wilson_interval,
 };
 use crate::plot::PlotError;
-use crate::plot::{Labels, Series, line_chart_png_svg};
+use crate::plot::{Labels, Series, display_name, line_chart_png_svg};
 use crate::rl::env::EnvError;
 use crate::rl::ik_policy::{DEFAULT_C1, DEFAULT_C2, IkPolicy, run_benchmark};
 use crate::rl::train::{TrainError, write_atomic};
@@ -849,7 +849,11 @@ fn claim_figures(
         .map(|a| {
             let recs = cells(a);
             let returns: Vec<Vec<f64>> = recs.iter().map(|r| r.returns.clone()).collect();
-            curve_over_runs(&format!("{a} (n = {})", recs.len()), &returns, 20)
+            curve_over_runs(
+                &format!("{} (n = {})", display_name(a), recs.len()),
+                &returns,
+                20,
+            )
         })
         .collect();
     let stem = figures.join(format!("{}_curves", claim.id));
@@ -858,6 +862,7 @@ fn claim_figures(
         &format!("{}: learning curves, mean and one std over seeds", claim.id),
         &curves,
         reference.mu,
+        reference.sigma,
     )?;
     // The benchmark's own returns on the evaluation episodes, for the distributions.
     let env = &campaign.arms[0].config.env;
@@ -869,7 +874,7 @@ fn claim_figures(
         .map(|a| {
             let recs = cells(a);
             (
-                format!("{a} (n = {})", recs.len()),
+                format!("{} (n = {})", display_name(a), recs.len()),
                 recs.iter().flat_map(|r| r.eval_returns.clone()).collect(),
             )
         })
@@ -907,7 +912,7 @@ fn profile_figure(
         .filter(|(_, recs)| !recs.is_empty())
         .map(|(arm, recs)| {
             (
-                format!("{} (n = {})", arm.name, recs.len()),
+                format!("{} (n = {})", display_name(&arm.name), recs.len()),
                 recs.iter()
                     .map(|r| r.summary.last1000_mean_return)
                     .collect(),
@@ -937,14 +942,14 @@ fn profile_figure(
         })
         .collect();
     series.push(Series {
-        label: "solved threshold, benchmark mu - sigma",
+        label: "solved threshold, benchmark μ − σ",
         x: &threshold_x,
         y: &threshold_y,
         band: None,
     });
     let labels = Labels {
-        title: "Performance profiles: runs whose last-1000 mean return exceeds tau",
-        x: "tau (last-1000 mean return)",
+        title: "Performance profiles: runs whose last-1000 mean return exceeds τ",
+        x: "τ (last-1000 mean return)",
         y: "fraction of runs",
     };
     line_chart_png_svg(&figures.join("performance_profile"), &labels, &series)?;
