@@ -525,7 +525,10 @@ fn settings_that_did_nothing_are_refused_with_a_reason() {
     let out = in_dir(&d, &["campaign", "status", "campaign.toml"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("with itself (arm = than)"), "{err}");
+    assert!(
+        err.contains("compares the arm \"sac\" with itself"),
+        "{err}"
+    );
     // A repeated --noise key of eval and circuit eval.
     let circuit = d.join("c.json");
     std::fs::write(
