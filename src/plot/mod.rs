@@ -94,15 +94,19 @@ pub struct Labels<'a> {
     pub y: &'a str,
 }
 
-/// The one palette of every qsac figure (Tableau 10 without its red, which is reserved for
-/// the deterministic benchmark).
-pub const PALETTE: [RGBColor; 6] = [
+/// The one palette of every qsac figure: Tableau 10 without its red, which is reserved for
+/// the deterministic benchmark. All nine, so the paper campaign's eight arms are told apart
+/// before a colour repeats.
+pub const PALETTE: [RGBColor; 9] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 /// The deterministic benchmark's colour, in every figure.
