@@ -231,36 +231,30 @@ pub fn sweep_csv(spec: &SweepSpec, points: &[SweepPoint]) -> String {
     s
 }
 
-/// Writes `<stem>.csv` and the figure `<stem>.png` / `.svg`: mean return (band: +- one
-/// standard error) against log10 of the strength, one line per policy and shot count, and
-/// the benchmark.
-/// Strength 0 has no place on a log axis: its values are in the CSV. Returns whether the
-/// figure was drawn (not when every strength is 0).
-pub fn write_sweep(
-    stem: &Path,
-    spec: &SweepSpec,
-    points: &[SweepPoint],
-    benchmark: f64,
-) -> Result<bool, SweepError> {
-    let csv = stem.with_extension("csv");
-    write_atomic(&csv, sweep_csv(spec, points).as_bytes()).map_err(RunError::from)?;
-    let positive: Vec<f64> = spec
-        .strengths
-        .iter()
-        .copied()
-        .filter(|&s| s > 0.0)
-        .collect();
-    if positive.is_empty() {
-        return Ok(false);
+/// One line of the sweep's figure: x is log10 of the strength.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepLine {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+/// The figure's lines: per policy and shot count, its points at positive strengths against
+/// log10 of the strength, and, where the sweep has strength 0 (the noiseless circuit), a
+/// flat line at that mean (band: its standard error) across the whole axis, labelled
+/// "strength 0": a log axis has no place for 0, and dropping it would hide the level the
+/// noisy points fall from. `None` when no strength is positive (nothing to draw on the axis).
+pub fn sweep_lines(spec: &SweepSpec, points: &[SweepPoint]) -> Option<(Vec<SweepLine>, (f64, f64))> {
+    let positive = spec.strengths.iter().copied().filter(|&s| s > 0.0);
+    let lo_x = positive.clone().fold(f64::INFINITY, f64::min).log10();
+    let hi_x = positive.fold(f64::NEG_INFINITY, f64::max).log10();
+    if !lo_x.is_finite() {
+        return None;
     }
-    struct Line {
-        label: String,
-        x: Vec<f64>,
-        y: Vec<f64>,
-        lo: Vec<f64>,
-        hi: Vec<f64>,
-    }
-    let mut lines: Vec<Line> = Vec::new();
+    let mut lines = Vec::new();
+    let mut flat = Vec::new();
     for ((label, _), &shots) in spec
         .policies
         .iter()
@@ -272,34 +266,51 @@ pub fn write_sweep(
             (_, None) => format!("{label}, exact"),
             (_, Some(s)) => format!("{label}, {s} shots"),
         };
-        let mut line = Line {
-            label: name,
+        let mut line = SweepLine {
+            label: name.clone(),
             x: vec![],
             y: vec![],
             lo: vec![],
             hi: vec![],
         };
-        for p in points
-            .iter()
-            .filter(|p| &p.label == label && p.shots == shots && p.strength > 0.0)
-        {
-            line.x.push(p.strength.log10());
-            line.y.push(p.mean_return);
-            line.lo.push(p.mean_return - p.sem_return());
-            line.hi.push(p.mean_return + p.sem_return());
+        for p in points.iter().filter(|p| &p.label == label && p.shots == shots) {
+            let (m, e) = (p.mean_return, p.sem_return());
+            if p.strength > 0.0 {
+                line.x.push(p.strength.log10());
+                line.y.push(m);
+                line.lo.push(m - e);
+                line.hi.push(m + e);
+            } else {
+                flat.push(SweepLine {
+                    label: format!("{name}, strength 0"),
+                    x: vec![lo_x, hi_x],
+                    y: vec![m, m],
+                    lo: vec![m - e, m - e],
+                    hi: vec![m + e, m + e],
+                });
+            }
         }
         lines.push(line);
     }
-    let lo_x = positive
-        .iter()
-        .copied()
-        .fold(f64::INFINITY, f64::min)
-        .log10();
-    let hi_x = positive
-        .iter()
-        .copied()
-        .fold(f64::NEG_INFINITY, f64::max)
-        .log10();
+    lines.extend(flat);
+    Some((lines, (lo_x, hi_x)))
+}
+
+/// Writes `<stem>.csv` and the figure `<stem>.png` / `.svg`: mean return (band: +- one
+/// standard error) against log10 of the strength, one line per policy and shot count, a flat
+/// line per policy and shot count at its strength-0 (noiseless) mean ([`sweep_lines`]), and
+/// the benchmark. Returns whether the figure was drawn (not when every strength is 0).
+pub fn write_sweep(
+    stem: &Path,
+    spec: &SweepSpec,
+    points: &[SweepPoint],
+    benchmark: f64,
+) -> Result<bool, SweepError> {
+    let csv = stem.with_extension("csv");
+    write_atomic(&csv, sweep_csv(spec, points).as_bytes()).map_err(RunError::from)?;
+    let Some((lines, (lo_x, hi_x))) = sweep_lines(spec, points) else {
+        return Ok(false);
+    };
     let bench_x = [lo_x, hi_x];
     let bench_y = [benchmark, benchmark];
     let mut series: Vec<Series> = lines
@@ -372,5 +383,39 @@ mod tests {
         let mut s = spec(&["depolarizing"]);
         s.episodes = 0;
         assert!(matches!(s.validate(), Err(SweepError::NoEpisodes)));
+    }
+
+    fn point(strength: f64, mean_return: f64) -> SweepPoint {
+        SweepPoint {
+            label: "a".into(),
+            strength,
+            shots: None,
+            episodes: 4,
+            mean_return,
+            std_return: 2.0,
+            failed: 0,
+            mean_steps: 30.0,
+        }
+    }
+
+    #[test]
+    fn strength_zero_is_a_flat_line_not_dropped() {
+        let mut s = spec(&["depolarizing"]);
+        s.strengths = vec![0.0, 0.001, 0.1];
+        let points = [point(0.0, -10.0), point(0.001, -11.0), point(0.1, -30.0)];
+        let (lines, (lo, hi)) = sweep_lines(&s, &points).expect("positive strengths");
+        assert_eq!((lo, hi), (-3.0, -1.0));
+        assert_eq!(lines.len(), 2);
+        assert_eq!(lines[0].label, "a");
+        assert_eq!(lines[0].x, [-3.0, -1.0]);
+        assert_eq!(lines[0].y, [-11.0, -30.0]);
+        assert_eq!(lines[1].label, "a, strength 0");
+        assert_eq!(lines[1].x, [-3.0, -1.0]);
+        assert_eq!(lines[1].y, [-10.0, -10.0]);
+        // Its band is the standard error of the strength-0 mean: std 2 over 4 episodes.
+        assert_eq!((lines[1].lo[0], lines[1].hi[0]), (-11.0, -9.0));
+        // Only strength 0: no axis to draw.
+        s.strengths = vec![0.0];
+        assert!(sweep_lines(&s, &points[..1]).is_none());
     }
 }
