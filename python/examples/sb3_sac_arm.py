@@ -41,7 +41,9 @@ def evaluate(model, episodes, seed):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--full", action="store_true", help="the paper's budget: 1,250,000 steps")
     ap.add_argument("--steps", type=int, default=None, help="training steps (default 5000)")
     ap.add_argument("--eval-episodes", type=int, default=100)
