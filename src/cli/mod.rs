@@ -6,6 +6,7 @@ pub mod benchmark;
 pub mod campaign;
 pub mod circuit;
 pub mod compare;
+pub mod eta;
 pub mod eval;
 pub mod heap;
 pub mod limits;

@@ -9,6 +9,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::cli::eta;
 use crate::cli::signals::{Interrupted, StopSignal};
 use crate::experiments::load_config;
 use crate::experiments::plots::{curve_over_runs, learning_curve};
@@ -75,15 +76,28 @@ fn refuse_existing_run(out: &Path, overwrite: bool) -> anyhow::Result<()> {
     )
 }
 
-fn bar_message(tr: &ArmTrainer, rate: f64) -> String {
+fn bar_message(tr: &ArmTrainer, rate: f64, episodes: usize) -> String {
     let n = tr.log.len();
     let last = &tr.log[n.saturating_sub(20)..];
     let mean20 = last.iter().map(|e| e.ret).sum::<f64>() / last.len().max(1) as f64;
     let last100 = &tr.log[n.saturating_sub(100)..];
     let fail = last100.iter().filter(|e| !e.reached).count() as f64 / last100.len().max(1) as f64;
+    // The pace of the last 20 episodes, not since the start: the warm-up's cheap steps would
+    // otherwise show a rate that falls for hundreds of episodes.
+    let rate = match n {
+        0 | 1 => rate,
+        _ => {
+            let w = 20.min(n - 1);
+            let seconds = tr.log[n - 1].wall_s - tr.log[n - 1 - w].wall_s;
+            let steps: usize = tr.log[n - w..].iter().map(|e| e.steps).sum();
+            if seconds > 0.0 { steps as f64 / seconds } else { rate }
+        }
+    };
+    let eta = eta::estimate(&tr.log, episodes, tr.config.env.max_steps);
     format!(
-        "return(20) {mean20:8.2} | failed(100) {:5.1}% | {rate:7.0} steps/s",
-        100.0 * fail
+        "return(20) {mean20:8.2} | failed(100) {:5.1}% | {rate:7.0} steps/s(20) | {}",
+        100.0 * fail,
+        eta::describe(eta)
     )
 }
 
@@ -135,10 +149,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             (c, dir.clone(), true)
         }
         None => {
-            let path = args
-                .config
-                .clone()
-                .unwrap_or_else(|| PathBuf::from("configs/full_qsac.toml"));
+            // The default stays the paper's headline model; a newcomer who ran the bare
+            // command is told, before hours of training, what finishes in a minute.
+            let path = args.config.clone().unwrap_or_else(|| {
+                eprintln!(
+                    "no --config: training the paper's Full QSAC (configs/full_qsac.toml), \
+                     hours on a 2-core machine. A first run that finishes in about a \
+                     minute: `qsac train --config configs/qsac_actor.toml --batch-size 32 \
+                     --episodes 2500`"
+                );
+                PathBuf::from("configs/full_qsac.toml")
+            });
             let mut c = load_config(&path)?;
             if let Some(s) = args.seed {
                 c.train.seed = s;
@@ -218,7 +239,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         ProgressBar::new(episodes as u64)
     };
     pb.set_style(
-        ProgressStyle::with_template("episode {pos}/{len} [{bar:30}] {msg} ({eta})")
+        ProgressStyle::with_template("episode {pos}/{len} [{bar:30}] {msg}")
             .expect("a valid template")
             .progress_chars("=> "),
     );
@@ -243,7 +264,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 let s0 = *steps0.get_or_insert(tr.total_steps);
                 let rate = (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
                 pb.set_position(tr.episodes_done() as u64);
-                pb.set_message(bar_message(tr, rate));
+                pb.set_message(bar_message(tr, rate, episodes));
                 // A signal stops the run after this episode, checkpointed.
                 match signals.caught() {
                     Some(_) => ControlFlow::Break(()),
