@@ -8,3 +8,4 @@ pub mod integrity;
 pub mod models;
 pub mod plot;
 pub mod rl;
+pub mod tensorboard;

@@ -67,6 +67,10 @@ pub enum CampaignCommand {
         /// `runs/` does not outlive the machine.
         #[arg(long)]
         start_any: bool,
+        /// Also write TensorBoard event files of every cell trained, into
+        /// DIR/<campaign>/<arm>/seed<seed> (off by default; `tensorboard --logdir DIR`).
+        #[arg(long, value_name = "DIR")]
+        tensorboard: Option<PathBuf>,
         #[command(flatten)]
         roots: Roots,
     },
@@ -78,6 +82,10 @@ pub enum CampaignCommand {
         /// Local time HH:MM at which to checkpoint and stop.
         #[arg(long, value_name = "HH:MM")]
         until: Option<String>,
+        /// Also write TensorBoard event files of every cell trained, into
+        /// DIR/<campaign>/<arm>/seed<seed> (off by default; `tensorboard --logdir DIR`).
+        #[arg(long, value_name = "DIR")]
+        tensorboard: Option<PathBuf>,
         #[command(flatten)]
         roots: Roots,
     },
@@ -230,6 +238,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             arms,
             rerun_stale,
             start_any,
+            tensorboard,
             roots,
         } => {
             let c = load(&file)?;
@@ -257,6 +266,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                     rerun_stale,
                     start_any,
                     stop: Some(signals.flag().clone()),
+                    tensorboard,
                 },
             )?;
             eprintln!(
@@ -299,6 +309,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             file,
             index,
             until,
+            tensorboard,
             roots,
         } => {
             let c = load(&file)?;
@@ -317,7 +328,14 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
                 c.arms[cell.arm].name, cell.seed
             );
             let signals = StopSignal::install()?;
-            let ran = run_one_cell(&c, &dirs, cell, deadline, Some(signals.flag()))?;
+            let ran = run_one_cell(
+                &c,
+                &dirs,
+                cell,
+                deadline,
+                Some(signals.flag()),
+                tensorboard.as_deref(),
+            )?;
             if let (CellRun::Paused(e), Some(signal)) = (&ran, signals.caught()) {
                 return Err(Interrupted {
                     signal,

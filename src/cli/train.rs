@@ -21,6 +21,7 @@ use crate::experiments::run::{
     remove_run, train_to_dir,
 };
 use crate::rl::train::{RunConfig, never_updates, read_checkpoint_policy};
+use crate::tensorboard::{EpisodeLogger, EventWriter};
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
@@ -58,6 +59,12 @@ pub struct TrainArgs {
     /// No progress bar (logs still written).
     #[arg(long)]
     pub quiet: bool,
+    /// Also write TensorBoard event files, into DIR/<config name>_seed<seed> (a resumed run
+    /// adds a file there): per episode its return, steps, failed, the failed fraction of the
+    /// last 100, the critic and actor losses, alpha and env steps/s. Off by default; watch
+    /// with `tensorboard --logdir DIR`.
+    #[arg(long, value_name = "DIR")]
+    pub tensorboard: Option<PathBuf>,
 }
 
 /// A fresh run never lands on top of another: a directory that holds a run is refused
@@ -214,6 +221,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     // after the benchmark; the directory is the first thing the run leaves on disk.
     std::fs::create_dir_all(&out)
         .with_context(|| format!("creating the run directory {}", out.display()))?;
+    let tb_writer = match &args.tensorboard {
+        Some(dir) => {
+            let w = EventWriter::create(
+                &dir.join(format!("{}_seed{}", config.name, config.train.seed)),
+            )?;
+            eprintln!("tensorboard: {}", w.path().display());
+            Some(w)
+        }
+        None => None,
+    };
+    let mut tb = EpisodeLogger::new(tb_writer);
     let reference = solved_test_reference(&config, &out, resume, args.benchmark_episodes)?;
     eprintln!(
         "{}: {} episodes, seed {}, into {}\nsolved test: deterministic benchmark over {} \
@@ -265,6 +283,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 let rate = (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
                 pb.set_position(tr.episodes_done() as u64);
                 pb.set_message(bar_message(tr, rate, episodes));
+                tb.episode(tr);
                 // A signal stops the run after this episode, checkpointed.
                 match signals.caught() {
                     Some(_) => ControlFlow::Break(()),

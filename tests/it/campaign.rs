@@ -76,6 +76,7 @@ pub(crate) fn all() -> RunOptions {
         arms: vec![],
         rerun_stale: false,
         start_any: false,
+        tensorboard: None,
     }
 }
 

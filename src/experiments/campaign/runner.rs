@@ -9,6 +9,7 @@ use std::sync::{Arc, Mutex};
 use std::time::SystemTime;
 
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
 
 use crate::experiments::campaign::cell::{
     CampaignDirs, CellError, CellOptions, CellRun, CellState, Provenance, cell_state, run_cell,
@@ -18,6 +19,7 @@ use crate::experiments::run::ArmTrainer;
 use crate::experiments::stats::median;
 use crate::rl::env::ArmEnv;
 use crate::rl::train::TrainError;
+use crate::tensorboard::EpisodeLogger;
 
 /// A one-thread pool: cells train single-threaded, so a cell's numbers do not depend on how
 /// many run beside it.
@@ -67,6 +69,17 @@ pub struct RunOptions {
     /// Set (by the CLI's SIGTERM / SIGINT handler): every running cell checkpoints after its
     /// episode, as at the deadline, and no new cell starts.
     pub stop: Option<Arc<AtomicBool>>,
+    /// Also write each trained cell's episodes as TensorBoard events, into
+    /// `<dir>/<campaign>/<arm>/seed<seed>` ([`tensorboard_dir`]).
+    pub tensorboard: Option<PathBuf>,
+}
+
+/// Where a cell's TensorBoard events go under `root`: one directory per campaign, arm and
+/// seed, so that `tensorboard --logdir root` shows every cell as a run.
+pub fn tensorboard_dir(root: &Path, campaign: &Campaign, cell: Cell) -> PathBuf {
+    root.join(&campaign.name)
+        .join(&campaign.arms[cell.arm].name)
+        .join(format!("seed{}", cell.seed))
 }
 
 /// The margin on a cell's projected CPU time before it counts as fitting before the
@@ -202,8 +215,14 @@ pub fn run_campaign(
                         provenance: &provenance,
                         threads: 1,
                     };
+                    let mut tb = EpisodeLogger::lazy(
+                        opts.tensorboard
+                            .as_deref()
+                            .map(|root| tensorboard_dir(root, campaign, cell)),
+                    );
                     let result = pool.install(|| {
                         run_cell(campaign, dirs, cell, &cell_opts, &mut |tr| {
+                            tb.episode(tr);
                             bar.set_position(tr.episodes_done() as u64);
                             let last = &tr.log[tr.log.len().saturating_sub(20)..];
                             let mean =
@@ -282,6 +301,7 @@ pub fn run_one_cell(
     cell: Cell,
     deadline: Option<SystemTime>,
     stop: Option<&AtomicBool>,
+    tensorboard: Option<&Path>,
 ) -> Result<CellRun, CellError> {
     let prints = fingerprints(campaign).map_err(crate::experiments::run::RunError::from)?;
     let provenance = Provenance::detect();
@@ -293,7 +313,8 @@ pub fn run_one_cell(
         provenance: &provenance,
         threads: 1,
     };
-    single_thread_pool().install(|| run_cell(campaign, dirs, cell, &opts, &mut |_| {}))
+    let mut tb = EpisodeLogger::lazy(tensorboard.map(|root| tensorboard_dir(root, campaign, cell)));
+    single_thread_pool().install(|| run_cell(campaign, dirs, cell, &opts, &mut |tr| tb.episode(tr)))
 }
 
 /// One arm's row of the status table.
