@@ -434,6 +434,53 @@ fn bad_campaign_files_fail_before_any_work_with_exit_2() {
     assert!(!dir.join("results").exists() && !dir.join("runs").exists());
 }
 
+/// The TFRecords of one event file (payload lengths), framing and CRCs checked.
+fn tfrecord_lengths(mut data: &[u8]) -> Vec<usize> {
+    let mut out = Vec::new();
+    while !data.is_empty() {
+        let len = u64::from_le_bytes(data[..8].try_into().unwrap()) as usize;
+        let crc = u32::from_le_bytes(data[8..12].try_into().unwrap());
+        assert_eq!(crc, qsac::tensorboard::masked_crc32c(&data[..8]));
+        let crc = u32::from_le_bytes(data[12 + len..16 + len].try_into().unwrap());
+        assert_eq!(crc, qsac::tensorboard::masked_crc32c(&data[12..12 + len]));
+        out.push(len);
+        data = &data[16 + len..];
+    }
+    out
+}
+
+#[test]
+fn tensorboard_events_are_written_per_trained_cell_and_not_for_skipped_ones() {
+    let (dir, c, dirs) = setup("tensorboard", &tiny("tb", ""));
+    let tb = dir.join("tb");
+    let opts = RunOptions {
+        arms: vec![0],
+        tensorboard: Some(tb.clone()),
+        ..all()
+    };
+    let files = |seed: u64| -> Vec<PathBuf> {
+        let d = tb.join("tb").join("sac").join(format!("seed{seed}"));
+        let mut v: Vec<PathBuf> = std::fs::read_dir(&d)
+            .map(|r| r.map(|e| e.unwrap().path()).collect())
+            .unwrap_or_default();
+        v.sort();
+        v
+    };
+    let r = run_campaign(&c, &dirs, &opts).unwrap();
+    assert_eq!(r.finished.len(), 2, "{r:?}");
+    for seed in [0, 1] {
+        let f = files(seed);
+        assert_eq!(f.len(), 1, "seed {seed}: {f:?}");
+        // The version record, then one event per episode.
+        assert_eq!(tfrecord_lengths(&std::fs::read(&f[0]).unwrap()).len(), 1 + 3);
+    }
+    // Done cells are not run again: no new event file.
+    let r = run_campaign(&c, &dirs, &opts).unwrap();
+    assert!(r.finished.is_empty(), "{r:?}");
+    assert_eq!((files(0).len(), files(1).len()), (1, 1));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn the_shipped_paper_campaigns_parse_and_cells_prints_one_command_per_cell() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
