@@ -121,14 +121,19 @@ impl EventWriter {
         let secs = now() as u64;
         // Never on top of another writer's file (two runs started in the same second).
         let (path, file) = (0..)
-            .map(|n| dir.join(format!("events.out.tfevents.{secs}.{host}.{}.{n}", std::process::id())))
-            .find_map(|p| {
-                match File::options().write(true).create_new(true).open(&p) {
+            .map(|n| {
+                dir.join(format!(
+                    "events.out.tfevents.{secs}.{host}.{}.{n}",
+                    std::process::id()
+                ))
+            })
+            .find_map(
+                |p| match File::options().write(true).create_new(true).open(&p) {
                     Ok(f) => Some(Ok((p, f))),
                     Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => None,
                     Err(e) => Some(Err(io(&p)(e))),
-                }
-            })
+                },
+            )
             .expect("an unbounded range of names")?;
         let mut w = Self {
             path,
@@ -168,8 +173,7 @@ impl EventWriter {
         };
         let n = tr.log.len();
         let last100 = &tr.log[n.saturating_sub(100)..];
-        let failed100 =
-            last100.iter().filter(|e| !e.reached).count() as f64 / last100.len() as f64;
+        let failed100 = last100.iter().filter(|e| !e.reached).count() as f64 / last100.len() as f64;
         let before = if n >= 2 { tr.log[n - 2].wall_s } else { 0.0 };
         let seconds = e.wall_s - before;
         let mut values = vec![
@@ -266,7 +270,10 @@ mod tests {
         // The CRC-32C check value (RFC 3720, B.4), and TFRecord's mask undone by hand.
         assert_eq!(crc32c::crc32c(b"123456789"), 0xe306_9283);
         let masked = masked_crc32c(b"123456789");
-        assert_eq!(masked.wrapping_sub(0xa282_ead8).rotate_left(15), 0xe306_9283);
+        assert_eq!(
+            masked.wrapping_sub(0xa282_ead8).rotate_left(15),
+            0xe306_9283
+        );
     }
 
     #[test]

@@ -86,7 +86,12 @@ mod tests {
     }
 
     /// `n` episodes of `steps` steps at `per_step` seconds, learning from episode `from`.
-    fn run(n: usize, steps: impl Fn(usize) -> usize, per_step: f64, from: usize) -> Vec<EpisodeLog> {
+    fn run(
+        n: usize,
+        steps: impl Fn(usize) -> usize,
+        per_step: f64,
+        from: usize,
+    ) -> Vec<EpisodeLog> {
         let mut wall = 0.0;
         (1..=n)
             .map(|i| {
@@ -136,6 +141,9 @@ mod tests {
         assert_eq!(human(425.0), "7m05s");
         assert_eq!(human(3.0 * 3600.0 + 12.0 * 60.0 + 5.0), "3h12m");
         assert_eq!(human(-1.0), "0s");
-        assert_eq!(describe(None), format!("ETA after {WINDOW} learning episodes"));
+        assert_eq!(
+            describe(None),
+            format!("ETA after {WINDOW} learning episodes")
+        );
     }
 }

@@ -97,7 +97,11 @@ fn bar_message(tr: &ArmTrainer, rate: f64, episodes: usize) -> String {
             let w = 20.min(n - 1);
             let seconds = tr.log[n - 1].wall_s - tr.log[n - 1 - w].wall_s;
             let steps: usize = tr.log[n - w..].iter().map(|e| e.steps).sum();
-            if seconds > 0.0 { steps as f64 / seconds } else { rate }
+            if seconds > 0.0 {
+                steps as f64 / seconds
+            } else {
+                rate
+            }
         }
     };
     let eta = eta::estimate(&tr.log, episodes, tr.config.env.max_steps);

@@ -246,7 +246,10 @@ pub struct SweepLine {
 /// flat line at that mean (band: its standard error) across the whole axis, labelled
 /// "strength 0": a log axis has no place for 0, and dropping it would hide the level the
 /// noisy points fall from. `None` when no strength is positive (nothing to draw on the axis).
-pub fn sweep_lines(spec: &SweepSpec, points: &[SweepPoint]) -> Option<(Vec<SweepLine>, (f64, f64))> {
+pub fn sweep_lines(
+    spec: &SweepSpec,
+    points: &[SweepPoint],
+) -> Option<(Vec<SweepLine>, (f64, f64))> {
     let positive = spec.strengths.iter().copied().filter(|&s| s > 0.0);
     let lo_x = positive.clone().fold(f64::INFINITY, f64::min).log10();
     let hi_x = positive.fold(f64::NEG_INFINITY, f64::max).log10();
@@ -273,7 +276,10 @@ pub fn sweep_lines(spec: &SweepSpec, points: &[SweepPoint]) -> Option<(Vec<Sweep
             lo: vec![],
             hi: vec![],
         };
-        for p in points.iter().filter(|p| &p.label == label && p.shots == shots) {
+        for p in points
+            .iter()
+            .filter(|p| &p.label == label && p.shots == shots)
+        {
             let (m, e) = (p.mean_return, p.sem_return());
             if p.strength > 0.0 {
                 line.x.push(p.strength.log10());

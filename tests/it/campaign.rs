@@ -472,7 +472,10 @@ fn tensorboard_events_are_written_per_trained_cell_and_not_for_skipped_ones() {
         let f = files(seed);
         assert_eq!(f.len(), 1, "seed {seed}: {f:?}");
         // The version record, then one event per episode.
-        assert_eq!(tfrecord_lengths(&std::fs::read(&f[0]).unwrap()).len(), 1 + 3);
+        assert_eq!(
+            tfrecord_lengths(&std::fs::read(&f[0]).unwrap()).len(),
+            1 + 3
+        );
     }
     // Done cells are not run again: no new event file.
     let r = run_campaign(&c, &dirs, &opts).unwrap();
