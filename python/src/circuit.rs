@@ -1,5 +1,6 @@
 //! Circuits for Python ([`PyCircuit`], `qsac.Circuit`): built from the JSON circuit format,
-//! from OpenQASM 2 or from the templates; expectations and gradients on batched numpy arrays
+//! from OpenQASM 2, from the templates or from a list of ops (`from_ops`, what
+//! `qsac.CircuitBuilder` writes); expectations and gradients on batched numpy arrays
 //! in float32 or float64, with the GIL released while the simulator runs.
 //!
 //! # What is computed
@@ -105,6 +106,7 @@ impl CircuitStates {
         self.kept.is_some()
     }
 
+    /// The batch size the states were computed for.
     #[getter]
     fn batch(&self) -> usize {
         self.batch
@@ -363,6 +365,68 @@ impl PyCircuit {
         Ok(Self::build(t, values, None))
     }
 
+    /// A circuit from a list of ops, the way to a custom ansatz with input encodings (the JSON
+    /// format has no input angles); `qsac.CircuitBuilder` writes this list. Each op is
+    /// `(gate, wires, angles)`: `gate` a name of the JSON format ("rx", "cx", "u3", ...),
+    /// `wires` its qubits, `angles` one `(kind, value)` per angle of the gate, `kind`
+    /// "param" (value: the index into `params`), "input" (the index of the input feature)
+    /// or "const" (the angle in radians). `params` are the defaults (length `n_params`;
+    /// default zeros).
+    #[staticmethod]
+    #[pyo3(signature = (qubits, ops, params = None))]
+    fn from_ops(
+        qubits: usize,
+        ops: Vec<(String, Vec<usize>, Vec<(String, f64)>)>,
+        params: Option<Vec<f64>>,
+    ) -> PyResult<Self> {
+        let mut c = Circuit::new(qubits).map_err(circuit_err)?;
+        for (k, (name, wires, angles)) in ops.iter().enumerate() {
+            let gate = qsac_circuits::Gate::from_name(name)
+                .ok_or_else(|| PyValueError::new_err(format!("op {k}: unknown gate {name:?}")))?;
+            let index = |what: &str, v: f64| {
+                if v >= 0.0 && v.fract() == 0.0 && v < 1e9 {
+                    Ok(v as usize)
+                } else {
+                    Err(PyValueError::new_err(format!(
+                        "op {k} ({name}): {what} index must be a non-negative integer, got {v}"
+                    )))
+                }
+            };
+            let angles = angles
+                .iter()
+                .map(|(kind, v)| match kind.as_str() {
+                    "param" => index("param", *v).map(Angle::Param),
+                    "input" => index("input", *v).map(Angle::Input),
+                    "const" => Ok(Angle::Const(*v)),
+                    other => Err(PyValueError::new_err(format!(
+                        "op {k} ({name}): angle kind must be \"param\", \"input\" or \
+                         \"const\", not {other:?}"
+                    ))),
+                })
+                .collect::<PyResult<Vec<_>>>()?;
+            c.push(gate, wires, &angles)
+                .map_err(|e| PyValueError::new_err(format!("op {k} ({name}): {e}")))?;
+        }
+        // Parameters made but not (yet) used by an op still count, as in the Rust builder.
+        if let Some(p) = &params {
+            c.reserve_params(p.len());
+        }
+        let params = params.unwrap_or_else(|| vec![0.0; c.n_params()]);
+        if params.len() != c.n_params() {
+            return Err(PyValueError::new_err(format!(
+                "params: the ops use {} parameters, got {} values",
+                c.n_params(),
+                params.len()
+            )));
+        }
+        if let Some((i, v)) = params.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "params[{i}] = {v} is not finite"
+            )));
+        }
+        Ok(Self::build(c, params, None))
+    }
+
     /// The paper's data re-uploading ansatz (`qsac_circuits::templates::reuploading`):
     /// `qubits` inputs, `3 qubits (layers - 1) + 2 qubits` parameters (defaults zero).
     /// `entangler` is the CNOT pattern of every layer: "ring" (the paper's), "linear" or
@@ -400,21 +464,25 @@ impl PyCircuit {
         Ok(Self::build(c, p, None))
     }
 
+    /// Number of qubits (wires).
     #[getter]
     fn n_qubits(&self) -> usize {
         self.circuit.n_qubits()
     }
 
+    /// Number of trainable parameters (the length of `params`).
     #[getter]
     fn n_params(&self) -> usize {
         self.circuit.n_params()
     }
 
+    /// Number of input features per sample (the width of `inputs`).
     #[getter]
     fn n_inputs(&self) -> usize {
         self.circuit.n_inputs()
     }
 
+    /// Number of ops (gates and channels).
     #[getter]
     fn n_ops(&self) -> usize {
         self.circuit.ops().len()

@@ -1,13 +1,15 @@
 """qsac from Python: the robotic arm of the paper as a Gymnasium environment, the
 deterministic inverse-kinematics benchmark, and the statevector simulator with its gradients
 on numpy arrays. The Rust library does the work (``qsac._native``); this package adds the
-Gymnasium classes (:mod:`qsac.envs`) and a torch layer (:mod:`qsac.torch`, imported on demand:
+Gymnasium classes (:mod:`qsac.envs`), a circuit builder for custom ansatzes
+(:class:`CircuitBuilder`) and a torch layer (:mod:`qsac.torch`, imported on demand:
 ``import qsac`` does not need torch).
 
 Importing ``qsac`` registers the environment ``qsac/RoboticArm-v0`` with Gymnasium.
 """
 
 from qsac import envs
+from qsac.builder import CircuitBuilder
 from qsac._native import (
     DEFAULT_C1,
     DEFAULT_C2,
@@ -23,6 +25,7 @@ __all__ = [
     "DEFAULT_C1",
     "DEFAULT_C2",
     "Circuit",
+    "CircuitBuilder",
     "CircuitStates",
     "IkPolicy",
     "__version__",
