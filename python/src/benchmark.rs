@@ -88,11 +88,13 @@ impl PyIkPolicy {
         Ok(Self { policy })
     }
 
+    /// The proportional gain of the first (main) joint, on its angle error `dtheta`.
     #[getter]
     fn c1(&self) -> f64 {
         self.policy.c1
     }
 
+    /// The proportional gain of the second (elbow) joint, on its angle error `dphi`.
     #[getter]
     fn c2(&self) -> f64 {
         self.policy.c2

@@ -34,6 +34,8 @@ class QuantumFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, circuit: Circuit, params: torch.Tensor, inputs: torch.Tensor, parallel: bool):
+        """``<Z_q>`` of every sample, ``(batch, n_qubits)``; keeps the final states for
+        backward."""
         p, x = _numpy(params), _numpy(inputs)
         z, states = circuit.forward(p, x, parallel=parallel)
         ctx.circuit, ctx.parallel = circuit, parallel
@@ -45,6 +47,7 @@ class QuantumFunction(torch.autograd.Function):
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad_z: torch.Tensor):
+        """The adjoint vector-Jacobian product: ``(None, dL/dparams, dL/dinputs, None)``."""
         p, x = ctx.arrays
         # The kept states serve one backward; a second one (retain_graph) simulates again.
         states, ctx.states = ctx.states, None
@@ -90,6 +93,7 @@ class QuantumLayer(nn.Module):
         self.weight = nn.Parameter(w)
 
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        """``<Z_q>`` of each row of ``inputs`` ``(batch, n_inputs)``: ``(batch, n_qubits)``."""
         if inputs.dim() != 2 or inputs.shape[1] != self.circuit.n_inputs:
             raise ValueError(
                 f"inputs: expected shape (batch, {self.circuit.n_inputs}), "
@@ -100,5 +104,6 @@ class QuantumLayer(nn.Module):
         )
 
     def extra_repr(self) -> str:
+        """The circuit's sizes, for ``print(model)``."""
         c = self.circuit
         return f"n_qubits={c.n_qubits}, n_inputs={c.n_inputs}, n_params={c.n_params}"

@@ -92,6 +92,8 @@ class RoboticArmEnv(gym.Env):
         self._seeded = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """A new episode: ``(obs, {})``. ``seed`` seeds the target draw (the Rust env's seed:
+        the same seed gives the same episode as ``qsac`` in Rust); ``options`` is unused."""
         super().reset(seed=seed)
         seed = _check_seed(seed)
         if seed is None and not self._seeded:
@@ -101,10 +103,14 @@ class RoboticArmEnv(gym.Env):
         return obs, {}
 
     def step(self, action):
+        """One step: ``(obs, reward, terminated, truncated, {})``; ``terminated`` when the
+        end effector reached the target, ``truncated`` at ``max_steps``."""
         obs, reward, terminated, truncated = self._core.step(action)
         return obs, reward, terminated, truncated, {}
 
     def render(self):
+        """The arm as an ``(height, width, 3)`` uint8 frame (``render_mode="rgb_array"``),
+        else None."""
         if self.render_mode == "rgb_array":
             return self._core.render(*self.render_size)
         return None
@@ -182,6 +188,9 @@ class RoboticArmVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ):
+        """Resets every arm (or those of ``options["reset_mask"]``): ``(obs, {})``, obs
+        ``(num_envs, 6)``. An int ``seed`` seeds arm ``i`` with ``seed + i``; a list gives
+        one seed per arm."""
         super().reset(seed=seed if isinstance(seed, int) else None)
         n = self.num_envs
         if seed is None:
@@ -213,6 +222,8 @@ class RoboticArmVectorEnv(VectorEnv):
         return obs, {}
 
     def step(self, actions):
+        """Steps every arm with ``actions`` ``(num_envs, 2)``, autoresetting as
+        ``autoreset_mode`` says: ``(obs, rewards, terminations, truncations, infos)``."""
         obs, rewards, terminations, truncations, final_obs, final_mask = self._core.step(actions)
         infos: dict[str, Any] = {}
         if self.autoreset_mode == AutoresetMode.SAME_STEP and final_mask.any():
