@@ -49,6 +49,9 @@ macro_rules! dispatch {
     };
 }
 
+/// One op of `Circuit.from_ops`: `(gate name, wires, [(angle kind, value)])`.
+type OpSpec = (String, Vec<usize>, Vec<(String, f64)>);
+
 fn circuit_err(e: CircuitError) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
@@ -374,11 +377,7 @@ impl PyCircuit {
     /// default zeros).
     #[staticmethod]
     #[pyo3(signature = (qubits, ops, params = None))]
-    fn from_ops(
-        qubits: usize,
-        ops: Vec<(String, Vec<usize>, Vec<(String, f64)>)>,
-        params: Option<Vec<f64>>,
-    ) -> PyResult<Self> {
+    fn from_ops(qubits: usize, ops: Vec<OpSpec>, params: Option<Vec<f64>>) -> PyResult<Self> {
         let mut c = Circuit::new(qubits).map_err(circuit_err)?;
         for (k, (name, wires, angles)) in ops.iter().enumerate() {
             let gate = qsac_circuits::Gate::from_name(name)
