@@ -1,8 +1,8 @@
 //! `qsac._native`, the Rust half of the `qsac` Python package (PyO3 and numpy, abi3 for
-//! CPython 3.9+): the robotic arm and its vectorised form ([`env`]), the deterministic
-//! inverse-kinematics benchmark ([`benchmark`]), circuits with their expectations and
-//! gradients on numpy arrays ([`circuit`]), and the numpy argument rules they share
-//! ([`arrays`]). The Python half (`pysrc/qsac/`) adds the Gymnasium classes and the torch layer.
+//! CPython 3.9+): the robotic arm and its vectorised form (`env`), the deterministic
+//! inverse-kinematics benchmark (`benchmark`), circuits with their expectations and
+//! gradients on numpy arrays (`circuit`), and the numpy argument rules they share
+//! (`arrays`). The Python half (`pysrc/qsac/`) adds the Gymnasium classes and the torch layer.
 //!
 //! Every call that simulates releases the GIL while Rust computes.
 

@@ -68,7 +68,7 @@ pub enum CampaignCommand {
         #[arg(long)]
         start_any: bool,
         /// Also write TensorBoard event files of every cell trained, into
-        /// DIR/<campaign>/<arm>/seed<seed> (off by default; `tensorboard --logdir DIR`).
+        /// `DIR/<campaign>/<arm>/seed<seed>` (off by default; `tensorboard --logdir DIR`).
         #[arg(long, value_name = "DIR")]
         tensorboard: Option<PathBuf>,
         #[command(flatten)]
@@ -83,7 +83,7 @@ pub enum CampaignCommand {
         #[arg(long, value_name = "HH:MM")]
         until: Option<String>,
         /// Also write TensorBoard event files of every cell trained, into
-        /// DIR/<campaign>/<arm>/seed<seed> (off by default; `tensorboard --logdir DIR`).
+        /// `DIR/<campaign>/<arm>/seed<seed>` (off by default; `tensorboard --logdir DIR`).
         #[arg(long, value_name = "DIR")]
         tensorboard: Option<PathBuf>,
         #[command(flatten)]

@@ -23,7 +23,7 @@ pub struct EvalArgs {
     /// Seed of the episode targets (0: the benchmark's episodes).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Return histogram PNG (default: runs/eval/<config name>/eval_returns.png under the
+    /// Return histogram PNG (default: `runs/eval/<config name>/eval_returns.png` under the
     /// current directory; never next to the checkpoint, which may be a committed result).
     #[arg(long)]
     pub histogram: Option<PathBuf>,

@@ -24,7 +24,7 @@ pub struct ReproduceArgs {
     /// Seed of the first run; run k uses seed + k.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Output directory (default: runs/reproduce_<config name>).
+    /// Output directory (default: `runs/reproduce_<config name>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Deterministic-policy episodes per trained run for the return distribution.

@@ -34,7 +34,7 @@ pub struct TrainArgs {
     /// Seed (default: the config's `train.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Run directory (default: runs/<config name>).
+    /// Run directory (default: `runs/<config name>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Replace the run that the output directory already holds (its log, checkpoint and
@@ -59,7 +59,7 @@ pub struct TrainArgs {
     /// No progress bar (logs still written).
     #[arg(long)]
     pub quiet: bool,
-    /// Also write TensorBoard event files, into DIR/<config name>_seed<seed> (a resumed run
+    /// Also write TensorBoard event files, into `DIR/<config name>_seed<seed>` (a resumed run
     /// adds a file there): per episode its return, steps, failed, the failed fraction of the
     /// last 100, the critic and actor losses, alpha and env steps/s. Off by default; watch
     /// with `tensorboard --logdir DIR`.

@@ -1,6 +1,6 @@
 //! The paper's experiments on top of `rl`: config files ([`config`]), campaigns of many
 //! resumable cells and their claims report ([`campaign`]), the arm's deterministic
-//! benchmark reference for the solved test ([`reference`]), independent runs in parallel and
+//! benchmark reference for the solved test ([`reference`](mod@reference)), independent runs in parallel and
 //! their figures and summary ([`reproduce`]), trained policies under noise
 //! ([`robustness`]), several reproduced configs on one figure
 //! ([`compare`]), the learning-curve and return-distribution plots ([`plots`]), and the

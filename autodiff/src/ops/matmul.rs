@@ -1,5 +1,5 @@
 //! Matrix products on the tape (plain and the fused dense layer) and the parallelism choice
-//! for them; the kernel, with its one summation order on every CPU, is [`super::gemm`].
+//! for them; the kernel, with its one summation order on every CPU, is `super::gemm`.
 
 use super::gemm::{View, gemm};
 use crate::tape::{BackwardCtx, Op, Tape, Var};

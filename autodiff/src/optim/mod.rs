@@ -1,7 +1,7 @@
 //! Optimisers with PyTorch's exact update rules ([`Adam`], [`Sgd`]) and the polyak soft update
 //! for target networks.
 //!
-//! An optimiser is made for one [`ParamStore`](crate::ParamStore) and keeps its state aligned
+//! An optimiser is made for one [`crate::ParamStore`] and keeps its state aligned
 //! with that store's parameter ids. `step` takes the store and the tape's gradients; a
 //! parameter without a gradient is skipped, as torch skips `p.grad is None`.
 
