@@ -67,6 +67,10 @@ pub enum CampaignCommand {
         /// `runs/` does not outlive the machine.
         #[arg(long)]
         start_any: bool,
+        /// Also write TensorBoard event files of every cell trained, into
+        /// `DIR/<campaign>/<arm>/seed<seed>` (off by default; `tensorboard --logdir DIR`).
+        #[arg(long, value_name = "DIR")]
+        tensorboard: Option<PathBuf>,
         #[command(flatten)]
         roots: Roots,
     },
@@ -78,6 +82,10 @@ pub enum CampaignCommand {
         /// Local time HH:MM at which to checkpoint and stop.
         #[arg(long, value_name = "HH:MM")]
         until: Option<String>,
+        /// Also write TensorBoard event files of every cell trained, into
+        /// `DIR/<campaign>/<arm>/seed<seed>` (off by default; `tensorboard --logdir DIR`).
+        #[arg(long, value_name = "DIR")]
+        tensorboard: Option<PathBuf>,
         #[command(flatten)]
         roots: Roots,
     },
@@ -186,14 +194,25 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             arms,
             rerun_stale,
             start_any,
+            tensorboard,
             roots,
-        } => campaign_run(file, jobs, until, arms, rerun_stale, start_any, roots),
+        } => campaign_run(
+            file,
+            jobs,
+            until,
+            arms,
+            rerun_stale,
+            start_any,
+            tensorboard,
+            roots,
+        ),
         CampaignCommand::Cell {
             file,
             index,
             until,
+            tensorboard,
             roots,
-        } => campaign_cell(file, index, until, roots),
+        } => campaign_cell(file, index, until, tensorboard, roots),
         CampaignCommand::Verify {
             file,
             cell,
@@ -276,6 +295,7 @@ fn campaign_run(
     arms: Vec<String>,
     rerun_stale: bool,
     start_any: bool,
+    tensorboard: Option<PathBuf>,
     roots: Roots,
 ) -> anyhow::Result<()> {
     let c = load(&file)?;
@@ -303,6 +323,7 @@ fn campaign_run(
             rerun_stale,
             start_any,
             stop: Some(signals.flag().clone()),
+            tensorboard,
         },
     )?;
     eprintln!(
@@ -347,6 +368,7 @@ fn campaign_cell(
     file: PathBuf,
     index: usize,
     until: Option<String>,
+    tensorboard: Option<PathBuf>,
     roots: Roots,
 ) -> anyhow::Result<()> {
     let c = load(&file)?;
@@ -365,7 +387,14 @@ fn campaign_cell(
         c.arms[cell.arm].name, cell.seed
     );
     let signals = StopSignal::install()?;
-    let ran = run_one_cell(&c, &dirs, cell, deadline, Some(signals.flag()))?;
+    let ran = run_one_cell(
+        &c,
+        &dirs,
+        cell,
+        deadline,
+        Some(signals.flag()),
+        tensorboard.as_deref(),
+    )?;
     if let (CellRun::Paused(e), Some(signal)) = (&ran, signals.caught()) {
         return Err(Interrupted {
             signal,

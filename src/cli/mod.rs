@@ -5,6 +5,7 @@ pub mod bench;
 pub mod campaign;
 pub mod circuit;
 pub mod compare;
+pub mod eta;
 pub mod eval;
 pub mod heap;
 pub mod ik_benchmark;

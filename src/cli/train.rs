@@ -9,6 +9,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::cli::eta;
 use crate::cli::signals::{Interrupted, StopSignal};
 use crate::experiments::load_config;
 use crate::experiments::plots::{curve_over_runs, learning_curve};
@@ -21,6 +22,7 @@ use crate::experiments::run::{
 };
 use crate::plot::display_name;
 use crate::rl::train::{RunConfig, never_updates, read_checkpoint_policy};
+use crate::tensorboard::{EpisodeLogger, EventWriter};
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
@@ -33,7 +35,7 @@ pub struct TrainArgs {
     /// Seed (default: the config's `train.seed`).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Run directory (default: runs/<config name>).
+    /// Run directory (default: `runs/<config name>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Replace the run that the output directory already holds (its log, checkpoint and
@@ -58,6 +60,12 @@ pub struct TrainArgs {
     /// No progress bar (logs still written).
     #[arg(long)]
     pub quiet: bool,
+    /// Also write TensorBoard event files, into `DIR/<config name>_seed<seed>` (a resumed run
+    /// adds a file there): per episode its return, steps, failed, the failed fraction of the
+    /// last 100, the critic and actor losses, alpha and env steps/s. Off by default; watch
+    /// with `tensorboard --logdir DIR`.
+    #[arg(long, value_name = "DIR")]
+    pub tensorboard: Option<PathBuf>,
 }
 
 /// A fresh run never lands on top of another: a directory that holds a run is refused
@@ -76,15 +84,32 @@ fn refuse_existing_run(out: &Path, overwrite: bool) -> anyhow::Result<()> {
     )
 }
 
-fn bar_message(tr: &ArmTrainer, rate: f64) -> String {
+fn bar_message(tr: &ArmTrainer, rate: f64, episodes: usize) -> String {
     let n = tr.log.len();
     let last = &tr.log[n.saturating_sub(20)..];
     let mean20 = last.iter().map(|e| e.ret).sum::<f64>() / last.len().max(1) as f64;
     let last100 = &tr.log[n.saturating_sub(100)..];
     let fail = last100.iter().filter(|e| !e.reached).count() as f64 / last100.len().max(1) as f64;
+    // The pace of the last 20 episodes, not since the start: the warm-up's cheap steps would
+    // otherwise show a rate that falls for hundreds of episodes.
+    let rate = match n {
+        0 | 1 => rate,
+        _ => {
+            let w = 20.min(n - 1);
+            let seconds = tr.log[n - 1].wall_s - tr.log[n - 1 - w].wall_s;
+            let steps: usize = tr.log[n - w..].iter().map(|e| e.steps).sum();
+            if seconds > 0.0 {
+                steps as f64 / seconds
+            } else {
+                rate
+            }
+        }
+    };
+    let eta = eta::estimate(&tr.log, episodes, tr.config.env.max_steps);
     format!(
-        "return(20) {mean20:8.2} | failed(100) {:5.1}% | {rate:7.0} steps/s",
-        100.0 * fail
+        "return(20) {mean20:8.2} | failed(100) {:5.1}% | {rate:7.0} steps/s(20) | {}",
+        100.0 * fail,
+        eta::describe(eta)
     )
 }
 
@@ -136,10 +161,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             (c, dir.clone(), true)
         }
         None => {
-            let path = args
-                .config
-                .clone()
-                .unwrap_or_else(|| PathBuf::from("configs/full_qsac.toml"));
+            // The default stays the paper's headline model; a newcomer who ran the bare
+            // command is told, before hours of training, what finishes in a minute.
+            let path = args.config.clone().unwrap_or_else(|| {
+                eprintln!(
+                    "no --config: training the paper's Full QSAC (configs/full_qsac.toml), \
+                     hours on a 2-core machine. A first run that finishes in about a \
+                     minute: `qsac train --config configs/qsac_actor.toml --batch-size 32 \
+                     --episodes 2500`"
+                );
+                PathBuf::from("configs/full_qsac.toml")
+            });
             let mut c = load_config(&path)?;
             if let Some(s) = args.seed {
                 c.train.seed = s;
@@ -194,6 +226,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     // after the benchmark; the directory is the first thing the run leaves on disk.
     std::fs::create_dir_all(&out)
         .with_context(|| format!("creating the run directory {}", out.display()))?;
+    let tb_writer = match &args.tensorboard {
+        Some(dir) => {
+            let w = EventWriter::create(
+                &dir.join(format!("{}_seed{}", config.name, config.train.seed)),
+            )?;
+            eprintln!("tensorboard: {}", w.path().display());
+            Some(w)
+        }
+        None => None,
+    };
+    let mut tb = EpisodeLogger::new(tb_writer);
     let reference = solved_test_reference(&config, &out, resume, args.benchmark_episodes)?;
     eprintln!(
         "{}: {} episodes, seed {}, into {}\nsolved test: deterministic benchmark over {} \
@@ -219,7 +262,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         ProgressBar::new(episodes as u64)
     };
     pb.set_style(
-        ProgressStyle::with_template("episode {pos}/{len} [{bar:30}] {msg} ({eta})")
+        ProgressStyle::with_template("episode {pos}/{len} [{bar:30}] {msg}")
             .expect("a valid template")
             .progress_chars("=> "),
     );
@@ -244,7 +287,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
                 let s0 = *steps0.get_or_insert(tr.total_steps);
                 let rate = (tr.total_steps - s0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
                 pb.set_position(tr.episodes_done() as u64);
-                pb.set_message(bar_message(tr, rate));
+                pb.set_message(bar_message(tr, rate, episodes));
+                tb.episode(tr);
                 // A signal stops the run after this episode, checkpointed.
                 match signals.caught() {
                     Some(_) => ControlFlow::Break(()),
