@@ -187,25 +187,7 @@ pub fn run(cmd: CampaignCommand) -> anyhow::Result<()> {
             fingerprints: show,
             roots,
         } => campaign_status(file, jobs, show, roots),
-        CampaignCommand::Run {
-            file,
-            jobs,
-            until,
-            arms,
-            rerun_stale,
-            start_any,
-            tensorboard,
-            roots,
-        } => campaign_run(
-            file,
-            jobs,
-            until,
-            arms,
-            rerun_stale,
-            start_any,
-            tensorboard,
-            roots,
-        ),
+        run @ CampaignCommand::Run { .. } => campaign_run(run),
         CampaignCommand::Cell {
             file,
             index,
@@ -288,16 +270,20 @@ fn campaign_status(
 }
 
 /// `qsac campaign run` (see [`CampaignCommand::Run`]).
-fn campaign_run(
-    file: PathBuf,
-    jobs: Option<usize>,
-    until: Option<String>,
-    arms: Vec<String>,
-    rerun_stale: bool,
-    start_any: bool,
-    tensorboard: Option<PathBuf>,
-    roots: Roots,
-) -> anyhow::Result<()> {
+fn campaign_run(run: CampaignCommand) -> anyhow::Result<()> {
+    let CampaignCommand::Run {
+        file,
+        jobs,
+        until,
+        arms,
+        rerun_stale,
+        start_any,
+        tensorboard,
+        roots,
+    } = run
+    else {
+        unreachable!("campaign_run is called with `campaign run`'s arguments")
+    };
     let c = load(&file)?;
     let deadline = until.as_deref().map(parse_until).transpose()?;
     let arms = arms

@@ -367,7 +367,6 @@ fn a_paused_cell_under_another_config_is_shown_as_restarting_and_run_starts_it_a
         rerun_stale: false,
         provenance: &provenance,
         threads: 1,
-        stop: None,
     };
     let r = single_thread_pool().install(|| run_cell(&c, &dirs, cell, &past, &mut |_| {}));
     assert!(matches!(r.unwrap(), CellRun::Paused(1)));
@@ -494,7 +493,6 @@ also = "and a Full QSAC arm"
             rerun_stale: opts.rerun_stale,
             provenance: &Provenance::detect(),
             threads: 1,
-            stop: None,
         },
         &mut |_| {},
     )
