@@ -4,30 +4,11 @@
 //! exit status 2 with a message naming the size and the limit (never a panic or an abort).
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn qsac(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_qsac"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use crate::cli_util::{fails_with, fresh_dir, qsac};
 
 fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("qsac-limits-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Exit status 2 and a message containing every one of `want`.
-fn fails_with(args: &[&str], want: &[&str]) {
-    let out = qsac(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    for w in want {
-        assert!(err.contains(w), "{args:?}: {w:?} not in {err}");
-    }
+    fresh_dir("limits", tag)
 }
 
 const CLOSED: &str = r#"{"qubits": 2, "params": [0.3], "ops": [

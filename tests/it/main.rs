@@ -6,6 +6,7 @@ mod bench_cli;
 mod campaign;
 mod campaign_sensitivity;
 mod circuit_cli;
+mod cli_util;
 mod env;
 mod faults;
 mod fuzz_corpus;

@@ -6,20 +6,12 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+use crate::cli_util::{fails_with, fresh_dir, qsac};
 use std::time::{Duration, Instant};
 
-fn qsac(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_qsac"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
 fn dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("qsac-rel-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    fresh_dir("rel", tag)
 }
 
 fn repo(rel: &str) -> String {
@@ -28,17 +20,6 @@ fn repo(rel: &str) -> String {
         .to_str()
         .unwrap()
         .to_string()
-}
-
-/// Exit status 2 and a message containing every one of `want`; returns the message.
-fn fails_with(args: &[&str], want: &[&str]) -> String {
-    let out = qsac(args);
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    for w in want {
-        assert!(err.contains(w), "{args:?}: {w:?} not in {err}");
-    }
-    err
 }
 
 #[test]
