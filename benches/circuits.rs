@@ -22,8 +22,8 @@ use criterion::{
     BenchmarkGroup, BenchmarkId, Criterion, SamplingMode, criterion_group, criterion_main,
 };
 use qsac_autodiff::Scalar;
-use qsac_circuits::fused::FusedCircuit;
-use qsac_circuits::{Circuit, Observable, Parallelism, evaluate, templates};
+use qsac_circuits::engines::fused::FusedCircuit;
+use qsac_circuits::{Circuit, Observable, Parallelism, evaluate, ir::templates};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;

@@ -18,7 +18,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use qsac::models::{Model, Vqc};
 use qsac_autodiff::nn::{Activation, Module};
 use qsac_autodiff::{Tape, Tensor};
-use qsac_circuits::{Parallelism, evaluate, tape_ops, templates};
+use qsac_circuits::{Parallelism, evaluate, ir::templates, tape::ops as tape_ops};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;

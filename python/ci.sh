@@ -54,7 +54,9 @@ else
 fi
 
 stamp "the qsac CLI (for the agreement tests)"
-cargo build --release --bin qsac
+# --workspace: the features of the workspace build that .ci/run has just made (building the
+# one package would unify them otherwise and rebuild every dependency).
+cargo build --workspace --release --bin qsac
 
 stamp "the wheel"
 wheels="$venv/wheels"

@@ -10,8 +10,10 @@ unless `--tests`. Qualified paths in code (`super::one_sample::LARGE_MIN_QUBITS`
 imports too, unless `--use-only`.
 
 Prints, per crate, the cycles among modules (files) and among folders (a crate's top-level
-modules: `fused::sweep` belongs to `fused`), each with the `use` lines that close it, and exits
-1 when there is any. Run from the repository root:
+modules: `fused::sweep` belongs to `fused`), each with the `use` lines that close it, and the
+imports that run up a layer: each crate's top-level modules are declared in `LAYERS`, lowest
+first, and a module may import only those below it (a top-level module missing from `LAYERS`
+is reported too). Exits 1 when there is any. Run from the repository root:
 
     python3 scripts/import_graph.py            # every crate
     python3 scripts/import_graph.py circuits   # one crate, by folder
@@ -24,6 +26,16 @@ from pathlib import Path
 
 CRATES = {"qsac": "src", "qsac-autodiff": "autodiff/src", "qsac-circuits": "circuits/src",
           "qsac-python": "python/src"}
+
+# Each crate's top-level modules, lowest layer first: a module imports only modules listed
+# before it. qsac-circuits' order is the one docs/circuits.md draws.
+LAYERS = {
+    "qsac": ["input", "integrity", "plot", "models", "rl", "tensorboard", "experiments", "cli"],
+    "qsac-autodiff": ["scalar", "alloc", "simd", "parallelism", "state", "tensor", "value",
+                      "tape", "gradcheck", "ops", "params", "nn", "optim"],
+    "qsac-circuits": ["ir", "kernels", "io", "grad", "engines", "tape", "evaluate"],
+    "qsac-python": ["arrays", "circuit", "env", "benchmark"],
+}
 
 
 def strip_comments(text):
@@ -345,6 +357,31 @@ def report(crate, modules, edges, level, show_lines):
     return len(comps)
 
 
+def layer_violations(crate, modules, edges, show_lines):
+    """Imports between top-level modules that run up (or across to an unlisted) layer, and
+    top-level non-test modules missing from `LAYERS`; prints each and returns how many."""
+    order = LAYERS.get(crate, [])
+    rank = {m: i for i, m in enumerate(order)}
+    tops = sorted({p[0] for p, m in modules.items() if len(p) == 1 and not m.is_test})
+    bad = 0
+    for t in tops:
+        if t not in rank:
+            print(f"  {t}: not in LAYERS[{crate!r}] (give it a layer)")
+            bad += 1
+    ups = {}
+    for (a, b), lines in edges.items():
+        if a[:1] != b[:1] and a and b and a[0] in rank and b[0] in rank and rank[b[0]] > rank[a[0]]:
+            ups.setdefault((a[0], b[0]), []).extend(lines)
+    for (a, b), lines in sorted(ups.items()):
+        print(f"  up a layer: {a} -> {b}")
+        if show_lines:
+            for line in lines[:3]:
+                print(f"      {line}")
+    bad += len(ups)
+    print(f"{crate}: {len(ups)} import(s) up a layer ({' < '.join(order)})")
+    return bad
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("crates", nargs="*", help="crate folders (src, autodiff, circuits, python)")
@@ -363,6 +400,7 @@ def main():
         edges = graph(modules, args.tests, args.use_only)
         for level in ("module", "folder"):
             total += report(crate, modules, edges, level, args.lines)
+        total += layer_violations(crate, modules, edges, args.lines)
     sys.exit(1 if total else 0)
 
 

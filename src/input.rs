@@ -43,19 +43,31 @@ pub fn human_bytes(bytes: u128) -> String {
 /// Why an input file is refused (carried inside the `std::io::Error` the readers return).
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
+    /// A directory, device or other non-file.
     #[error("is {kind}, not a regular file")]
-    NotRegular { kind: &'static str },
+    NotRegular {
+        /// What it is ("a directory", ...).
+        kind: &'static str,
+    },
     #[error(
         "is {len} bytes, more than the limit of {limit} bytes ({}) for {what}",
         human_bytes(*.limit as u128)
     )]
+    /// A file larger than qsac reads for its kind.
     TooLarge {
+        /// Its size in bytes.
         len: u64,
+        /// The limit in bytes.
         limit: u64,
+        /// What kind of file it was read as.
         what: &'static str,
     },
+    /// A text file that is not UTF-8.
     #[error("is not UTF-8 text (invalid byte at offset {offset})")]
-    NotUtf8 { offset: usize },
+    NotUtf8 {
+        /// Byte offset of the first invalid byte.
+        offset: usize,
+    },
 }
 
 impl From<InputError> for std::io::Error {

@@ -16,42 +16,66 @@ use xxhash_rust::xxh3::xxh3_64;
 /// What can be wrong with a file read back.
 #[derive(Debug, thiserror::Error)]
 pub enum IntegrityError {
+    /// The file does not start with its kind's magic bytes.
     #[error("{path} is not a {what} (it does not start with {magic:?})")]
     WrongKind {
+        /// The file.
         path: PathBuf,
+        /// What it was read as.
         what: &'static str,
+        /// The expected magic, for the message.
         magic: String,
     },
     #[error("{path}: {what} format version {found}{}; this build reads version {expected}",
         .written_by.map(|w| format!(" ({w})")).unwrap_or_default())]
+    /// A format version this build does not read.
     Version {
+        /// The file.
         path: PathBuf,
+        /// What it was read as.
         what: &'static str,
+        /// The version in the file.
         found: u32,
+        /// The version this build reads.
         expected: u32,
+        /// What wrote the found version, when it is a known older one.
         written_by: Option<&'static str>,
     },
+    /// The file is shorter than its header and checksum.
     #[error("{path}: {what} is truncated or damaged ({len} bytes, the smallest is {min})")]
     Truncated {
+        /// The file.
         path: PathBuf,
+        /// What it was read as.
         what: &'static str,
+        /// Its length in bytes.
         len: usize,
+        /// The smallest valid length.
         min: usize,
     },
     #[error(
         "{path}: {what} is damaged: its checksum is {found:016x}, its content hashes to \
          {computed:016x} (a flipped bit or a partial write)"
     )]
+    /// The stored checksum does not match the content.
     Checksum {
+        /// The file.
         path: PathBuf,
+        /// What it was read as.
         what: &'static str,
+        /// The xxh3 checksum stored in the file.
         found: u64,
+        /// The xxh3 of its content.
         computed: u64,
     },
+    /// A JSON file without its kind's `format` field, or damaged.
     #[error("{path} is not a {what}, or is damaged: {detail}")]
     NotJsonKind {
+        /// The file.
         path: PathBuf,
+        /// What it was read as.
         what: &'static str,
+        /// What is wrong.
         detail: String,
     },
 }
@@ -60,8 +84,11 @@ pub enum IntegrityError {
 /// were (for the error message).
 #[derive(Clone, Copy, Debug)]
 pub struct FileKind {
+    /// Name of the kind, for messages ("checkpoint", "policy").
     pub what: &'static str,
+    /// The 8 bytes a file of this kind starts with.
     pub magic: &'static [u8; 8],
+    /// The format version this build writes and reads.
     pub version: u32,
     /// `(version, who wrote it)` of older formats this build no longer reads.
     pub older: &'static [(u32, &'static str)],
@@ -134,8 +161,11 @@ impl FileKind {
 /// what older versions were (for the error message).
 #[derive(Clone, Copy, Debug)]
 pub struct JsonKind {
+    /// Name of the kind, for messages.
     pub what: &'static str,
+    /// The value of the file's `format` field.
     pub format: &'static str,
+    /// The version this build writes and reads.
     pub version: u32,
     /// `(version, who wrote it)` of older formats this build no longer reads.
     pub older: &'static [(u32, &'static str)],

@@ -16,13 +16,18 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use qsac_autodiff::Scalar;
 use thiserror::Error;
 
-use crate::experiments::run::ArmTrainer;
+use crate::rl::env::Env;
+use crate::rl::train::Trainer;
 
+/// Errors of writing event files.
 #[derive(Debug, Error)]
 pub enum TensorBoardError {
+    /// Creating or writing an event file failed.
     #[error("tensorboard: {path}: {source}")]
     Io {
+        /// The directory or event file.
         path: PathBuf,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
@@ -88,7 +93,9 @@ pub fn event(wall_time: f64, step: i64, body: EventBody) -> Vec<u8> {
 
 /// What an [`event`] carries.
 pub enum EventBody<'a> {
+    /// The `file_version` record that opens every event file (`"brain.Event:2"`).
     FileVersion(&'a str),
+    /// Scalar summary values `(tag, value)`.
     Scalars(&'a [(&'a str, f32)]),
 }
 
@@ -107,6 +114,7 @@ pub struct EventWriter {
 }
 
 impl EventWriter {
+    /// Create a new event file in `dir` (made if missing) and write its version record.
     pub fn create(dir: &Path) -> Result<Self, TensorBoardError> {
         let io = |path: &Path| {
             let path = path.to_path_buf();
@@ -143,6 +151,7 @@ impl EventWriter {
         Ok(w)
     }
 
+    /// The event file's path.
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -167,7 +176,7 @@ impl EventWriter {
     /// failed (0/1) and the failed fraction of the last 100, the mean critic and actor
     /// losses of its updates (once learning has started), alpha, and its env steps per
     /// second.
-    pub fn episode(&mut self, tr: &ArmTrainer) -> Result<(), TensorBoardError> {
+    pub fn episode<E: Env>(&mut self, tr: &Trainer<E>) -> Result<(), TensorBoardError> {
         let Some(e) = tr.log.last() else {
             return Ok(());
         };
@@ -225,7 +234,9 @@ impl EpisodeLogger {
         }
     }
 
-    pub fn episode(&mut self, tr: &ArmTrainer) {
+    /// Log the episode `tr` just finished ([`EventWriter::episode`]); opens the lazy file first.
+    /// A failure is printed once and turns the logger off.
+    pub fn episode<E: Env>(&mut self, tr: &Trainer<E>) {
         if let LoggerState::Lazy(dir) = &self.state {
             self.state = match EventWriter::create(dir) {
                 Ok(w) => LoggerState::On(w),

@@ -48,13 +48,20 @@ pub enum GradcheckError {
     #[error(
         "input {input}, element {index}: analytic {analytic:e} vs numeric {numeric:e} (error {err:e} > tol)"
     )]
+    /// An analytic partial and its central-difference estimate disagree by more than the tolerance.
     Mismatch {
+        /// Position of the offending input in the `inputs` slice.
         input: usize,
+        /// Flat element index inside that input (row-major for tensors).
         index: usize,
+        /// The partial from the tape's backward.
         analytic: f64,
+        /// The central-difference estimate.
         numeric: f64,
+        /// `|analytic - numeric| / max(1, |analytic|, |numeric|)` (see the module docs).
         err: f64,
     },
+    /// Recording or backward failed on the tape.
     #[error(transparent)]
     Tape(#[from] TapeError),
 }

@@ -14,8 +14,8 @@
 //! Layout: [`tape`] (engine, [`Op`] trait for other crates' ops), [`value`] (tensor or state),
 //! [`tensor`], [`state`], [`ops`] (built-in ops as `Tape` methods), [`gradcheck`], [`params`]
 //! (parameters outside the tape), [`nn`] (Dense, Mlp), [`optim`] (Adam, SGD, polyak),
-//! [`simd`] (the one SIMD dispatch: AVX2 + FMA at most, same bits at every level),
-//! [`alloc`] (opt-in allocator tuning for binaries).
+//! [`MatmulPar`] (threads of matrix products), [`simd`] (the one SIMD dispatch: AVX2 + FMA at
+//! most, same bits at every level), [`alloc`] (opt-in allocator tuning for binaries).
 //!
 //! A training step: bind parameters, record, backward, step.
 //!
@@ -37,11 +37,14 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod alloc;
 pub mod gradcheck;
 pub mod nn;
 pub mod ops;
 pub mod optim;
+mod parallelism;
 pub mod params;
 pub mod scalar;
 pub mod simd;
@@ -53,7 +56,7 @@ pub mod value;
 #[cfg(test)]
 mod reversible_tests;
 
-pub use ops::MatmulPar;
+pub use parallelism::MatmulPar;
 pub use params::{ParamError, ParamId, ParamStore};
 pub use scalar::Scalar;
 pub use state::StateBatch;

@@ -24,14 +24,26 @@ pub struct ParamId(pub usize);
 /// Errors of parameter stores and their files.
 #[derive(Debug, thiserror::Error)]
 pub enum ParamError {
+    /// [`ParamStore::add`] was given a name the store already holds.
     #[error("parameter name {name:?} is already used in this store")]
-    DuplicateName { name: String },
+    DuplicateName {
+        /// The repeated name.
+        name: String,
+    },
+    /// Two stores that should match (names, counts) do not.
     #[error("stores differ: {what}")]
-    Mismatch { what: String },
+    Mismatch {
+        /// What differs, for the message.
+        what: String,
+    },
+    /// A parameter's tensor has another shape than expected (loading into a store).
     #[error("parameter {name:?}: shape {got:?} where {expected:?} was expected")]
     ShapeMismatch {
+        /// The parameter's name in the store.
         name: String,
+        /// `(rows, cols)` found.
         got: (usize, usize),
+        /// `(rows, cols)` the store holds.
         expected: (usize, usize),
     },
 }
@@ -64,6 +76,7 @@ impl<T: Scalar> Default for ParamStore<T> {
 }
 
 impl<T: Scalar> ParamStore<T> {
+    /// An empty store with a new identity ([`ParamStore::key`]).
     pub fn new() -> Self {
         Self {
             key: fresh_key(),
@@ -97,6 +110,7 @@ impl<T: Scalar> ParamStore<T> {
         self.values.len()
     }
 
+    /// Whether the store holds no parameters.
     pub fn is_empty(&self) -> bool {
         self.values.is_empty()
     }
@@ -111,6 +125,7 @@ impl<T: Scalar> ParamStore<T> {
         (0..self.values.len()).map(ParamId)
     }
 
+    /// The name `id` was registered under (panics on an id of another store).
     pub fn name(&self, id: ParamId) -> &str {
         &self.names[id.0]
     }
@@ -120,10 +135,12 @@ impl<T: Scalar> ParamStore<T> {
         self.names.iter().position(|n| n == name).map(ParamId)
     }
 
+    /// The tensor of parameter `id` (panics on an id of another store).
     pub fn get(&self, id: ParamId) -> &Tensor<T> {
         &self.values[id.0]
     }
 
+    /// The tensor of parameter `id`, mutable (an optimiser step).
     pub fn get_mut(&mut self, id: ParamId) -> &mut Tensor<T> {
         &mut self.values[id.0]
     }

@@ -17,9 +17,13 @@ use crate::Scalar;
 /// A batch of `batch` statevectors on `n_qubits` qubits (see the module docs for the layout).
 #[derive(Clone, Debug, PartialEq)]
 pub struct StateBatch<T: Scalar> {
+    /// Qubits per statevector; each holds `2^n_qubits` amplitudes.
     pub n_qubits: usize,
+    /// Statevectors in the batch (samples).
     pub batch: usize,
+    /// Real parts, `2^n_qubits * batch` values, index `k * batch + b`.
     pub re: Vec<T>,
+    /// Imaginary parts, laid out like `re`.
     pub im: Vec<T>,
 }
 

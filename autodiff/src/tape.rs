@@ -42,20 +42,42 @@ impl std::fmt::Display for Var {
 /// Errors of the engine.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum TapeError {
+    /// An op read a value that a later node consumed in place (reversible gates do).
     #[error("{var} was consumed by node {consumed_by} ({op}); its value is gone until backward")]
     Evicted {
+        /// The value that was read.
         var: Var,
+        /// Index of the node that consumed it.
         consumed_by: usize,
+        /// Name of that node's op.
         op: &'static str,
     },
+    /// A `Var` from another tape, or past this tape's end.
     #[error("{var} does not exist on this tape ({len} nodes)")]
-    UnknownVar { var: Var, len: usize },
+    UnknownVar {
+        /// The handle.
+        var: Var,
+        /// Nodes on this tape.
+        len: usize,
+    },
+    /// [`Tape::backward`] was called on a value that is not a `1 x 1` tensor.
     #[error("backward needs a 1x1 tensor loss, {var} is {what}")]
-    LossNotScalar { var: Var, what: String },
+    LossNotScalar {
+        /// The would-be loss.
+        var: Var,
+        /// Its kind and shape, for the message.
+        what: String,
+    },
+    /// Backward consumes the tape's op boxes, so it runs once per tape.
     #[error("backward was already run on this tape")]
     BackwardTwice,
+    /// A parameter's tape view was read after backward released it.
     #[error("{var} is a parameter; its tape view is released after backward (read the store)")]
-    Released { var: Var },
+    Released {
+        /// The parameter's handle on this tape.
+        var: Var,
+    },
+    /// Backward was asked of a [`Tape::no_grad`] tape.
     #[error("this tape was made with Tape::no_grad and records no backward data")]
     NoGradTape,
 }
@@ -87,9 +109,13 @@ enum Slot<T: Scalar> {
 /// Memory and size counters (for tests and depth-vs-memory measurements).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct TapeStats {
+    /// Nodes recorded.
     pub nodes: usize,
+    /// Nodes whose value is still held.
     pub live_values: usize,
+    /// Held values that are statevector batches (the large ones).
     pub live_state_values: usize,
+    /// Values consumed in place by a later node (restored in backward).
     pub evicted_values: usize,
     /// Bytes in value and gradient slots now.
     pub live_bytes: usize,
@@ -115,7 +141,7 @@ pub struct Tape<T: Scalar> {
     peak_bytes: usize,
     pub(crate) param_cache: std::collections::HashMap<(u64, usize), Var>,
     pub(crate) frozen_stores: std::collections::HashSet<u64>,
-    matmul_par: crate::ops::MatmulPar,
+    matmul_par: crate::MatmulPar,
 }
 
 impl<T: Scalar> Default for Tape<T> {
@@ -148,13 +174,13 @@ impl<T: Scalar> Tape<T> {
     }
 
     /// Choose how matrix products on this tape use threads (default `MatmulPar::Seq`).
-    pub fn with_matmul_par(mut self, par: crate::ops::MatmulPar) -> Self {
+    pub fn with_matmul_par(mut self, par: crate::MatmulPar) -> Self {
         self.matmul_par = par;
         self
     }
 
     /// The matrix-product parallelism of this tape.
-    pub fn matmul_par(&self) -> crate::ops::MatmulPar {
+    pub fn matmul_par(&self) -> crate::MatmulPar {
         self.matmul_par
     }
 
@@ -177,6 +203,7 @@ impl<T: Scalar> Tape<T> {
         self.values.len()
     }
 
+    /// Whether nothing has been recorded yet.
     pub fn is_empty(&self) -> bool {
         self.values.is_empty()
     }

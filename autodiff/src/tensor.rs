@@ -13,16 +13,24 @@ use std::sync::Arc;
 /// Errors building a tensor from user data.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum TensorError {
+    /// The data's length is not `rows * cols`.
     #[error("tensor data has {len} elements, but shape {rows}x{cols} needs {}", rows * cols)]
     LengthMismatch {
+        /// Rows asked for.
         rows: usize,
+        /// Columns asked for.
         cols: usize,
+        /// Elements given.
         len: usize,
     },
+    /// Rows of different lengths (`Tensor::from_rows`).
     #[error("ragged rows: row {row} has {got} elements, row 0 has {expected}")]
     RaggedRows {
+        /// Index of the first row whose length differs from row 0's.
         row: usize,
+        /// That row's length.
         got: usize,
+        /// Row 0's length.
         expected: usize,
     },
 }
@@ -134,10 +142,12 @@ impl<T: Scalar> Tensor<T> {
         }
     }
 
+    /// Number of rows (the batch dimension in layers).
     #[inline]
     pub fn rows(&self) -> usize {
         self.rows
     }
+    /// Number of columns (features).
     #[inline]
     pub fn cols(&self) -> usize {
         self.cols
@@ -147,10 +157,12 @@ impl<T: Scalar> Tensor<T> {
     pub fn shape(&self) -> (usize, usize) {
         (self.rows, self.cols)
     }
+    /// Number of elements, `rows * cols`.
     #[inline]
     pub fn len(&self) -> usize {
         self.data.len()
     }
+    /// Whether the tensor has no elements (a zero dimension).
     #[inline]
     pub fn is_empty(&self) -> bool {
         self.data.is_empty()
@@ -160,8 +172,8 @@ impl<T: Scalar> Tensor<T> {
     pub fn data(&self) -> &[T] {
         &self.data
     }
-    #[inline]
     /// Mutable elements (copies the buffer first if it is shared).
+    #[inline]
     pub fn data_mut(&mut self) -> &mut [T] {
         Arc::make_mut(&mut self.data).as_mut_slice()
     }
@@ -173,10 +185,12 @@ impl<T: Scalar> Tensor<T> {
     pub fn shares_buffer(&self, other: &Self) -> bool {
         Arc::ptr_eq(&self.data, &other.data)
     }
+    /// Element at row `r`, column `c` (panics out of range).
     #[inline]
     pub fn get(&self, r: usize, c: usize) -> T {
         self.data[r * self.cols + c]
     }
+    /// Set the element at row `r`, column `c` (copies the buffer first if it is shared).
     #[inline]
     pub fn set(&mut self, r: usize, c: usize, v: T) {
         let cols = self.cols;

@@ -10,7 +10,9 @@ use crate::{Scalar, StateBatch, Tensor};
 /// A value (or gradient) on the tape.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Value<T: Scalar> {
+    /// A real matrix (activations, losses, parameters, their gradients).
     Tensor(Tensor<T>),
+    /// A batch of complex statevectors (a quantum layer's wires).
     State(StateBatch<T>),
 }
 
@@ -32,6 +34,7 @@ impl<T: Scalar> Value<T> {
         }
     }
 
+    /// The tensor inside, mutable (panics on a state).
     #[track_caller]
     pub fn tensor_mut(&mut self) -> &mut Tensor<T> {
         match self {
@@ -40,6 +43,7 @@ impl<T: Scalar> Value<T> {
         }
     }
 
+    /// The tensor inside, by value (panics on a state).
     #[track_caller]
     pub fn into_tensor(self) -> Tensor<T> {
         match self {
@@ -57,6 +61,7 @@ impl<T: Scalar> Value<T> {
         }
     }
 
+    /// The state inside, mutable (panics on a tensor).
     #[track_caller]
     pub fn state_mut(&mut self) -> &mut StateBatch<T> {
         match self {
@@ -65,6 +70,7 @@ impl<T: Scalar> Value<T> {
         }
     }
 
+    /// The state inside, by value (panics on a tensor).
     #[track_caller]
     pub fn into_state(self) -> StateBatch<T> {
         match self {
@@ -73,6 +79,7 @@ impl<T: Scalar> Value<T> {
         }
     }
 
+    /// Whether this is a statevector batch.
     pub fn is_state(&self) -> bool {
         matches!(self, Value::State(_))
     }

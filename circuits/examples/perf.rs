@@ -13,12 +13,12 @@
 //! committed measurement.
 
 use qsac_autodiff::Scalar;
-use qsac_circuits::circuit::Circuit;
-use qsac_circuits::fused::{FusedCircuit, Wanted};
-use qsac_circuits::gate::Gate;
-use qsac_circuits::reference::{adjoint, simulate};
-use qsac_circuits::templates::{Entangler, entangle};
-use qsac_circuits::{Parallelism, observable, templates};
+use qsac_circuits::engines::fused::{FusedCircuit, Wanted};
+use qsac_circuits::engines::reference::{adjoint, simulate};
+use qsac_circuits::ir::circuit::Circuit;
+use qsac_circuits::ir::gate::Gate;
+use qsac_circuits::ir::templates::{Entangler, entangle};
+use qsac_circuits::{Parallelism, ir::observable, ir::templates};
 use std::time::Instant;
 
 fn median_ms(mut f: impl FnMut(), reps: usize) -> f64 {

@@ -1,18 +1,21 @@
-//! The front door: one-shot evaluations of a [`Circuit`], each on the engine that has the
-//! pass: the compiled [`FusedCircuit`] for forward passes and the `<Z_q>` VJP, the per-gate
-//! [`crate::reference`] for the rest (the backward sweep of a general observable, sampled
-//! parameter shift), [`crate::batched_shift`] for exact parameter shift and finite differences. Each call compiles the circuit at most once and drops it; a caller that evaluates
-//! one circuit many times builds a [`FusedCircuit`] once and keeps it.
+//! The front door: one-shot evaluations of a [`Circuit`], each on the [`Engine`] that has the
+//! pass: the compiled [`FusedCircuit`] for forward passes, the `<Z_q>` VJP, the adjoint
+//! gradient (its backward sweep per gate) and exact parameter shift and finite differences
+//! (every shifted circuit a row of one batch, [`crate::engines::batched_shift`]); the per-gate
+//! [`crate::engines::reference`] for sampled parameter shift. Each call compiles the circuit
+//! at most once and drops it; a caller that evaluates one circuit many times builds a
+//! [`FusedCircuit`] once and keeps it, and calls it through [`Engine`].
 
-use crate::batched_shift;
-use crate::circuit::Circuit;
-use crate::error::CircuitError;
-use crate::fused::FusedCircuit;
-use crate::gradient::{ExpectationGradient, ZVjp};
+use crate::engines::Engine;
+use crate::engines::batched_shift;
+use crate::engines::fused::FusedCircuit;
+use crate::engines::reference::shift;
+use crate::engines::sampling::Shots;
+use crate::grad::{ExpectationGradient, ZVjp};
+use crate::ir::circuit::{Bound, Circuit};
+use crate::ir::error::CircuitError;
+use crate::ir::observable::Observable;
 use crate::kernels::Parallelism;
-use crate::observable::Observable;
-use crate::reference::{adjoint, shift};
-use crate::sampling::Shots;
 use qsac_autodiff::{Scalar, StateBatch};
 
 /// The final states of `circ` from `|0...0>` for a batch: `params` (length `n_params`),
@@ -47,8 +50,8 @@ pub fn expectation<T: Scalar>(
     batch: usize,
     par: Parallelism,
 ) -> Result<Vec<T>, CircuitError> {
-    obs.validate(circ.n_qubits())?;
-    Ok(obs.expectation(&forward(circ, params, inputs, batch, par)?))
+    let args = Bound::new(params, inputs, batch);
+    Engine::expectations(&FusedCircuit::new(circ), obs, args, par)
 }
 
 /// One forward pass and one adjoint sweep for the gradient of `Σ_b Σ_q g[b, q] <Z_q>_b`,
@@ -66,7 +69,7 @@ pub fn vjp_z<T: Scalar>(
 
 /// `<O>` per sample and its gradient w.r.t. parameters (per sample) and inputs by the adjoint
 /// method: the forward pass on the compiled engine, the backward sweep per gate
-/// ([`adjoint::expectation_gradient_from`]).
+/// ([`Engine::adjoint_gradient`] of [`FusedCircuit`]).
 pub fn adjoint_gradient<T: Scalar>(
     circ: &Circuit,
     obs: &Observable,
@@ -75,11 +78,8 @@ pub fn adjoint_gradient<T: Scalar>(
     batch: usize,
     par: Parallelism,
 ) -> Result<ExpectationGradient<T>, CircuitError> {
-    obs.validate(circ.n_qubits())?;
-    let psi = forward(circ, params, inputs, batch, par)?;
-    Ok(adjoint::expectation_gradient_from(
-        circ, obs, params, inputs, psi, par,
-    ))
+    let args = Bound::new(params, inputs, batch);
+    Engine::adjoint_gradient(&FusedCircuit::new(circ), obs, args, par)
 }
 
 /// `<O>` per sample and its gradient by parameter shift: exact, every shifted circuit a row of

@@ -2,12 +2,15 @@
 //! modes, qubit order, norm preservation, and agreement of the three gradient methods (the
 //! front door's and the per-gate reference's); the seeded helpers the other test modules use.
 
-use crate::circuit::{Angle, Circuit};
+use crate::engines::Engine;
+use crate::engines::reference::{self, Reference, shift};
 use crate::evaluate;
-use crate::gate::Gate;
+use crate::ir::circuit::Bound;
+use crate::ir::circuit::{Angle, Circuit};
+use crate::ir::error::CircuitError;
+use crate::ir::gate::Gate;
+use crate::ir::observable::{self, Observable};
 use crate::kernels::{self, GateAngles, Parallelism, dense};
-use crate::observable::{self, Observable};
-use crate::reference::{self, finite_diff, shift};
 use num_complex::Complex64 as C64;
 use qsac_autodiff::{Scalar, StateBatch};
 use rand::{RngExt, SeedableRng};
@@ -307,7 +310,7 @@ fn adjoint_parameter_shift_and_finite_differences_agree() {
         let par = Parallelism::Serial;
         let a = evaluate::adjoint_gradient(&circ, &obs, &params, &inputs, batch, par).unwrap();
         let s = shift::expectation_gradient(&circ, &obs, &params, &inputs, batch, None).unwrap();
-        let h = finite_diff::DEFAULT_STEP;
+        let h = crate::grad::finite_diff::DEFAULT_STEP;
         let f = evaluate::finite_diff_gradient(&circ, &obs, &params, &inputs, batch, h).unwrap();
         // The per-gate reference of each (forward pass included) agrees with the front door's.
         let ra =
@@ -315,8 +318,14 @@ fn adjoint_parameter_shift_and_finite_differences_agree() {
                 .unwrap();
         assert!(max_abs_diff(&ra.d_params, &a.d_params) < 1e-11, "n={n}");
         assert!(max_abs_diff(&ra.d_inputs, &a.d_inputs) < 1e-11, "n={n}");
-        let rf =
-            finite_diff::expectation_gradient(&circ, &obs, &params, &inputs, batch, h).unwrap();
+        let rf = Reference(&circ)
+            .finite_diff_gradient(
+                &obs,
+                Bound::new(&params, &inputs, batch),
+                h,
+                Parallelism::Serial,
+            )
+            .unwrap();
         assert!(max_abs_diff(&rf.d_params, &f.d_params) < 1e-8, "n={n}");
         assert!(max_abs_diff(&rf.d_inputs, &f.d_inputs) < 1e-8, "n={n}");
         assert!(max_abs_diff(&a.values, &s.values) < 1e-12);
@@ -347,7 +356,7 @@ fn adjoint_parameter_shift_and_finite_differences_agree() {
 fn vjp_equals_weighted_sum_of_z_gradients() {
     let mut rng = ChaCha8Rng::seed_from_u64(15);
     let (n, batch) = (4, 3);
-    let circ = crate::templates::reuploading(n, 3);
+    let circ = crate::ir::templates::reuploading(n, 3);
     let params: Vec<f64> = (0..circ.n_params())
         .map(|_| rng.random_range(-3.0..3.0))
         .collect();
@@ -396,13 +405,13 @@ fn vjp_equals_weighted_sum_of_z_gradients() {
 #[test]
 fn parameter_shift_with_shots_approaches_the_exact_gradient() {
     let mut rng = ChaCha8Rng::seed_from_u64(16);
-    let circ = crate::templates::strongly_entangling_layers(3, 2);
+    let circ = crate::ir::templates::strongly_entangling_layers(3, 2);
     let obs = Observable::sum_z(3);
     let params: Vec<f64> = (0..circ.n_params())
         .map(|_| rng.random_range(-3.0..3.0))
         .collect();
     let exact = shift::expectation_gradient(&circ, &obs, &params, &[], 1, None).unwrap();
-    let shots = crate::sampling::Shots {
+    let shots = crate::engines::sampling::Shots {
         shots: 20_000,
         seed: 3,
     };
@@ -438,7 +447,7 @@ fn pennylane_vectors_match_within_1e_10() {
             .collect()
     };
     for (ci, case) in cases.iter().enumerate() {
-        let f = crate::json::parse(&case["circuit"].to_string()).unwrap();
+        let f = crate::io::json::parse(&case["circuit"].to_string()).unwrap();
         f.circuit.ops().iter().for_each(|o| {
             gates_seen.insert(o.gate);
         });
@@ -533,4 +542,133 @@ fn weighted_z_equals_the_sum_of_z_applied_one_qubit_at_a_time() {
             );
         }
     }
+}
+
+/// Every exact engine behind the one trait: the reference's trait parameter shift is the
+/// per-gate shift to the bit, the density matrix of a channel-free circuit agrees with it,
+/// the compiled engine's batched rows agree too, and a shift naming no slot is an error.
+#[test]
+fn exact_engines_agree_through_the_trait() {
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let circ = random_circuit(&mut rng, 3, 18, 4, 2);
+    let obs = random_observable(3, &mut rng);
+    let batch = 2;
+    let params = vals(&mut rng, circ.n_params());
+    let inputs = vals(&mut rng, batch * circ.n_inputs());
+    let args = Bound::new(&params[..], &inputs[..], batch);
+    let par = Parallelism::Serial;
+    let want = shift::expectation_gradient(&circ, &obs, &params, &inputs, batch, None).unwrap();
+    let noisy = crate::NoisyCircuit::new(circ.clone());
+    let fused = crate::FusedCircuit::new(&circ);
+    let reference = Reference(&circ);
+    let density = crate::engines::density::Density(&noisy);
+    let engines: [&dyn Engine<f64>; 3] = [&reference, &density, &fused];
+    assert_eq!(reference.shift_gradient(&obs, args, par).unwrap(), want);
+    for engine in engines {
+        let g = engine.shift_gradient(&obs, args, par).unwrap();
+        assert!(
+            max_diff(&g.d_params, &want.d_params) < 1e-12,
+            "{}",
+            engine.name()
+        );
+        assert!(
+            max_diff(&g.d_inputs, &want.d_inputs) < 1e-12,
+            "{}",
+            engine.name()
+        );
+        let a = engine.adjoint_gradient(&obs, args, par).unwrap();
+        assert!(
+            max_diff(&a.d_params, &want.d_params) < 1e-12,
+            "{}",
+            engine.name()
+        );
+    }
+    let bad = Some((circ.ops().len(), 0, 0.5));
+    assert!(matches!(
+        reference.shifted_expectations(&obs, args, bad, par),
+        Err(CircuitError::ShiftOutOfRange { .. })
+    ));
+}
+
+/// The kept forward memory through the trait: for every exact engine, `z_expectations_keep`
+/// then `vjp_z_kept` is `vjp_z` to the bit (the memory only spares the forward pass), and so
+/// is `vjp_z_kept` from an empty memory; the compiled engine's `Wanted::InputsOnly` skips
+/// `d_params` and keeps `d_inputs`; memory one engine (or scalar type) kept is refused by
+/// another; the sampled engine's kept VJP returns the kept `<Z_q>` and draws exactly what
+/// `shift_vjp_z` draws from the same stream.
+#[test]
+fn kept_forward_memory_gives_the_same_vjp_through_the_trait() {
+    use crate::engines::ForwardMemory;
+    use crate::engines::estimator::{self, Sampled, Sampler};
+    use crate::grad::Wanted;
+    let mut rng = ChaCha8Rng::seed_from_u64(78);
+    let circ = random_circuit(&mut rng, 3, 18, 4, 2);
+    let batch = 3;
+    let params = vals(&mut rng, circ.n_params());
+    let inputs = vals(&mut rng, batch * circ.n_inputs());
+    let g = vals(&mut rng, batch * circ.n_qubits());
+    let args = Bound::new(&params[..], &inputs[..], batch);
+    let par = Parallelism::Serial;
+    let noisy = crate::NoisyCircuit::new(circ.clone());
+    let fused = crate::FusedCircuit::new(&circ);
+    let reference = Reference(&circ);
+    let density = crate::engines::density::Density(&noisy);
+    let engines: [&dyn Engine<f64>; 3] = [&reference, &density, &fused];
+    for engine in engines {
+        let name = engine.name();
+        let want = engine.vjp_z(args, &g, par).unwrap();
+        let (z, memory) = engine.z_expectations_keep(args, par).unwrap();
+        assert_eq!(z, want.z, "{name}");
+        let kept = engine.vjp_z_kept(args, &g, memory, Wanted::All, par);
+        assert_eq!(kept.unwrap(), want, "{name}");
+        let fresh = engine.vjp_z_kept(args, &g, ForwardMemory::none(), Wanted::All, par);
+        assert_eq!(fresh.unwrap(), want, "{name}");
+    }
+
+    let all = Engine::<f64>::vjp_z(&fused, args, &g, par).unwrap();
+    let (_, memory) = Engine::<f64>::z_expectations_keep(&fused, args, par).unwrap();
+    let only = fused
+        .vjp_z_kept(args, &g, memory, Wanted::InputsOnly, par)
+        .unwrap();
+    assert!(only.d_params.is_empty());
+    assert!(max_diff(&only.d_inputs, &all.d_inputs) < 1e-12);
+
+    let foreign = |memory: ForwardMemory, engine: &dyn Engine<f64>| match engine.vjp_z_kept(
+        args,
+        &g,
+        memory,
+        Wanted::All,
+        par,
+    ) {
+        Err(CircuitError::ForeignMemory { engine }) => engine,
+        other => panic!("{}: {other:?}", engine.name()),
+    };
+    let kept_by_fused = || {
+        Engine::<f64>::z_expectations_keep(&fused, args, par)
+            .unwrap()
+            .1
+    };
+    assert_eq!(foreign(kept_by_fused(), &density), "density-matrix");
+    assert_eq!(foreign(kept_by_fused(), &reference), "reference");
+    let (p32, x32): (Vec<f32>, Vec<f32>) = (
+        params.iter().map(|&v| v as f32).collect(),
+        inputs.iter().map(|&v| v as f32).collect(),
+    );
+    let args32 = Bound::new(&p32[..], &x32[..], batch);
+    let (_, kept_in_f32) = Engine::<f32>::z_expectations_keep(&fused, args32, par).unwrap();
+    assert_eq!(foreign(kept_in_f32, &fused), "compiled");
+
+    let shots = Sampler::Shots(200);
+    let forward = Sampled::new(&noisy, shots, ChaCha8Rng::seed_from_u64(5));
+    let (z, memory) = Engine::<f64>::z_expectations_keep(&forward, args, par).unwrap();
+    let backward = Sampled::new(&noisy, shots, ChaCha8Rng::seed_from_u64(6));
+    let v = backward
+        .vjp_z_kept(args, &g, memory, Wanted::All, par)
+        .unwrap();
+    let mut stream = ChaCha8Rng::seed_from_u64(5);
+    let direct = estimator::z_expectations(&noisy, shots, args, &mut stream, par).unwrap();
+    assert_eq!(z, direct.mean);
+    let mut stream = ChaCha8Rng::seed_from_u64(6);
+    let (dp, dx) = estimator::shift_vjp_z(&noisy, shots, args, &g, &mut stream, par).unwrap();
+    assert_eq!((v.z, v.d_params, v.d_inputs), (z, dp, dx));
 }

@@ -9,9 +9,9 @@
 
 use std::path::Path;
 
-use qsac_circuits::circuit::MAX_QUBITS;
+use qsac_circuits::ir::circuit::MAX_QUBITS;
 use qsac_circuits::kernels::Parallelism;
-use qsac_circuits::{Observable, evaluate, json, qasm};
+use qsac_circuits::{Observable, evaluate, io::json, io::qasm};
 
 /// What one call of a reader returned.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -42,7 +42,7 @@ fn as_read_text(data: &[u8]) -> Result<String, Outcome> {
 pub const SIMULATE_MAX_QUBITS: usize = 8;
 pub const SIMULATE_MAX_OPS: usize = 256;
 
-/// `qsac_circuits::json::parse`, then on an accepted file: the register is within
+/// `qsac_circuits::io::json::parse`, then on an accepted file: the register is within
 /// [`MAX_QUBITS`] (a huge `"qubits"` must be an error, never an allocation), the parameters
 /// fit the circuit, the file round-trips through `to_json`, the QASM export re-imports to the
 /// bound circuit, and small circuits simulate and differentiate.
@@ -96,7 +96,7 @@ pub fn circuit_json(data: &[u8]) -> Outcome {
     Outcome::Accepted
 }
 
-/// `qsac_circuits::qasm::import`, then on an accepted program: the register is within
+/// `qsac_circuits::io::qasm::import`, then on an accepted program: the register is within
 /// [`MAX_QUBITS`] and the circuit exports and re-imports unchanged.
 pub fn qasm_import(data: &[u8]) -> Outcome {
     let Ok(text) = std::str::from_utf8(data) else {

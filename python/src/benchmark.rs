@@ -78,6 +78,9 @@ pub struct PyIkPolicy {
 
 #[pymethods]
 impl PyIkPolicy {
+    /// `IkPolicy(c1=1.0, c2=4.0, config=None)`: the policy with gains `c1` (link 1) and `c2`
+    /// (link 2) for the arm of `config` (a JSON `ArmConfig`; None: the paper's two-link arm).
+    /// Raises `ValueError` on a gain that is not finite and positive or a bad config.
     #[new]
     #[pyo3(signature = (c1 = DEFAULT_C1, c2 = DEFAULT_C2, config = None))]
     fn new(c1: f64, c2: f64, config: Option<&str>) -> PyResult<Self> {
@@ -128,6 +131,7 @@ impl PyIkPolicy {
         self.policy.target_configuration([target.0, target.1])
     }
 
+    /// `IkPolicy(c1=..., c2=...)`.
     fn __repr__(&self) -> String {
         format!("IkPolicy(c1={}, c2={})", self.policy.c1, self.policy.c2)
     }

@@ -22,13 +22,13 @@ use numpy::PyArrayDyn;
 use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use qsac_autodiff::Scalar;
-use qsac_circuits::fused::{FinalStates, FusedCircuit, Wanted};
-use qsac_circuits::json::{self, CircuitFile};
-use qsac_circuits::reference::finite_diff;
-use qsac_circuits::templates::Entangler;
+use qsac_circuits::engines::fused::FusedCircuit;
+use qsac_circuits::grad::finite_diff;
+use qsac_circuits::io::json::{self, CircuitFile};
+use qsac_circuits::ir::templates::Entangler;
 use qsac_circuits::{
-    Angle, Circuit, CircuitError, ExpectationGradient, Observable, Parallelism, evaluate, qasm,
-    templates,
+    Angle, Circuit, CircuitError, Engine, ExpectationGradient, ForwardMemory, Observable,
+    Parallelism, Wanted, io::qasm, ir::templates,
 };
 
 use crate::arrays::{self, Dim, Dtype, common_dtype, to_numpy};
@@ -85,20 +85,17 @@ fn par(parallel: bool) -> Parallelism {
     }
 }
 
-/// The final states kept by `Circuit.forward` for one later `Circuit.gradient(...,
-/// states=...)` (adjoint only): the backward sweep then starts without simulating again.
-/// Single use: the sweep consumes them.
+/// The forward memory kept by `Circuit.forward` (the compiled engine's final states) for one
+/// later `Circuit.gradient(..., states=...)` (adjoint only): the backward sweep then starts
+/// without simulating again. Single use: the sweep consumes them.
 #[pyclass(module = "qsac._native")]
 pub struct CircuitStates {
-    kept: Option<Kept>,
+    memory: Option<ForwardMemory>,
+    /// The float dtype of the forward that kept them.
+    dtype: Dtype,
     /// Address of the circuit that made them (states of another circuit are refused).
     owner: usize,
     batch: usize,
-}
-
-enum Kept {
-    F32(FinalStates<f32>),
-    F64(FinalStates<f64>),
 }
 
 #[pymethods]
@@ -106,47 +103,13 @@ impl CircuitStates {
     /// Whether the states are still there (not yet consumed by a gradient).
     #[getter]
     fn available(&self) -> bool {
-        self.kept.is_some()
+        self.memory.is_some()
     }
 
     /// The batch size the states were computed for.
     #[getter]
     fn batch(&self) -> usize {
         self.batch
-    }
-}
-
-/// `T`'s kept states, from the enum.
-trait KeptStates: Sized {
-    fn wrap(s: FinalStates<Self>) -> Kept
-    where
-        Self: Scalar;
-    fn unwrap(k: Kept) -> Option<FinalStates<Self>>
-    where
-        Self: Scalar;
-}
-
-impl KeptStates for f32 {
-    fn wrap(s: FinalStates<f32>) -> Kept {
-        Kept::F32(s)
-    }
-    fn unwrap(k: Kept) -> Option<FinalStates<f32>> {
-        match k {
-            Kept::F32(s) => Some(s),
-            Kept::F64(_) => None,
-        }
-    }
-}
-
-impl KeptStates for f64 {
-    fn wrap(s: FinalStates<f64>) -> Kept {
-        Kept::F64(s)
-    }
-    fn unwrap(k: Kept) -> Option<FinalStates<f64>> {
-        match k {
-            Kept::F64(s) => Some(s),
-            Kept::F32(_) => None,
-        }
     }
 }
 
@@ -259,18 +222,16 @@ impl PyCircuit {
         step: f64,
         parallel: Parallelism,
     ) -> Result<ExpectationGradient<T>, CircuitError> {
-        let c = &self.circuit;
+        let engine = &self.fused;
+        let args = qsac_circuits::Bound::new(&a.params[..], &a.inputs[..], a.batch);
         match method {
-            Method::Adjoint => {
-                evaluate::adjoint_gradient(c, obs, &a.params, &a.inputs, a.batch, parallel)
-            }
-            Method::ParameterShift => {
-                evaluate::shift_gradient(c, obs, &a.params, &a.inputs, a.batch, None)
-            }
+            Method::Adjoint => Engine::<T>::adjoint_gradient(engine, obs, args, parallel),
+            Method::ParameterShift => Engine::<T>::shift_gradient(engine, obs, args, parallel),
             Method::FiniteDiff => {
                 let p: Vec<f64> = a.params.iter().map(|&v| Scalar::to_f64(v)).collect();
                 let x: Vec<f64> = a.inputs.iter().map(|&v| Scalar::to_f64(v)).collect();
-                let g = evaluate::finite_diff_gradient(c, obs, &p, &x, a.batch, step)?;
+                let args = qsac_circuits::Bound::new(&p[..], &x[..], a.batch);
+                let g = Engine::<f64>::finite_diff_gradient(engine, obs, args, step, parallel)?;
                 let back = |v: Vec<f64>| v.into_iter().map(T::from_f64).collect();
                 Ok(ExpectationGradient {
                     values: back(g.values),
@@ -426,7 +387,7 @@ impl PyCircuit {
         Ok(Self::build(c, params, None))
     }
 
-    /// The paper's data re-uploading ansatz (`qsac_circuits::templates::reuploading`):
+    /// The paper's data re-uploading ansatz (`qsac_circuits::ir::templates::reuploading`):
     /// `qubits` inputs, `3 qubits (layers - 1) + 2 qubits` parameters (defaults zero).
     /// `entangler` is the CNOT pattern of every layer: "ring" (the paper's), "linear" or
     /// "all-to-all".
@@ -499,6 +460,7 @@ impl PyCircuit {
         self.observable.is_some()
     }
 
+    /// `Circuit(n_qubits=..., n_params=..., n_inputs=..., n_ops=...)`.
     fn __repr__(&self) -> String {
         format!(
             "Circuit(n_qubits={}, n_params={}, n_inputs={}, n_ops={})",
@@ -562,14 +524,13 @@ impl PyCircuit {
         let dt = common_dtype(&[("params", params), ("inputs", inputs)])?;
         dispatch!(dt, T => {
             let a = self.args::<T>(params, inputs)?;
-            let (z, kept) = py
-                .detach(|| {
-                    self.fused
-                        .z_expectations_keep(&a.params, &a.inputs, a.batch, par(parallel))
-                })
+            let args = qsac_circuits::Bound::new(&a.params[..], &a.inputs[..], a.batch);
+            let (z, memory) = py
+                .detach(|| Engine::<T>::z_expectations_keep(&self.fused, args, par(parallel)))
                 .map_err(circuit_err)?;
             let states = CircuitStates {
-                kept: Some(<T as KeptStates>::wrap(kept)),
+                memory: Some(memory),
+                dtype: dt,
                 owner: self.id(),
                 batch: a.batch,
             };
@@ -649,29 +610,29 @@ impl PyCircuit {
                             s.batch, a.batch
                         )));
                     }
-                    let k = s.kept.take().ok_or_else(|| {
+                    if s.dtype != dt {
+                        return Err(PyTypeError::new_err(format!(
+                            "states: made in the other float dtype ({}), this call is {}",
+                            s.dtype.name(),
+                            dt.name()
+                        )));
+                    }
+                    Some(s.memory.take().ok_or_else(|| {
                         PyRuntimeError::new_err(
                             "states: already consumed by an earlier gradient (they are single use)",
                         )
-                    })?;
-                    Some(<T as KeptStates>::unwrap(k).ok_or_else(|| {
-                        PyTypeError::new_err(format!(
-                            "states: made in the other float dtype, this call is {}",
-                            dt.name()
-                        ))
                     })?)
                 }
             };
             let (dp, dx) = py
                 .detach(|| -> Result<(Vec<T>, Vec<T>), CircuitError> {
                     match (method, kept) {
-                        (Method::Adjoint, None) => {
-                            let v = self.fused.vjp_z(&a.params, &a.inputs, a.batch, &g, par(parallel))?;
-                            Ok((v.d_params, v.d_inputs))
-                        }
-                        (Method::Adjoint, Some(k)) => {
-                            let v = self.fused.vjp_z_from(
-                                &a.params, &a.inputs, &g, k, par(parallel), Wanted::All,
+                        (Method::Adjoint, memory) => {
+                            let args =
+                                qsac_circuits::Bound::new(&a.params[..], &a.inputs[..], a.batch);
+                            let memory = memory.unwrap_or_default();
+                            let v = Engine::<T>::vjp_z_kept(
+                                &self.fused, args, &g, memory, Wanted::All, par(parallel),
                             )?;
                             Ok((v.d_params, v.d_inputs))
                         }
@@ -719,10 +680,10 @@ impl PyCircuit {
 }
 
 fn check_template(qubits: usize, layers: usize) -> PyResult<()> {
-    if !(1..=qsac_circuits::circuit::MAX_QUBITS).contains(&qubits) {
+    if !(1..=qsac_circuits::ir::circuit::MAX_QUBITS).contains(&qubits) {
         return Err(PyValueError::new_err(format!(
             "qubits must be in 1..={}, got {qubits}",
-            qsac_circuits::circuit::MAX_QUBITS
+            qsac_circuits::ir::circuit::MAX_QUBITS
         )));
     }
     if layers == 0 {

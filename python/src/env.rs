@@ -205,6 +205,9 @@ pub struct ArmVectorCore {
 
 #[pymethods]
 impl ArmVectorCore {
+    /// `ArmVectorCore(num_envs, config=None, autoreset_mode="NextStep", parallel=False)`:
+    /// `num_envs` arms of one `config` (a JSON `ArmConfig`; None: the paper's arm), all at seed 0
+    /// until reset. Raises `ValueError` on zero arms, an unknown mode or a bad config.
     #[new]
     #[pyo3(signature = (num_envs, config = None, autoreset_mode = "NextStep", parallel = false))]
     fn new(
@@ -241,6 +244,7 @@ impl ArmVectorCore {
         })
     }
 
+    /// Number of arms.
     #[getter]
     fn num_envs(&self) -> usize {
         self.slots.len()

@@ -1,6 +1,6 @@
 //! `qsac bench gradients`: the built-in benchmark a user runs to see forward and gradient
 //! timings for their own circuit size, on the paper's data re-uploading ansatz
-//! (`qsac_circuits::templates::reuploading`), or on a circuit file (`--circuit`, the format
+//! (`qsac_circuits::ir::templates::reuploading`), or on a circuit file (`--circuit`, the format
 //! `qsac circuit eval` reads), readout `<Z_q>` on every qubit.
 //! `qsac bench update`: the median time of one SAC update (Algorithm 1's target, both
 //! critics, actor, polyak) for a config's models at a chosen batch size.
@@ -14,21 +14,23 @@
 //! are one call each of `qsac_circuits::evaluate` (their batch of shifted circuits is built
 //! inside it).
 
+use crate::cli::Precision;
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand, ValueEnum};
 use qsac_autodiff::{Scalar, Tape, Tensor};
-use qsac_circuits::estimator::{self, Sampler};
-use qsac_circuits::fused::FusedCircuit;
-use qsac_circuits::noise::NoisyCircuit;
-use qsac_circuits::reference::finite_diff;
+use qsac_circuits::engines::estimator::{self, Sampler};
+use qsac_circuits::engines::fused::FusedCircuit;
+use qsac_circuits::grad::finite_diff;
+use qsac_circuits::ir::noise::NoisyCircuit;
 use qsac_circuits::{
-    Circuit, NoiseModel, Observable, Parallelism, density, evaluate, tape_noise, tape_ops,
-    templates,
+    Bound, Circuit, Engine, NoiseModel, Observable, Parallelism, engines::density, evaluate,
+    ir::templates, tape::circuit_node,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 
+/// `qsac bench`'s subcommands.
 #[derive(Subcommand)]
 pub enum BenchCommand {
     /// Time forward and gradient of the re-uploading ansatz or a circuit file (prints a line,
@@ -38,6 +40,7 @@ pub enum BenchCommand {
     Update(UpdateArgs),
 }
 
+/// Options of `qsac bench update`.
 #[derive(Args, Debug)]
 pub struct UpdateArgs {
     /// Run config (TOML) whose actor, critics and SAC settings are timed.
@@ -139,6 +142,7 @@ fn run_update(a: UpdateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// How `qsac bench gradients` differentiates the circuit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Method {
     /// Gradient through the autodiff tape: the circuit as one fused node, as in hybrid layers.
@@ -162,12 +166,7 @@ impl Method {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum Precision {
-    F32,
-    F64,
-}
-
+/// Options of `qsac bench gradients`.
 #[derive(Args, Debug)]
 pub struct GradientsArgs {
     /// Number of qubits (1..=26, 26 qubits in f32 being 512 MiB per state). A small batch
@@ -187,8 +186,10 @@ pub struct GradientsArgs {
     /// Batch size (number of input samples, >= 1).
     #[arg(long, default_value_t = 256)]
     pub batch: usize,
+    /// Gradient method.
     #[arg(long, value_enum, default_value_t = Method::Adjoint)]
     pub method: Method,
+    /// Scalar type of the simulation.
     #[arg(long, value_enum, default_value_t = Precision::F32)]
     pub precision: Precision,
     /// Timed repetitions of each measurement (the median is reported), after one warm-up.
@@ -354,7 +355,7 @@ fn measure_noisy<T: Scalar>(
                 let pv = tape.leaf_with_grad(Tensor::from_vec(1, p.len(), p.clone())?);
                 let xv =
                     tape.leaf_with_grad(Tensor::from_vec(a.batch, circ.n_inputs(), x.clone())?);
-                let z = tape_noise::density_expect_z(
+                let z = circuit_node::density_expect_z(
                     &mut tape,
                     &shared,
                     Some(pv),
@@ -371,7 +372,9 @@ fn measure_noisy<T: Scalar>(
                 std::hint::black_box(density::vjp_z(circ, &p, &x, a.batch, &g, par)?);
             }
             Method::ParameterShift => {
-                std::hint::black_box(density::shift_gradient(circ, &obs, &p, &x, a.batch)?);
+                let args = Bound::new(&p[..], &x[..], a.batch);
+                let engine = density::Density(circ);
+                std::hint::black_box(engine.shift_gradient(&obs, args, Parallelism::Serial)?);
             }
             Method::FiniteDiff => {
                 let h = if T::NAME == "f32" {
@@ -379,9 +382,10 @@ fn measure_noisy<T: Scalar>(
                 } else {
                     finite_diff::DEFAULT_STEP
                 };
-                std::hint::black_box(density::finite_diff_gradient(
-                    circ, &obs, &p, &x, a.batch, h,
-                )?);
+                let args = Bound::new(&p[..], &x[..], a.batch);
+                let engine = density::Density(circ);
+                let serial = Parallelism::Serial;
+                std::hint::black_box(engine.finite_diff_gradient(&obs, args, h, serial)?);
             }
         }
         Ok(())
@@ -416,13 +420,20 @@ fn measure_trajectories<T: Scalar>(
     let stream = std::cell::RefCell::new(ChaCha8Rng::seed_from_u64(11));
     let forward = median_ms(a.repeats, || -> anyhow::Result<()> {
         let mut r = stream.borrow_mut();
-        let z = estimator::z_expectations(circ, sampler, &p, &x, a.batch, &mut r, par)?;
+        let z = estimator::z_expectations(circ, sampler, Bound::new(&p, &x, a.batch), &mut r, par)?;
         std::hint::black_box(z);
         Ok(())
     })?;
     let gradient = median_ms(a.repeats, || -> anyhow::Result<()> {
         let mut r = stream.borrow_mut();
-        let g = estimator::shift_gradient(circ, &obs, sampler, &p, &x, a.batch, &mut r, par)?;
+        let g = estimator::shift_gradient(
+            circ,
+            &obs,
+            sampler,
+            Bound::new(&p, &x, a.batch),
+            &mut r,
+            par,
+        )?;
         std::hint::black_box(g);
         Ok(())
     })?;
@@ -454,11 +465,12 @@ fn measure<T: Scalar>(
     let obs = Observable::sum_z(circ.n_qubits());
     // Compiled once, as a hybrid layer and the Python package's `Circuit` hold it; the
     // compile is timed on its own.
+    let options = super::engine_options_from_env()?;
     let compile = median_ms(a.repeats, || {
-        std::hint::black_box(FusedCircuit::new(circ));
+        std::hint::black_box(FusedCircuit::new(circ).with_options(options));
         Ok(())
     })?;
-    let fused = std::sync::Arc::new(FusedCircuit::new(circ));
+    let fused = std::sync::Arc::new(FusedCircuit::new(circ).with_options(options));
     let forward_once = || -> anyhow::Result<()> {
         std::hint::black_box(fused.z_expectations(&p, &x, a.batch, par)?);
         Ok(())
@@ -472,8 +484,14 @@ fn measure<T: Scalar>(
                 let pv = tape.leaf_with_grad(Tensor::from_vec(1, p.len(), p.clone())?);
                 let xv =
                     tape.leaf_with_grad(Tensor::from_vec(a.batch, circ.n_inputs(), x.clone())?);
-                let z =
-                    tape_ops::fused_expect_z(&mut tape, &fused, Some(pv), Some(xv), a.batch, par)?;
+                let z = circuit_node::fused_expect_z(
+                    &mut tape,
+                    &fused,
+                    Some(pv),
+                    Some(xv),
+                    a.batch,
+                    par,
+                )?;
                 let gv = tape.constant(Tensor::from_vec(a.batch, circ.n_qubits(), g.clone())?);
                 let zg = tape.mul(z, gv);
                 let loss = tape.sum(zg);
@@ -536,6 +554,7 @@ fn file_circuit(path: &std::path::Path) -> anyhow::Result<Circuit> {
     Ok(f.circuit)
 }
 
+/// Run a `qsac bench` subcommand: time it and print the line or JSON.
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     let a = match cmd {
         BenchCommand::Gradients(a) => a,

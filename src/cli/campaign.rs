@@ -27,11 +27,13 @@ pub struct Roots {
     pub runs: PathBuf,
 }
 
+/// `qsac campaign`'s subcommands; each reads a campaign file (TOML, `campaigns/*.toml`).
 #[derive(Subcommand, Debug)]
 pub enum CampaignCommand {
     /// A table per arm: cells done / running / paused / stale / corrupt / to do, and the CPU
     /// time still needed, projected from the measured cost of finished cells.
     Status {
+        /// Campaign file (TOML).
         file: PathBuf,
         /// Cores the projection divides by (default: this machine's).
         #[arg(long)]
@@ -40,6 +42,7 @@ pub enum CampaignCommand {
         /// that must not alter training numerics).
         #[arg(long)]
         fingerprints: bool,
+        /// Where the results and the checkpoints live.
         #[command(flatten)]
         roots: Roots,
     },
@@ -47,11 +50,13 @@ pub enum CampaignCommand {
     /// checkpointed ones; at --until every running cell checkpoints and the runner exits.
     /// Safe to start twice: a cell another runner holds is skipped.
     Run {
+        /// Campaign file (TOML).
         file: PathBuf,
         /// Cells at a time (default: one per core).
         #[arg(long)]
         jobs: Option<usize>,
-        /// Local time HH:MM (the next one from now) at which to checkpoint and stop.
+        /// Local time HH:MM (the next one from now, at most 20 h away) at which to checkpoint and
+        /// stop.
         #[arg(long, value_name = "HH:MM")]
         until: Option<String>,
         /// Only these arms (comma-separated names).
@@ -71,12 +76,15 @@ pub enum CampaignCommand {
         /// `DIR/<campaign>/<arm>/seed<seed>` (off by default; `tensorboard --logdir DIR`).
         #[arg(long, value_name = "DIR")]
         tensorboard: Option<PathBuf>,
+        /// Where the results and the checkpoints live.
         #[command(flatten)]
         roots: Roots,
     },
     /// Run exactly cell K (what a cluster task runs); a finished cell is skipped.
     Cell {
+        /// Campaign file (TOML).
         file: PathBuf,
+        /// Index of the cell (`qsac campaign cells` lists them).
         #[arg(long)]
         index: usize,
         /// Local time HH:MM at which to checkpoint and stop.
@@ -86,6 +94,7 @@ pub enum CampaignCommand {
         /// `DIR/<campaign>/<arm>/seed<seed>` (off by default; `tensorboard --logdir DIR`).
         #[arg(long, value_name = "DIR")]
         tensorboard: Option<PathBuf>,
+        /// Where the results and the checkpoints live.
         #[command(flatten)]
         roots: Roots,
     },
@@ -94,6 +103,7 @@ pub enum CampaignCommand {
     /// differing row per cell, and exits 1 on any difference. Cells of an accepted earlier
     /// numerics generation are named with the commit and CPU kind that replay them.
     Verify {
+        /// Campaign file (TOML).
         file: PathBuf,
         /// Only cell K (its index, as `campaign cell --index`).
         #[arg(long, conflicts_with = "random")]
@@ -107,6 +117,7 @@ pub enum CampaignCommand {
         /// Episodes replayed per cell.
         #[arg(long, default_value_t = 50)]
         episodes: usize,
+        /// Where the results and the checkpoints live.
         #[command(flatten)]
         roots: Roots,
     },
@@ -114,11 +125,13 @@ pub enum CampaignCommand {
     /// with Wilson intervals, each declared claim's verdict by the stated rule. A report that
     /// counted more fresh cells than this one would is kept unless --force.
     Report {
+        /// Campaign file (TOML).
         file: PathBuf,
         /// Replace the report even where it counted more fresh cells than are found now (the
         /// cells look stale or missing here: another build, another machine).
         #[arg(long)]
         force: bool,
+        /// Where the results and the checkpoints live.
         #[command(flatten)]
         roots: Roots,
     },
@@ -126,27 +139,33 @@ pub enum CampaignCommand {
     /// aggregation job (`afterok`) that runs `report`; --submit calls sbatch, --wait waits
     /// for both.
     Slurm {
+        /// Campaign file (TOML).
         file: PathBuf,
+        /// Slurm partition (default: the cluster's).
         #[arg(long)]
         partition: Option<String>,
         /// Per-task time limit (Slurm's D-HH:MM:SS; default: from the measured cell cost).
         #[arg(long)]
         time: Option<String>,
+        /// Submit both jobs with sbatch (default: only write the scripts).
         #[arg(long)]
         submit: bool,
         /// Wait until both jobs have finished and check they succeeded.
         #[arg(long, requires = "submit")]
         wait: bool,
+        /// Where the results and the checkpoints live.
         #[command(flatten)]
         roots: Roots,
     },
     /// Print one `qsac campaign cell` command per cell, for GNU parallel, HTCondor or
     /// Kubernetes indexed jobs.
     Cells {
+        /// Campaign file (TOML).
         file: PathBuf,
         /// Only the cells that are not done.
         #[arg(long)]
         todo: bool,
+        /// Where the results and the checkpoints live.
         #[command(flatten)]
         roots: Roots,
     },
@@ -158,10 +177,22 @@ fn load(file: &Path) -> anyhow::Result<Campaign> {
 
 /// The next local `HH:MM` from now, as a deadline.
 pub fn parse_until(text: &str) -> anyhow::Result<SystemTime> {
+    Ok(deadline_after(text, chrono::Local::now())?.into())
+}
+
+/// Deadlines further away than this are refused: they are almost always a time that passed a
+/// moment ago (a second campaign chained after a first with the same `--until`), which would
+/// otherwise mean the same time tomorrow.
+const MAX_UNTIL_HOURS: i64 = 20;
+
+/// The first local `HH:MM` after `now`, refused when it is more than [`MAX_UNTIL_HOURS`] away.
+fn deadline_after(
+    text: &str,
+    now: chrono::DateTime<chrono::Local>,
+) -> anyhow::Result<chrono::DateTime<chrono::Local>> {
     use chrono::{Local, NaiveTime, TimeDelta};
     let t = NaiveTime::parse_from_str(text, "%H:%M")
         .with_context(|| format!("--until {text:?}: expected local time as HH:MM"))?;
-    let now = Local::now();
     let mut when = now
         .date_naive()
         .and_time(t)
@@ -171,7 +202,16 @@ pub fn parse_until(text: &str) -> anyhow::Result<SystemTime> {
     if when <= now {
         when += TimeDelta::days(1);
     }
-    Ok(when.into())
+    let ahead = when - now;
+    if ahead > TimeDelta::hours(MAX_UNTIL_HOURS) {
+        bail!(
+            "--until {text}: the next {text} is {} h {:02} min from now ({text} today has passed); \
+             deadlines more than {MAX_UNTIL_HOURS} h away are refused as a likely mistake",
+            ahead.num_hours(),
+            ahead.num_minutes() % 60
+        );
+    }
+    Ok(when)
 }
 
 fn cores() -> usize {
@@ -648,4 +688,33 @@ fn verify(
         std::process::exit(1);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::deadline_after;
+    use chrono::{Local, TimeZone};
+
+    #[test]
+    fn until_is_the_next_time_of_day_and_refuses_one_that_just_passed() {
+        let now = Local.with_ymd_and_hms(2026, 12, 23, 21, 40, 0).unwrap();
+        let later = deadline_after("23:15", now).unwrap();
+        assert_eq!(
+            later,
+            Local.with_ymd_and_hms(2026, 12, 23, 23, 15, 0).unwrap()
+        );
+        // After midnight: tomorrow, 2 h 32 min away.
+        let early = deadline_after("00:12", now).unwrap();
+        assert_eq!(
+            early,
+            Local.with_ymd_and_hms(2026, 12, 24, 0, 12, 0).unwrap()
+        );
+        // Five minutes ago means almost a day from now: refused, saying why.
+        let err = deadline_after("21:35", now).unwrap_err().to_string();
+        assert!(
+            err.contains("23 h 55 min") && err.contains("has passed"),
+            "{err}"
+        );
+        assert!(deadline_after("25:00", now).is_err());
+    }
 }

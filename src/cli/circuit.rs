@@ -1,22 +1,27 @@
-//! `qsac circuit ...`: evaluate a circuit file (expectations and gradients) and export it
-//! to OpenQASM 2.0. The file format is `qsac_circuits::json`'s. A file with noise channels,
+//! `qsac circuit ...`: evaluate a circuit file (expectations and gradients), explain how the
+//! compiled engine runs it, and export it to OpenQASM 2.0. The file format is `qsac_circuits::io::json`'s. A file with noise channels,
 //! or any file with `--noise`, is evaluated exactly on the density-matrix backend (same
 //! output keys; `adjoint` is then its checkpointed reverse-mode gradient). `--shots` and
-//! `--trajectories` make every number a seeded sample (`qsac_circuits::estimator`), with
+//! `--trajectories` make every number a seeded sample (`qsac_circuits::engines::estimator`), with
 //! standard errors in `z_stderr` and `expectation_stderr`.
 
+use crate::cli::Precision;
 use anyhow::{Context, bail};
 use clap::{Subcommand, ValueEnum};
-use qsac_circuits::estimator::{self, Sampler};
-use qsac_circuits::json::{self, CircuitFile, NoisyCircuitFile};
-use qsac_circuits::noise::NoisyCircuit;
-use qsac_circuits::reference::finite_diff;
-use qsac_circuits::sampling::{self, Shots};
-use qsac_circuits::{NoiseModel, Observable, Parallelism, density, evaluate, observable, qasm};
+use qsac_circuits::engines::estimator::{self, Sampler};
+use qsac_circuits::engines::sampling::{self, Shots};
+use qsac_circuits::grad::finite_diff;
+use qsac_circuits::io::json::{self, CircuitFile, NoisyCircuitFile};
+use qsac_circuits::ir::noise::NoisyCircuit;
+use qsac_circuits::{
+    Bound, Engine, ExpectationGradient, FusedCircuit, NoiseModel, Observable, Parallelism,
+    engines::density, evaluate, io::qasm, ir::observable,
+};
 use std::path::{Path, PathBuf};
 
 use crate::cli::limits;
 
+/// `qsac circuit`'s subcommands.
 #[derive(Subcommand)]
 pub enum CircuitCommand {
     /// Evaluate a circuit file: prints {"z", "expectation", "gradient", "method"} as JSON.
@@ -47,6 +52,28 @@ pub enum CircuitCommand {
         #[arg(long, value_parser = crate::cli::noise_arg::parse)]
         noise: Option<NoiseModel>,
     },
+    /// Print how the compiled engine runs a circuit: its fused steps, the layout a batch
+    /// takes and, for large states, the passes over the state and the bytes they move.
+    ///
+    /// Give a circuit file, or --qubits and --layers for the re-uploading ansatz (as
+    /// `qsac bench gradients` times it). QSAC_CHUNK and QSAC_TILE_BITS apply as they do there.
+    Explain {
+        /// Circuit file (JSON, gates only).
+        #[arg(conflicts_with_all = ["qubits", "layers"], required_unless_present = "qubits")]
+        file: Option<PathBuf>,
+        /// Qubits of the re-uploading ansatz (1..=26).
+        #[arg(long, requires = "layers")]
+        qubits: Option<usize>,
+        /// Layers of the re-uploading ansatz (>= 1).
+        #[arg(long, requires = "qubits")]
+        layers: Option<usize>,
+        /// Batch size the layout is chosen for (>= 1).
+        #[arg(long, default_value_t = 1)]
+        batch: usize,
+        /// Scalar type of the simulation.
+        #[arg(long, value_enum, default_value_t = Precision::F32)]
+        precision: Precision,
+    },
     /// Print the circuit as OpenQASM 2.0 with its parameters bound.
     Qasm {
         /// Circuit file (JSON).
@@ -54,10 +81,54 @@ pub enum CircuitCommand {
     },
 }
 
+/// `qsac circuit explain`'s text: the circuit from `file` or the re-uploading ansatz of
+/// `qubits x layers`, compiled with the CLI's engine options.
+fn explain(
+    file: Option<&Path>,
+    qubits: Option<usize>,
+    layers: Option<usize>,
+    batch: usize,
+    precision: Precision,
+) -> anyhow::Result<String> {
+    if batch == 0 {
+        bail!("--batch must be at least 1");
+    }
+    let circuit = match (file, qubits, layers) {
+        (Some(path), _, _) => {
+            gates_only(
+                load(path)?,
+                path,
+                "the compiled engine runs gate circuits only",
+            )?
+            .circuit
+        }
+        (None, Some(n), Some(l)) => {
+            if !(1..=26).contains(&n) {
+                bail!("--qubits must be 1..=26, got {n}");
+            }
+            if l == 0 {
+                bail!("--layers must be at least 1");
+            }
+            qsac_circuits::ir::templates::reuploading(n, l)
+        }
+        _ => bail!("give a circuit file, or --qubits and --layers"),
+    };
+    let fused = FusedCircuit::new(&circuit).with_options(crate::cli::engine_options_from_env()?);
+    let text = match precision {
+        Precision::F32 => fused.explain::<f32>(batch).to_string(),
+        Precision::F64 => fused.explain::<f64>(batch).to_string(),
+    };
+    Ok(text + "\n")
+}
+
+/// How `qsac circuit eval` computes the gradient.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Method {
+    /// One forward pass and one adjoint sweep (exact).
     Adjoint,
+    /// Parameter-shift rules, two evaluations per angle slot (exact, or from shots).
     ParameterShift,
+    /// Central finite differences (approximate).
     FiniteDiff,
 }
 
@@ -99,6 +170,7 @@ pub(crate) fn gates_only(
     })
 }
 
+/// Run a `qsac circuit` subcommand, printing its JSON or QASM to stdout.
 pub fn run(cmd: CircuitCommand) -> anyhow::Result<()> {
     match cmd {
         CircuitCommand::Eval {
@@ -183,6 +255,19 @@ pub fn run(cmd: CircuitCommand) -> anyhow::Result<()> {
             println!("{}", eval(&f, method, shots)?);
             Ok(())
         }
+        CircuitCommand::Explain {
+            file,
+            qubits,
+            layers,
+            batch,
+            precision,
+        } => {
+            print!(
+                "{}",
+                explain(file.as_deref(), qubits, layers, batch, precision)?
+            );
+            Ok(())
+        }
         CircuitCommand::Qasm { file } => {
             let f = gates_only(load(&file)?, &file, "OpenQASM 2.0 has no noise channels")?;
             print!("{}", qasm::export(&f.circuit, &f.params, &[])?);
@@ -218,12 +303,12 @@ fn eval(f: &CircuitFile, method: Method, shots: Option<Shots>) -> anyhow::Result
             (z.mean, e.map(|e| e.mean[0]), Some(stderr))
         }
     };
-    let g = match method {
-        Method::Adjoint => evaluate::adjoint_gradient(c, &target, p, &[], 1, Parallelism::Serial)?,
-        Method::ParameterShift => evaluate::shift_gradient(c, &target, p, &[], 1, shots)?,
-        Method::FiniteDiff => {
-            evaluate::finite_diff_gradient(c, &target, p, &[], 1, finite_diff::DEFAULT_STEP)?
+    let g = match (method, shots) {
+        // Sampled parameter shift runs per gate, each shifted circuit from one stream.
+        (Method::ParameterShift, Some(_)) => {
+            evaluate::shift_gradient(c, &target, p, &[], 1, shots)?
         }
+        _ => gradient(&FusedCircuit::new(c), method, &target, p)?,
     };
     let out = EvalOutput {
         z,
@@ -233,6 +318,24 @@ fn eval(f: &CircuitFile, method: Method, shots: Option<Shots>) -> anyhow::Result
         stderr,
     };
     Ok(serde_json::to_string(&out)?)
+}
+
+/// The gradient of `target` at `params` (one sample, no inputs) by `method`, on any exact
+/// engine: the compiled one for a statevector file, the density matrix for a noisy one.
+fn gradient(
+    engine: &dyn Engine<f64>,
+    method: Method,
+    target: &Observable,
+    params: &[f64],
+) -> anyhow::Result<ExpectationGradient<f64>> {
+    let (args, par) = (Bound::new(params, &[], 1), Parallelism::Serial);
+    Ok(match method {
+        Method::Adjoint => engine.adjoint_gradient(target, args, par)?,
+        Method::ParameterShift => engine.shift_gradient(target, args, par)?,
+        Method::FiniteDiff => {
+            engine.finite_diff_gradient(target, args, finite_diff::DEFAULT_STEP, par)?
+        }
+    })
 }
 
 /// [`eval`] on the density-matrix backend, for `circuit` (the file's, with any `--noise`).
@@ -250,15 +353,7 @@ fn eval_noisy(
     let z = rho.expect_z();
     let expectation = f.observable.as_ref().map(|o| rho.expectation(o)[0]);
     drop(rho);
-    let g = match method {
-        Method::Adjoint => {
-            density::adjoint_gradient(circuit, &target, p, &[], 1, Parallelism::Serial)?
-        }
-        Method::ParameterShift => density::shift_gradient(circuit, &target, p, &[], 1)?,
-        Method::FiniteDiff => {
-            density::finite_diff_gradient(circuit, &target, p, &[], 1, finite_diff::DEFAULT_STEP)?
-        }
-    };
+    let g = gradient(&density::Density(circuit), method, &target, p)?;
     let out = EvalOutput {
         z,
         expectation,
@@ -285,21 +380,26 @@ fn eval_sampled(
         .clone()
         .unwrap_or_else(|| Observable::sum_z(circuit.n_qubits()));
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
-    let z = estimator::z_expectations(circuit, sampler, p, &[], 1, &mut rng, par)?;
+    let z = estimator::z_expectations(circuit, sampler, Bound::new(p, &[], 1), &mut rng, par)?;
     let e = match &f.observable {
         Some(o) => Some(estimator::expectation(
             circuit,
             o,
             sampler,
-            p,
-            &[],
-            1,
+            Bound::new(p, &[], 1),
             &mut rng,
             par,
         )?),
         None => None,
     };
-    let (g, _) = estimator::shift_gradient(circuit, &target, sampler, p, &[], 1, &mut rng, par)?;
+    let (g, _) = estimator::shift_gradient(
+        circuit,
+        &target,
+        sampler,
+        Bound::new(p, &[], 1),
+        &mut rng,
+        par,
+    )?;
     let out = EvalOutput {
         z: z.mean,
         expectation: e.as_ref().map(|e| e.mean[0]),

@@ -8,11 +8,13 @@ use clap::Args;
 
 use crate::experiments::compare::compare;
 
+/// Options of `qsac compare`.
 #[derive(Args, Debug)]
 pub struct CompareArgs {
     /// `qsac reproduce` output directories (e.g. runs/reproduce_sac runs/reproduce_full_qsac).
     #[arg(required = true)]
     pub dirs: Vec<PathBuf>,
+    /// Output directory of the figures and `summary.json`.
     #[arg(long, default_value = "runs/compare")]
     pub out: PathBuf,
     /// Deterministic-policy episodes per run where a directory has no eval_returns.json.
@@ -20,6 +22,7 @@ pub struct CompareArgs {
     pub eval_episodes: usize,
 }
 
+/// Run `qsac compare`: shared learning curves and return distributions.
 pub fn run(args: CompareArgs) -> anyhow::Result<()> {
     if args.eval_episodes == 0 {
         bail!("--eval-episodes must be at least 1");

@@ -20,7 +20,9 @@ pub const WINDOW: usize = 50;
 /// running to the step limit.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Eta {
+    /// Seconds to go at the recent episode length.
     pub expected: f64,
+    /// Seconds to go with every episode left running to the step limit.
     pub at_most: f64,
 }
 

@@ -12,12 +12,14 @@ use crate::plot::{Labels, histogram};
 use crate::rl::ik_policy::BenchmarkReport;
 use crate::rl::train::read_trained_actor;
 
+/// Options of `qsac eval`.
 #[derive(Args, Debug)]
 pub struct EvalArgs {
     /// A checkpoint (runs/NAME/checkpoint.qsac) or a campaign cell's policy file
     /// (results/campaigns/CAMPAIGN/ARM/seedS/policy.qsacp).
     #[arg(long)]
     pub checkpoint: PathBuf,
+    /// Deterministic-policy episodes to run.
     #[arg(long, default_value_t = 1000)]
     pub episodes: usize,
     /// Seed of the episode targets (0: the benchmark's episodes).
@@ -45,6 +47,7 @@ pub struct EvalArgs {
     pub trajectories: Option<usize>,
 }
 
+/// Run `qsac eval`: the statistics table and return histogram of a trained policy.
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");

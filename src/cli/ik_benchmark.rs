@@ -15,6 +15,7 @@ use crate::rl::ik_policy::{
     grid_search, run_benchmark,
 };
 
+/// Options of `qsac ik-benchmark`.
 #[derive(Args, Debug)]
 pub struct BenchmarkArgs {
     /// Number of episodes.
@@ -57,6 +58,7 @@ fn progress_bar(len: usize, what: &str, hidden: bool) -> ProgressBar {
     pb
 }
 
+/// Run `qsac ik-benchmark`: the IK policy's statistics table, figures, or gain grid.
 pub fn run(args: BenchmarkArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");

@@ -7,6 +7,7 @@ use clap::Args;
 
 use crate::experiments::param_counts::{TABLE1, TABLE2, count, count_config, format_table};
 
+/// Options of `qsac models`.
 #[derive(Args)]
 pub struct ModelsArgs {
     /// Print one JSON object {"table1": [...], "table2": [...]} instead of the tables.
@@ -18,6 +19,7 @@ pub struct ModelsArgs {
     pub configs: Vec<std::path::PathBuf>,
 }
 
+/// Run `qsac models`: parameter counts of the paper's tables or of given configs.
 pub fn run(args: ModelsArgs) -> anyhow::Result<()> {
     if !args.configs.is_empty() {
         let counts = args

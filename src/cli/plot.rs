@@ -16,12 +16,14 @@ use crate::experiments::plots::{curve_over_runs, learning_curve};
 use crate::experiments::reference::{REFERENCE_EPISODES, benchmark_reference};
 use crate::rl::env::ArmConfig;
 
+/// `qsac plot`'s subcommands.
 #[derive(Subcommand, Debug)]
 pub enum PlotCommand {
     /// Learning curves (20-episode average return) from training logs, as PNG and SVG.
     Curve(CurveArgs),
 }
 
+/// Options of `qsac plot curve`.
 #[derive(Args, Debug)]
 pub struct CurveArgs {
     /// Training logs: CSV files with a `return` column, one row per episode.
@@ -35,6 +37,7 @@ pub struct CurveArgs {
     /// Output path without extension: writes `<out>.png` and `<out>.svg`.
     #[arg(long)]
     pub out: PathBuf,
+    /// Title of the figure.
     #[arg(long, default_value = "learning curve")]
     pub title: String,
     /// Moving-average window in episodes.
@@ -42,6 +45,7 @@ pub struct CurveArgs {
     pub window: usize,
 }
 
+/// Run a `qsac plot` subcommand.
 pub fn run(cmd: PlotCommand) -> anyhow::Result<()> {
     match cmd {
         PlotCommand::Curve(args) => curve(args),

@@ -12,10 +12,13 @@ use crate::experiments::load_config;
 use crate::experiments::reference::REFERENCE_EPISODES;
 use crate::experiments::reproduce::{ReproduceOptions, reproduce};
 
+/// Options of `qsac reproduce`.
 #[derive(Args, Debug)]
 pub struct ReproduceArgs {
+    /// Experiment config (TOML).
     #[arg(long, default_value = "configs/full_qsac.toml")]
     pub config: PathBuf,
+    /// Independent runs.
     #[arg(long, default_value_t = 10)]
     pub runs: usize,
     /// Episodes per run (default: the config's `train.episodes`).
@@ -40,10 +43,12 @@ pub struct ReproduceArgs {
     /// code used 32).
     #[arg(long)]
     pub batch_size: Option<usize>,
+    /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
 }
 
+/// Run `qsac reproduce`: independent runs in parallel, then their figures and summary.
 pub fn run(args: ReproduceArgs) -> anyhow::Result<()> {
     let mut config = load_config(&args.config)?;
     if let Some(b) = args.batch_size {

@@ -8,6 +8,7 @@ use clap::Args;
 
 use crate::experiments::robustness::{SweepSpec, benchmark_mean, run_sweep, write_sweep};
 
+/// Options of `qsac robustness`.
 #[derive(Args, Debug)]
 pub struct RobustnessArgs {
     /// `LABEL=PATH` of a checkpoint or a campaign cell's policy file; repeat for more.
@@ -23,6 +24,7 @@ pub struct RobustnessArgs {
     /// Shots per `<Z>` readout, comma-separated; 0 is the exact expectation.
     #[arg(long, value_delimiter = ',', default_value = "0")]
     pub shots: Vec<usize>,
+    /// Evaluation episodes per point.
     #[arg(long, default_value_t = 200)]
     pub episodes: usize,
     /// Seed of the episode targets (0: the benchmark's episodes).
@@ -33,6 +35,7 @@ pub struct RobustnessArgs {
     pub out: PathBuf,
 }
 
+/// Run `qsac robustness`: every policy at every strength and shot count (CSV, figure).
 pub fn run(args: RobustnessArgs) -> anyhow::Result<()> {
     for &s in &args.shots {
         crate::cli::limits::check_shots("--shots", s)?;

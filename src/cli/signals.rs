@@ -68,7 +68,9 @@ pub fn signal_name(signal: i32) -> &'static str {
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {message}", signal_name(*.signal))]
 pub struct Interrupted {
+    /// The signal caught (`SIGINT` 2, `SIGTERM` 15).
     pub signal: i32,
+    /// What was saved, and how to resume.
     pub message: String,
 }
 

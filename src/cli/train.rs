@@ -24,6 +24,7 @@ use crate::plot::display_name;
 use crate::rl::train::{RunConfig, never_updates, read_checkpoint_policy};
 use crate::tensorboard::{EpisodeLogger, EventWriter};
 
+/// Options of `qsac train`.
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     /// Experiment config (TOML; default configs/full_qsac.toml).
@@ -140,6 +141,7 @@ fn solved_test_reference(
     )?)
 }
 
+/// Run `qsac train`: train (or resume) a config into its run directory.
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(n) = args.benchmark_episodes {
         check_reference_episodes(n).context("--benchmark-episodes")?;

@@ -40,9 +40,11 @@ impl EvalReturns {
 /// The deterministic-policy returns of every trained run of one reproduce directory.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalReturns {
+    /// Name of the config the runs trained.
     pub config: String,
-    /// Episodes per run, evaluation seed.
+    /// Evaluation episodes per run.
     pub episodes_per_run: usize,
+    /// Seed of the evaluation episodes.
     pub seed: u64,
     /// All runs' returns, run after run.
     pub returns: Vec<f64>,
@@ -51,12 +53,17 @@ pub struct EvalReturns {
 /// One compared directory.
 #[derive(Clone, Debug, Serialize)]
 pub struct ComparedConfig {
+    /// The reproduce directory.
     pub dir: PathBuf,
+    /// Name of its config.
     pub config: String,
+    /// Trained runs found in it.
     pub runs: usize,
     /// Episodes in the shortest run (the curve's length).
     pub episodes: usize,
+    /// Evaluation episodes over all its runs.
     pub eval_episodes: usize,
+    /// Mean evaluation return.
     pub eval_return_mean: f64,
     /// Sample standard deviation, as in the benchmark's statistics table.
     pub eval_return_std: f64,
@@ -65,8 +72,11 @@ pub struct ComparedConfig {
 /// What `compare` wrote and read.
 #[derive(Clone, Debug, Serialize)]
 pub struct CompareSummary {
+    /// One entry per directory, in the order given.
     pub configs: Vec<ComparedConfig>,
+    /// The IK benchmark's mean return over its reference episodes (`mu`).
     pub benchmark_mu: f64,
+    /// The IK benchmark's mean return over the compared evaluation episodes.
     pub benchmark_return_mean: f64,
 }
 

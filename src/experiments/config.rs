@@ -9,18 +9,32 @@ use crate::rl::train::RunConfig;
 /// Errors reading a config file.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// The file could not be read.
     #[error("reading config {path}: {source}")]
     Read {
+        /// The config file.
         path: PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
+    /// The file is not valid TOML of a [`RunConfig`].
     #[error("config {path}: {message}")]
-    Parse { path: PathBuf, message: String },
+    Parse {
+        /// The config file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value out of its range, or inconsistent with another key.
     #[error("config {path}: {key} = {value}: {reason}")]
     Invalid {
+        /// The config file.
         path: PathBuf,
+        /// The key at fault, dotted (`sac.gamma`).
         key: &'static str,
+        /// Its value, as written.
         value: String,
+        /// What the key requires.
         reason: String,
     },
 }

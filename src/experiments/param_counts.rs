@@ -17,11 +17,16 @@ use rand::SeedableRng;
 /// One column of a paper table: the shipped config and the paper's numbers.
 #[derive(Clone, Copy, Debug)]
 pub struct PaperColumn {
+    /// The config file under `configs/`.
     pub config: &'static str,
+    /// The column's title in the paper's table.
     pub title: &'static str,
     toml: &'static str,
+    /// The paper's actor parameter count.
     pub paper_actor: usize,
+    /// The paper's count for one critic.
     pub paper_critic: usize,
+    /// The paper's total (`actor + 4 * critic`).
     pub paper_total: usize,
     /// Where the paper's counting evidently differs from ours.
     pub note: &'static str,
@@ -117,32 +122,50 @@ pub const TABLE2: [PaperColumn; 4] = [
 /// Our counts for one column.
 #[derive(Clone, Debug, Serialize)]
 pub struct CountRow {
+    /// The config file under `configs/`.
     pub config: &'static str,
+    /// The column's title in the paper's table.
     pub title: &'static str,
+    /// Our actor's trainable scalars.
     pub actor: usize,
+    /// Our count for one critic.
     pub critic: usize,
+    /// `actor + 4 * critic` (two critics and their targets).
     pub total: usize,
+    /// The paper's actor count.
     pub paper_actor: usize,
+    /// The paper's critic count.
     pub paper_critic: usize,
+    /// The paper's total.
     pub paper_total: usize,
+    /// Where the paper's counting evidently differs from ours.
     pub note: &'static str,
 }
 
 /// Errors building a shipped config (a bug in the shipped files, reported, not panicked).
 #[derive(Debug, thiserror::Error)]
 pub enum CountError {
+    /// A shipped config did not load.
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// A shipped config's network did not build.
     #[error("config {config}, {net}: {source}")]
     Model {
+        /// The config file.
         config: &'static str,
+        /// "actor" or "critic".
         net: &'static str,
+        /// The build error.
         source: ModelError,
     },
+    /// A network of a config given by path did not build.
     #[error("config {}, {net}: {source}", path.display())]
     FileModel {
+        /// The config file.
         path: std::path::PathBuf,
+        /// "actor" or "critic".
         net: &'static str,
+        /// The build error.
         source: ModelError,
     },
 }
@@ -150,13 +173,19 @@ pub enum CountError {
 /// Our counts for a config file given by path, with the Keras-like summary of each network.
 #[derive(Clone, Debug, Serialize)]
 pub struct ConfigCount {
+    /// The config file, as given.
     pub path: String,
+    /// The config's `name`.
     pub name: String,
+    /// The actor's trainable scalars.
     pub actor: usize,
+    /// One critic's trainable scalars.
     pub critic: usize,
     /// `actor + 4 * critic`, the paper's rule.
     pub total: usize,
+    /// The actor's layer table ([`Model::summary`](crate::models::Model::summary)).
     pub actor_summary: String,
+    /// A critic's layer table.
     pub critic_summary: String,
 }
 

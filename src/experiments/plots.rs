@@ -29,11 +29,15 @@ pub fn moving_average(values: &[f64], window: usize) -> Vec<f64> {
 /// A mean curve over runs with its band.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Curve {
+    /// Legend entry.
     pub label: String,
     /// Episode numbers (1-based).
     pub x: Vec<f64>,
+    /// Mean return over the runs at each episode.
     pub mean: Vec<f64>,
+    /// Lower edge of the band.
     pub lo: Vec<f64>,
+    /// Upper edge of the band.
     pub hi: Vec<f64>,
 }
 

@@ -23,16 +23,25 @@ pub enum ReferenceError {
         "the benchmark reference needs at least {MIN_REFERENCE_EPISODES} episodes for its \
          sigma, got {episodes}"
     )]
-    TooFewEpisodes { episodes: usize },
+    /// A benchmark too short for its standard deviation.
+    TooFewEpisodes {
+        /// Episodes asked for.
+        episodes: usize,
+    },
     #[error(
         "the benchmark reference over {episodes} episodes is mu = {mu}, sigma = {sigma}: both \
          must be finite"
     )]
+    /// The benchmark's statistics came out NaN or infinite.
     NonFinite {
+        /// Episodes run.
         episodes: usize,
+        /// Mean return.
         mu: f64,
+        /// Standard deviation of the return.
         sigma: f64,
     },
+    /// The arm could not be made or stepped.
     #[error(transparent)]
     Env(#[from] EnvError),
 }
@@ -49,12 +58,19 @@ pub fn check_reference_episodes(episodes: usize) -> Result<(), ReferenceError> {
 /// The benchmark's return statistics and how they were computed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BenchmarkReference {
+    /// Benchmark episodes run (the paper: 8000).
     pub episodes: usize,
+    /// Seed of the benchmark's environment.
     pub seed: u64,
+    /// The IK policy's gain `c1`.
     pub c1: f64,
+    /// The IK policy's gain `c2`.
     pub c2: f64,
+    /// Mean return of the benchmark, the solved test's `mu`.
     pub mu: f64,
+    /// Sample standard deviation of its return, the solved test's `sigma`.
     pub sigma: f64,
+    /// Mean steps per benchmark episode.
     pub steps_mean: f64,
 }
 

@@ -27,8 +27,11 @@ use crate::rl::train::{RunConfig, write_atomic};
 /// What `reproduce` runs.
 #[derive(Clone, Debug)]
 pub struct ReproduceOptions {
+    /// Independent runs.
     pub runs: usize,
+    /// Episodes per run.
     pub episodes: usize,
+    /// Seed of the first run; run `k` trains with `seed + k`.
     pub seed: u64,
     /// Deterministic-policy episodes per trained run for the return distribution.
     pub eval_episodes: usize,
@@ -54,12 +57,19 @@ impl Default for ReproduceOptions {
 /// The summary written to `summary.json`.
 #[derive(Clone, Debug, Serialize)]
 pub struct ReproduceSummary {
+    /// Name of the config.
     pub config: String,
+    /// Each run's outcome, in seed order.
     pub runs: Vec<RunOutcome>,
+    /// Runs that passed the solved test.
     pub solved_runs: usize,
+    /// The IK benchmark reference of the solved test.
     pub reference: BenchmarkReference,
+    /// Mean deterministic-policy return over all runs' evaluation episodes.
     pub eval_return_mean: f64,
+    /// Evaluation episodes that failed.
     pub eval_failed: usize,
+    /// Evaluation episodes over all runs.
     pub eval_episodes: usize,
 }
 

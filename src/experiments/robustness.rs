@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use qsac_circuits::NoiseModel;
-use qsac_circuits::noise::NoiseError;
+use qsac_circuits::ir::noise::NoiseError;
 
 use crate::experiments::run::{
     ActorReadout, RunError, evaluate_checkpoint_sampled, load_policy_sampled,
@@ -22,28 +22,51 @@ use crate::rl::train::write_atomic;
 /// Errors of a sweep, each naming what is wrong before any point is evaluated.
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
+    /// The noise model at one strength is invalid.
     #[error("--noise {keys:?} at strength {strength}: {source}")]
     Noise {
+        /// The `--noise` keys, as given.
         keys: String,
+        /// The strength.
         strength: f64,
+        /// The noise error.
         source: NoiseError,
     },
+    /// A list of the sweep is empty.
     #[error("{what} must not be empty")]
-    Empty { what: &'static str },
+    Empty {
+        /// Which list (policies, strengths, ...).
+        what: &'static str,
+    },
+    /// Zero episodes per point.
     #[error("--episodes must be at least 1")]
     NoEpisodes,
+    /// A noise key given twice.
     #[error("--noise: the key {key:?} is given twice")]
-    DuplicateKey { key: String },
+    DuplicateKey {
+        /// The key.
+        key: String,
+    },
+    /// A policy label given twice.
     #[error("--policy {label:?} is given twice")]
-    DuplicateLabel { label: String },
+    DuplicateLabel {
+        /// The label.
+        label: String,
+    },
+    /// A policy file could not be loaded.
     #[error("policy {label:?} ({path}): {source}")]
     Policy {
+        /// Its label.
         label: String,
+        /// The checkpoint or policy file.
         path: PathBuf,
+        /// The load error.
         source: Box<RunError>,
     },
+    /// Evaluating a point failed.
     #[error(transparent)]
     Run(#[from] RunError),
+    /// The figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] PlotError),
 }
@@ -55,24 +78,34 @@ pub struct SweepSpec {
     pub policies: Vec<(String, PathBuf)>,
     /// The [`NoiseModel`] keys (those of `--noise`) that the strength is given to.
     pub keys: Vec<String>,
+    /// Noise strengths, each given to every key.
     pub strengths: Vec<f64>,
     /// Shots per `<Z>` readout; 0 is the exact expectation.
     pub shots: Vec<usize>,
+    /// Evaluation episodes per point.
     pub episodes: usize,
+    /// Seed of the evaluation's environment (the same episodes at every point).
     pub seed: u64,
 }
 
 /// One evaluated point of a sweep.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SweepPoint {
+    /// The policy's label.
     pub label: String,
+    /// The noise strength.
     pub strength: f64,
     /// `None`: the exact expectation.
     pub shots: Option<usize>,
+    /// Episodes evaluated.
     pub episodes: usize,
+    /// Mean return.
     pub mean_return: f64,
+    /// Sample standard deviation of the return.
     pub std_return: f64,
+    /// Episodes that did not reach the target.
     pub failed: usize,
+    /// Mean steps per episode.
     pub mean_steps: f64,
 }
 
@@ -234,10 +267,15 @@ pub fn sweep_csv(spec: &SweepSpec, points: &[SweepPoint]) -> String {
 /// One line of the sweep's figure, in strength (the figure's x axis is logarithmic).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SweepLine {
+    /// Legend entry (policy, and shots if sampled).
     pub label: String,
+    /// Noise strengths.
     pub x: Vec<f64>,
+    /// Mean return at each strength.
     pub y: Vec<f64>,
+    /// Lower end of each point's error bar.
     pub lo: Vec<f64>,
+    /// Upper end of each point's error bar.
     pub hi: Vec<f64>,
 }
 

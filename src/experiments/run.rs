@@ -32,42 +32,71 @@ pub type ArmTrainer = Trainer<ArmEnv>;
 pub enum RunError {
     #[error("{source} (the last good checkpoint is {checkpoint}{})",
         .episode.map(|e| format!(", episode {e}")).unwrap_or_else(|| ", none written yet".into()))]
+    /// Training failed after some episodes; the last good checkpoint is named.
     Stopped {
+        /// The training error.
         source: TrainError,
+        /// The last checkpoint written.
         checkpoint: PathBuf,
+        /// Its episode (`None`: none was written yet).
         episode: Option<usize>,
     },
+    /// Training failed before anything was written.
     #[error(transparent)]
     Train(#[from] TrainError),
+    /// The arm could not be made.
     #[error(transparent)]
     Env(#[from] EnvError),
+    /// The IK benchmark reference could not be computed.
     #[error(transparent)]
     Reference(#[from] ReferenceError),
+    /// A figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] PlotError),
+    /// Reading or writing a run file failed.
     #[error("{path}: {source}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
     #[error("{dir} is being trained into by {}; one process at a time",
         .holder.map(|p| format!("process {p}")).unwrap_or_else(|| "another process".into()))]
-    Busy { dir: PathBuf, holder: Option<u32> },
+    /// Another process holds the run directory's lock.
+    Busy {
+        /// The run directory.
+        dir: PathBuf,
+        /// The holder's process id, if the lock file names it.
+        holder: Option<u32>,
+    },
     #[error(
         "{checkpoint}: the actor of config {config:?} has no quantum layer, so noise, shots \
          or trajectories have nothing to act on"
     )]
-    NoQuantumLayer { checkpoint: PathBuf, config: String },
+    /// Noise or sampling asked of an actor without a quantum layer.
+    NoQuantumLayer {
+        /// The checkpoint.
+        checkpoint: PathBuf,
+        /// Its config's name.
+        config: String,
+    },
     #[error(
         "{checkpoint} was written for config {found:?} and {run_json} records config \
          {recorded:?} for this run ({differs}); refusing to resume another run's checkpoint: \
          put the run's own checkpoint back, or train the other config into a new directory"
     )]
+    /// A resume found a checkpoint of another config than the run's record.
     CheckpointOfAnotherRun {
+        /// The checkpoint.
         checkpoint: PathBuf,
+        /// The run's `run.json`.
         run_json: PathBuf,
+        /// The checkpoint's config name.
         found: String,
+        /// The config name `run.json` records.
         recorded: String,
+        /// Which part of the configs differs.
         differs: String,
     },
     #[error(
@@ -75,15 +104,27 @@ pub enum RunError {
          (mu = {recorded_mu}); resuming with another reference ({given} episodes, mu = \
          {given_mu}) would change the test in the middle of the run"
     )]
+    /// A resume with another benchmark reference than the run started with.
     ReferenceChanged {
+        /// The run's `run.json`.
         run_json: PathBuf,
+        /// Reference episodes it records.
         recorded: usize,
+        /// The `mu` it records.
         recorded_mu: f64,
+        /// Reference episodes given now.
         given: usize,
+        /// The `mu` given now.
         given_mu: f64,
     },
+    /// A `run.json` that does not read as this run's record.
     #[error("{path} is not this run's record: {reason}")]
-    BadRunRecord { path: PathBuf, reason: String },
+    BadRunRecord {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -96,20 +137,29 @@ pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
 /// What a finished run reports.
 #[derive(Clone, Debug, Serialize)]
 pub struct RunOutcome {
+    /// The config's name.
     pub name: String,
+    /// Training seed.
     pub seed: u64,
+    /// Episodes trained.
     pub episodes: usize,
+    /// Environment steps over all episodes.
     pub env_steps: u64,
+    /// Wall seconds of training (resumed runs included).
     pub wall_s: f64,
     /// CPU seconds of the episodes (see `Trainer::cpu_s`).
     pub cpu_s: f64,
+    /// Environment steps per wall second.
     pub env_steps_per_s: f64,
     /// First episode at which the paper's solved test held (by episode 5000).
     pub solved_at: Option<usize>,
     /// Mean return and failures of the last 1000 (or all, if fewer) episodes.
     pub last_window_mean_return: f64,
+    /// Failed episodes in that window.
     pub last_window_failed: usize,
+    /// Trainable scalars of actor and critics.
     pub num_params: usize,
+    /// The IK benchmark reference of the solved test (`None`: not computed).
     pub reference: Option<BenchmarkReference>,
 }
 
@@ -156,7 +206,9 @@ impl RunOutcome {
 /// started with and the benchmark reference of its solved test.
 #[derive(Clone, Debug, Deserialize)]
 pub struct RunRecord {
+    /// The config the run started with.
     pub config: RunConfig,
+    /// The benchmark reference of its solved test.
     pub reference: Option<BenchmarkReference>,
 }
 
@@ -270,7 +322,9 @@ struct RunInfo<'a> {
     truncation: &'static str,
 }
 
+/// The run directory's checkpoint, written every `checkpoint_every` episodes.
 pub const CHECKPOINT: &str = "checkpoint.qsac";
+/// The run directory's training log ([`EpisodeLog`](crate::rl::train::EpisodeLog) rows).
 pub const LOG: &str = "log.csv";
 /// The advisory lock a process holds on a run directory while it trains into it.
 pub const RUN_LOCK: &str = "run.lock";
@@ -398,7 +452,10 @@ pub enum Trained {
     /// All episodes played; `summary.json` written.
     Finished(RunOutcome),
     /// `on_episode` asked to stop: checkpointed after this many episodes, to be resumed.
-    Paused { episodes: usize },
+    Paused {
+        /// Episodes finished.
+        episodes: usize,
+    },
 }
 
 impl Trained {
@@ -546,8 +603,11 @@ pub fn load_policy_with_noise(
 /// sampled with shots (of the exact state) or trajectories (these need noise).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ActorReadout {
+    /// Run the quantum layers under this noise (density-matrix backend).
     pub noise: Option<NoiseModel>,
+    /// Sample each `<Z>` with this many shots.
     pub shots: Option<usize>,
+    /// Sample the noisy layers with this many trajectories.
     pub trajectories: Option<usize>,
 }
 

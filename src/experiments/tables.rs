@@ -32,15 +32,23 @@ pub enum Size {
 /// One column's result.
 #[derive(Clone, Debug, Serialize)]
 pub struct ComparisonRow {
+    /// Name of the config.
     pub config: String,
     /// `Some` if the column could not run (e.g. a quantum layer the builder lacks).
     pub error: Option<String>,
+    /// Trainable scalars of actor and critics.
     pub num_params: usize,
+    /// Runs trained.
     pub runs: usize,
+    /// Runs that passed the solved test.
     pub solved_runs: usize,
+    /// Mean episode at which the solved runs solved.
     pub mean_solved_episode: Option<f64>,
+    /// Mean wall seconds per run.
     pub mean_wall_s: f64,
+    /// Mean environment steps per wall second.
     pub mean_env_steps_per_s: f64,
+    /// Mean deterministic-policy evaluation return.
     pub eval_return_mean: f64,
 }
 

@@ -80,6 +80,8 @@ impl VqcSpec {
         v
     }
 
+    /// The CNOT pattern between the templates' layers (default [`Entangler::Ring`]; ignored by
+    /// `custom`).
     pub fn entangle(mut self, entangler: Entangler) -> Self {
         self.entangler = entangler;
         self
@@ -103,16 +105,22 @@ impl VqcSpec {
         self
     }
 
+    /// What is measured and handed to the next layer (default [`Readout::ZEach`]: `<Z_q>` per
+    /// qubit).
     pub fn readout(mut self, readout: Readout) -> Self {
         self.readout = readout;
         self
     }
 
+    /// How each input feature becomes an angle, or amplitude encoding (default
+    /// [`Encoding::Identity`]: the feature in radians).
     pub fn encoding(mut self, encoding: Encoding) -> Self {
         self.encoding = encoding;
         self
     }
 
+    /// One trainable weight per use of each feature in the encoding (`w * x`, starting at 1); on
+    /// by default for the templates, off for `custom`.
     pub fn input_scaling(mut self, on: bool) -> Self {
         self.input_scaling = on;
         self
@@ -150,6 +158,7 @@ impl<T: Scalar> Model<T> {
 }
 
 impl<T: Scalar> ModelBuilder<T> {
+    /// An empty spec on inputs of width `input_dim` (same as [`Model::builder`]).
     pub fn new(input_dim: usize) -> Self {
         ModelBuilder {
             spec: ModelSpec {
@@ -165,6 +174,7 @@ impl<T: Scalar> ModelBuilder<T> {
         self.layer(LayerSpec::Dense { units, activation })
     }
 
+    /// A variational-circuit layer ([`Vqc`]); its output width follows from its readout.
     pub fn vqc(self, vqc: Vqc) -> Self {
         self.layer(LayerSpec::Vqc(vqc))
     }
@@ -183,15 +193,18 @@ impl<T: Scalar> ModelBuilder<T> {
         })
     }
 
+    /// Any layer given as a spec (what the config files hold).
     pub fn layer(mut self, layer: LayerSpec) -> Self {
         self.spec.layers.push(layer);
         self
     }
 
+    /// The spec built so far.
     pub fn spec(&self) -> &ModelSpec {
         &self.spec
     }
 
+    /// The spec built so far, by value (to save, or build later with [`ModelSpec::build`]).
     pub fn into_spec(self) -> ModelSpec {
         self.spec
     }

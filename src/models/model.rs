@@ -28,8 +28,8 @@
 //! more than any layer of its shape.
 //!
 //! # Templates
-//! - `reuploading`: [`qsac_circuits::templates::reuploading_with`], the paper's reading of
-//!   [`qsac_circuits::templates::reuploading`] (an encoding before every rotation block, the
+//! - `reuploading`: [`qsac_circuits::ir::templates::reuploading_with`], the paper's reading of
+//!   [`qsac_circuits::ir::templates::reuploading`] (an encoding before every rotation block, the
 //!   last one included) with the chosen entangler.
 //! - `strongly_entangling`: RX angle embedding once, then PennyLane's strongly entangling
 //!   layers (their CNOT ranges are part of the template; the entangler option is unused).
@@ -50,13 +50,15 @@ use crate::models::spec::{Encoding, LayerSpec, ModelSpec, Readout, VqcSpec, VqcT
 use crate::models::vqc_maps::{self, Rescale, Squash};
 use qsac_autodiff::nn::{Activation, Dense, Module};
 use qsac_autodiff::{ParamId, ParamStore, Scalar, Tape, Tensor, Value, Var};
-use qsac_circuits::circuit::{Angle, Circuit};
-use qsac_circuits::density;
-use qsac_circuits::estimator::Sampler;
-use qsac_circuits::fused::FusedCircuit;
-use qsac_circuits::noise::NoisyCircuit;
-use qsac_circuits::tape_ops::{self, TapeAngle, TapeOpError};
-use qsac_circuits::{CircuitError, Gate, Parallelism, amplitude, tape_noise, templates};
+use qsac_circuits::engines::density;
+use qsac_circuits::engines::estimator::Sampler;
+use qsac_circuits::engines::fused::FusedCircuit;
+use qsac_circuits::ir::circuit::{Angle, Circuit};
+use qsac_circuits::ir::noise::NoisyCircuit;
+use qsac_circuits::tape::ops::{self as tape_ops, TapeAngle, TapeOpError};
+use qsac_circuits::{
+    CircuitError, Gate, Parallelism, ir::templates, tape::amplitude, tape::circuit_node,
+};
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -100,7 +102,7 @@ struct VqcLayer {
     /// of `fused` (whatever the gate path: it is the one noisy path).
     noisy: Option<Arc<NoisyCircuit>>,
     /// `shots` / `trajectories` of the spec: the layer runs on the sampled node
-    /// (`tape_noise::sampled_expect_z`) on `noisy`, or on the channel-free circuit, seeded
+    /// (`circuit_node::sampled_expect_z`) on `noisy`, or on the channel-free circuit, seeded
     /// per layer (see [`layer_seed`]).
     sampled: Option<(Sampler, Arc<NoisyCircuit>)>,
 }
@@ -121,7 +123,7 @@ pub struct Model<T: Scalar> {
 /// 1e-10 in f64); [`GatePath::PerGate`] is the reference, [`GatePath::Fused`] the fast path.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum GatePath {
-    /// The whole circuit as one node ([`tape_ops::fused_expect_z`]): fused one-qubit blocks,
+    /// The whole circuit as one node ([`circuit_node::fused_expect_z`]): fused one-qubit blocks,
     /// cache-resident batch chunks, one fused adjoint sweep in backward.
     #[default]
     Fused,
@@ -130,7 +132,7 @@ pub enum GatePath {
 }
 
 /// The seed of a sampled VQC layer's streams: its layer index, which the node mixes with the
-/// bits of its angles and inputs (`tape_noise::sampled_expect_z`). So the samples are a
+/// bits of its angles and inputs (`circuit_node::sampled_expect_z`). So the samples are a
 /// function of the model's parameters and inputs: the same config seed gives the same run,
 /// and a run resumed from a checkpoint draws what the uninterrupted run would have drawn,
 /// with no counter to save.
@@ -599,13 +601,21 @@ impl VqcLayer {
         match (&self.sampled, &self.noisy) {
             (Some((s, c)), _) => {
                 let seed = layer_seed(layer);
-                tape_noise::sampled_expect_z(tape, c, *s, seed, theta, inputs, batch, par)
+                circuit_node::sampled_expect_z(
+                    tape,
+                    c,
+                    circuit_node::SeededSampler { sampler: *s, seed },
+                    theta,
+                    inputs,
+                    batch,
+                    par,
+                )
             }
             (None, Some(noisy)) => {
-                tape_noise::density_expect_z(tape, noisy, theta, inputs, batch, par)
+                circuit_node::density_expect_z(tape, noisy, theta, inputs, batch, par)
             }
             (None, None) => {
-                tape_ops::fused_expect_z(tape, &self.fused.0, theta, inputs, batch, par)
+                circuit_node::fused_expect_z(tape, &self.fused.0, theta, inputs, batch, par)
             }
         }
         .map_err(op_err)
@@ -774,10 +784,12 @@ impl<T: Scalar> Model<T> {
         &self.spec
     }
 
+    /// Width of the input rows the model reads.
     pub fn input_dim(&self) -> usize {
         self.spec.input
     }
 
+    /// Width of the output rows (the last layer's, all heads together).
     pub fn output_dim(&self) -> usize {
         *self.widths.last().expect("a built model has layers")
     }
@@ -789,6 +801,7 @@ impl<T: Scalar> Model<T> {
         self
     }
 
+    /// How gate kernels use threads ([`Model::with_parallelism`]).
     pub fn parallelism(&self) -> Parallelism {
         self.par
     }
@@ -799,6 +812,8 @@ impl<T: Scalar> Model<T> {
         self
     }
 
+    /// Whether VQC layers record as one fused node or one node per gate
+    /// ([`Model::with_gate_path`]).
     pub fn gate_path(&self) -> GatePath {
         self.gates
     }

@@ -57,7 +57,9 @@ pub const MAX_TRAJECTORIES: usize = 1 << 24;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSpec {
+    /// Width of the input rows (features per sample).
     pub input: usize,
+    /// The layers, input side first; each reads the previous one's output.
     pub layers: Vec<LayerSpec>,
 }
 
@@ -156,7 +158,9 @@ impl ModelSpec {
 pub enum LayerSpec {
     /// Fully connected layer with PyTorch's default initialisation.
     Dense {
+        /// Output width.
         units: usize,
+        /// Applied to the output (default identity).
         #[serde(default)]
         activation: Activation,
     },
@@ -164,24 +168,36 @@ pub enum LayerSpec {
     Vqc(VqcSpec),
     /// Output heads on one trunk (actor mean and log-std): one identity dense layer of
     /// `sum(units)` units, split in order by `Model::forward_heads`.
-    Heads { units: Vec<usize> },
+    Heads {
+        /// Width of each head, in output order.
+        units: Vec<usize>,
+    },
     /// The classical stand-in of a `qubits`-qubit VQC, to put where the VQC stands: dense
     /// `qubits -> qubits` with tanh, so the same width in and the same range out (`[-1, 1]`,
     /// as `<Z_q>`). A control for "does the circuit do more than any small layer would".
     /// `{ standin = { qubits = 8 } }`.
-    Standin { qubits: usize },
+    Standin {
+        /// Qubits of the VQC it stands in for: its input and output width.
+        qubits: usize,
+    },
 }
 
 /// A variational quantum circuit layer.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VqcSpec {
+    /// Register size; with angle-encoding templates, also the input width (one feature per
+    /// qubit).
     pub qubits: usize,
+    /// Ansatz layers of the template (encoding plus trainable block, repeated); 1 for `custom`.
     pub layers: usize,
+    /// Which ansatz (default: the paper's data re-uploading).
     #[serde(default)]
     pub template: VqcTemplate,
+    /// The CNOT pattern of the templates (default ring).
     #[serde(default)]
     pub entangler: Entangler,
+    /// How features become angles or amplitudes (default identity).
     #[serde(default)]
     pub encoding: Encoding,
     /// Trainable input scaling: the encoding angle is `w * x` with one trainable `w` per qubit
@@ -189,6 +205,7 @@ pub struct VqcSpec {
     /// per input feature, applied before the normalisation.
     #[serde(default = "default_true")]
     pub input_scaling: bool,
+    /// What is measured: the layer's output (default `<Z_q>` per qubit).
     #[serde(default)]
     pub readout: Readout,
     /// The circuit of `template = "custom"`; giving one with another template is a build
@@ -273,7 +290,7 @@ pub enum VqcTemplate {
 
 /// Two-qubit entangling pattern between layers: the circuits' own (`"ring"`, the default,
 /// `"linear"`, `"all_to_all"`).
-pub use qsac_circuits::templates::Entangler;
+pub use qsac_circuits::ir::templates::Entangler;
 
 /// Map from an input feature to its encoding angle, applied before the input scaling.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -285,10 +302,15 @@ pub enum Encoding {
     /// `atan(x)`, which maps any real into (-pi/2, pi/2).
     Atan,
     /// Linear map of `[lo, hi]` onto `[-pi, pi]`.
-    Linear { lo: f64, hi: f64 },
+    Linear {
+        /// Feature value mapped to `-pi`.
+        lo: f64,
+        /// Feature value mapped to `pi`.
+        hi: f64,
+    },
     /// Amplitude encoding: the whole (scaled) input vector, zero-padded to `2^qubits` and
     /// normalised, prepared once as the state by a rotation tree
-    /// ([`qsac_circuits::amplitude`]); the template's encoding gates are dropped and its
+    /// ([`qsac_circuits::tape::amplitude`]); the template's encoding gates are dropped and its
     /// trainable layers follow. Input scaling, if on, is one weight per feature applied before
     /// the normalisation (it reweights the features; their common scale is lost anyway).
     /// Needs `input ≤ 2^qubits`.

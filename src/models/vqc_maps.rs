@@ -29,6 +29,7 @@ impl Squash {
         }
     }
 
+    /// The config name (`"tanh"`, `"atan"`), as written in `squash = ...`.
     pub fn name(self) -> &'static str {
         match self {
             Squash::Tanh => "tanh",

@@ -10,6 +10,7 @@ use super::{FONT_FAMILY, err};
 /// How an axis maps values to positions.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Scale {
+    /// Values map linearly to positions.
     #[default]
     Linear,
     /// Base 10; values that are not positive are left out.

@@ -18,25 +18,35 @@ use super::{
 /// `[mu - sigma, mu]` of a learning curve). Drawn shaded under the data, always in range.
 #[derive(Clone, Copy, Debug)]
 pub struct HBand<'a> {
+    /// Legend entry of the band.
     pub label: &'a str,
+    /// Lower edge, in data units.
     pub lo: f64,
+    /// Upper edge, in data units.
     pub hi: f64,
 }
 
 /// How a line chart is drawn beyond its data: the axes' scales and an optional band.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ChartStyle<'a> {
+    /// Scale of the x axis.
     pub x: Scale,
+    /// Scale of the y axis.
     pub y: Scale,
+    /// A shaded horizontal band, if any.
     pub band: Option<HBand<'a>>,
 }
 
 /// One line of a line chart, with an optional shaded band `(lower, upper)` per point (for
 /// mean ± std learning curves).
 pub struct Series<'a> {
+    /// Legend entry.
     pub label: &'a str,
+    /// x values.
     pub x: &'a [f64],
+    /// y values, one per x.
     pub y: &'a [f64],
+    /// Per point, the band's `(lower, upper)` edges.
     pub band: Option<(&'a [f64], &'a [f64])>,
 }
 
@@ -381,6 +391,7 @@ pub fn bin_counts(values: &[f64], (lo, hi): (f64, f64), bins: usize, per: f64) -
 /// Histograms over common bins, on either backend: one set filled, several as outlines (so
 /// where they overlap each stays readable), with a boxed legend where there are labels.
 pub struct Histograms<'a> {
+    /// Title and axis labels.
     pub labels: &'a Labels<'a>,
     /// `(lo, hi)` of the bins.
     pub range: (f64, f64),
@@ -389,6 +400,8 @@ pub struct Histograms<'a> {
 }
 
 impl Histograms<'_> {
+    /// Draw the histograms onto `root` (white background first); the error is the backend's
+    /// message.
     pub fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
         let (lo, hi) = self.range;

@@ -35,17 +35,33 @@ pub use font::{FONT_FAMILY, ensure_fonts};
 pub use names::display_name;
 pub use png_backend::PngBackend;
 
+/// Errors of drawing and writing figures.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
+    /// The plotting backend failed.
     #[error("drawing {path}: {message}")]
-    Draw { path: PathBuf, message: String },
+    Draw {
+        /// The figure's file.
+        path: PathBuf,
+        /// The backend's message.
+        message: String,
+    },
+    /// Writing the figure failed.
     #[error("writing {path}: {source}")]
     Io {
+        /// The figure's file.
         path: PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
+    /// Data that cannot be drawn (empty, NaN, mismatched lengths).
     #[error("{what}: {reason}")]
-    BadData { what: &'static str, reason: String },
+    BadData {
+        /// Which data.
+        what: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 /// Draws into a temporary PNG next to `path` and renames it into place, so a reader never sees
@@ -89,8 +105,11 @@ fn err<E: std::fmt::Display>(e: E) -> String {
 
 /// Titles and axis labels of a chart.
 pub struct Labels<'a> {
+    /// The chart's title.
     pub title: &'a str,
+    /// The x axis label.
     pub x: &'a str,
+    /// The y axis label.
     pub y: &'a str,
 }
 

@@ -82,6 +82,7 @@ pub const GRID_C2: [f64; 4] = [0.5, 1.0, 2.0, 4.0];
 /// paper's search evidently stopped at `c1 = 1`; this grid does the same and reproduces the
 /// paper's table (30.08 steps, return -16.95 against 30.25 and -17.40).
 pub const DEFAULT_C1: f64 = 1.0;
+/// Default `c2` (see [`DEFAULT_C1`]).
 pub const DEFAULT_C2: f64 = 4.0;
 
 /// Wraps into `[0, 2 pi)`.
@@ -93,7 +94,9 @@ fn wrap_tau(a: f64) -> f64 {
 /// The deterministic policy of Algorithm 2 for a two-link arm.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct IkPolicy {
+    /// Gain of link 1's action (`a_m = c1 s(dtheta) dtheta`; see the module docs).
     pub c1: f64,
+    /// Gain of link 2's action (`a_e = -c2 dphi` or `c2 s(dphi) dphi`; see the module docs).
     pub c2: f64,
     /// Length of each link.
     pub link_length: f64,
@@ -180,7 +183,9 @@ impl IkPolicy {
 /// One benchmark episode.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct EpisodeRecord {
+    /// Target position, in metres.
     pub target: [f32; 2],
+    /// Steps taken (the episode's limit if it failed).
     pub steps: usize,
     /// Sum of the rewards (accumulated in f64).
     pub ret: f64,
@@ -227,13 +232,21 @@ pub fn run_episode(
 /// pandas-style summary of a sample (see the module docs for the definitions).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Describe {
+    /// Number of values.
     pub count: usize,
+    /// Mean.
     pub mean: f64,
+    /// Sample standard deviation (`n - 1` in the denominator, as pandas).
     pub std: f64,
+    /// Smallest value.
     pub min: f64,
+    /// 25th percentile (linear interpolation).
     pub p25: f64,
+    /// Median.
     pub p50: f64,
+    /// 75th percentile.
     pub p75: f64,
+    /// Largest value.
     pub max: f64,
 }
 
@@ -288,16 +301,20 @@ impl Describe {
 /// The result of a benchmark run: the paper's table 2 and the episodes behind it.
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchmarkReport {
+    /// Steps per episode.
     pub steps: Describe,
+    /// Return per episode.
     #[serde(rename = "return")]
     pub ret: Describe,
     /// Episodes truncated without reaching the target.
     pub failed: usize,
+    /// The episodes summarised (not serialised).
     #[serde(skip)]
     pub episodes: Vec<EpisodeRecord>,
 }
 
 impl BenchmarkReport {
+    /// Summarise `episodes` (steps, returns, failures).
     pub fn from_episodes(episodes: Vec<EpisodeRecord>) -> Self {
         let steps: Vec<f64> = episodes.iter().map(|e| e.steps as f64).collect();
         let rets: Vec<f64> = episodes.iter().map(|e| e.ret).collect();
@@ -363,10 +380,15 @@ pub fn run_benchmark(
 /// One point of the gain grid.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct GridPoint {
+    /// Link 1's gain.
     pub c1: f64,
+    /// Link 2's gain.
     pub c2: f64,
+    /// Mean steps per episode.
     pub steps_mean: f64,
+    /// Mean return.
     pub return_mean: f64,
+    /// Episodes that failed (truncated).
     pub failed: usize,
 }
 

@@ -17,35 +17,58 @@ use rand::RngExt;
 /// Errors of the replay memory.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ReplayError {
+    /// A transition of the wrong width.
     #[error("replay buffer: {what} has {got} components, expected {expected}")]
     Width {
+        /// Which part is too wide or narrow (an observation, an action, a batch row).
         what: &'static str,
+        /// Its length.
         got: usize,
+        /// The buffer's width for it.
         expected: usize,
     },
+    /// A capacity of zero transitions.
     #[error("replay buffer: capacity must be at least 1")]
     ZeroCapacity,
     #[error(
         "replay buffer: {capacity} transitions of {width} floats is more than the {max} floats \
          (4 GiB) qsac allocates for one"
     )]
+    /// A buffer larger than qsac allocates (4 GiB of floats).
     TooLarge {
+        /// Transitions asked for.
         capacity: usize,
+        /// Floats per transition.
         width: usize,
+        /// The limit, in floats.
         max: usize,
     },
+    /// Sampling from an empty buffer.
     #[error("replay buffer holds {len} transitions, a batch of {batch} needs at least one")]
-    Empty { len: usize, batch: usize },
+    Empty {
+        /// Transitions stored.
+        len: usize,
+        /// Rows asked for.
+        batch: usize,
+    },
+    /// A buffer read back from a checkpoint is inconsistent.
     #[error("replay buffer data: {reason}")]
-    Corrupt { reason: String },
+    Corrupt {
+        /// What is wrong.
+        reason: String,
+    },
 }
 
 /// A sampled minibatch, `batch` rows each.
 #[derive(Clone, Debug)]
 pub struct Batch<T: Scalar> {
+    /// Observations `s`, `batch x obs_dim`.
     pub obs: Tensor<T>,
+    /// Actions `a` taken in `s`, `batch x act_dim`.
     pub act: Tensor<T>,
+    /// Rewards `r`, `batch x 1`.
     pub rew: Tensor<T>,
+    /// Next observations `s'`, `batch x obs_dim`.
     pub next_obs: Tensor<T>,
     /// 1 where `s'` is terminal (no bootstrap), else 0.
     pub terminated: Tensor<T>,
@@ -63,10 +86,12 @@ impl<T: Scalar> Batch<T> {
         }
     }
 
+    /// Rows in the batch.
     pub fn len(&self) -> usize {
         self.obs.rows()
     }
 
+    /// Whether the batch has no rows.
     pub fn is_empty(&self) -> bool {
         self.obs.rows() == 0
     }
@@ -119,6 +144,7 @@ impl ReplayBuffer {
         2 * self.obs_dim + self.act_dim + 2
     }
 
+    /// Most transitions held; older ones are overwritten first.
     pub fn capacity(&self) -> usize {
         self.capacity
     }
@@ -128,14 +154,17 @@ impl ReplayBuffer {
         self.len
     }
 
+    /// Whether no transition is stored yet.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
 
+    /// Width of an observation.
     pub fn obs_dim(&self) -> usize {
         self.obs_dim
     }
 
+    /// Width of an action.
     pub fn act_dim(&self) -> usize {
         self.act_dim
     }

@@ -41,10 +41,12 @@ use crate::rl::sac::{EntropyTuning, Sac, SacConfig, SacError};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
+    /// Episodes to train.
     pub episodes: usize,
     /// Checkpoint every this many episodes (and at the end); 0: only at the end (and when the
     /// CLI stops the run on a signal). A run killed with SIGKILL loses the episodes since.
     pub checkpoint_every: usize,
+    /// Seed of the run's generators (environment, exploration, minibatches, initialisation).
     pub seed: u64,
 }
 
@@ -64,15 +66,21 @@ impl Default for TrainConfig {
 pub struct RunConfig {
     /// Short name (the default run directory is `runs/<name>`).
     pub name: String,
+    /// Free text about the experiment.
     #[serde(default)]
     pub description: String,
+    /// SAC hyperparameters (`[sac]`).
     #[serde(default)]
     pub sac: SacConfig,
+    /// Length and checkpoints (`[train]`).
     #[serde(default)]
     pub train: TrainConfig,
+    /// The arm (`[env]`).
     #[serde(default)]
     pub env: ArmConfig,
+    /// The policy network (`[actor]`): observation -> `[mean, log_std]`.
     pub actor: ModelSpec,
+    /// Each of the two Q-networks (`[critic]`): `[observation, action]` -> Q.
     pub critic: ModelSpec,
 }
 
@@ -81,7 +89,9 @@ pub struct RunConfig {
 pub struct EpisodeLog {
     /// 1-based episode number.
     pub episode: usize,
+    /// Steps taken.
     pub steps: usize,
+    /// Sum of the episode's rewards.
     #[serde(rename = "return")]
     pub ret: f64,
     /// Terminated (target reached) rather than truncated.
@@ -90,13 +100,16 @@ pub struct EpisodeLog {
     pub wall_s: f64,
     /// Mean critic loss over this episode's updates (`None` before learning starts).
     pub critic_loss: Option<f64>,
+    /// Mean actor loss over this episode's updates (`None` before learning starts).
     pub actor_loss: Option<f64>,
 }
 
 impl EpisodeLog {
+    /// The header line of `log.csv`.
     pub const CSV_HEADER: &'static str =
         "episode,steps,return,reached,wall_s,critic_loss,actor_loss";
 
+    /// This entry as a line of `log.csv` (no newline; losses empty when `None`).
     pub fn csv_row(&self) -> String {
         let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
         format!(
@@ -129,10 +142,15 @@ impl EpisodeLog {
 /// failure. [`SolvedCriterion::above_benchmark`] reports that case.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SolvedCriterion {
+    /// The benchmark's mean return.
     pub mu: f64,
+    /// The benchmark's return standard deviation.
     pub sigma: f64,
+    /// Episodes averaged over.
     pub window: usize,
+    /// Largest fraction of failed episodes in the window.
     pub max_failed_fraction: f64,
+    /// Last episode by which the test must pass.
     pub deadline: usize,
 }
 
@@ -226,45 +244,86 @@ pub enum TrainError {
         "config {what}: the {net} takes {got} inputs, the environment needs {expected} \
          ({why})"
     )]
+    /// A network's input width does not fit the environment.
     InputWidth {
+        /// The config key at fault.
         what: &'static str,
+        /// "actor" or "critic".
         net: &'static str,
+        /// The network's input width.
         got: usize,
+        /// The width the environment needs.
         expected: usize,
+        /// How that width is made up.
         why: &'static str,
     },
+    /// A network could not be built from its spec.
     #[error("building the {net} from its spec")]
     Build {
+        /// "actor" or "critic".
         net: &'static str,
+        /// The build error.
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+    /// The agent failed.
     #[error(transparent)]
     Sac(#[from] SacError),
+    /// The environment failed.
     #[error(transparent)]
     Env(#[from] EnvError),
+    /// The replay buffer failed.
     #[error(transparent)]
     Replay(#[from] ReplayError),
+    /// A parameter store failed.
     #[error(transparent)]
     Param(#[from] qsac_autodiff::ParamError),
+    /// Reading or writing a file failed.
     #[error("{path}: {source}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
+    /// A file that does not read as a checkpoint.
     #[error("{path} is not a qsac checkpoint: {reason}")]
-    BadCheckpoint { path: PathBuf, reason: String },
+    BadCheckpoint {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A file that does not read as a policy.
     #[error("{path} is not a qsac policy file: {reason}")]
-    BadPolicy { path: PathBuf, reason: String },
+    BadPolicy {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A file failed its checksum.
     #[error(transparent)]
     Integrity(#[from] IntegrityError),
     #[error(
         "{what} is {value}: JSON has no NaN or infinity, so a file holding it could not be read \
          back; nothing was written"
     )]
-    NonFinite { what: String, value: f64 },
+    /// A float about to be written is NaN or infinite.
+    NonFinite {
+        /// What it is.
+        what: String,
+        /// Its value.
+        value: f64,
+    },
+    /// A file that would not read back was not written.
     #[error("refusing to write {path}: it would not read back ({reason})")]
-    Unreadable { path: PathBuf, reason: String },
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// Why it would not read back.
+        reason: String,
+    },
 }
 
 /// Refuses a float that is about to be serialised and must read back: JSON writes NaN and
@@ -283,13 +342,18 @@ pub fn check_finite(what: impl Into<String>, value: f64) -> Result<(), TrainErro
 /// A ChaCha8 generator's position, for checkpoints.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RngState {
+    /// The 32-byte key.
     pub seed: [u8; 32],
+    /// The stream number.
     pub stream: u64,
+    /// High 64 bits of the 128-bit word position.
     pub word_pos_hi: u64,
+    /// Low 64 bits of the word position.
     pub word_pos_lo: u64,
 }
 
 impl RngState {
+    /// The position of `rng`.
     pub fn of(rng: &ChaCha8Rng) -> Self {
         let w = rng.get_word_pos();
         Self {
@@ -300,6 +364,7 @@ impl RngState {
         }
     }
 
+    /// A generator at this position: it continues where the saved one stopped.
     pub fn rng(&self) -> ChaCha8Rng {
         let mut r = ChaCha8Rng::from_seed(self.seed);
         r.set_stream(self.stream);
@@ -360,12 +425,19 @@ pub fn thread_cpu_s() -> f64 {
 
 /// A SAC training run on an environment `E` with hybrid (or classical) [`Model`]s.
 pub struct Trainer<E: Env> {
+    /// The run's config.
     pub config: RunConfig,
+    /// The environment.
     pub env: E,
+    /// The agent: actor, twin critics and targets, optimisers.
     pub sac: Sac<f32, Model<f32>, Model<f32>>,
+    /// The replay memory.
     pub replay: ReplayBuffer,
+    /// Environment steps taken (all episodes).
     pub total_steps: u64,
+    /// One entry per finished episode.
     pub log: Vec<EpisodeLog>,
+    /// The paper's solved test, when the arm's benchmark reference is known.
     pub solved: Option<SolvedCriterion>,
     act_rng: ChaCha8Rng,
     learn_rng: ChaCha8Rng,

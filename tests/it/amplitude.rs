@@ -7,8 +7,8 @@ use qsac::models::{Encoding, LayerSpec, Model, ModelError, ModelSpec, Vqc, VqcTe
 use qsac_autodiff::gradcheck::uniform_tensor;
 use qsac_autodiff::nn::{Activation, Module};
 use qsac_autodiff::{StateBatch, Tensor};
-use qsac_circuits::reference::simulate;
-use qsac_circuits::{Circuit, Gate, NoiseModel, Parallelism, observable, templates};
+use qsac_circuits::engines::reference::simulate;
+use qsac_circuits::{Circuit, Gate, NoiseModel, Parallelism, ir::observable, ir::templates};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::process::Command;

@@ -1,4 +1,4 @@
-//! `qsac circuit eval` / `qsac circuit qasm` end to end: output format, closed-form values,
+//! `qsac circuit eval` / `explain` / `qasm` end to end: output format, closed-form values,
 //! agreement of the three methods, and the file errors (exit status 2, field named).
 
 use std::path::PathBuf;
@@ -180,6 +180,45 @@ fn qasm_export_prints_bound_angles() {
         text.contains("rx(0.3) q[0];\nry(0.5) q[1];\nrz(1.1) q[1];\n"),
         "{text}"
     );
+}
+
+#[test]
+fn explain_prints_the_steps_layout_and_passes() {
+    // A file at a batch of 64: fused blocks, CNOTs relabelled, batch chunks.
+    let f = write("explain.json", CLOSED);
+    let out = qsac(&["circuit", "explain", f.to_str().unwrap(), "--batch", "64"]);
+    assert!(out.status.success(), "{out:?}");
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.starts_with("2 qubits, "), "{text}");
+    assert!(text.contains("block q1: ry rz (shared)"), "{text}");
+    assert!(text.contains("layout: batch chunks of"), "{text}");
+    // The 16-qubit ansatz at batch 1: the amplitude layout's passes and their bytes.
+    let out = qsac(&["circuit", "explain", "--qubits", "16", "--layers", "2"]);
+    assert!(out.status.success(), "{out:?}");
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("layout: amplitude"), "{text}");
+    assert!(text.contains("pass   0: steps 0.."), "{text}");
+    assert!(text.contains("a forward call reads and writes"), "{text}");
+    // Bad input: exit 2 with the option named.
+    for (args, says) in [
+        (
+            vec!["--qubits", "40", "--layers", "2"],
+            "--qubits must be 1..=26",
+        ),
+        (
+            vec!["--qubits", "4", "--layers", "0"],
+            "--layers must be at least 1",
+        ),
+        (
+            vec!["--qubits", "4", "--layers", "2", "--batch", "0"],
+            "--batch must be at least 1",
+        ),
+    ] {
+        let out = qsac(&[&["circuit", "explain"][..], &args].concat());
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
 }
 
 // rx(θ) then depolarizing(p) then readout_error(p01, p10) on wire 0, ry on wire 1:

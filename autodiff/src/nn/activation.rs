@@ -7,11 +7,16 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Activation {
+    /// `x` (no activation: a linear layer's output as is).
     #[default]
     Identity,
+    /// `max(0, x)`.
     Relu,
+    /// `tanh(x)`, in `(-1, 1)`.
     Tanh,
+    /// `1 / (1 + exp(-x))`, in `(0, 1)`.
     Sigmoid,
+    /// `log(1 + exp(x))`, a smooth positive ReLU.
     Softplus,
 }
 

@@ -14,9 +14,13 @@ use serde::{Deserialize, Serialize};
 /// A dense layer: its parameter ids in some store, and its sizes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Dense {
+    /// The weight matrix, `in_dim x out_dim` (`y = x W + b`).
     pub weight: ParamId,
+    /// The bias row, `1 x out_dim`, broadcast over the batch.
     pub bias: ParamId,
+    /// Features per input row.
     pub in_dim: usize,
+    /// Features per output row.
     pub out_dim: usize,
 }
 

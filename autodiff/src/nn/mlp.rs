@@ -8,10 +8,21 @@ use crate::{Scalar, Tape, Tensor, Var};
 /// Errors building a network.
 #[derive(Debug, thiserror::Error)]
 pub enum NnError {
+    /// Fewer than two sizes: there is no layer to build.
     #[error("an MLP needs at least an input and an output size, got {sizes:?}")]
-    TooFewSizes { sizes: Vec<usize> },
+    TooFewSizes {
+        /// The sizes given.
+        sizes: Vec<usize>,
+    },
+    /// A layer width of zero.
     #[error("layer size {index} of {sizes:?} is zero")]
-    ZeroSize { index: usize, sizes: Vec<usize> },
+    ZeroSize {
+        /// Position of the zero in `sizes`.
+        index: usize,
+        /// The sizes given.
+        sizes: Vec<usize>,
+    },
+    /// Registering a layer's parameters failed.
     #[error(transparent)]
     Param(#[from] ParamError),
 }
@@ -59,14 +70,17 @@ impl<T: Scalar> Mlp<T> {
         })
     }
 
+    /// The dense layers, input side first.
     pub fn layers(&self) -> &[Dense] {
         &self.layers
     }
 
+    /// Width of the input rows (the first layer's `in_dim`).
     pub fn in_dim(&self) -> usize {
         self.layers[0].in_dim
     }
 
+    /// Width of the output rows (the last layer's `out_dim`).
     pub fn out_dim(&self) -> usize {
         self.layers[self.layers.len() - 1].out_dim
     }

@@ -15,6 +15,7 @@ use crate::{ParamStore, Scalar, Tape, Var};
 pub trait Module<T: Scalar> {
     /// The parameters (bind them with `Tape::param`, step them with an optimiser).
     fn params(&self) -> &ParamStore<T>;
+    /// The parameters, mutable (for an optimiser step or loading a checkpoint).
     fn params_mut(&mut self) -> &mut ParamStore<T>;
     /// Record the forward pass of `x` on `tape`.
     fn forward(&self, tape: &mut Tape<T>, x: Var) -> Var;

@@ -14,8 +14,6 @@ pub mod matmul;
 pub mod reduce;
 pub mod shape;
 
-pub use matmul::MatmulPar;
-
 #[cfg(test)]
 pub(crate) mod test_util {
     use crate::gradcheck::{GradcheckOptions, gradcheck};

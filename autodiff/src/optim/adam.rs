@@ -16,10 +16,15 @@ use serde::{Deserialize, Serialize};
 /// Adam's hyperparameters (torch's defaults from `Default`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdamConfig {
+    /// Learning rate (step size).
     pub lr: f64,
+    /// Decay of the running mean of gradients (`m`).
     pub beta1: f64,
+    /// Decay of the running mean of squared gradients (`v`).
     pub beta2: f64,
+    /// Added to `sqrt(v_hat)` in the denominator, against division by zero.
     pub eps: f64,
+    /// L2 penalty added to the gradient (`g += weight_decay * p`, torch's `Adam`, not `AdamW`).
     pub weight_decay: f64,
 }
 
@@ -47,6 +52,7 @@ struct Slot<T: Scalar> {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct Adam<T: Scalar> {
+    /// The hyperparameters; may be changed between steps.
     pub config: AdamConfig,
     slots: Vec<Slot<T>>,
 }

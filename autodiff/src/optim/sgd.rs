@@ -8,8 +8,11 @@ use serde::{Deserialize, Serialize};
 /// SGD hyperparameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SgdConfig {
+    /// Learning rate (step size).
     pub lr: f64,
+    /// Momentum factor `mu` (0: plain SGD).
     pub momentum: f64,
+    /// L2 penalty added to the gradient (`d = g + weight_decay * p`).
     pub weight_decay: f64,
 }
 
@@ -28,11 +31,13 @@ impl SgdConfig {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct Sgd<T: Scalar> {
+    /// The hyperparameters; may be changed between steps.
     pub config: SgdConfig,
     bufs: Vec<Option<Tensor<T>>>,
 }
 
 impl<T: Scalar> Sgd<T> {
+    /// Fresh state (no momentum buffers yet) for the parameters of `store`.
     pub fn new(store: &ParamStore<T>, config: SgdConfig) -> Self {
         Self {
             config,

@@ -1,7 +1,7 @@
 //! The dense kernel, the kernels' test oracle: embeds a gate into the full `2^n x 2^n`
 //! matrix (small `n` only) and multiplies each sample's vector by it. Tests only.
 
-use crate::gate::Matrix;
+use crate::ir::gate::Matrix;
 use num_complex::Complex64 as C64;
 
 /// Full matrix of `m` (2x2 or 4x4, local order `2*q_{w0} + q_{w1}`) acting on `wires` of `n`

@@ -15,7 +15,8 @@ pub(crate) mod dense;
 pub mod drivers;
 pub mod structure_loops;
 
-use crate::gate::{Gate, Matrix, Structure};
+pub use crate::ir::circuit::GateAngles;
+use crate::ir::gate::{Gate, Matrix, Structure};
 use qsac_autodiff::{Scalar, StateBatch};
 use structure_loops::{Coef, Lane, Mat, Shared};
 
@@ -29,28 +30,15 @@ pub enum Parallelism {
     Serial,
     /// rayon, for gates touching at least `min_elems` amplitudes (`2^n * batch`); smaller
     /// gates run serially because the fork-join costs more than the work.
-    Rayon { min_elems: usize },
+    Rayon {
+        /// Smallest gate, in amplitudes times samples, that runs on the rayon pool.
+        min_elems: usize,
+    },
 }
 
 impl Parallelism {
     /// Rayon above `2^16` amplitudes (a few tens of microseconds of work per gate).
     pub const AUTO: Parallelism = Parallelism::Rayon { min_elems: 1 << 16 };
-}
-
-/// The angles of one gate application.
-#[derive(Clone, Debug, PartialEq)]
-pub enum GateAngles {
-    /// The same angles for every sample (`len == gate.n_angles()`).
-    Shared(Vec<f64>),
-    /// Sample-major `batch x n_angles`: `values[b * n_angles + j]` is angle `j` of sample `b`.
-    PerSample(Vec<f64>),
-}
-
-impl GateAngles {
-    /// No angles (fixed gates).
-    pub fn none() -> Self {
-        GateAngles::Shared(Vec::new())
-    }
 }
 
 /// A matrix ready for the cores: one `f64` matrix, or `T` entries per sample

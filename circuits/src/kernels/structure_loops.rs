@@ -10,6 +10,7 @@ use qsac_autodiff::Scalar;
 
 /// A matrix coefficient as seen from inside a core loop.
 pub trait Coef<T>: Copy + Send + Sync {
+    /// The coefficient of sample `b`.
     fn at(self, b: usize) -> T;
     /// Restrict to `n` samples (lets the optimiser drop bounds checks).
     fn fit(self, n: usize) -> Self;
@@ -58,7 +59,9 @@ impl<T: Scalar> Coef<T> for Lane<'_, T> {
 /// A `d x d` matrix (d = 2 or 4) of coefficients, row-major, split re/im.
 #[derive(Clone, Copy, Debug)]
 pub struct Mat<C, const N: usize> {
+    /// Real parts, `re[r * d + c]`.
     pub re: [C; N],
+    /// Imaginary parts, `im[r * d + c]`.
     pub im: [C; N],
 }
 

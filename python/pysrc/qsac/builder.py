@@ -35,6 +35,7 @@ class CircuitBuilder:
     """
 
     def __init__(self, n_qubits: int):
+        """An empty circuit on ``n_qubits`` wires (a positive integer), with no parameters yet."""
         if not isinstance(n_qubits, int) or n_qubits < 1:
             raise ValueError(f"n_qubits must be a positive integer, got {n_qubits!r}")
         self.n_qubits = n_qubits

@@ -79,6 +79,8 @@ class QuantumLayer(nn.Module):
         dtype=torch.float32,
         parallel: bool = False,
     ):
+        """Wraps ``circuit`` and draws (or copies) its angles into ``self.weight``; arguments
+        as in the class docstring."""
         super().__init__()
         if dtype not in (torch.float32, torch.float64):
             raise TypeError(f"dtype must be torch.float32 or torch.float64, got {dtype}")

@@ -33,10 +33,15 @@ use crate::rl::train::{
     EpisodeLog, POLICY_FILE, RunConfig, read_checkpoint_policy, seal_policy, write_atomic,
 };
 
+/// A finished cell's summary ([`CellSummary`]), in its results directory.
 pub const SUMMARY: &str = "summary.json";
+/// A finished cell's training log, one row per episode.
 pub const EPISODES: &str = "episodes.csv";
+/// A finished cell's final policy (sealed, checksummed).
 pub const POLICY: &str = "policy.qsacp";
+/// A finished cell's evaluation returns of the deterministic policy.
 pub const EVAL: &str = "eval_returns.json";
+/// The xxh3 checksums of the other files of a finished cell.
 pub const CHECKSUMS: &str = "checksums.txt";
 const CELL_FILES: [&str; 4] = [SUMMARY, EPISODES, POLICY, EVAL];
 const PROGRESS: &str = "progress.json";
@@ -49,22 +54,37 @@ pub const CELL_FORMAT: u32 = 1;
 /// Errors of a cell.
 #[derive(Debug, thiserror::Error)]
 pub enum CellError {
+    /// Reading or writing a cell's file failed.
     #[error("{path}: {source}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
+    /// A cell file that exists but does not read (bad JSON, a missing column, ...).
     #[error("{path}: {reason}")]
-    Damaged { path: PathBuf, reason: String },
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A cell file failed its checksum.
     #[error(transparent)]
     Integrity(#[from] IntegrityError),
+    /// Training the cell failed.
     #[error(transparent)]
     Run(#[from] RunError),
     #[error(
         "{path} was written for another config than this cell's; move the work directory \
          away to start the cell again"
     )]
-    CheckpointMismatch { path: PathBuf },
+    /// A checkpoint written for another config than the cell's.
+    CheckpointMismatch {
+        /// The checkpoint.
+        path: PathBuf,
+    },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CellError + '_ {
@@ -105,12 +125,14 @@ impl CampaignDirs {
         }
     }
 
+    /// `results/<campaign>/<arm>/seed<seed>`: where the finished cell's files go.
     pub fn cell(&self, campaign: &Campaign, cell: Cell) -> PathBuf {
         self.results
             .join(&campaign.arms[cell.arm].name)
             .join(format!("seed{}", cell.seed))
     }
 
+    /// `runs/<campaign>/<arm>/seed<seed>`: the cell's checkpoint, lock and progress.
     pub fn work_cell(&self, campaign: &Campaign, cell: Cell) -> PathBuf {
         self.work
             .join(&campaign.arms[cell.arm].name)
@@ -121,48 +143,78 @@ impl CampaignDirs {
 /// The final policy's evaluation, as `summary.json` gives it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalSummary {
+    /// Evaluation episodes.
     pub episodes: usize,
+    /// Seed of the evaluation's environment.
     pub seed: u64,
+    /// Mean return.
     pub mean: f64,
+    /// Standard deviation of the return.
     pub std: f64,
+    /// Episodes that did not reach the target.
     pub failed: usize,
 }
 
 /// A finished cell's `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CellSummary {
+    /// Format version ([`CELL_FORMAT`]).
     pub format: u32,
+    /// Name of the campaign.
     pub campaign: String,
+    /// Name of the arm.
     pub arm: String,
+    /// Index of the cell in the campaign (as `campaign cell --index`).
     pub index: usize,
+    /// Training seed.
     pub seed: u64,
+    /// The arm's config file.
     pub config_file: PathBuf,
+    /// The arm's changes to that config.
     pub overrides: Overrides,
+    /// The config trained, overrides applied.
     pub config: RunConfig,
+    /// Episodes trained.
     pub episodes: usize,
+    /// Environment steps over all episodes.
     pub env_steps: u64,
+    /// Trainable scalars of the actor and critics.
     pub num_params: usize,
     /// First episode at which the paper's test held (mean >= mu - sigma, <= 1% failed).
     pub solved_at: Option<usize>,
     /// The same with the paper's literal reading, mean within `[mu - sigma, mu]`.
     pub solved_at_strict: Option<usize>,
+    /// Mean return of the last 1000 episodes.
     pub last1000_mean_return: f64,
+    /// Standard deviation of the return over the last 1000 episodes.
     pub last1000_std_return: f64,
+    /// Failed episodes among the last 1000.
     pub last1000_failed: usize,
+    /// Failed episodes over the whole run.
     pub failed_total: usize,
+    /// Mean return over the whole run.
     pub mean_return_all: f64,
+    /// The final policy's evaluation.
     pub eval: EvalSummary,
+    /// The IK benchmark's `mu` and `sigma` the solved test used.
     pub reference: BenchmarkReference,
+    /// Wall seconds of training (resumed runs included).
     pub wall_s: f64,
+    /// CPU seconds of training.
     pub cpu_s: f64,
+    /// Threads of the pool the cell ran on.
     pub threads: usize,
+    /// The CPU's model name (`/proc/cpuinfo`).
     pub cpu_model: String,
     /// The widest vector extension of the CPU that ran the cell ("AVX-512", "AVX2+FMA"),
     /// provenance only: the numerics are the same on both; empty in cells from before.
     #[serde(default)]
     pub cpu_isa: String,
+    /// `git describe` of the code that trained the cell.
     pub commit: String,
+    /// The crate version that trained the cell.
     pub qsac_version: String,
+    /// The arm's numerics fingerprint when the cell was trained (`xxh3:...`).
     pub fingerprint: String,
     /// Seconds since the Unix epoch when the cell was written.
     pub finished_unix_s: u64,
@@ -171,10 +223,13 @@ pub struct CellSummary {
 /// A finished cell read back: its summary and the per-episode and evaluation returns.
 #[derive(Clone, Debug)]
 pub struct CellRecord {
+    /// The cell's `summary.json`.
     pub summary: CellSummary,
+    /// Return of each training episode (`episodes.csv`).
     pub returns: Vec<f64>,
     /// Per episode: the target was reached (`episodes.csv`'s last column).
     pub reached: Vec<bool>,
+    /// Returns of the evaluation episodes.
     pub eval_returns: Vec<f64>,
 }
 
@@ -265,9 +320,13 @@ pub fn read_cell(dir: &Path) -> Result<CellRecord, CellError> {
 /// A running or paused cell's progress (`progress.json` in its work directory).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Progress {
+    /// Episodes finished.
     pub episodes: usize,
+    /// Environment steps so far.
     pub env_steps: u64,
+    /// CPU seconds so far.
     pub cpu_s: f64,
+    /// Wall seconds so far.
     pub wall_s: f64,
 }
 
@@ -296,10 +355,12 @@ pub enum CellState {
     /// Checkpointed under another config than the cell's (the campaign or config file was
     /// edited since): it cannot resume; `run` moves the checkpoint aside and starts again.
     Restart(Progress),
+    /// Not started.
     ToDo,
 }
 
 impl CellState {
+    /// Whether the cell is finished under the current numerics and config.
     pub fn is_done(&self) -> bool {
         matches!(self, CellState::Done(_))
     }
@@ -357,13 +418,10 @@ fn checkpoint_for_other_config(work: &Path, config: &RunConfig) -> Result<bool, 
 /// Moves the work directory's checkpoint and run state aside (`<name>.other-config-<stamp>`),
 /// so that the cell starts again and nothing is deleted.
 fn move_checkpoint_aside(work: &Path) -> Result<(), CellError> {
-    let stamp = SystemTime::now()
-        .duration_since(SystemTime::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
     for name in [CHECKPOINT, STARTED, PROGRESS] {
         let from = work.join(name);
         if from.exists() {
-            let to = work.join(format!("{name}.other-config-{stamp}"));
+            let to = unused_aside_name(work, &format!("{name}.other-config"));
             std::fs::rename(&from, &to).map_err(io(&from))?;
         }
     }
@@ -427,9 +485,11 @@ pub fn cell_state(
 /// What one call of [`run_cell`] did.
 #[derive(Clone, Debug)]
 pub enum CellRun {
+    /// Trained to the end; its summary.
     Finished(Box<CellSummary>),
     /// Stopped at the deadline after this many episodes, checkpointed.
     Paused(usize),
+    /// Already finished under the current numerics: nothing was run.
     AlreadyDone,
     /// Another process holds the cell's lock.
     Locked,
@@ -440,8 +500,11 @@ pub enum CellRun {
 /// The machine facts a cell records.
 #[derive(Clone, Debug)]
 pub struct Provenance {
+    /// `git describe --always --dirty` of the working directory.
     pub commit: String,
+    /// The CPU's model name.
     pub cpu_model: String,
+    /// The widest vector extension, [`cpu_isa`].
     pub cpu_isa: String,
 }
 
@@ -491,12 +554,16 @@ pub fn cpu_isa() -> &'static str {
 
 /// How [`run_cell`] runs.
 pub struct CellOptions<'a> {
+    /// The arm's current numerics fingerprint (stale cells differ).
     pub fingerprint: &'a str,
+    /// Checkpoint and pause at this time.
     pub deadline: Option<SystemTime>,
     /// When set (a signal caught by the CLI), the cell pauses after its episode, as at the
     /// deadline.
     pub stop: Option<&'a AtomicBool>,
+    /// Train again a cell finished under other numerics or config.
     pub rerun_stale: bool,
+    /// The machine facts recorded in the summary.
     pub provenance: &'a Provenance,
     /// Threads of the pool the cell runs on (recorded; the caller installs the pool).
     pub threads: usize,
@@ -775,6 +842,23 @@ pub fn episodes_csv(log: &[EpisodeLog]) -> String {
     s
 }
 
+/// `<dir>/<base>-<unix s>`, with `-<k>` added when that name is taken: something was already
+/// moved aside in the same second, and renaming onto it would fail (a directory) or overwrite
+/// it (a file).
+fn unused_aside_name(dir: &Path, base: &str) -> PathBuf {
+    let stamp = SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let first = dir.join(format!("{base}-{stamp}"));
+    if !first.exists() {
+        return first;
+    }
+    (1u32..)
+        .map(|k| dir.join(format!("{base}-{stamp}-{k}")))
+        .find(|p| !p.exists())
+        .expect("some suffix is unused")
+}
+
 /// Writes the files and their `checksums.txt` into a temporary sibling of `dir`, then renames
 /// it into place; a previous `dir` (stale or damaged) is moved aside first, not deleted.
 fn write_cell_dir(dir: &Path, files: &[(&str, Vec<u8>)]) -> Result<(), CellError> {
@@ -797,11 +881,40 @@ fn write_cell_dir(dir: &Path, files: &[(&str, Vec<u8>)]) -> Result<(), CellError
     }
     write_atomic(&tmp.join(CHECKSUMS), sums.as_bytes()).map_err(RunError::from)?;
     if dir.exists() {
-        let stamp = SystemTime::now()
-            .duration_since(SystemTime::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        let aside = parent.join(format!(".{name}.replaced-{stamp}"));
+        let aside = unused_aside_name(parent, &format!(".{name}.replaced"));
         std::fs::rename(dir, &aside).map_err(io(dir))?;
     }
     std::fs::rename(&tmp, dir).map_err(io(dir))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::write_cell_dir;
+
+    #[test]
+    fn a_cell_replaced_twice_in_one_second_keeps_both_earlier_directories() {
+        let root = std::env::temp_dir().join(format!("qsac-replace-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let dir = root.join("seed0");
+        // Three writes well inside a second: the second and third each move a non-empty
+        // directory aside, and the names they choose must differ.
+        for k in 0..3u8 {
+            write_cell_dir(&dir, &[("a.txt", vec![b'0' + k])]).unwrap();
+        }
+        let mut kept: Vec<Vec<u8>> = std::fs::read_dir(&root)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                p.file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .starts_with(".seed0.replaced-")
+            })
+            .map(|p| std::fs::read(p.join("a.txt")).unwrap())
+            .collect();
+        kept.sort();
+        assert_eq!(kept, vec![b"0".to_vec(), b"1".to_vec()]);
+        assert_eq!(std::fs::read(dir.join("a.txt")).unwrap(), b"2");
+        std::fs::remove_dir_all(&root).unwrap();
+    }
 }

@@ -18,7 +18,11 @@ use crate::rl::train::SolvedCriterion;
 /// Which reading of "solved" the verdicts use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Reading {
+    /// Solved at the first episode where the test passes on the window ending there (the
+    /// paper's reading).
     FirstWindow,
+    /// Solved only if the test passes on the final window, the last `window` episodes before
+    /// the horizon.
     FinalWindow,
 }
 

@@ -55,17 +55,24 @@ pub const ALPHA: f64 = 0.05;
 /// Errors of writing a report.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
+    /// An environment could not be made (for the benchmark reference).
     #[error(transparent)]
     Env(#[from] EnvError),
+    /// The IK benchmark reference could not be computed.
     #[error(transparent)]
     Reference(#[from] crate::experiments::reference::ReferenceError),
+    /// Reading a cell's files failed.
     #[error(transparent)]
     Train(#[from] TrainError),
+    /// A figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] PlotError),
+    /// Writing a report file failed.
     #[error("{path}: {source}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
     #[error(
@@ -73,9 +80,13 @@ pub enum ReportError {
          here look stale or missing (another build or machine?); nothing written. \
          `qsac campaign status` says why; --force replaces the report anyway"
     )]
+    /// The report would count fewer fresh cells than the one on disk (see `--force`).
     WouldLoseCells {
+        /// The existing `claims.json`.
         path: PathBuf,
+        /// Fresh cells it counts.
         before: usize,
+        /// Fresh cells found now.
         now: usize,
     },
 }
@@ -84,13 +95,18 @@ pub enum ReportError {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
+    /// The rule decides for the claim (see the module docs for each rule).
     Supported,
+    /// The rule decides against the claim.
     Contradicted,
+    /// The rule decides neither way (too few cells, or an interval across the line).
     Inconclusive,
+    /// An arm the rule needs has no fresh finished cell.
     NoData,
 }
 
 impl Verdict {
+    /// The verdict as written in the report ("supported", "no data", ...).
     pub fn word(self) -> &'static str {
         match self {
             Verdict::Supported => "supported",
@@ -117,17 +133,27 @@ impl Verdict {
 /// One arm's statistics over its fresh cells.
 #[derive(Clone, Debug, Serialize)]
 pub struct ArmStats {
+    /// Name of the arm.
     pub arm: String,
+    /// The arm's description from the campaign file.
     pub description: String,
+    /// Trainable scalars of actor and critics (`None` without a cell).
     pub num_params: Option<usize>,
     /// Fresh finished cells, and the declared seeds.
     pub n: usize,
+    /// Seeds the campaign declares for the arm.
     pub seeds_declared: usize,
+    /// Cells finished under other numerics or config (not counted).
     pub stale: usize,
+    /// Cells that fail their checksums (not counted).
     pub corrupt: usize,
+    /// Fresh cells that solved (first-window reading).
     pub solved: usize,
+    /// Wilson 95% interval of the solved fraction.
     pub solved_wilson95: (f64, f64),
+    /// Fresh cells that solved with the mean within `[mu - sigma, mu]`.
     pub solved_strict: usize,
+    /// Median episode at which the solved cells solved.
     pub median_solved_episode: Option<f64>,
     /// Across seeds: mean and sample std of the last-1000 mean return.
     pub final_mean_return: (f64, f64),
@@ -135,6 +161,7 @@ pub struct ArmStats {
     pub final_failure_rate: f64,
     /// Across seeds: mean and sample std of the final policy's evaluation mean return.
     pub eval_mean_return: (f64, f64),
+    /// Median CPU seconds of a cell.
     pub median_cell_cpu_s: Option<f64>,
     /// Cells whose final window (the last 1000 of the verdict horizon) passes the test.
     pub solved_final_window: usize,
@@ -147,6 +174,7 @@ pub struct ArmStats {
     pub final_mean_iqm: Option<Estimate>,
     /// The campaign this arm's cells are borrowed from.
     pub borrowed_from: Option<String>,
+    /// The seeds of the counted cells.
     pub seeds: Vec<u64>,
     /// Counted cells per numerics generation ("current", or the accepted earlier one).
     pub generations: Vec<(String, usize)>,
@@ -169,7 +197,9 @@ fn tally(labels: impl Iterator<Item = String>) -> Vec<(String, usize)> {
 /// One test's outcome.
 #[derive(Clone, Debug, Serialize)]
 pub struct TestOutcome {
+    /// The test, as declared.
     pub test: ClaimTest,
+    /// Its verdict.
     pub verdict: Verdict,
     /// What the rule computed, in words and numbers.
     pub detail: String,
@@ -178,26 +208,40 @@ pub struct TestOutcome {
 /// One claim's outcome.
 #[derive(Clone, Debug, Serialize)]
 pub struct ClaimOutcome {
+    /// The claim's id (`C1`, ...).
     pub id: String,
+    /// The claim in words.
     pub statement: String,
+    /// The conjunction of its tests' verdicts ([`Verdict::all`]).
     pub verdict: Verdict,
+    /// Each test's outcome.
     pub tests: Vec<TestOutcome>,
+    /// Figures drawn for it, relative to the report's directory.
     pub figures: Vec<String>,
 }
 
 /// The whole report (`claims.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
+    /// Name of the campaign.
     pub campaign: String,
+    /// The campaign's description.
     pub description: String,
+    /// The verdict horizon: episodes per cell the rules read.
     pub episodes: usize,
     /// Fewer fresh cells than declared in some arm.
     pub partial: bool,
+    /// Fresh finished cells over all arms.
     pub cells_done: usize,
+    /// Cells the campaign declares.
     pub cells_declared: usize,
+    /// The IK benchmark's `mu` and `sigma` of the solved test.
     pub reference: BenchmarkReference,
+    /// The decision rules in words (the module docs' summary).
     pub rules: &'static str,
+    /// One entry per arm, in the campaign's order.
     pub arms: Vec<ArmStats>,
+    /// The declared claims' outcomes.
     pub claims: Vec<ClaimOutcome>,
     /// Claims added after the runs, judged by the same rules, never mixed with `claims`.
     pub post_hoc: Vec<ClaimOutcome>,
@@ -209,6 +253,7 @@ pub struct Report {
     pub depends_on: Vec<DependsOn>,
     /// Each arm with a declared classical counterpart: P(its run beats the counterpart's).
     pub improvement: Vec<Improvement>,
+    /// Where each follow-up rule stands.
     pub follow_ups: Vec<FollowUpOutcome>,
     /// The performance profile figure, if any arm has a cell.
     pub profile_figure: Option<String>,
@@ -217,23 +262,31 @@ pub struct Report {
 /// One row of the "what the verdicts depend on" table.
 #[derive(Clone, Debug, Serialize)]
 pub struct DependsOn {
+    /// The variant arm.
     pub variant: String,
+    /// Its base arm.
     pub base: String,
+    /// `(claim id, verdict with the variant in the base's place)`.
     pub verdicts: Vec<(String, Option<Verdict>)>,
 }
 
 /// The probability of improvement of `arm` over `counterpart` on the last-1000 mean return.
 #[derive(Clone, Debug, Serialize)]
 pub struct Improvement {
+    /// The arm.
     pub arm: String,
+    /// Its classical counterpart.
     pub counterpart: String,
+    /// P(improvement) with its 95% bootstrap interval (`None` without cells).
     pub estimate: Option<Estimate>,
 }
 
 /// Where a follow-up rule stands.
 #[derive(Clone, Debug, Serialize)]
 pub struct FollowUpOutcome {
+    /// The rule's id.
     pub id: String,
+    /// The rule in words.
     pub rule: String,
     /// The watched arms the rule now triggers.
     pub triggered: Vec<String>,

@@ -19,8 +19,11 @@ pub const BOOTSTRAP_SEED: u64 = 0;
 /// A point estimate and its 95% interval.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Estimate {
+    /// The point estimate.
     pub value: f64,
+    /// Lower end of the 95% interval.
     pub lo: f64,
+    /// Upper end of the 95% interval.
     pub hi: f64,
 }
 

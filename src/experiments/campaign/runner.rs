@@ -57,10 +57,13 @@ pub fn fingerprints(campaign: &Campaign) -> Result<Vec<String>, TrainError> {
 /// How `run_campaign` runs.
 #[derive(Clone, Debug)]
 pub struct RunOptions {
+    /// Cells run at a time, each on its own one-thread pool.
     pub jobs: usize,
+    /// Local time at which every running cell checkpoints and the runner returns.
     pub deadline: Option<SystemTime>,
     /// Only these arms (indices); all when empty.
     pub arms: Vec<usize>,
+    /// Train again cells finished under other numerics or config.
     pub rerun_stale: bool,
     /// With a deadline, start a cell even when its projected CPU time does not fit before
     /// it. Off by default: a checkpoint left at the deadline is lost where `runs/` does not
@@ -111,11 +114,15 @@ pub fn take_fitting(queue: &mut Vec<(Cell, Option<f64>)>, left_s: f64) -> Option
 /// What a `run_campaign` call did, cell by cell.
 #[derive(Debug, Default)]
 pub struct RunReport {
+    /// Cells trained to the end by this call.
     pub finished: Vec<usize>,
+    /// Cells checkpointed at the deadline or on a signal.
     pub paused: Vec<usize>,
+    /// Cells passed over: done, locked by another runner, or stale.
     pub skipped: Vec<usize>,
     /// Not started before the deadline: their projected CPU time did not fit, or it passed.
     pub deferred: Vec<usize>,
+    /// Cells that failed, with the error.
     pub failed: Vec<(usize, String)>,
 }
 
@@ -320,13 +327,21 @@ pub fn run_one_cell(
 /// One arm's row of the status table.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ArmStatus {
+    /// Name of the arm.
     pub arm: String,
+    /// Cells of the arm (its seeds).
     pub cells: usize,
+    /// Finished under the current numerics and config.
     pub done: usize,
+    /// Held by a running process.
     pub running: usize,
+    /// Checkpointed, nobody running them.
     pub paused: usize,
+    /// Finished under other numerics or config.
     pub stale: usize,
+    /// Present but failing their checksums.
     pub corrupt: usize,
+    /// Not started.
     pub todo: usize,
     /// Median CPU seconds of a finished cell (or a partial cell's pace scaled up).
     pub cell_cpu_s: Option<f64>,

@@ -17,27 +17,47 @@ use crate::rl::train::write_atomic;
 /// Errors of the Slurm front end.
 #[derive(Debug, thiserror::Error)]
 pub enum SlurmError {
+    /// Reading or writing a script failed.
     #[error("{path}: {source}")]
     Io {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
+    /// A Slurm command (`sbatch`, `scontrol`, `squeue`) could not be run or failed.
     #[error("running {command}: {reason}")]
-    Command { command: String, reason: String },
+    Command {
+        /// The command line.
+        command: String,
+        /// Its error or output.
+        reason: String,
+    },
+    /// A `--time` that is none of Slurm's formats.
     #[error("--time {0:?}: expected minutes, HH:MM:SS or D-HH:MM:SS")]
     BadTime(String),
     #[error(
         "campaign {campaign}: all {cells} cells are done, so there is no job array to write \
          (nothing was written); `qsac campaign report` aggregates them"
     )]
-    NothingToDo { campaign: String, cells: usize },
+    /// Every cell is done: no array to write.
+    NothingToDo {
+        /// Name of the campaign.
+        campaign: String,
+        /// Its cells.
+        cells: usize,
+    },
     #[error(
         "Slurm job {job} ended {state}; its output is in {logs}. A cell stopped by its time \
          limit was checkpointed first: submitting the campaign again resumes it"
     )]
+    /// A submitted job did not end `COMPLETED`.
     JobFailed {
+        /// The job id.
         job: String,
+        /// Its final Slurm state.
         state: String,
+        /// Directory of its output files.
         logs: PathBuf,
     },
 }
@@ -45,6 +65,7 @@ pub enum SlurmError {
 /// How the scripts are written.
 #[derive(Clone, Debug)]
 pub struct SlurmOptions {
+    /// Slurm partition (`--partition`); `None`: the cluster's default.
     pub partition: Option<String>,
     /// Per-task time limit; `None`: from the measured cell cost.
     pub time: Option<String>,
@@ -54,18 +75,24 @@ pub struct SlurmOptions {
     pub workdir: PathBuf,
     /// The campaign file and the two roots, as the tasks should name them.
     pub campaign_file: PathBuf,
+    /// Root of the committed results.
     pub results_root: PathBuf,
+    /// Root of the checkpoints and locks.
     pub runs_root: PathBuf,
 }
 
 /// What [`write_scripts`] wrote.
 #[derive(Clone, Debug)]
 pub struct SlurmScripts {
+    /// The job array script (one task per cell to do).
     pub cells: PathBuf,
+    /// The aggregation job's script (`campaign report`).
     pub report: PathBuf,
+    /// Directory of the jobs' output files.
     pub logs: PathBuf,
     /// The cell indices of the array (those not done).
     pub indices: Vec<usize>,
+    /// The per-task time limit written (`D-HH:MM:SS`).
     pub time: String,
     /// How the time limit was chosen.
     pub time_reason: String,
@@ -243,7 +270,9 @@ fn run(cmd: &mut Command) -> Result<String, SlurmError> {
 /// The job ids `sbatch` gave: the array (if any cell was to do) and the report.
 #[derive(Clone, Debug)]
 pub struct Submitted {
+    /// The array's job id (`None` when no cell was to do).
     pub cells: Option<String>,
+    /// The report job's id.
     pub report: String,
 }
 

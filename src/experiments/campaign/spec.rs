@@ -32,23 +32,40 @@ use crate::rl::train::RunConfig;
 /// Errors of reading a campaign file.
 #[derive(Debug, thiserror::Error)]
 pub enum SpecError {
+    /// The campaign file could not be read.
     #[error("reading campaign {path}: {source}")]
     Read {
+        /// The campaign file.
         path: PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
+    /// The campaign file is not valid TOML of a campaign.
     #[error("campaign {path}: {message}")]
-    Parse { path: PathBuf, message: String },
+    Parse {
+        /// The campaign file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// A key's value breaks a rule of campaigns (an unknown arm, a duplicate seed, ...).
     #[error("campaign {path}: {key}: {reason}")]
     Invalid {
+        /// The campaign file.
         path: PathBuf,
+        /// The key at fault, dotted (`arms.sac.seeds`).
         key: String,
+        /// What is wrong.
         reason: String,
     },
+    /// An arm's config file failed to load or to take the overrides.
     #[error("campaign {path}: arms.{arm}.config: {source}")]
     Config {
+        /// The campaign file.
         path: PathBuf,
+        /// The arm.
         arm: String,
+        /// The config error.
         source: Box<ConfigError>,
     },
 }
@@ -57,8 +74,10 @@ pub enum SpecError {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Overrides {
+    /// Keys of `[sac]` to replace.
     #[serde(default)]
     pub sac: toml::Table,
+    /// Keys of `[train]` to replace.
     #[serde(default)]
     pub train: toml::Table,
 }
@@ -86,6 +105,7 @@ pub enum Metric {
 }
 
 impl Metric {
+    /// The metric in words, for reports.
     pub fn describe(self) -> &'static str {
         match self {
             Metric::CurveMean => "mean return over all episodes",
@@ -102,22 +122,39 @@ impl Metric {
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum ClaimTest {
     /// Most runs of `arm` solve the arm (the paper's test).
-    Solves { arm: String },
+    Solves {
+        /// The arm.
+        arm: String,
+    },
     /// Most runs of `arm` do not solve it.
-    DoesNotSolve { arm: String },
+    DoesNotSolve {
+        /// The arm.
+        arm: String,
+    },
     /// `arm` solves more often than `than`.
-    SolvesMoreOften { arm: String, than: String },
+    SolvesMoreOften {
+        /// The arm claimed to solve more often.
+        arm: String,
+        /// The arm it is compared with.
+        than: String,
+    },
     /// `arm`'s `metric` is not lower than `than`'s (a one-sided Welch test finds no
     /// decrease): e.g. "Full QSAC is not more stable than SAC" on a spread metric.
     NotLower {
+        /// The arm claimed not to be lower.
         arm: String,
+        /// The arm it is compared with.
         than: String,
+        /// The per-seed statistic compared.
         metric: Metric,
     },
     /// The two arms' `metric` is the same within `margin` (default: the benchmark's sigma).
     Similar {
+        /// The two arms.
         arms: [String; 2],
+        /// The per-seed statistic compared.
         metric: Metric,
+        /// Largest difference of means still called the same, in return units.
         #[serde(default)]
         margin: Option<f64>,
     },
@@ -168,8 +205,11 @@ impl ClaimTest {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Claim {
+    /// Short id (`C1`, ...).
     pub id: String,
+    /// The claim in words.
     pub statement: String,
+    /// The tests; the claim is supported when all of them are.
     pub tests: Vec<ClaimTest>,
 }
 
@@ -180,6 +220,7 @@ pub struct Claim {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AcceptedNumerics {
+    /// The arm whose cells these are.
     pub arm: String,
     /// The cells' `summary.json` fingerprint, `xxh3:<16 hex digits>`.
     pub fingerprint: String,
@@ -198,11 +239,15 @@ pub struct AcceptedNumerics {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FollowUp {
+    /// Short id of the rule.
     pub id: String,
     /// The rule in words, as declared.
     pub rule: String,
+    /// The arms the rule watches.
     pub arms: Vec<String>,
+    /// Solved seeds an arm needs to trigger the rule.
     pub min_solved: usize,
+    /// Seeds a triggered arm gets.
     #[serde(default)]
     pub add_seeds: Vec<u64>,
     /// What else the rule adds, in words (e.g. "Full QSAC with that critic, seeds 0-2").
@@ -296,7 +341,9 @@ struct CampaignFile {
 /// One arm: a config with the campaign's and the arm's overrides applied.
 #[derive(Clone, Debug)]
 pub struct Arm {
+    /// Name of the arm (its results directory).
     pub name: String,
+    /// What the arm tests, in words.
     pub description: String,
     /// As written in the campaign file (relative to it), or the lender's.
     pub config_file: PathBuf,
@@ -323,6 +370,7 @@ pub struct Arm {
 pub struct Lender {
     /// As written in this campaign's file (relative to it).
     pub file: PathBuf,
+    /// The lending campaign.
     pub campaign: Box<Campaign>,
     /// The arm's index in `campaign`.
     pub arm: usize,
@@ -333,28 +381,39 @@ pub struct Lender {
 pub struct Cell {
     /// Position in the seed-major order (`qsac campaign cell --index`).
     pub index: usize,
+    /// Index of the arm in [`Campaign::arms`].
     pub arm: usize,
+    /// The training seed.
     pub seed: u64,
 }
 
 /// A validated campaign.
 #[derive(Clone, Debug)]
 pub struct Campaign {
+    /// The campaign file.
     pub path: PathBuf,
+    /// Name of the campaign (its results directory).
     pub name: String,
+    /// What the campaign tests, in words.
     pub description: String,
+    /// The verdict horizon: episodes per cell that verdicts read.
     pub episodes: usize,
+    /// Seeds of every arm that lists none of its own.
     pub seeds: Vec<u64>,
     /// Final-policy evaluation episodes per cell (fixed episodes, seed [`EVAL_SEED`]).
     pub eval_episodes: usize,
     /// Episodes of the deterministic benchmark behind the solved test.
     pub reference_episodes: usize,
+    /// The order in which cells are numbered and run.
     pub order: CellOrder,
+    /// The arms, in the file's order.
     pub arms: Vec<Arm>,
+    /// The claims declared before the runs.
     pub claims: Vec<Claim>,
     /// Claims added after the runs (labelled *post hoc* in the report, never mixed with the
     /// declared ones).
     pub post_hoc: Vec<Claim>,
+    /// Rules for cells to add once results are in.
     pub follow_ups: Vec<FollowUp>,
     /// Earlier numerics generations whose cells still count, per arm.
     pub accepted_numerics: Vec<AcceptedNumerics>,

@@ -19,11 +19,15 @@ use crate::rl::train::TrainError;
 /// Errors of a replay.
 #[derive(Debug, thiserror::Error)]
 pub enum VerifyError {
+    /// Reading a cell's file failed.
     #[error("reading {path}: {source}")]
     Read {
+        /// The file.
         path: std::path::PathBuf,
+        /// The I/O error.
         source: std::io::Error,
     },
+    /// Replaying the training failed.
     #[error(transparent)]
     Train(#[from] TrainError),
 }
@@ -32,22 +36,32 @@ pub enum VerifyError {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Replay {
     /// The first `episodes` rows are identical.
-    Identical { episodes: usize },
+    Identical {
+        /// Rows compared.
+        episodes: usize,
+    },
     /// Row `episode` (1-based) differs: the committed and the replayed line.
     Differs {
+        /// The first differing row, 1-based.
         episode: usize,
+        /// That row of the committed `episodes.csv`.
         committed: String,
+        /// That row as replayed.
         replayed: String,
     },
     /// An accepted earlier numerics generation: not replayable by this code.
     EarlierNumerics {
+        /// The fingerprint the cell was trained under.
         fingerprint: String,
+        /// The commit that replays it.
         commit: String,
+        /// The CPU kind it was trained on.
         cpu: String,
     },
 }
 
 impl Replay {
+    /// Whether the replay found a differing row.
     pub fn is_difference(&self) -> bool {
         matches!(self, Replay::Differs { .. })
     }

@@ -231,6 +231,7 @@ impl ArmEnv {
         Ok(env)
     }
 
+    /// The configuration this environment was made with.
     pub fn config(&self) -> &ArmConfig {
         &self.config
     }

@@ -19,7 +19,9 @@ pub use point_mass::PointMass;
 /// A box-shaped space: every component `i` lies in `[low[i], high[i]]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BoxSpace {
+    /// Lower bound of each component.
     pub low: Vec<f32>,
+    /// Upper bound of each component.
     pub high: Vec<f32>,
 }
 
@@ -51,6 +53,7 @@ impl BoxSpace {
 pub struct Step {
     /// The observation after the step.
     pub obs: Vec<f32>,
+    /// The reward of this step.
     pub reward: f32,
     /// The task was solved (a terminal state: no bootstrapping from `obs`).
     pub terminated: bool,
@@ -61,8 +64,11 @@ pub struct Step {
 /// The allocation-free part of a [`Step`], returned by [`Env::step_into`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Transition {
+    /// The reward of this step.
     pub reward: f32,
+    /// The task was solved (a terminal state: no bootstrapping).
     pub terminated: bool,
+    /// The step limit was hit without solving the task.
     pub truncated: bool,
 }
 
@@ -76,39 +82,85 @@ impl Transition {
 /// An RGB image, row-major, 3 bytes a pixel.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Frame {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// `width * height * 3` bytes, rows top to bottom.
     pub rgb: Vec<u8>,
 }
 
 /// Errors of the environments. Each names the culprit.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum EnvError {
+    /// An action of the wrong length.
     #[error("action has {got} components, the action space has {expected}")]
-    ActionLength { expected: usize, got: usize },
+    ActionLength {
+        /// The action space's dimension.
+        expected: usize,
+        /// The action's length.
+        got: usize,
+    },
+    /// An action with a NaN or infinite component.
     #[error("action component {index} is {value}: actions must be finite")]
-    NonFiniteAction { index: usize, value: f32 },
+    NonFiniteAction {
+        /// The component.
+        index: usize,
+        /// Its value.
+        value: f32,
+    },
+    /// An observation buffer of the wrong length.
     #[error("observation buffer has {got} components, the observation space has {expected}")]
-    ObsLength { expected: usize, got: usize },
+    ObsLength {
+        /// The observation space's dimension.
+        expected: usize,
+        /// The buffer's length.
+        got: usize,
+    },
+    /// `step` after the episode terminated or was truncated.
     #[error("step called after the episode ended (at step {steps}); call reset first")]
-    EpisodeOver { steps: usize },
+    EpisodeOver {
+        /// Steps the episode took.
+        steps: usize,
+    },
+    /// The physics simulation produced a NaN or infinity.
     #[error("physics state became non-finite at step {step} (link {link})")]
-    NonFiniteState { step: usize, link: usize },
+    NonFiniteState {
+        /// Step of the episode.
+        step: usize,
+        /// The link whose state is non-finite.
+        link: usize,
+    },
+    /// A joint's two bodies came apart (the solver failed to hold the constraint).
     #[error("joint {joint} drifted apart by {gap} m at step {step}")]
-    JointDrift { joint: usize, gap: f32, step: usize },
+    JointDrift {
+        /// The joint.
+        joint: usize,
+        /// Distance between its anchors, in metres.
+        gap: f32,
+        /// Step of the episode.
+        step: usize,
+    },
+    /// A config value out of its range.
     #[error("invalid environment config: {field} = {value} ({reason})")]
     InvalidConfig {
+        /// The config key.
         field: &'static str,
+        /// Its value, as written.
         value: String,
+        /// What the key requires.
         reason: &'static str,
     },
+    /// Drawing or writing an image failed (the plotting backend's message).
     #[error("rendering failed: {0}")]
     Render(String),
 }
 
 /// A Gymnasium-style environment with box observation and action spaces.
 pub trait Env {
+    /// The space observations lie in (its dimension is the observation width).
     fn observation_space(&self) -> &BoxSpace;
+    /// The space actions must lie in (its dimension is the action width).
     fn action_space(&self) -> &BoxSpace;
 
     /// Starts a new episode and writes its first observation into `obs`. `Some(seed)` reseeds

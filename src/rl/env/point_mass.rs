@@ -21,13 +21,17 @@ pub struct PointMass {
     target: f32,
     steps: usize,
     done: bool,
+    /// Steps before an episode is truncated (default 30).
     pub max_steps: usize,
 }
 
 impl PointMass {
+    /// Distance moved per step at full action (`x <- x + SPEED * a`).
     pub const SPEED: f32 = 0.2;
+    /// Distance to the target at which the episode terminates as solved.
     pub const THRESHOLD: f32 = 0.1;
 
+    /// A point mass whose generator is seeded with `seed`, reset to its first episode.
     pub fn new(seed: u64) -> Self {
         let mut env = Self {
             obs_space: BoxSpace::uniform(2, -1.5, 1.5),

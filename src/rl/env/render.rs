@@ -16,13 +16,21 @@ use crate::plot::{FONT_FAMILY, ensure_fonts, tmp_path, write_png_atomic};
 pub struct ArmView {
     /// `p_0 = (0, 0)` up to the end effector `p_N`.
     pub joints: Vec<[f32; 2]>,
+    /// Target position, in metres.
     pub target: [f32; 2],
+    /// Radius around the target that counts as reached, in metres.
     pub threshold: f32,
+    /// Total length of the links (sets the drawing's scale), in metres.
     pub reach: f32,
+    /// Drawn width of a link, in metres.
     pub link_width: f32,
+    /// End-effector positions so far this episode.
     pub trail: Vec<[f32; 2]>,
+    /// Steps taken this episode.
     pub step: usize,
+    /// Reward of the last step.
     pub last_reward: f32,
+    /// Sum of this episode's rewards so far.
     pub episode_return: f64,
 }
 
@@ -135,14 +143,17 @@ pub fn save_png(view: &ArmView, path: &Path, size: (u32, u32)) -> Result<(), Env
 /// Collects the views of an episode and writes them as frames or a GIF.
 #[derive(Default)]
 pub struct EpisodeRecorder {
+    /// The views pushed so far, one per step.
     pub frames: Vec<ArmView>,
 }
 
 impl EpisodeRecorder {
+    /// An empty recorder.
     pub fn new() -> Self {
         Self::default()
     }
 
+    /// Add the view of one step.
     pub fn push(&mut self, view: ArmView) {
         self.frames.push(view);
     }

@@ -70,7 +70,9 @@ pub struct SacConfig {
     pub auto_alpha: bool,
     /// Target entropy for `auto_alpha` (`None`: `-|A|`).
     pub target_entropy: Option<f64>,
+    /// Lower clamp of the policy's log-std (default -20).
     pub log_std_min: f64,
+    /// Upper clamp of the policy's log-std (default 2).
     pub log_std_max: f64,
 }
 
@@ -99,8 +101,11 @@ impl Default for SacConfig {
 /// The Adam learning rate of each network, after the defaults ([`SacConfig::learning_rates`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LearningRates {
+    /// The actor's.
     pub actor: f64,
+    /// Both critics'.
     pub critic: f64,
+    /// The temperature's (with `auto_alpha`).
     pub alpha: f64,
 }
 
@@ -110,37 +115,67 @@ pub enum SacError {
     #[error(
         "the actor outputs {got} columns; a policy over {action_dim} actions needs {expected} (mean and log-std)"
     )]
+    /// The actor's output is not `2 * action_dim` wide.
     ActorOutputWidth {
+        /// Its width.
         got: usize,
+        /// `2 * action_dim`.
         expected: usize,
+        /// Dimension of the action space.
         action_dim: usize,
     },
+    /// A critic whose output is not one column.
     #[error("critic {index} outputs {got} columns, a Q-function outputs 1")]
-    CriticOutputWidth { index: usize, got: usize },
+    CriticOutputWidth {
+        /// Which critic (0 or 1).
+        index: usize,
+        /// Its output width.
+        got: usize,
+    },
+    /// A hyperparameter out of its range.
     #[error("invalid SAC config: {field} = {value} ({reason})")]
     InvalidConfig {
+        /// The config key.
         field: &'static str,
+        /// Its value, as written.
         value: String,
+        /// What the key requires.
         reason: &'static str,
     },
+    /// A loss came out NaN or infinite; the update was not applied.
     #[error("non-finite {which} loss {value} at update {update}: training stopped")]
     NonFiniteLoss {
+        /// "critic", "actor" or "alpha".
         which: &'static str,
+        /// The loss.
         value: f64,
+        /// Index of the update (gradient steps before it).
         update: u64,
     },
     #[error(
         "non-finite gradient of the {which} loss in parameter {param} at update {update}: training stopped"
     )]
+    /// A gradient came out NaN or infinite; the update was not applied.
     NonFiniteGradient {
+        /// Which loss it is the gradient of.
         which: &'static str,
+        /// The parameter's name in its store.
         param: String,
+        /// Index of the update.
         update: u64,
     },
+    /// Action bounds `low` and `high` of different lengths.
     #[error("action bounds: low has {low} components, high {high}")]
-    Bounds { low: usize, high: usize },
+    Bounds {
+        /// Length of `low`.
+        low: usize,
+        /// Length of `high`.
+        high: usize,
+    },
+    /// Recording or backward failed on a tape.
     #[error(transparent)]
     Tape(#[from] qsac_autodiff::TapeError),
+    /// A parameter store rejected an operation.
     #[error(transparent)]
     Param(#[from] qsac_autodiff::ParamError),
 }
@@ -149,20 +184,30 @@ pub enum SacError {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(bound = "")]
 pub struct EntropyTuning<T: Scalar> {
+    /// `log alpha`, one 1x1 parameter (alpha stays positive).
     pub log_alpha: ParamStore<T>,
+    /// Adam state of `log alpha`.
     pub opt: Adam<T>,
+    /// The entropy the policy is pushed towards (default `-|A|`).
     pub target_entropy: f64,
 }
 
 /// The SAC agent: networks, targets, optimiser states and the policy's squashing.
 #[derive(Clone, Debug)]
 pub struct Sac<T: Scalar, A, C> {
+    /// The hyperparameters.
     pub config: SacConfig,
+    /// The tanh squashing of the actor's Gaussian onto the action box.
     pub policy: SquashedGaussian<T>,
+    /// The policy network: observation -> `[mean, log_std]`.
     pub actor: A,
+    /// The twin Q-networks: `[observation, action]` -> Q.
     pub critics: [C; 2],
+    /// Polyak-averaged copies of the critics, for the TD target.
     pub targets: [C; 2],
+    /// Adam state of the actor.
     pub actor_opt: Adam<T>,
+    /// Adam state of each critic.
     pub critic_opts: [Adam<T>; 2],
     /// `Some` when `auto_alpha` is on.
     pub entropy: Option<EntropyTuning<T>>,

@@ -18,11 +18,14 @@ use qsac_autodiff::{Scalar, Tape, Tensor, Var};
 /// A tanh-squashed diagonal Gaussian over a box of actions.
 #[derive(Clone, Debug)]
 pub struct SquashedGaussian<T: Scalar> {
+    /// Number of action components.
     pub action_dim: usize,
     scale: Tensor<T>,
     bias: Tensor<T>,
     log_scale_sum: T,
+    /// Lower clamp of the log-std.
     pub log_std_min: T,
+    /// Upper clamp of the log-std.
     pub log_std_max: T,
 }
 

@@ -73,7 +73,9 @@ impl<T: Scalar> UpdateNoise<T> {
 pub struct UpdateStats {
     /// Mean of the two critics' MSE losses.
     pub critic_loss: f64,
+    /// The actor loss, `mean(alpha log pi - min Q)`.
     pub actor_loss: f64,
+    /// The temperature used in this update.
     pub alpha: f64,
     /// Mean `log pi(a~|s)` over the batch.
     pub log_pi: f64,

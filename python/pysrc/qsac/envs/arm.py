@@ -78,6 +78,8 @@ class RoboticArmEnv(gym.Env):
         render_height: int = 480,
         **config: Any,
     ):
+        """Makes the Rust arm from ``config`` (checked there, errors name the key) and the
+        Gymnasium spaces from its bounds; arguments as in the class docstring."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
@@ -161,6 +163,8 @@ class RoboticArmVectorEnv(VectorEnv):
         render_height: int = 480,
         **config: Any,
     ):
+        """Makes ``num_envs`` Rust arms from one ``config`` and the batched spaces; arguments
+        as in the class docstring."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "

@@ -1,0 +1,557 @@
+//! The cores of the amplitude layout ([`super::one_sample`]): one sample's state with its
+//! amplitudes contiguous, so the SIMD lanes run across amplitudes instead of across samples.
+//! A block's 2x2 on a tile bit, its backward step, and a CNOT.
+//!
+//! On tile bit `q` the pairs `(i, i + 2^q)` come in runs of `2^q` contiguous amplitudes. From
+//! `q = 3` a run fills a register block of [`OCTET`] lanes and the lane cores of
+//! [`super::lane_passes`] run on it directly. Below, a run is shorter than a register, so the low
+//! cores take [`OCTET`] pairs at a time out of `2 * OCTET` consecutive amplitudes (a fixed
+//! shuffle for each `q`, `Q` being a const generic), apply the same straight-line lane
+//! arithmetic, and put them back.
+//!
+//! **Summation order** of a backward step's anti-Hermitian sums: each lane keeps its own
+//! partial sum over the runs (or octets) in index order, and the lanes are added in lane
+//! order at the end; lane `l` holds the pairs at offset `l` of a run (from `q = 3`, where a
+//! run may hold several register blocks, offset `l` counts across the whole run), or pair `l`
+//! of each octet (below).
+
+use super::lane_passes::{Form, anti_terms, back2_shared, rot2_block, rot2_shared};
+use crate::kernels::drivers::insert_zero_bit;
+use qsac_autodiff::{Scalar, StateBatch};
+
+/// Pairs per step of the low cores: the lane width of [`rot2`]'s register blocks.
+pub(super) const OCTET: usize = 8;
+
+/// `(a, c) ← M (a, c)` on every pair of tile bit `q` of one sample (`re`, `im`: its
+/// amplitudes), `M` of the zero pattern `form` ([`rot2_shared`]: the terms of its zero
+/// entries left out) from bit 3 up; the low cores below take every entry.
+#[inline(always)]
+pub(super) fn rot_bit_form<T: Scalar>(re: &mut [T], im: &mut [T], q: usize, m: [T; 8], form: Form) {
+    let h = 1usize << q;
+    if h < OCTET && re.len() >= 2 * OCTET {
+        match q {
+            0 => return rot_low::<T, 0>(re, im, m),
+            1 => return rot_low::<T, 1>(re, im, m),
+            2 => return rot_low::<T, 2>(re, im, m),
+            _ => {}
+        }
+    }
+    for (r, i) in re.chunks_exact_mut(2 * h).zip(im.chunks_exact_mut(2 * h)) {
+        let (r0, r1) = r.split_at_mut(h);
+        let (i0, i1) = i.split_at_mut(h);
+        rot2_shared(form, m, r0, i0, r1, i1);
+    }
+}
+
+/// Index of pair `j`'s first amplitude inside an octet of bit `Q`.
+#[inline(always)]
+const fn low_index<const Q: usize>(j: usize) -> usize {
+    ((j >> Q) << (Q + 1)) | (j & ((1 << Q) - 1))
+}
+
+/// One octet's pairs as lanes: `[x re, x im, y re, y im]`.
+#[inline(always)]
+fn load_octet<T: Scalar, const Q: usize>(re: &[T], im: &[T]) -> [[T; OCTET]; 4] {
+    let mut v = [[T::zero(); OCTET]; 4];
+    for j in 0..OCTET {
+        let i = low_index::<Q>(j);
+        v[0][j] = re[i];
+        v[1][j] = im[i];
+        v[2][j] = re[i + (1 << Q)];
+        v[3][j] = im[i + (1 << Q)];
+    }
+    v
+}
+
+#[inline(always)]
+fn store_octet<T: Scalar, const Q: usize>(re: &mut [T], im: &mut [T], v: [[T; OCTET]; 4]) {
+    for j in 0..OCTET {
+        let i = low_index::<Q>(j);
+        re[i] = v[0][j];
+        im[i] = v[1][j];
+        re[i + (1 << Q)] = v[2][j];
+        im[i + (1 << Q)] = v[3][j];
+    }
+}
+
+/// `M` on one octet's lanes: [`rot2_block`], `m` holding the one matrix in every lane.
+#[inline(always)]
+fn rot_octet<T: Scalar>(m: &[[T; OCTET]; 8], v: [[T; OCTET]; 4]) -> [[T; OCTET]; 4] {
+    rot2_block(m, (v[0], v[1]), (v[2], v[3]))
+}
+
+/// [`rot_bit_form`] for `2^Q < OCTET`, an octet (`2 * OCTET` amplitudes) at a time.
+#[inline(always)]
+fn rot_low<T: Scalar, const Q: usize>(re: &mut [T], im: &mut [T], m: [T; 8]) {
+    let lanes = m.map(|c| [c; OCTET]);
+    for (r, i) in re
+        .chunks_exact_mut(2 * OCTET)
+        .zip(im.chunks_exact_mut(2 * OCTET))
+    {
+        let v = load_octet::<T, Q>(r, i);
+        store_octet::<T, Q>(r, i, rot_octet(&lanes, v));
+    }
+}
+
+/// The lanes a backward step accumulates in: 4 entries of `max(2^q, OCTET)` lanes.
+pub(super) fn acc_len(tile_bits: usize) -> usize {
+    4 * (1usize << tile_bits.saturating_sub(1)).max(OCTET)
+}
+
+/// The backward step of a block on tile bit `q`: `ψ ← D ψ`, `λ ← D λ` (`D = M^†`, of the
+/// zero pattern `form` from bit 3 up, as in [`rot_bit_form`]), returning the anti-Hermitian
+/// lanes of `Σ ψ λ^†` before the step (in the order the module doc gives). `acc`: at least
+/// [`acc_len`] lanes of scratch.
+#[inline(always)]
+pub(super) fn back_bit_form<T: Scalar>(
+    psi: &mut StateBatch<T>,
+    lam: &mut StateBatch<T>,
+    acc: &mut [T],
+    q: usize,
+    d: [T; 8],
+    form: Form,
+) -> [T; 4] {
+    back_bit_on(
+        [&mut psi.re, &mut psi.im, &mut lam.re, &mut lam.im],
+        acc,
+        q,
+        d,
+        form,
+    )
+}
+
+/// [`back_bit_form`] on `[ψ re, ψ im, λ re, λ im]` of equal lengths (a state or a part of one
+/// that holds whole pairs of bit `q`).
+#[inline(always)]
+fn back_bit_on<T: Scalar>(
+    bufs: [&mut [T]; 4],
+    acc: &mut [T],
+    q: usize,
+    d: [T; 8],
+    form: Form,
+) -> [T; 4] {
+    let h = 1usize << q;
+    if h < OCTET && bufs[0].len() >= 2 * OCTET {
+        match q {
+            0 => return back_low::<T, 0>(bufs, d),
+            1 => return back_low::<T, 1>(bufs, d),
+            2 => return back_low::<T, 2>(bufs, d),
+            _ => {}
+        }
+    }
+    let acc = &mut acc[..4 * h];
+    acc.fill(T::zero());
+    let [pr, pi, lr, li] = bufs;
+    let runs = pr
+        .chunks_exact_mut(2 * h)
+        .zip(pi.chunks_exact_mut(2 * h))
+        .zip(lr.chunks_exact_mut(2 * h))
+        .zip(li.chunks_exact_mut(2 * h));
+    for (((pr, pi), lr), li) in runs {
+        let (pr0, pr1) = pr.split_at_mut(h);
+        let (pi0, pi1) = pi.split_at_mut(h);
+        let (lr0, lr1) = lr.split_at_mut(h);
+        let (li0, li1) = li.split_at_mut(h);
+        back2_shared(form, d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], acc);
+    }
+    std::array::from_fn(|e| lane_sum(&acc[e * h..(e + 1) * h]))
+}
+
+fn lane_sum<T: Scalar>(lanes: &[T]) -> T {
+    let mut t = T::zero();
+    for &v in lanes {
+        t += v;
+    }
+    t
+}
+
+/// [`back_bit_form`] for `2^Q < OCTET`: per octet, the pairs' anti-Hermitian terms
+/// ([`anti_terms`]) into per-lane sums, then `D` on ψ's and λ's lanes.
+#[inline(always)]
+fn back_low<T: Scalar, const Q: usize>(bufs: [&mut [T]; 4], d: [T; 8]) -> [T; 4] {
+    let lanes = d.map(|c| [c; OCTET]);
+    let mut acc = [[T::zero(); OCTET]; 4];
+    let [pr, pi, lr, li] = bufs;
+    let octets = pr
+        .chunks_exact_mut(2 * OCTET)
+        .zip(pi.chunks_exact_mut(2 * OCTET))
+        .zip(lr.chunks_exact_mut(2 * OCTET))
+        .zip(li.chunks_exact_mut(2 * OCTET));
+    for (((pr, pi), lr), li) in octets {
+        let x = load_octet::<T, Q>(pr, pi);
+        let y = load_octet::<T, Q>(lr, li);
+        for l in 0..OCTET {
+            let [u, v, p, q] = &mut acc;
+            anti_terms(
+                [&mut u[l], &mut v[l], &mut p[l], &mut q[l]],
+                [(x[0][l], x[1][l]), (x[2][l], x[3][l])],
+                [(y[0][l], y[1][l]), (y[2][l], y[3][l])],
+            );
+        }
+        store_octet::<T, Q>(pr, pi, rot_octet(&lanes, x));
+        store_octet::<T, Q>(lr, li, rot_octet(&lanes, y));
+    }
+    std::array::from_fn(|e| lane_sum(&acc[e]))
+}
+
+/// A block on tile bit `q` with a CNOT from tile bit `c` folded into it
+/// ([`super::one_sample`]'s `TileStep::Ctrl`): `m[0]` on the pairs whose bit `c` is clear,
+/// `m[1]` on the others. The pairs of one control value come in contiguous runs (of `2^c`
+/// pairs below `q`, of whole `2^c`-amplitude halves above it), each through the cores above,
+/// so a folded CNOT costs no pass of its own.
+#[inline(always)]
+pub(super) fn rot_bit_ctrl<T: Scalar>(
+    re: &mut [T],
+    im: &mut [T],
+    q: usize,
+    c: usize,
+    m: [[T; 8]; 2],
+    forms: [Form; 2],
+) {
+    if c > q {
+        let h = 1usize << c;
+        for (r, i) in re.chunks_exact_mut(2 * h).zip(im.chunks_exact_mut(2 * h)) {
+            let (r0, r1) = r.split_at_mut(h);
+            let (i0, i1) = i.split_at_mut(h);
+            rot_bit_form(r0, i0, q, m[0], forms[0]);
+            rot_bit_form(r1, i1, q, m[1], forms[1]);
+        }
+        return;
+    }
+    let (h, s) = (1usize << q, 1usize << c);
+    for (r, i) in re.chunks_exact_mut(2 * h).zip(im.chunks_exact_mut(2 * h)) {
+        let (r0, r1) = r.split_at_mut(h);
+        let (i0, i1) = i.split_at_mut(h);
+        let subs = r0
+            .chunks_exact_mut(s)
+            .zip(i0.chunks_exact_mut(s))
+            .zip(r1.chunks_exact_mut(s))
+            .zip(i1.chunks_exact_mut(s));
+        for (k, (((a, b), x), y)) in subs.enumerate() {
+            rot2_shared(forms[k & 1], m[k & 1], a, b, x, y);
+        }
+    }
+}
+
+/// The backward step of [`rot_bit_ctrl`] with `d[j]` the inverse of `m[j]`: the
+/// anti-Hermitian sums of the pairs whose bit `c` is clear (`[0]`) and set (`[1]`), each in
+/// the slots' order, before the step. Each sum adds its runs' sums in index order (lane by
+/// lane within a run of `2^c` pairs), so it does not depend on the thread count.
+#[inline(always)]
+pub(super) fn back_bit_ctrl<T: Scalar>(
+    psi: &mut StateBatch<T>,
+    lam: &mut StateBatch<T>,
+    acc: &mut [T],
+    q: usize,
+    c: usize,
+    d: [[T; 8]; 2],
+    forms: [Form; 2],
+) -> [[T; 4]; 2] {
+    let mut out = [[T::zero(); 4]; 2];
+    let bufs = [&mut psi.re, &mut psi.im, &mut lam.re, &mut lam.im];
+    if c > q && (1usize << q) < OCTET {
+        // The low cores keep their sums in registers: one call per half.
+        let h = 1usize << c;
+        let [pr, pi, lr, li] = bufs;
+        let chunks = pr
+            .chunks_exact_mut(2 * h)
+            .zip(pi.chunks_exact_mut(2 * h))
+            .zip(lr.chunks_exact_mut(2 * h))
+            .zip(li.chunks_exact_mut(2 * h));
+        for (((pr, pi), lr), li) in chunks {
+            let (pr0, pr1) = pr.split_at_mut(h);
+            let (pi0, pi1) = pi.split_at_mut(h);
+            let (lr0, lr1) = lr.split_at_mut(h);
+            let (li0, li1) = li.split_at_mut(h);
+            for (j, half) in [[pr0, pi0, lr0, li0], [pr1, pi1, lr1, li1]]
+                .into_iter()
+                .enumerate()
+            {
+                let a = back_bit_on(half, acc, q, d[j], forms[j]);
+                for e in 0..4 {
+                    out[j][e] += a[e];
+                }
+            }
+        }
+        return out;
+    }
+    let (h, s) = (1usize << q, 1usize << c);
+    if c > q {
+        // Runs of `2^q` pairs, those of each control value into one set of lane sums.
+        let (acc0, acc1) = acc[..8 * h].split_at_mut(4 * h);
+        acc0.fill(T::zero());
+        acc1.fill(T::zero());
+        let [pr, pi, lr, li] = bufs;
+        let runs = pr
+            .chunks_exact_mut(2 * h)
+            .zip(pi.chunks_exact_mut(2 * h))
+            .zip(lr.chunks_exact_mut(2 * h))
+            .zip(li.chunks_exact_mut(2 * h));
+        for (r, (((pr, pi), lr), li)) in runs.enumerate() {
+            // Run `r` starts at `2 r h`: its control bit is bit `c - q - 1` of `r`.
+            let j = r >> (c - q - 1) & 1;
+            let acc = if j == 0 { &mut *acc0 } else { &mut *acc1 };
+            let (pr0, pr1) = pr.split_at_mut(h);
+            let (pi0, pi1) = pi.split_at_mut(h);
+            let (lr0, lr1) = lr.split_at_mut(h);
+            let (li0, li1) = li.split_at_mut(h);
+            back2_shared(
+                forms[j],
+                d[j],
+                [pr0, pi0, pr1, pi1],
+                [lr0, li0, lr1, li1],
+                acc,
+            );
+        }
+        for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
+            out[j] = std::array::from_fn(|e| lane_sum(&acc[e * h..(e + 1) * h]));
+        }
+        return out;
+    }
+    let (acc0, acc1) = acc[..8 * s].split_at_mut(4 * s);
+    acc0.fill(T::zero());
+    acc1.fill(T::zero());
+    let [pr, pi, lr, li] = bufs;
+    let runs = pr
+        .chunks_exact_mut(2 * h)
+        .zip(pi.chunks_exact_mut(2 * h))
+        .zip(lr.chunks_exact_mut(2 * h))
+        .zip(li.chunks_exact_mut(2 * h));
+    for (((pr, pi), lr), li) in runs {
+        let (pr0, pr1) = pr.split_at_mut(h);
+        let (pi0, pi1) = pi.split_at_mut(h);
+        let (lr0, lr1) = lr.split_at_mut(h);
+        let (li0, li1) = li.split_at_mut(h);
+        let subs = pr0
+            .chunks_exact_mut(s)
+            .zip(pi0.chunks_exact_mut(s))
+            .zip(pr1.chunks_exact_mut(s))
+            .zip(pi1.chunks_exact_mut(s))
+            .zip(
+                lr0.chunks_exact_mut(s)
+                    .zip(li0.chunks_exact_mut(s))
+                    .zip(lr1.chunks_exact_mut(s))
+                    .zip(li1.chunks_exact_mut(s)),
+            );
+        for (k, ((((a, b), x), y), (((la, lb), lx), ly))) in subs.enumerate() {
+            let acc = if k & 1 == 0 { &mut *acc0 } else { &mut *acc1 };
+            back2_shared(forms[k & 1], d[k & 1], [a, b, x, y], [la, lb, lx, ly], acc);
+        }
+    }
+    for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
+        out[j] = std::array::from_fn(|e| lane_sum(&acc[e * s..(e + 1) * s]));
+    }
+    out
+}
+
+/// The anti-Hermitian part `[Im R00, Im R11, Re R01 - Re R10, Im R01 + Im R10]` of `X R X`
+/// from that of `R`: the sums of pairs read in swapped slots.
+pub(super) fn anti_swapped<T: Scalar>(a: [T; 4]) -> [T; 4] {
+    [a[1], a[0], -a[2], a[3]]
+}
+
+/// CNOT on tile bits: swap the amplitudes with control bit `qc` set and target bit `qt`
+/// clear with their partners. From bit 3 up the swapped amplitudes come in contiguous runs
+/// of `2^min(qc, qt)`, swapped slice by slice.
+#[inline(always)]
+pub(super) fn swap_bits<T: Scalar>(v: &mut [T], qc: usize, qt: usize) {
+    let (lo, hi) = (qc.min(qt), qc.max(qt));
+    let run = 1usize << lo;
+    if run < OCTET {
+        for k in 0..v.len() / 4 {
+            let i = insert_zero_bit(insert_zero_bit(k, lo), hi) | 1 << qc;
+            v.swap(i, i | 1 << qt);
+        }
+        return;
+    }
+    let step = 1usize << qt;
+    for r in 0..v.len() / 4 / run {
+        let i = insert_zero_bit(insert_zero_bit(r * run, lo), hi) | 1 << qc;
+        let (a, b) = v.split_at_mut(i + step);
+        a[i..i + run].swap_with_slice(&mut b[..run]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The low cores against the run cores they stand in for, at every low bit, the
+    //! slice-swapping CNOT against the element-wise one, folded CNOTs and sparse forms
+    //! against the steps they stand for.
+    use super::super::lane_passes::{entries, rot2};
+    use super::*;
+    use crate::ir::gate::Gate;
+    use crate::kernels::structure_loops::Shared;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random_state(rng: &mut ChaCha8Rng, bits: usize) -> StateBatch<f64> {
+        let mut s = StateBatch::zeros(bits, 1);
+        for v in s.re.iter_mut().chain(s.im.iter_mut()) {
+            *v = rng.random_range(-1.0..1.0);
+        }
+        s
+    }
+
+    /// The run cores' result for bit `q`, however short the runs.
+    fn rot_runs(s: &mut StateBatch<f64>, q: usize, m: [f64; 8]) {
+        let h = 1 << q;
+        for (r, i) in
+            s.re.chunks_exact_mut(2 * h)
+                .zip(s.im.chunks_exact_mut(2 * h))
+        {
+            let (r0, r1) = r.split_at_mut(h);
+            let (i0, i1) = i.split_at_mut(h);
+            rot2(m.map(Shared), r0, i0, r1, i1);
+        }
+    }
+
+    #[test]
+    fn low_cores_match_the_run_cores() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let m: [f64; 8] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+        for bits in [4, 5, 7] {
+            for q in 0..3 {
+                let s0 = random_state(&mut rng, bits);
+                let (mut a, mut b) = (s0.clone(), s0.clone());
+                rot_bit_form(&mut a.re, &mut a.im, q, m, Form::Full);
+                rot_runs(&mut b, q, m);
+                // Same arithmetic per pair: the same bits.
+                assert_eq!(a.re, b.re, "bits {bits} q {q}");
+                assert_eq!(a.im, b.im, "bits {bits} q {q}");
+
+                let (mut p, mut l) = (s0.clone(), random_state(&mut rng, bits));
+                let (mut p2, mut l2) = (p.clone(), l.clone());
+                let mut acc = vec![0.0; acc_len(bits)];
+                let got = back_bit_form(&mut p, &mut l, &mut acc, q, m, Form::Full);
+                // The reference: the anti-Hermitian sums pair by pair, then `D` by runs.
+                let mut want = [0.0; 4];
+                let h = 1 << q;
+                for k in 0..(1 << (bits - 1)) {
+                    let i = insert_zero_bit(k, q);
+                    let x = [(p2.re[i], p2.im[i]), (p2.re[i + h], p2.im[i + h])];
+                    let y = [(l2.re[i], l2.im[i]), (l2.re[i + h], l2.im[i + h])];
+                    let [u, v, pp, qq] = &mut want;
+                    anti_terms([u, v, pp, qq], x, y);
+                }
+                for e in 0..4 {
+                    assert!((got[e] - want[e]).abs() < 1e-12, "bits {bits} q {q} e {e}");
+                }
+                rot_runs(&mut p2, q, m);
+                rot_runs(&mut l2, q, m);
+                assert_eq!((p.re, p.im, l.re, l.im), (p2.re, p2.im, l2.re, l2.im));
+            }
+        }
+    }
+
+    #[test]
+    fn slice_swaps_match_element_swaps() {
+        let bits = 7;
+        let v0: Vec<f64> = (0..1 << bits).map(|i| i as f64).collect();
+        for qc in 0..bits {
+            for qt in (0..bits).filter(|&t| t != qc) {
+                let mut a = v0.clone();
+                swap_bits(&mut a, qc, qt);
+                let want: Vec<f64> = (0..1usize << bits)
+                    .map(|i| {
+                        if i >> qc & 1 == 1 {
+                            (i ^ 1 << qt) as f64
+                        } else {
+                            i as f64
+                        }
+                    })
+                    .collect();
+                assert_eq!(a, want, "qc {qc} qt {qt}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_folded_cnot_is_the_block_then_the_swap_bit_for_bit() {
+        use super::super::lane_passes::dagger8;
+        // Block on q, then CNOT c -> q: one sweep with `X M` where c reads 1, the same
+        // arithmetic as the two sweeps; and its backward step, whose sums on the control's
+        // pairs read in swapped slots, against the CNOT undone then the block's backward step.
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let m: [f64; 8] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+        let xm = [m[4], m[5], m[6], m[7], m[0], m[1], m[2], m[3]];
+        let bits = 7;
+        for (q, c) in [(0, 4), (2, 5), (3, 6), (5, 3), (6, 4), (4, 0), (1, 2)] {
+            let s0 = random_state(&mut rng, bits);
+            let (mut a, mut b) = (s0.clone(), s0.clone());
+            rot_bit_ctrl(&mut a.re, &mut a.im, q, c, [m, xm], [Form::Full; 2]);
+            rot_bit_form(&mut b.re, &mut b.im, q, m, Form::Full);
+            swap_bits(&mut b.re, c, q);
+            swap_bits(&mut b.im, c, q);
+            assert_eq!((&a.re, &a.im), (&b.re, &b.im), "q {q} c {c}");
+
+            let (mut p, mut l) = (a.clone(), random_state(&mut rng, bits));
+            let (mut p2, mut l2) = (p.clone(), l.clone());
+            let mut acc = vec![0.0; acc_len(bits)];
+            let [a0, a1] = back_bit_ctrl(
+                &mut p,
+                &mut l,
+                &mut acc,
+                q,
+                c,
+                [m, xm].map(dagger8),
+                [Form::Full; 2],
+            );
+            for v in [&mut p2.re, &mut p2.im, &mut l2.re, &mut l2.im] {
+                swap_bits(v, c, q);
+            }
+            let want = back_bit_form(&mut p2, &mut l2, &mut acc, q, dagger8(m), Form::Full);
+            let swapped = anti_swapped(a1);
+            for e in 0..4 {
+                let got = a0[e] + swapped[e];
+                assert!((got - want[e]).abs() < 1e-12, "q {q} c {c} e {e}");
+            }
+            assert!(
+                p.max_abs_diff(&p2) < 1e-14 && l.max_abs_diff(&l2) < 1e-14,
+                "q {q} c {c}"
+            );
+        }
+    }
+
+    #[test]
+    fn sparse_forms_are_the_full_sweep_up_to_the_sign_of_a_zero() {
+        // Each rotation gate's 2x2, and its rows and its columns swapped (a folded CNOT), has
+        // the form its zeros say, and the sweep and backward step of that form give the
+        // values (`==`: -0 equals 0) of the full ones.
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let bits = 8;
+        for (gate, want) in [
+            (Gate::Rx, [Form::RealDiagonal, Form::RealOffDiagonal]),
+            (Gate::Ry, [Form::Real, Form::Real]),
+            (Gate::Rz, [Form::Diagonal, Form::OffDiagonal]),
+            (Gate::H, [Form::Real, Form::Real]),
+            (Gate::U3, [Form::Full, Form::Full]),
+        ] {
+            let angles: Vec<f64> = (0..gate.n_angles())
+                .map(|_| rng.random_range(-3.0..3.0))
+                .collect();
+            let m: [f64; 8] = entries(&gate.matrix(&angles));
+            let rows = [m[4], m[5], m[6], m[7], m[0], m[1], m[2], m[3]];
+            let cols = [m[2], m[3], m[0], m[1], m[6], m[7], m[4], m[5]];
+            assert_eq!(Form::of(&m), want[0], "{gate:?}");
+            assert_eq!(Form::of(&rows), want[1], "{gate:?} X M");
+            assert_eq!(Form::of(&cols), want[1], "{gate:?} M X");
+            for (mat, form) in [(m, want[0]), (rows, want[1]), (cols, want[1])] {
+                for q in [3, 5, 7] {
+                    let s0 = random_state(&mut rng, bits);
+                    let (mut a, mut b) = (s0.clone(), s0.clone());
+                    rot_bit_form(&mut a.re, &mut a.im, q, mat, form);
+                    rot_bit_form(&mut b.re, &mut b.im, q, mat, Form::Full);
+                    assert!(a.re == b.re && a.im == b.im, "{gate:?} {form:?} q {q}");
+                    let l0 = random_state(&mut rng, bits);
+                    let (mut p, mut l, mut p2, mut l2) = (a.clone(), l0.clone(), a, l0);
+                    let mut acc = vec![0.0; acc_len(bits)];
+                    let d = super::super::lane_passes::dagger8(mat);
+                    let got = back_bit_form(&mut p, &mut l, &mut acc, q, d, form);
+                    let full = back_bit_form(&mut p2, &mut l2, &mut acc, q, d, Form::Full);
+                    assert_eq!(got, full, "{gate:?} {form:?} q {q}");
+                    assert!(p.re == p2.re && p.im == p2.im && l.re == l2.re && l.im == l2.im);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,1195 @@
+//! The amplitude layout of [`super::FusedCircuit`]: a batch of a few samples runs one sample
+//! at a time, its amplitudes contiguous, so that the SIMD lanes run across amplitudes (the
+//! qulacs / Lightning layout) where the batch layout would leave them empty. It is taken
+//! ([`takes_amplitude_layout`]) for a large state (from [`LARGE_MIN_QUBITS`] qubits) at a
+//! batch of at most one register block of samples (8 in f64, 16 in f32), where the batch
+//! chunks could not feed two threads and every step would stream the whole state from
+//! memory; and, under [`AmplitudeLayout::Measured`] (the default), for the small batches at
+//! which it was measured faster: one sample from 6 qubits, up to 4 from 8 qubits.
+//!
+//! **Passes.** The compiled steps in circuit order (blocks, CNOTs as row swaps, other ops;
+//! the CNOT relabelling of the batch layout is not used) are grouped into passes
+//! ([`super::tiles::group_steps`]); a pass loads each tile ([`Blocking`]: `2^14` amplitudes in
+//! f64, `2^15` in f32, 256 KiB of re + im, so that ψ's and λ's tiles sit in L2 together) into
+//! a scratch buffer, applies every step of its group there ([`super::amplitude_passes`]) and
+//! writes it back. A state of at most one tile is one pass. From [`LARGE_MIN_QUBITS`] qubits a
+//! CNOT folds into the block on its target next to it in its pass (`fold_cnots`): the pairs
+//! of the target bit whose control reads 1 take `X M` (the CNOT after the block) or `M X`
+//! (before), so block and CNOT are one sweep of the tile; and a block whose 2x2 has a
+//! rotation's zeros sweeps without their terms (`sparse_forms`, the same values up to the sign
+//! of a zero). Together measured 1.16-1.25x on the forward and 1.11-1.24x on the gradient of
+//! 16- and 20-qubit random circuits, 1.05x on the re-uploading ansatz's forward
+//! (`examples/folding.rs`, docs/performance.md). Below 14 qubits neither applies, so the
+//! forward stays the batch layout's bits. Tiles are disjoint, so a pass
+//! runs them on rayon threads (amplitude parallelism) when [`Parallelism`] allows and the
+//! state has at least `min_elems` amplitudes, and the states are bit-identical whatever the
+//! thread count.
+//!
+//! **Gradients.** The backward sweep runs the groups last first, each tile uncomputing ψ and
+//! λ step by step in reverse; a block accumulates the anti-Hermitian part of `Σ ψ λ^†` over
+//! its tile (in the lane order of [`super::amplitude_passes`]; a folded block the pairs of
+//! each control value apart, those read in swapped slots turned back, `X A X`, before they
+//! are added), and an unfused op's adjoint step
+//! ([`adjoint::step`]) contracts over the tile. **Summation order**: every tile's partial
+//! sums are kept, then added in tile order (tile 0 first, the order of
+//! [`super::tiles::split`]), and each block's gradient walk ([`walk_block`]) runs once on the
+//! sum, the group's blocks last first. No sum depends on which thread ran which tile, so the
+//! gradients are the same bits for any thread count, serial included, and from run to run.
+//! The batch layout sums in other orders, so the two layouts' gradients agree to rounding
+//! (1e-12 in f64 in the tests), not bit for bit. Their forward states and `<Z_q>` below 13
+//! qubits are the same bits (tested): every amplitude goes through the same arithmetic, and
+//! both read `<Z_q>` out in index order. So the hybrid layers' batch-1 forward, which picks
+//! the actions in training, is unchanged, and training batches (32, 256) stay in batch
+//! chunks: the paper campaign's numerics fingerprints are the same before and after.
+//!
+//! **Readout.** `<Z_q>` ([`expect_z`]) and the adjoint's start `λ = Σ_q g_q Z_q ψ`
+//! ([`weighted_z`]) are one pass each over chunks of the state, on threads like the passes,
+//! with chunk partial sums added in chunk order.
+//!
+//! **Memory.** A sample holds ψ and, backward, λ: two state vectors, plus per thread two
+//! scratch tiles and the passes' lists of tile segments (a few MiB at 26 qubits). No pair
+//! tables are built for large states (the cores index tile rows directly) and nothing is kept
+//! per step.
+
+use super::amplitude_passes::{
+    acc_len, anti_swapped, back_bit_ctrl, back_bit_form, rot_bit_ctrl, rot_bit_form, swap_bits,
+};
+use super::lane_passes::{Form, dagger8, entries_at};
+use super::layout::{LARGE_MIN_QUBITS, Step};
+use super::plan::{BlockPlan, KeyCache, LanesPass, Plan, PlanStep};
+use super::sweep::{ChunkGrads, walk_block};
+use super::tiles::{Group, Tile, gather, group_steps, scatter, split};
+use crate::engines::reference::adjoint;
+use crate::ir::circuit::{Angle, Circuit};
+use crate::kernels::drivers::bit_of;
+use crate::kernels::{self, GateAngles, Parallelism};
+use qsac_autodiff::{Scalar, StateBatch};
+use rayon::prelude::*;
+use std::sync::Mutex;
+
+/// Where small states take the amplitude layout ([`super::EngineOptions::amplitude_layout`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum AmplitudeLayout {
+    /// Wherever it was measured faster than the batch layout: batch 1 from 6 qubits, batches
+    /// 2 to 4 from 8, any batch of one register block from 14.
+    #[default]
+    Measured,
+    /// For large states only (from 14 qubits), as before the small-state rule: small states
+    /// always in batch chunks, for comparing the two layouts.
+    LargeStatesOnly,
+}
+
+/// Whether `batch` samples of `n` qubits take the amplitude layout under `rule`.
+///
+/// Small states, measured on the re-uploading ansatz (6 to 12 qubits, 5 and 20 layers, one
+/// thread, 2026-12-18, f32 and f64 alike): at batch 1 the amplitude layout was 10-20% faster
+/// from 6 qubits and 1.4-3x from 8, slower at 4; at batches 2 to 4 faster from 8 qubits, not
+/// at 6; at a full register block (8 in f64) 2-4x slower everywhere below 14 qubits.
+pub(super) fn takes_amplitude_layout<T: Scalar>(
+    n: usize,
+    batch: usize,
+    rule: AmplitudeLayout,
+) -> bool {
+    if n >= LARGE_MIN_QUBITS {
+        return batch <= 64 / std::mem::size_of::<T>();
+    }
+    rule == AmplitudeLayout::Measured && ((batch == 1 && n >= 6) || (batch <= 4 && n >= 8))
+}
+
+/// Bytes of one state tile (re + im): ψ's and λ's tiles together take half of this
+/// machine's 2 MiB L2 per core.
+const TILE_BYTES: usize = 256 * 1024;
+
+/// Segments of a tile are at least `2^8` amplitudes (2 KiB in f64), long enough that a
+/// strided gather streams.
+const MIN_SEGMENT_BITS: usize = 8;
+
+/// The tile shape of the passes.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Blocking {
+    /// Bits per tile.
+    pub(super) tile_bits: usize,
+    /// High (strided) bits per tile at most.
+    pub(super) max_high: usize,
+}
+
+impl Blocking {
+    /// [`TILE_BYTES`] of `T`; `tile_bits` ([`super::EngineOptions::tile_bits`]) overrides
+    /// the tile bits for tuning.
+    pub(super) fn for_type<T>(tile_bits: Option<usize>) -> Self {
+        let amps = TILE_BYTES / (2 * std::mem::size_of::<T>());
+        let tile_bits = tile_bits.unwrap_or(amps.ilog2() as usize).max(2);
+        Blocking {
+            tile_bits,
+            max_high: tile_bits.saturating_sub(MIN_SEGMENT_BITS).max(2),
+        }
+    }
+}
+
+/// A compiled step in circuit order, by physical bits.
+enum LStep<'a> {
+    Block(&'a BlockPlan, usize),
+    Cx(usize, usize),
+    Op(usize),
+}
+
+/// A step of one pass, on tile bits.
+enum TileStep<T> {
+    /// A block's 2x2 `m` on tile bit `q`; `k`: the block's place among the group's blocks.
+    Block {
+        q: usize,
+        m: [T; 8],
+        k: usize,
+        form: Form,
+    },
+    /// A block on tile bit `q` with a CNOT from tile bit `c` onto `q` folded into it
+    /// ([`fold_cnots`]): `m[0] = M` on the pairs whose bit `c` is clear and `m[1]` on the
+    /// others, `X M` when the CNOT came after the block (`after`), `M X` when before.
+    Ctrl {
+        q: usize,
+        c: usize,
+        m: [[T; 8]; 2],
+        k: usize,
+        after: bool,
+        forms: [Form; 2],
+    },
+    Cx {
+        qc: usize,
+        qt: usize,
+    },
+    /// Circuit op `op` (compiled step `step`) on the tile's wires `wires`.
+    Op {
+        op: usize,
+        step: usize,
+        wires: Vec<usize>,
+    },
+}
+
+/// Which CNOTs of a pass fold into a block on their target ([`fold_cnots`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(super) enum Fold {
+    /// None: every CNOT is a row swap of its own (below [`LARGE_MIN_QUBITS`] qubits, where
+    /// the amplitude layout's forward must stay the batch layout's bits).
+    Never,
+    /// Those whose runs of one control value fill a register (control bit from 3 below the
+    /// target, from 4 above it); the others would leave the cores on short runs.
+    Fast,
+    /// Every one that has a block to fold into (the tests, on small tiles).
+    #[cfg(test)]
+    Always,
+}
+
+impl Fold {
+    fn allows(self, q: usize, c: usize) -> bool {
+        match self {
+            Fold::Never => false,
+            Fold::Fast => (c < q && c >= 3) || (c > q && c >= 4),
+            #[cfg(test)]
+            Fold::Always => true,
+        }
+    }
+}
+
+/// A group's steps with each CNOT folded, where `fold` allows, into the nearest block on its
+/// target on either side that no step between touches the CNOT's bits: the CNOT commutes
+/// with those steps, so it moves next to the block, and block and CNOT are one 2x2 per
+/// control value ([`TileStep::Ctrl`], the same arithmetic as the block then the swap, or the
+/// swap then the block). A block takes one CNOT at most. `tb`: the tile's bits (an op's
+/// `wires` count from the top).
+fn fold_cnots<T: Scalar>(steps: Vec<TileStep<T>>, tb: usize, fold: Fold) -> Vec<TileStep<T>> {
+    if fold == Fold::Never {
+        return steps;
+    }
+    let touches = |st: &TileStep<T>, bits: u64| -> bool {
+        let mine = match st {
+            TileStep::Block { q, .. } => 1u64 << q,
+            TileStep::Ctrl { q, c, .. } | TileStep::Cx { qc: c, qt: q } => 1u64 << q | 1u64 << c,
+            TileStep::Op { wires, .. } => wires.iter().fold(0, |m, &w| m | 1u64 << (tb - 1 - w)),
+        };
+        mine & bits != 0
+    };
+    let mut steps: Vec<Option<TileStep<T>>> = steps.into_iter().map(Some).collect();
+    for i in 0..steps.len() {
+        let Some(TileStep::Cx { qc, qt }) = steps[i] else {
+            continue;
+        };
+        if !fold.allows(qt, qc) {
+            continue;
+        }
+        let bits = 1u64 << qc | 1u64 << qt;
+        // The nearest live step on the CNOT's bits before it, else after it.
+        let before = (0..i)
+            .rev()
+            .find(|&j| steps[j].as_ref().is_some_and(|s| touches(s, bits)));
+        let after =
+            (i + 1..steps.len()).find(|&j| steps[j].as_ref().is_some_and(|s| touches(s, bits)));
+        let target = [(before, true), (after, false)]
+            .into_iter()
+            .find_map(|(j, cx_after)| match j.map(|j| (j, &steps[j])) {
+                Some((j, Some(TileStep::Block { q, .. }))) if *q == qt => Some((j, cx_after)),
+                _ => None,
+            });
+        let Some((j, cx_after)) = target else {
+            continue;
+        };
+        let Some(TileStep::Block { q, m, k, .. }) = steps[j].take() else {
+            unreachable!("the target is a block");
+        };
+        let swapped = if cx_after {
+            // X M: the rows swapped.
+            [m[4], m[5], m[6], m[7], m[0], m[1], m[2], m[3]]
+        } else {
+            // M X: the columns swapped.
+            [m[2], m[3], m[0], m[1], m[6], m[7], m[4], m[5]]
+        };
+        steps[j] = Some(TileStep::Ctrl {
+            q,
+            c: qc,
+            m: [m, swapped],
+            k,
+            after: cx_after,
+            forms: [Form::Full; 2],
+        });
+        steps[i] = None;
+    }
+    steps.into_iter().flatten().collect()
+}
+
+/// The steps with each block's zero pattern ([`Form::of`]): a rotation's 2x2 (a random
+/// circuit's blocks are single `RX`, `RY`, `RZ`) has half its entries zero, and its sweep
+/// then leaves their terms out, the same values up to the sign of a zero.
+fn sparse_forms<T: Scalar>(mut steps: Vec<TileStep<T>>) -> Vec<TileStep<T>> {
+    for st in &mut steps {
+        match st {
+            TileStep::Block { m, form, .. } => *form = Form::of(m),
+            TileStep::Ctrl { m, forms, .. } => *forms = [Form::of(&m[0]), Form::of(&m[1])],
+            _ => {}
+        }
+    }
+    steps
+}
+
+/// One call's passes over a compiled circuit: the steps with their blocks' plans, grouped.
+pub(super) struct Passes<'a, T> {
+    circ: &'a Circuit,
+    plan: &'a Plan<T>,
+    steps: Vec<LStep<'a>>,
+    pub(super) groups: Vec<Group>,
+    pub(super) threads: bool,
+    /// Which CNOTs fold into blocks (from [`LARGE_MIN_QUBITS`] qubits: [`Fold::Fast`]).
+    pub(super) fold: Fold,
+}
+
+/// What one sample evaluates once: its key cache, every block's 2x2 (by step), every op's
+/// angles (by step).
+struct Sample<T> {
+    cache: KeyCache<T>,
+    mats: Vec<[T; 8]>,
+    angles: Vec<Option<GateAngles>>,
+}
+
+/// One tile's partial sums of a backward pass: per block of the group the anti-Hermitian
+/// lanes, and (only when the group holds an op) the ops' parameter and input gradients.
+struct Partial<T> {
+    anti: Vec<[T; 4]>,
+    dp: Vec<T>,
+    di: Vec<T>,
+}
+
+/// A backward pass's per-thread scratch: ψ's and λ's tile, a block's accumulator lanes, an
+/// op's gradient lane.
+struct BackScratch<T: Scalar> {
+    psi: StateBatch<T>,
+    lam: StateBatch<T>,
+    acc: Vec<T>,
+    lane: Vec<T>,
+}
+
+/// One scratch per rayon worker (and one for a caller outside the pool), kept through a
+/// call's passes. A fresh tile buffer per tile and pass cost more than a tenth of a 16-qubit
+/// gradient: at 256 KiB each came from `mmap` and was faulted in and zeroed every time.
+struct Scratches<S>(Vec<Mutex<Option<S>>>);
+
+impl<S> Scratches<S> {
+    fn new() -> Self {
+        Scratches(
+            (0..=rayon::current_num_threads())
+                .map(|_| Mutex::new(None))
+                .collect(),
+        )
+    }
+
+    /// `f` on this thread's scratch, made by `make` when there is none or it does not `fit`.
+    fn with<R>(
+        &self,
+        make: impl FnOnce() -> S,
+        fit: impl FnOnce(&S) -> bool,
+        f: impl FnOnce(&mut S) -> R,
+    ) -> R {
+        let slot = rayon::current_thread_index().map_or(0, |i| i + 1);
+        // A thread runs one tile at a time, so its slot is never contended.
+        let mut held = self.0[slot].lock().expect("a scratch slot");
+        if !held.as_ref().is_some_and(fit) {
+            *held = Some(make());
+        }
+        f(held.as_mut().expect("a scratch"))
+    }
+}
+
+impl<'a, T: Scalar> Passes<'a, T> {
+    pub(super) fn new(
+        circ: &'a Circuit,
+        steps: &[Step],
+        plan: &'a Plan<T>,
+        blocking: Blocking,
+        par: Parallelism,
+    ) -> Self {
+        let n = circ.n_qubits();
+        let mut blocks: Vec<Option<&BlockPlan>> = vec![None; steps.len()];
+        for ps in &plan.steps {
+            if let PlanStep::Block(bp) = ps {
+                blocks[bp.step] = Some(bp);
+            }
+        }
+        let steps: Vec<LStep<'a>> = steps
+            .iter()
+            .enumerate()
+            .map(|(i, s)| match s {
+                Step::Block(b) => {
+                    LStep::Block(blocks[i].expect("a planned block"), bit_of(n, b.wire()))
+                }
+                Step::Cx { control, target } => LStep::Cx(bit_of(n, *control), bit_of(n, *target)),
+                Step::Op(i) => LStep::Op(*i),
+            })
+            .collect();
+        let masks: Vec<u64> = steps
+            .iter()
+            .map(|s| match s {
+                LStep::Block(_, p) => 1u64 << p,
+                LStep::Cx(c, t) => 1u64 << c | 1u64 << t,
+                LStep::Op(i) => circ.ops()[*i]
+                    .wires
+                    .iter()
+                    .fold(0, |m, &w| m | 1u64 << bit_of(n, w)),
+            })
+            .collect();
+        let groups = group_steps(n, &masks, blocking.tile_bits, blocking.max_high);
+        let threads = matches!(par, Parallelism::Rayon { min_elems } if (1usize << n) >= min_elems);
+        let fold = if n >= LARGE_MIN_QUBITS {
+            Fold::Fast
+        } else {
+            Fold::Never
+        };
+        Passes {
+            circ,
+            plan,
+            steps,
+            groups,
+            threads,
+            fold,
+        }
+    }
+
+    fn sample(&self, inputs: &[T]) -> Sample<T> {
+        let ni = self.circ.n_inputs();
+        let mut cache = KeyCache::new(inputs.to_vec(), ni, 1);
+        let (mut m, mut tmp) = (vec![T::zero(); 8], vec![T::zero(); 8]);
+        let mut mats = vec![[T::zero(); 8]; self.steps.len()];
+        let mut angles = Vec::with_capacity(self.steps.len());
+        for (i, st) in self.steps.iter().enumerate() {
+            angles.push(None);
+            match st {
+                LStep::Block(bp, _) => {
+                    let br = self.plan.block(bp);
+                    mats[i] = br.shared().unwrap_or_else(|| {
+                        LanesPass::run(self.plan, br, &mut cache, &mut m, &mut tmp);
+                        entries_at(&m, 1, 0)
+                    });
+                }
+                LStep::Op(k) => {
+                    let op = &self.circ.ops()[*k];
+                    angles[i] = Some(op.resolve(&self.plan.params, &cache.inputs, ni, 1));
+                }
+                LStep::Cx(..) => {}
+            }
+        }
+        Sample {
+            cache,
+            mats,
+            angles,
+        }
+    }
+
+    /// The group's steps on its tile bits.
+    fn tile_steps(&self, g: &Group, mats: &[[T; 8]]) -> Vec<TileStep<T>> {
+        let (t, tb) = (&g.tiling, g.tiling.bits());
+        let mut k = 0;
+        let steps = g
+            .steps
+            .clone()
+            .map(|i| match &self.steps[i] {
+                LStep::Block(_, p) => {
+                    k += 1;
+                    TileStep::Block {
+                        q: t.local(*p),
+                        m: mats[i],
+                        k: k - 1,
+                        form: Form::Full,
+                    }
+                }
+                LStep::Cx(c, tt) => TileStep::Cx {
+                    qc: t.local(*c),
+                    qt: t.local(*tt),
+                },
+                LStep::Op(o) => {
+                    let n = self.circ.n_qubits();
+                    let wires = self.circ.ops()[*o]
+                        .wires
+                        .iter()
+                        .map(|&w| tb - 1 - t.local(bit_of(n, w)))
+                        .collect();
+                    TileStep::Op {
+                        op: *o,
+                        step: i,
+                        wires,
+                    }
+                }
+            })
+            .collect();
+        match self.fold {
+            Fold::Never => steps,
+            _ => sparse_forms(fold_cnots(steps, tb, self.fold)),
+        }
+    }
+
+    /// Per pass, the CNOTs folded into blocks ([`fold_cnots`]).
+    pub(super) fn folded_cnots(&self) -> Vec<usize> {
+        let mats = vec![[T::zero(); 8]; self.steps.len()];
+        self.groups
+            .iter()
+            .map(|g| {
+                let steps = self.tile_steps(g, &mats);
+                steps
+                    .iter()
+                    .filter(|s| matches!(s, TileStep::Ctrl { .. }))
+                    .count()
+            })
+            .collect()
+    }
+
+    /// One sample's final state from `|0..0>` (`inputs`: its row).
+    pub(super) fn forward(&self, inputs: &[T]) -> StateBatch<T> {
+        let n = self.circ.n_qubits();
+        let smp = self.sample(inputs);
+        let mut psi = StateBatch::zeros(n, 1);
+        psi.re[0] = T::one();
+        let pool = Scratches::new();
+        for g in &self.groups {
+            let steps = self.tile_steps(g, &smp.mats);
+            let tb = g.tiling.bits();
+            let tiles = split(vec![&mut psi.re[..], &mut psi.im[..]], n, &g.tiling);
+            let run = |s: &mut StateBatch<T>, mut tile: Tile<'_, T>| {
+                gather(&tile[0], &mut s.re);
+                gather(&tile[1], &mut s.im);
+                qsac_autodiff::simd::dispatch(TileForward {
+                    circ: self.circ,
+                    steps: &steps,
+                    angles: &smp.angles,
+                    s,
+                });
+                scatter(&s.re, &mut tile[0]);
+                scatter(&s.im, &mut tile[1]);
+            };
+            if self.threads && tiles.len() > 1 {
+                tiles.into_par_iter().for_each(|t| {
+                    pool.with(
+                        || StateBatch::zeros(tb, 1),
+                        |s| s.n_qubits == tb,
+                        |s| run(s, t),
+                    )
+                });
+            } else {
+                pool.with(
+                    || StateBatch::zeros(tb, 1),
+                    |s| s.n_qubits == tb,
+                    |s| tiles.into_iter().for_each(|t| run(s, t)),
+                );
+            }
+        }
+        psi
+    }
+
+    /// One sample's backward sweep from its final state `psi` and the adjoint `lam` at the
+    /// output (both uncomputed in place to `|0..0>`'s side), adding `∂/∂params` into `dp`
+    /// and the sample's input gradients into `di`.
+    pub(super) fn backward(
+        &self,
+        inputs: &[T],
+        psi: &mut StateBatch<T>,
+        lam: &mut StateBatch<T>,
+        dp: &mut [T],
+        di: &mut [T],
+    ) {
+        let (n, ni, np) = (
+            self.circ.n_qubits(),
+            self.circ.n_inputs(),
+            self.circ.n_params(),
+        );
+        let mut smp = self.sample(inputs);
+        let (mut m, mut tmp) = (vec![T::zero(); 8], vec![T::zero(); 8]);
+        let pool = Scratches::new();
+        for g in self.groups.iter().rev() {
+            let steps = self.tile_steps(g, &smp.mats);
+            let nb = steps
+                .iter()
+                .filter(|s| matches!(s, TileStep::Block { .. } | TileStep::Ctrl { .. }))
+                .count();
+            let has_op = steps.iter().any(|s| matches!(s, TileStep::Op { .. }));
+            let tb = g.tiling.bits();
+            let bufs = vec![
+                &mut psi.re[..],
+                &mut psi.im[..],
+                &mut lam.re[..],
+                &mut lam.im[..],
+            ];
+            let tiles = split(bufs, n, &g.tiling);
+            let angles = &smp.angles;
+            let run = |sc: &mut BackScratch<T>, mut tile: Tile<'_, T>| -> Partial<T> {
+                gather(&tile[0], &mut sc.psi.re);
+                gather(&tile[1], &mut sc.psi.im);
+                gather(&tile[2], &mut sc.lam.re);
+                gather(&tile[3], &mut sc.lam.im);
+                let mut part = Partial {
+                    anti: vec![[T::zero(); 4]; nb],
+                    dp: vec![T::zero(); if has_op { np } else { 0 }],
+                    di: vec![T::zero(); if has_op { ni } else { 0 }],
+                };
+                qsac_autodiff::simd::dispatch(TileBackward {
+                    circ: self.circ,
+                    steps: &steps,
+                    angles,
+                    sc,
+                    part: &mut part,
+                });
+                scatter(&sc.psi.re, &mut tile[0]);
+                scatter(&sc.psi.im, &mut tile[1]);
+                scatter(&sc.lam.re, &mut tile[2]);
+                scatter(&sc.lam.im, &mut tile[3]);
+                part
+            };
+            let scratch = || BackScratch {
+                psi: StateBatch::zeros(tb, 1),
+                lam: StateBatch::zeros(tb, 1),
+                acc: vec![T::zero(); acc_len(tb)],
+                lane: vec![T::zero(); 1],
+            };
+            let fits = |sc: &BackScratch<T>| sc.psi.n_qubits == tb;
+            let parts: Vec<Partial<T>> = if self.threads && tiles.len() > 1 {
+                tiles
+                    .into_par_iter()
+                    .map(|t| pool.with(scratch, fits, |sc| run(sc, t)))
+                    .collect()
+            } else {
+                pool.with(scratch, fits, |sc| {
+                    tiles.into_iter().map(|t| run(sc, t)).collect()
+                })
+            };
+            // The tiles' partial sums in tile order (see the module docs).
+            let mut anti = vec![[T::zero(); 4]; nb];
+            for p in &parts {
+                for (a, v) in anti.iter_mut().zip(&p.anti) {
+                    for e in 0..4 {
+                        a[e] += v[e];
+                    }
+                }
+                for (a, v) in dp.iter_mut().zip(&p.dp) {
+                    *a += *v;
+                }
+                for (a, v) in di.iter_mut().zip(&p.di) {
+                    *a += *v;
+                }
+            }
+            let mut k = nb;
+            for st in self.steps[g.steps.clone()].iter().rev() {
+                if let LStep::Block(bp, _) = st {
+                    k -= 1;
+                    let br = self.plan.block(bp);
+                    LanesPass::run(self.plan, br, &mut smp.cache, &mut m, &mut tmp);
+                    let mut s = anti[k];
+                    let mut acc = [T::zero()];
+                    let mut grads = ChunkGrads {
+                        params: &mut *dp,
+                        inputs: &mut *di,
+                        n_inputs: ni,
+                    };
+                    walk_block(br, &smp.cache, &mut s, &mut acc, &mut grads);
+                }
+            }
+        }
+    }
+}
+
+/// Amplitudes per chunk of the readout passes ([`expect_z`], [`weighted_z`]).
+const READOUT_BITS: usize = 12;
+
+/// `<Z_q>` of one sample's state (`[q]`), in one pass over chunks of `2^12` amplitudes (on
+/// rayon threads when `threads`): each chunk's probability mass and mass with bit `p` set
+/// (for its own bits by halving the chunk's probabilities, for the bits above from the chunk
+/// index), added up in chunk order, so the result does not depend on the thread count.
+pub(super) fn expect_z<T: Scalar>(psi: &StateBatch<T>, threads: bool) -> Vec<T> {
+    let n = psi.n_qubits;
+    let l = READOUT_BITS.min(n);
+    let part = |(j, (re, im)): (usize, (&[T], &[T]))| -> Vec<T> {
+        // [total, mass with bit p set for p in 0..n]
+        let mut out = vec![T::zero(); n + 1];
+        let mut p: Vec<T> = re.iter().zip(im).map(|(&r, &i)| r * r + i * i).collect();
+        let mut len = p.len();
+        for b in (0..l).rev() {
+            let half = len / 2;
+            let (lo, hi) = p[..len].split_at_mut(half);
+            for (a, &v) in lo.iter_mut().zip(hi.iter()) {
+                out[1 + b] += v;
+                *a += v;
+            }
+            len = half;
+        }
+        out[0] = p[0];
+        for b in l..n {
+            if j >> (b - l) & 1 == 1 {
+                out[1 + b] = out[0];
+            }
+        }
+        out
+    };
+    let chunks = psi.re.chunks(1 << l).zip(psi.im.chunks(1 << l)).enumerate();
+    let parts: Vec<Vec<T>> = if threads {
+        chunks
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map(part)
+            .collect()
+    } else {
+        chunks.map(part).collect()
+    };
+    let mut tot = vec![T::zero(); n + 1];
+    for p in &parts {
+        for (a, &v) in tot.iter_mut().zip(p) {
+            *a += v;
+        }
+    }
+    let two = T::from_f64(2.0);
+    (0..n)
+        .map(|q| tot[0] - two * tot[1 + bit_of(n, q)])
+        .collect()
+}
+
+/// `λ = Σ_q g_q Z_q ψ` for one sample, in one pass (on rayon threads when `threads`): the
+/// weight of row `k`, `Σ_q ±g_q`, is a table entry for `k`'s low 12 bits plus one for the
+/// bits above, so no weight vector of the state's size is built.
+pub(super) fn weighted_z<T: Scalar>(psi: &StateBatch<T>, g: &[T], threads: bool) -> StateBatch<T> {
+    let n = psi.n_qubits;
+    let l = READOUT_BITS.min(n);
+    // Weights over the bits `bits` (a table indexed by those bits, lowest first).
+    let table = |bits: std::ops::Range<usize>| -> Vec<T> {
+        let mut w = vec![T::zero()];
+        for p in bits {
+            let gq = g[n - 1 - p];
+            let lo: Vec<T> = w.iter().map(|&v| v + gq).collect();
+            let hi: Vec<T> = w.iter().map(|&v| v - gq).collect();
+            w = lo;
+            w.extend(hi);
+        }
+        w
+    };
+    let (w_lo, w_hi) = (table(0..l), table(l..n));
+    let mut lam = StateBatch::zeros(n, 1);
+    // (chunk index, ((λ re, λ im), (ψ re, ψ im)))
+    type Rows<'r, T> = (usize, ((&'r mut [T], &'r mut [T]), (&'r [T], &'r [T])));
+    let run = |(j, ((lr, li), (pr, pi))): Rows<'_, T>| {
+        let h = w_hi[j];
+        for k in 0..lr.len() {
+            let w = h + w_lo[k];
+            lr[k] = w * pr[k];
+            li[k] = w * pi[k];
+        }
+    };
+    let c = 1usize << l;
+    let out = lam.re.chunks_mut(c).zip(lam.im.chunks_mut(c));
+    let inp = psi.re.chunks(c).zip(psi.im.chunks(c));
+    if threads {
+        out.zip(inp)
+            .enumerate()
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .for_each(run);
+    } else {
+        out.zip(inp).enumerate().for_each(run);
+    }
+    lam
+}
+
+/// A pass's steps on one tile (`s`: the tile, `2^tb` amplitudes of one sample), inside `pulp`
+/// dispatch.
+struct TileForward<'a, T: Scalar> {
+    circ: &'a Circuit,
+    steps: &'a [TileStep<T>],
+    angles: &'a [Option<GateAngles>],
+    s: &'a mut StateBatch<T>,
+}
+
+impl<T: Scalar> pulp::WithSimd for TileForward<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let s = self.s;
+        for st in self.steps {
+            match st {
+                TileStep::Block { q, m, form, .. } => {
+                    rot_bit_form(&mut s.re, &mut s.im, *q, *m, *form)
+                }
+                TileStep::Ctrl { q, c, m, forms, .. } => {
+                    rot_bit_ctrl(&mut s.re, &mut s.im, *q, *c, *m, *forms)
+                }
+                TileStep::Cx { qc, qt } => {
+                    swap_bits(&mut s.re, *qc, *qt);
+                    swap_bits(&mut s.im, *qc, *qt);
+                }
+                TileStep::Op { op, step, wires } => {
+                    let op = &self.circ.ops()[*op];
+                    let a = self.angles[*step].as_ref().expect("an op's angles");
+                    kernels::apply_gate(s, op.gate, wires, a, Parallelism::Serial);
+                }
+            }
+        }
+    }
+}
+
+/// A pass's steps backward on one tile of ψ and λ, inside `pulp` dispatch.
+struct TileBackward<'a, T: Scalar> {
+    circ: &'a Circuit,
+    steps: &'a [TileStep<T>],
+    angles: &'a [Option<GateAngles>],
+    sc: &'a mut BackScratch<T>,
+    part: &'a mut Partial<T>,
+}
+
+impl<T: Scalar> pulp::WithSimd for TileBackward<'_, T> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let (sc, part) = (self.sc, self.part);
+        for st in self.steps.iter().rev() {
+            match st {
+                TileStep::Block { q, m, k, form } => {
+                    let (psi, lam) = (&mut sc.psi, &mut sc.lam);
+                    part.anti[*k] = back_bit_form(psi, lam, &mut sc.acc, *q, dagger8(*m), *form);
+                }
+                TileStep::Ctrl {
+                    q,
+                    c,
+                    m,
+                    k,
+                    after,
+                    forms,
+                } => {
+                    let d = m.map(dagger8);
+                    let (psi, lam) = (&mut sc.psi, &mut sc.lam);
+                    let [a0, a1] = back_bit_ctrl(psi, lam, &mut sc.acc, *q, *c, d, *forms);
+                    // The block's output: the slots (the CNOT came first) or, on the pairs
+                    // with the control set, the slots swapped back.
+                    let a1 = if *after { anti_swapped(a1) } else { a1 };
+                    part.anti[*k] = std::array::from_fn(|e| a0[e] + a1[e]);
+                }
+                TileStep::Cx { qc, qt } => {
+                    for v in [
+                        &mut sc.psi.re,
+                        &mut sc.psi.im,
+                        &mut sc.lam.re,
+                        &mut sc.lam.im,
+                    ] {
+                        swap_bits(v, *qc, *qt);
+                    }
+                }
+                TileStep::Op { op, step, .. } => {
+                    let op = &self.circ.ops()[*op];
+                    let a = self.angles[*step].as_ref().expect("an op's angles");
+                    let (dp, di) = (&mut part.dp, &mut part.di);
+                    // The op's wires on the tile: a copy of the op with them.
+                    let local = crate::ir::circuit::Op {
+                        gate: op.gate,
+                        wires: wires_of(st).to_vec(),
+                        angles: op.angles.clone(),
+                    };
+                    adjoint::step(
+                        &local,
+                        a,
+                        &mut sc.psi,
+                        &mut sc.lam,
+                        &mut sc.lane,
+                        Parallelism::Serial,
+                        |angle, g| match angle {
+                            Angle::Param(p) => dp[p] += g[0],
+                            Angle::Input(i) => di[i] += g[0],
+                            Angle::Const(_) => {}
+                        },
+                    );
+                }
+            }
+        }
+    }
+}
+
+fn wires_of<T>(st: &TileStep<T>) -> &[usize] {
+    match st {
+        TileStep::Op { wires, .. } => wires,
+        _ => &[],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The amplitude layout against the per-gate reference, on random circuits with tiles
+    //! small enough that a few qubits cross many tile and group boundaries.
+    use super::*;
+    use crate::engines::reference::{adjoint as ref_adjoint, simulate};
+    use crate::tests::{max_diff, random_circuit, vals};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// The passes' states and gradients, CNOTs folded or not, on 1 and 2 threads, against the
+    /// per-gate path; returns how many CNOTs [`Fold::Always`] folded.
+    fn check(circ: &Circuit, blocking: Blocking, rng: &mut ChaCha8Rng) -> usize {
+        let fc = super::super::FusedCircuit::new(circ);
+        let (n, np, ni) = (circ.n_qubits(), circ.n_params(), circ.n_inputs());
+        let params = vals(rng, np);
+        let inputs = vals(rng, ni);
+        let g = vals(rng, n);
+        let want = simulate::forward(circ, &params, &inputs, 1, Parallelism::Serial).unwrap();
+        let v0 = ref_adjoint::vjp_z(circ, &params, &inputs, 1, &g, Parallelism::Serial).unwrap();
+        let mut results = Vec::new();
+        let mut fold_counts = std::collections::HashMap::<Fold, usize>::new();
+        let runs = [Fold::Never, Fold::Always, Fold::Fast]
+            .into_iter()
+            .flat_map(|f| {
+                [
+                    (f, Parallelism::Serial),
+                    (f, Parallelism::Rayon { min_elems: 0 }),
+                ]
+            });
+        for (fold, par) in runs {
+            let plan = Plan::with_walk(&fc.steps, &fc.layout, &params);
+            let mut passes = Passes::new(circ, &fc.steps, &plan, blocking, par);
+            passes.fold = fold;
+            let folded: usize = passes.folded_cnots().iter().sum();
+            *fold_counts.entry(fold).or_default() += folded;
+            let mut psi = passes.forward(&inputs);
+            assert!(
+                psi.max_abs_diff(&want) < 1e-12,
+                "n={n} {blocking:?} {fold:?}"
+            );
+            let mut lam = weighted_z(&psi, &g, false);
+            let (mut dp, mut di) = (vec![0.0; np], vec![0.0; ni]);
+            passes.backward(&inputs, &mut psi, &mut lam, &mut dp, &mut di);
+            assert!(
+                max_diff(&dp, &v0.d_params) < 1e-12,
+                "n={n} {blocking:?} {fold:?}"
+            );
+            assert!(
+                max_diff(&di, &v0.d_inputs) < 1e-12,
+                "n={n} {blocking:?} {fold:?}"
+            );
+            // Uncomputed back to the start.
+            assert!((psi.re[0].abs() - 1.0).abs() < 1e-12);
+            results.push((dp, di));
+        }
+        assert_eq!(fold_counts[&Fold::Never], 0);
+        // Threads change no bit, folded or not.
+        for pair in results.chunks(2) {
+            assert_eq!(pair[0], pair[1]);
+        }
+        fold_counts[&Fold::Always]
+    }
+
+    #[test]
+    fn tiled_passes_match_the_per_gate_path() {
+        let mut rng = ChaCha8Rng::seed_from_u64(81);
+        for (n, tile_bits, max_high) in [
+            (3, 2, 2),
+            (5, 3, 2),
+            (6, 4, 2),
+            (7, 4, 3),
+            (8, 5, 2),
+            (9, 6, 4),
+        ] {
+            let blocking = Blocking {
+                tile_bits,
+                max_high,
+            };
+            let random = check(
+                &random_circuit(&mut rng, n, 20 * n, 4, 3),
+                blocking,
+                &mut rng,
+            );
+            let ansatz = check(&crate::ir::templates::reuploading(n, 2), blocking, &mut rng);
+            // Both kinds fold CNOTs: the ring's run downwards (control above the target, after
+            // the target's block) and its closing one (control below, before the next layer's).
+            assert!(
+                random > 0 && ansatz >= n,
+                "n={n}: {random} and {ansatz} folded"
+            );
+        }
+        // A tile as large as the state: one pass.
+        check(
+            &random_circuit(&mut rng, 5, 60, 4, 3),
+            Blocking {
+                tile_bits: 8,
+                max_high: 2,
+            },
+            &mut rng,
+        );
+    }
+
+    #[test]
+    fn readout_passes_match_the_batched_readout() {
+        let mut rng = ChaCha8Rng::seed_from_u64(83);
+        for n in [1, 5, 12, 13, 15] {
+            let psi = crate::tests::random_state(n, 1, &mut rng);
+            let g = vals(&mut rng, n);
+            let z0 = crate::ir::observable::expect_z(&psi);
+            let l0 = crate::ir::observable::apply_weighted_z(&psi, &g);
+            for threads in [false, true] {
+                assert!(max_diff(&expect_z(&psi, threads), &z0) < 1e-13, "n={n}");
+                assert!(
+                    weighted_z(&psi, &g, threads).max_abs_diff(&l0) < 1e-13,
+                    "n={n}"
+                );
+            }
+            assert_eq!(expect_z(&psi, false), expect_z(&psi, true));
+        }
+    }
+
+    #[test]
+    fn large_states_take_the_tiled_path_through_the_public_calls() {
+        // Around the threshold (13 qubits: chunks; 14, 15: tiles of 2^14 in f64, so one and
+        // two tiles) and the batch limit (8 in f64 tiled, 9 chunked): forward, the kept
+        // states' VJP and the VJP from scratch against the per-gate path.
+        use super::super::FusedCircuit;
+        let mut rng = ChaCha8Rng::seed_from_u64(82);
+        for (n, batch) in [(13, 1), (14, 1), (14, 8), (14, 9), (15, 1), (15, 3)] {
+            assert_eq!(
+                takes_amplitude_layout::<f64>(n, batch, AmplitudeLayout::LargeStatesOnly),
+                n >= 14 && batch <= 8
+            );
+            let circ = if n == 15 {
+                random_circuit(&mut rng, n, 60, 4, 3)
+            } else {
+                crate::ir::templates::reuploading(n, 2)
+            };
+            let fc = FusedCircuit::new(&circ);
+            let (np, ni) = (circ.n_params(), circ.n_inputs());
+            let params = vals(&mut rng, np);
+            let inputs = vals(&mut rng, batch * ni);
+            let mut g = vals(&mut rng, batch * n);
+            if batch == 3 {
+                g[n..2 * n].fill(0.0);
+            }
+            let args = Args {
+                params: &params,
+                inputs: &inputs,
+                g: &g,
+                batch,
+            };
+            check_public_calls(&circ, &fc, &args, Parallelism::AUTO, None);
+        }
+        // f32 near the f64 reference.
+        let circ = crate::ir::templates::reuploading(15, 2);
+        let fc = FusedCircuit::new(&circ);
+        let params = vals(&mut rng, circ.n_params());
+        let inputs = vals(&mut rng, 15);
+        let g = vals(&mut rng, 15);
+        let f = |x: &[f64]| x.iter().map(|&v| v as f32).collect::<Vec<f32>>();
+        let v0 = ref_adjoint::vjp_z(&circ, &params, &inputs, 1, &g, Parallelism::Serial).unwrap();
+        let v1 = fc
+            .vjp_z(&f(&params), &f(&inputs), 1, &f(&g), Parallelism::AUTO)
+            .unwrap();
+        let up = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
+        assert!(max_diff(&up(&v1.d_params), &v0.d_params) < 1e-4);
+        assert!(max_diff(&up(&v1.z), &v0.z) < 1e-5);
+    }
+
+    /// One call's arguments.
+    struct Args<'a> {
+        params: &'a [f64],
+        inputs: &'a [f64],
+        g: &'a [f64],
+        batch: usize,
+    }
+
+    /// `fc`'s forward, kept-state VJP and VJP from scratch, serial and on `par`, against the
+    /// per-gate path (and `other`, another engine's VJP, where given) to 1e-12.
+    fn check_public_calls(
+        circ: &Circuit,
+        fc: &super::super::FusedCircuit,
+        a: &Args<'_>,
+        par: Parallelism,
+        other: Option<&crate::grad::ZVjp<f64>>,
+    ) {
+        use super::super::Wanted;
+        let (n, batch) = (circ.n_qubits(), a.batch);
+        let ser = Parallelism::Serial;
+        let want = simulate::forward(circ, a.params, a.inputs, batch, ser).unwrap();
+        let v0 = ref_adjoint::vjp_z(circ, a.params, a.inputs, batch, a.g, ser).unwrap();
+        for par in [ser, par] {
+            let got = fc.forward(a.params, a.inputs, batch, par).unwrap();
+            assert!(got.max_abs_diff(&want) < 1e-12, "n={n} batch={batch}");
+            let (z, kept) = fc
+                .z_expectations_keep(a.params, a.inputs, batch, par)
+                .unwrap();
+            let v1 = fc
+                .vjp_z_from(a.params, a.inputs, a.g, kept, par, Wanted::All)
+                .unwrap();
+            assert_eq!(z, v1.z);
+            for b in std::iter::once(&v0).chain(other) {
+                assert!(max_diff(&v1.z, &b.z) < 1e-12, "n={n} batch={batch}");
+                assert!(
+                    max_diff(&v1.d_params, &b.d_params) < 1e-12,
+                    "n={n} batch={batch}"
+                );
+                assert!(
+                    max_diff(&v1.d_inputs, &b.d_inputs) < 1e-12,
+                    "n={n} batch={batch}"
+                );
+            }
+            assert_eq!(v1, fc.vjp_z(a.params, a.inputs, batch, a.g, par).unwrap());
+        }
+    }
+
+    /// Case `i`'s circuit on `n` qubits (even cases random, with unfused two-qubit ops and
+    /// blocks on every low tile bit; odd ones the ansatz with `layers` layers), compiled under
+    /// the measured rule and kept off it.
+    fn both_layouts(
+        rng: &mut ChaCha8Rng,
+        i: usize,
+        n: usize,
+        layers: usize,
+    ) -> (
+        Circuit,
+        super::super::FusedCircuit,
+        super::super::FusedCircuit,
+    ) {
+        let circ = if i.is_multiple_of(2) {
+            random_circuit(rng, n, 40, 3, 2)
+        } else {
+            crate::ir::templates::reuploading(n, layers)
+        };
+        let fc = super::super::FusedCircuit::new(&circ);
+        let lanes =
+            super::super::FusedCircuit::new(&circ).with_options(super::super::EngineOptions {
+                amplitude_layout: AmplitudeLayout::LargeStatesOnly,
+                ..Default::default()
+            });
+        (circ, fc, lanes)
+    }
+
+    #[test]
+    fn small_batches_of_small_states_take_the_amplitude_layout_where_measured() {
+        // Both sides of every switch of the rule (batch 1: from 6 qubits; batches 2-4: from
+        // 8; batch 5 and up: chunks below 14), forward, the kept states' VJP and the VJP from
+        // scratch against the per-gate path, serial and threaded, and the two rules (one of
+        // which keeps these calls on the batch layout) agreeing to rounding.
+        let mut rng = ChaCha8Rng::seed_from_u64(83);
+        let cases = [
+            (4, 1, false),
+            (5, 1, false),
+            (6, 1, true),
+            (6, 2, false),
+            (7, 4, false),
+            (8, 1, true),
+            (8, 4, true),
+            (8, 5, false),
+            (10, 2, true),
+            (12, 3, true),
+            (13, 8, false),
+        ];
+        for (i, (n, batch, amplitudes)) in cases.into_iter().enumerate() {
+            let m = AmplitudeLayout::Measured;
+            assert_eq!(
+                takes_amplitude_layout::<f64>(n, batch, m),
+                amplitudes,
+                "n={n} b={batch}"
+            );
+            assert!(!takes_amplitude_layout::<f64>(
+                n,
+                batch,
+                AmplitudeLayout::LargeStatesOnly
+            ));
+            let (circ, fc, lanes) = both_layouts(&mut rng, i, n, 3);
+            let (np, ni) = (circ.n_params(), circ.n_inputs());
+            let params = vals(&mut rng, np);
+            let inputs = vals(&mut rng, batch * ni);
+            let g = vals(&mut rng, batch * n);
+            let args = Args {
+                params: &params,
+                inputs: &inputs,
+                g: &g,
+                batch,
+            };
+            let v_lanes = lanes
+                .vjp_z(&params, &inputs, batch, &g, Parallelism::Serial)
+                .unwrap();
+            let rayon = Parallelism::Rayon { min_elems: 0 };
+            check_public_calls(&circ, &fc, &args, rayon, Some(&v_lanes));
+        }
+    }
+
+    #[test]
+    fn below_13_qubits_both_layouts_give_the_same_forward_bits() {
+        // Every amplitude goes through the same arithmetic in either layout and `<Z_q>` is
+        // summed in index order in both (one readout chunk up to 2^12 amplitudes), so the
+        // hybrid layers' batch-1 forward (action selection) is the same bits as before the
+        // small-state rule. The gradients sum in other orders and agree to rounding only.
+        let mut rng = ChaCha8Rng::seed_from_u64(84);
+        for (i, (n, batch)) in [(6, 1), (7, 1), (8, 1), (8, 3), (10, 4), (12, 1)]
+            .into_iter()
+            .enumerate()
+        {
+            assert!(takes_amplitude_layout::<f32>(
+                n,
+                batch,
+                AmplitudeLayout::Measured
+            ));
+            let (circ, fc, lanes) = both_layouts(&mut rng, i, n, 4);
+            let params = vals(&mut rng, circ.n_params());
+            let inputs = vals(&mut rng, batch * circ.n_inputs());
+            let ser = Parallelism::Serial;
+            assert_eq!(
+                fc.z_expectations(&params, &inputs, batch, ser).unwrap(),
+                lanes.z_expectations(&params, &inputs, batch, ser).unwrap(),
+                "f64 n={n} batch={batch}"
+            );
+            let f = |x: &[f64]| x.iter().map(|&v| v as f32).collect::<Vec<f32>>();
+            assert_eq!(
+                fc.z_expectations(&f(&params), &f(&inputs), batch, ser)
+                    .unwrap(),
+                lanes
+                    .z_expectations(&f(&params), &f(&inputs), batch, ser)
+                    .unwrap(),
+                "f32 n={n} batch={batch}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_20_qubit_ansatz_makes_few_full_passes() {
+        // 20 qubits x 5 layers: 100 blocks and 100 CNOTs, one full pass each on the chunked
+        // path; tiles of 2^14 (f64) or 2^15 (f32) amplitudes group them.
+        let fc = super::super::FusedCircuit::new(&crate::ir::templates::reuploading(20, 5));
+        assert_eq!(fc.steps.len(), 200);
+        let (p64, p32) = (
+            fc.large_state_passes::<f64>(),
+            fc.large_state_passes::<f32>(),
+        );
+        println!("20x5 passes: f64 {p64}, f32 {p32}");
+        assert!(p64 <= 20 && p32 <= 20, "{p64} {p32}");
+    }
+}
