@@ -9,11 +9,14 @@
 //! shuffle for each `q`, `Q` being a const generic), apply the same straight-line lane
 //! arithmetic, and put them back.
 //!
-//! **Summation order** of a backward step's anti-Hermitian sums: each lane keeps its own
-//! partial sum over the runs (or octets) in index order, and the lanes are added in lane
-//! order at the end; lane `l` holds the pairs at offset `l` of a run (from `q = 3`, where a
-//! run may hold several register blocks, offset `l` counts across the whole run), or pair `l`
-//! of each octet (below).
+//! **Summation order** of a backward step's anti-Hermitian sums: each of at most
+//! [`ACC_LANES`] lanes keeps its own partial sum in index order, and the lanes are added in
+//! lane order at the end; from `q = 3` lane `l` holds the pairs at offsets `o` of each run with
+//! `o % ACC_LANES == l` (a run of `2^q` pairs is swept in pieces of at most `ACC_LANES`
+//! pairs), below it pair `l` of each octet. The cap keeps the lanes in L1 beside the piece
+//! they sum: lanes as long as the run (up to `2^14` pairs on a 2^15-amplitude tile) were
+//! summed one by one in a dependency chain, which took most of a backward step's time on high
+//! tile bits.
 
 use super::lane_passes::{Form, anti_terms, back2_shared, rot2_block, rot2_shared};
 use crate::kernels::drivers::insert_zero_bit;
@@ -93,15 +96,55 @@ fn rot_low<T: Scalar, const Q: usize>(re: &mut [T], im: &mut [T], m: [T; 8]) {
     }
 }
 
-/// The lanes a backward step accumulates in: 4 entries of `max(2^q, OCTET)` lanes.
-pub(super) fn acc_len(tile_bits: usize) -> usize {
-    4 * (1usize << tile_bits.saturating_sub(1)).max(OCTET)
+/// The most lanes a backward step's sums are kept in (see the module doc): a run of `2^q`
+/// pairs is swept in pieces of at most this many.
+pub(super) const ACC_LANES: usize = 64;
+
+/// The scratch a backward step accumulates in: 4 entries of [`ACC_LANES`] lanes for each of
+/// a folded CNOT's two control values.
+pub(super) const ACC_LEN: usize = 8 * ACC_LANES;
+
+/// [`back2_shared`] on one run's slots (`psi`, `lam`: `[re0, im0, re1, im1]` of equal length,
+/// a power of two) in pieces of at most [`ACC_LANES`] pairs, each into the same lanes of `a`
+/// (4 entries of `min(len, ACC_LANES)` lanes): the piece's three sweeps (the sums, `D` on ψ,
+/// `D` on λ) run while it is in L1.
+#[inline(always)]
+fn back2_pieces<T: Scalar>(
+    form: Form,
+    d: [T; 8],
+    psi: [&mut [T]; 4],
+    lam: [&mut [T]; 4],
+    a: &mut [T],
+) {
+    let n = psi[0].len();
+    if n <= ACC_LANES {
+        back2_shared(form, d, psi, lam, &mut a[..4 * n]);
+        return;
+    }
+    let a = &mut a[..4 * ACC_LANES];
+    let [pr0, pi0, pr1, pi1] = psi;
+    let [lr0, li0, lr1, li1] = lam;
+    let w = ACC_LANES;
+    let pieces = pr0
+        .chunks_exact_mut(w)
+        .zip(pi0.chunks_exact_mut(w))
+        .zip(pr1.chunks_exact_mut(w))
+        .zip(pi1.chunks_exact_mut(w))
+        .zip(
+            lr0.chunks_exact_mut(w)
+                .zip(li0.chunks_exact_mut(w))
+                .zip(lr1.chunks_exact_mut(w))
+                .zip(li1.chunks_exact_mut(w)),
+        );
+    for ((((a0, b0), a1), b1), (((c0, e0), c1), e1)) in pieces {
+        back2_shared(form, d, [a0, b0, a1, b1], [c0, e0, c1, e1], a);
+    }
 }
 
 /// The backward step of a block on tile bit `q`: `ψ ← D ψ`, `λ ← D λ` (`D = M^†`, of the
 /// zero pattern `form` from bit 3 up, as in [`rot_bit_form`]), returning the anti-Hermitian
 /// lanes of `Σ ψ λ^†` before the step (in the order the module doc gives). `acc`: at least
-/// [`acc_len`] lanes of scratch.
+/// [`ACC_LEN`] lanes of scratch.
 #[inline(always)]
 pub(super) fn back_bit_form<T: Scalar>(
     psi: &mut StateBatch<T>,
@@ -139,7 +182,8 @@ fn back_bit_on<T: Scalar>(
             _ => {}
         }
     }
-    let acc = &mut acc[..4 * h];
+    let lanes = h.min(ACC_LANES);
+    let acc = &mut acc[..4 * lanes];
     acc.fill(T::zero());
     let [pr, pi, lr, li] = bufs;
     let runs = pr
@@ -152,9 +196,9 @@ fn back_bit_on<T: Scalar>(
         let (pi0, pi1) = pi.split_at_mut(h);
         let (lr0, lr1) = lr.split_at_mut(h);
         let (li0, li1) = li.split_at_mut(h);
-        back2_shared(form, d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], acc);
+        back2_pieces(form, d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], acc);
     }
-    std::array::from_fn(|e| lane_sum(&acc[e * h..(e + 1) * h]))
+    std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]))
 }
 
 fn lane_sum<T: Scalar>(lanes: &[T]) -> T {
@@ -237,6 +281,10 @@ pub(super) fn rot_bit_ctrl<T: Scalar>(
 /// anti-Hermitian sums of the pairs whose bit `c` is clear (`[0]`) and set (`[1]`), each in
 /// the slots' order, before the step. Each sum adds its runs' sums in index order (lane by
 /// lane within a run of `2^c` pairs), so it does not depend on the thread count.
+///
+/// The run loops here and in [`back_bit_on`] are written out on purpose: one shared helper
+/// taking the run's body as a closure was measured (2026-12-24, AMD EPYC with AVX-512, 20 x 5
+/// in f32) to make the adjoint gradient 20x slower, its cores no longer vectorised.
 #[inline(always)]
 pub(super) fn back_bit_ctrl<T: Scalar>(
     psi: &mut StateBatch<T>,
@@ -278,7 +326,8 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
     let (h, s) = (1usize << q, 1usize << c);
     if c > q {
         // Runs of `2^q` pairs, those of each control value into one set of lane sums.
-        let (acc0, acc1) = acc[..8 * h].split_at_mut(4 * h);
+        let lanes = h.min(ACC_LANES);
+        let (acc0, acc1) = acc[..8 * lanes].split_at_mut(4 * lanes);
         acc0.fill(T::zero());
         acc1.fill(T::zero());
         let [pr, pi, lr, li] = bufs;
@@ -295,7 +344,7 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
             let (pi0, pi1) = pi.split_at_mut(h);
             let (lr0, lr1) = lr.split_at_mut(h);
             let (li0, li1) = li.split_at_mut(h);
-            back2_shared(
+            back2_pieces(
                 forms[j],
                 d[j],
                 [pr0, pi0, pr1, pi1],
@@ -304,11 +353,12 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
             );
         }
         for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
-            out[j] = std::array::from_fn(|e| lane_sum(&acc[e * h..(e + 1) * h]));
+            out[j] = std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]));
         }
         return out;
     }
-    let (acc0, acc1) = acc[..8 * s].split_at_mut(4 * s);
+    let lanes = s.min(ACC_LANES);
+    let (acc0, acc1) = acc[..8 * lanes].split_at_mut(4 * lanes);
     acc0.fill(T::zero());
     acc1.fill(T::zero());
     let [pr, pi, lr, li] = bufs;
@@ -335,11 +385,11 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
             );
         for (k, ((((a, b), x), y), (((la, lb), lx), ly))) in subs.enumerate() {
             let acc = if k & 1 == 0 { &mut *acc0 } else { &mut *acc1 };
-            back2_shared(forms[k & 1], d[k & 1], [a, b, x, y], [la, lb, lx, ly], acc);
+            back2_pieces(forms[k & 1], d[k & 1], [a, b, x, y], [la, lb, lx, ly], acc);
         }
     }
     for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
-        out[j] = std::array::from_fn(|e| lane_sum(&acc[e * s..(e + 1) * s]));
+        out[j] = std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]));
     }
     out
 }
@@ -352,11 +402,14 @@ pub(super) fn anti_swapped<T: Scalar>(a: [T; 4]) -> [T; 4] {
 
 /// CNOT on tile bits: swap the amplitudes with control bit `qc` set and target bit `qt`
 /// clear with their partners. From bit 3 up the swapped amplitudes come in contiguous runs
-/// of `2^min(qc, qt)`, swapped slice by slice.
+/// of `2^min(qc, qt)`, swapped slice by slice; below, an octet at a time ([`swap_low`]).
 #[inline(always)]
 pub(super) fn swap_bits<T: Scalar>(v: &mut [T], qc: usize, qt: usize) {
     let (lo, hi) = (qc.min(qt), qc.max(qt));
     let run = 1usize << lo;
+    if run < OCTET && v.len() >= 2 * OCTET {
+        return swap_low(v, qc, qt);
+    }
     if run < OCTET {
         for k in 0..v.len() / 4 {
             let i = insert_zero_bit(insert_zero_bit(k, lo), hi) | 1 << qc;
@@ -369,6 +422,74 @@ pub(super) fn swap_bits<T: Scalar>(v: &mut [T], qc: usize, qt: usize) {
         let i = insert_zero_bit(insert_zero_bit(r * run, lo), hi) | 1 << qc;
         let (a, b) = v.split_at_mut(i + step);
         a[i..i + run].swap_with_slice(&mut b[..run]);
+    }
+}
+
+/// [`swap_bits`] with a bit below 3, on a tile of at least two octets, an octet (`OCTET`
+/// consecutive amplitudes) at a time with the bits as const generics, so that each case is a
+/// fixed shuffle or blend of registers: an element-wise loop here (index arithmetic and a
+/// scalar swap per amplitude) took a large share of the random circuits' backward passes,
+/// measured with `perf` (2026-12-24).
+#[inline(always)]
+fn swap_low<T: Scalar>(v: &mut [T], qc: usize, qt: usize) {
+    match (qc, qt) {
+        (0, 1) => permute_octets::<T, 0, 1>(v),
+        (0, 2) => permute_octets::<T, 0, 2>(v),
+        (1, 0) => permute_octets::<T, 1, 0>(v),
+        (1, 2) => permute_octets::<T, 1, 2>(v),
+        (2, 0) => permute_octets::<T, 2, 0>(v),
+        (2, 1) => permute_octets::<T, 2, 1>(v),
+        (_, 0) => flip_octets::<T, 0>(v, qc),
+        (_, 1) => flip_octets::<T, 1>(v, qc),
+        (_, 2) => flip_octets::<T, 2>(v, qc),
+        (0, _) => blend_octets::<T, 0>(v, qt),
+        (1, _) => blend_octets::<T, 1>(v, qt),
+        (2, _) => blend_octets::<T, 2>(v, qt),
+        _ => unreachable!("swap_low takes a CNOT with a bit below 3"),
+    }
+}
+
+/// Both bits inside an octet: the same permutation of every octet.
+#[inline(always)]
+fn permute_octets<T: Scalar, const QC: usize, const QT: usize>(v: &mut [T]) {
+    for o in v.chunks_exact_mut(OCTET) {
+        let a: [T; OCTET] = (&*o).try_into().expect("an octet");
+        let p: [T; OCTET] =
+            std::array::from_fn(|j| a[if j >> QC & 1 == 1 { j ^ 1 << QT } else { j }]);
+        o.copy_from_slice(&p);
+    }
+}
+
+/// Target bit `QT` inside an octet, control bit `qc` (3 or more) above: the octets whose
+/// amplitudes have the control set swap their halves of bit `QT`.
+#[inline(always)]
+fn flip_octets<T: Scalar, const QT: usize>(v: &mut [T], qc: usize) {
+    let half = 1usize << qc;
+    for chunk in v.chunks_exact_mut(2 * half) {
+        for o in chunk[half..].chunks_exact_mut(OCTET) {
+            let a: [T; OCTET] = (&*o).try_into().expect("an octet");
+            let p: [T; OCTET] = std::array::from_fn(|j| a[j ^ 1 << QT]);
+            o.copy_from_slice(&p);
+        }
+    }
+}
+
+/// Control bit `QC` inside an octet, target bit `qt` (3 or more) above: the octet pairs
+/// `2^qt` apart exchange the amplitudes whose bit `QC` is set.
+#[inline(always)]
+fn blend_octets<T: Scalar, const QC: usize>(v: &mut [T], qt: usize) {
+    let half = 1usize << qt;
+    for chunk in v.chunks_exact_mut(2 * half) {
+        let (lo, hi) = chunk.split_at_mut(half);
+        for (x, y) in lo.chunks_exact_mut(OCTET).zip(hi.chunks_exact_mut(OCTET)) {
+            let a: [T; OCTET] = (&*x).try_into().expect("an octet");
+            let b: [T; OCTET] = (&*y).try_into().expect("an octet");
+            let set = |j: usize| j >> QC & 1 == 1;
+            let a2: [T; OCTET] = std::array::from_fn(|j| if set(j) { b[j] } else { a[j] });
+            let b2: [T; OCTET] = std::array::from_fn(|j| if set(j) { a[j] } else { b[j] });
+            x.copy_from_slice(&a2);
+            y.copy_from_slice(&b2);
+        }
     }
 }
 
@@ -421,7 +542,7 @@ mod tests {
 
                 let (mut p, mut l) = (s0.clone(), random_state(&mut rng, bits));
                 let (mut p2, mut l2) = (p.clone(), l.clone());
-                let mut acc = vec![0.0; acc_len(bits)];
+                let mut acc = vec![0.0; ACC_LEN];
                 let got = back_bit_form(&mut p, &mut l, &mut acc, q, m, Form::Full);
                 // The reference: the anti-Hermitian sums pair by pair, then `D` by runs.
                 let mut want = [0.0; 4];
@@ -440,6 +561,34 @@ mod tests {
                 rot_runs(&mut l2, q, m);
                 assert_eq!((p.re, p.im, l.re, l.im), (p2.re, p2.im, l2.re, l2.im));
             }
+        }
+    }
+
+    #[test]
+    fn backward_sums_keep_at_most_acc_lanes_lanes_in_the_documented_order() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let m: [f64; 8] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+        let bits = 10;
+        for q in [3, 6, 7, 9] {
+            let (mut p, mut l) = (random_state(&mut rng, bits), random_state(&mut rng, bits));
+            let (p0, l0) = (p.clone(), l.clone());
+            let mut acc = vec![0.0; ACC_LEN];
+            let got = back_bit_form(&mut p, &mut l, &mut acc, q, m, Form::Full);
+            // The module doc's order: lane `o % ACC_LANES` of each run in index order, then
+            // the lanes in lane order.
+            let (h, lanes) = (1usize << q, (1usize << q).min(ACC_LANES));
+            let mut sums = vec![[0.0; 4]; lanes];
+            for run in 0..(1usize << (bits - 1 - q)) {
+                for o in 0..h {
+                    let i = 2 * run * h + o;
+                    let x = [(p0.re[i], p0.im[i]), (p0.re[i + h], p0.im[i + h])];
+                    let y = [(l0.re[i], l0.im[i]), (l0.re[i + h], l0.im[i + h])];
+                    let [u, v, pp, qq] = &mut sums[o % lanes];
+                    anti_terms([u, v, pp, qq], x, y);
+                }
+            }
+            let want: [f64; 4] = std::array::from_fn(|e| sums.iter().fold(0.0, |t, s| t + s[e]));
+            assert_eq!(got, want, "q {q}");
         }
     }
 
@@ -486,7 +635,7 @@ mod tests {
 
             let (mut p, mut l) = (a.clone(), random_state(&mut rng, bits));
             let (mut p2, mut l2) = (p.clone(), l.clone());
-            let mut acc = vec![0.0; acc_len(bits)];
+            let mut acc = vec![0.0; ACC_LEN];
             let [a0, a1] = back_bit_ctrl(
                 &mut p,
                 &mut l,
@@ -544,7 +693,7 @@ mod tests {
                     assert!(a.re == b.re && a.im == b.im, "{gate:?} {form:?} q {q}");
                     let l0 = random_state(&mut rng, bits);
                     let (mut p, mut l, mut p2, mut l2) = (a.clone(), l0.clone(), a, l0);
-                    let mut acc = vec![0.0; acc_len(bits)];
+                    let mut acc = vec![0.0; ACC_LEN];
                     let d = super::super::lane_passes::dagger8(mat);
                     let got = back_bit_form(&mut p, &mut l, &mut acc, q, d, form);
                     let full = back_bit_form(&mut p2, &mut l2, &mut acc, q, d, Form::Full);

@@ -359,10 +359,33 @@ pub(super) fn probe_term<T: Scalar>(p: Axis, acc: T, x: [(T, T); 2], y: [(T, T);
 #[inline(always)]
 pub(super) fn acc_anti<T: Scalar>(psi: [&[T]; 4], lam: [&[T]; 4], a4: &mut [T]) {
     let n = psi[0].len();
+    let (psi, lam) = (psi.map(|s| &s[..n]), lam.map(|s| &s[..n]));
     let (u, rest) = a4.split_at_mut(n);
     let (v, rest) = rest.split_at_mut(n);
     let (p, q) = rest.split_at_mut(n);
-    for j in 0..n {
+    let q = &mut q[..n];
+    // Blocks of `W` samples through fixed-size arrays, as in [`rot2_form`]: a plain loop over
+    // the 12 streams stayed scalar (measured with `perf`, 2026-12-24). Lane by lane the same
+    // FMAs, so the same bits.
+    const W: usize = 8;
+    let full = n / W * W;
+    for o in (0..full).step_by(W) {
+        let ld = |v: &[T]| -> [T; W] { v[o..o + W].try_into().expect("W samples") };
+        let (x, y) = (psi.map(ld), lam.map(ld));
+        let [mut bu, mut bv, mut bp, mut bq] = [ld(u), ld(v), ld(p), ld(q)];
+        for l in 0..W {
+            anti_terms(
+                [&mut bu[l], &mut bv[l], &mut bp[l], &mut bq[l]],
+                [(x[0][l], x[1][l]), (x[2][l], x[3][l])],
+                [(y[0][l], y[1][l]), (y[2][l], y[3][l])],
+            );
+        }
+        u[o..o + W].copy_from_slice(&bu);
+        v[o..o + W].copy_from_slice(&bv);
+        p[o..o + W].copy_from_slice(&bp);
+        q[o..o + W].copy_from_slice(&bq);
+    }
+    for j in full..n {
         let x = [(psi[0][j], psi[1][j]), (psi[2][j], psi[3][j])];
         let y = [(lam[0][j], lam[1][j]), (lam[2][j], lam[3][j])];
         anti_terms([&mut u[j], &mut v[j], &mut p[j], &mut q[j]], x, y);

@@ -52,7 +52,7 @@
 //! per step.
 
 use super::amplitude_passes::{
-    acc_len, anti_swapped, back_bit_ctrl, back_bit_form, rot_bit_ctrl, rot_bit_form, swap_bits,
+    ACC_LEN, anti_swapped, back_bit_ctrl, back_bit_form, rot_bit_ctrl, rot_bit_form, swap_bits,
 };
 use super::lane_passes::{Form, dagger8, entries_at};
 use super::layout::{LARGE_MIN_QUBITS, Step};
@@ -580,7 +580,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
             let scratch = || BackScratch {
                 psi: StateBatch::zeros(tb, 1),
                 lam: StateBatch::zeros(tb, 1),
-                acc: vec![T::zero(); acc_len(tb)],
+                acc: vec![T::zero(); ACC_LEN],
                 lane: vec![T::zero(); 1],
             };
             let fits = |sc: &BackScratch<T>| sc.psi.n_qubits == tb;
