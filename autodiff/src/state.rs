@@ -13,6 +13,7 @@
 //! vectorises without shuffles; separate re/im arrays avoid interleaving.
 
 use crate::Scalar;
+use crate::alloc::zeroed_vec;
 
 /// A batch of `batch` statevectors on `n_qubits` qubits (see the module docs for the layout).
 #[derive(Clone, Debug, PartialEq)]
@@ -54,8 +55,8 @@ impl<T: Scalar> StateBatch<T> {
         Self {
             n_qubits,
             batch,
-            re: vec![T::zero(); len],
-            im: vec![T::zero(); len],
+            re: zeroed_vec(len, T::zero()),
+            im: zeroed_vec(len, T::zero()),
         }
     }
 
