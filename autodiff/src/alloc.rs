@@ -46,6 +46,7 @@ pub const HUGE_PAGE_MIN_BYTES: usize = 32 << 20;
 /// `len` zeros, as `vec![zero; len]`, with buffers of [`HUGE_PAGE_MIN_BYTES`] and more
 /// advised as transparent huge pages before they are first written (Linux; elsewhere, or
 /// where the kernel declines, an ordinary buffer). The values do not depend on it.
+#[inline]
 pub fn zeroed_vec<T: Copy>(len: usize, zero: T) -> Vec<T> {
     let bytes = len.saturating_mul(std::mem::size_of::<T>());
     if bytes < HUGE_PAGE_MIN_BYTES {
