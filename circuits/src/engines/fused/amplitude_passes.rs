@@ -122,11 +122,22 @@ fn back2_pieces<T: Scalar>(
         return;
     }
     let a = &mut a[..4 * ACC_LANES];
+    for (p, l) in pieces(psi, lam, ACC_LANES) {
+        back2_shared(form, d, p, l, a);
+    }
+}
+
+/// The `w`-pair pieces of a run's slots, ψ's and λ's `[re0, im0, re1, im1]` side by side, in
+/// index order.
+#[inline(always)]
+fn pieces<'a, T>(
+    psi: [&'a mut [T]; 4],
+    lam: [&'a mut [T]; 4],
+    w: usize,
+) -> impl Iterator<Item = ([&'a mut [T]; 4], [&'a mut [T]; 4])> {
     let [pr0, pi0, pr1, pi1] = psi;
     let [lr0, li0, lr1, li1] = lam;
-    let w = ACC_LANES;
-    let pieces = pr0
-        .chunks_exact_mut(w)
+    pr0.chunks_exact_mut(w)
         .zip(pi0.chunks_exact_mut(w))
         .zip(pr1.chunks_exact_mut(w))
         .zip(pi1.chunks_exact_mut(w))
@@ -135,10 +146,8 @@ fn back2_pieces<T: Scalar>(
                 .zip(li0.chunks_exact_mut(w))
                 .zip(lr1.chunks_exact_mut(w))
                 .zip(li1.chunks_exact_mut(w)),
-        );
-    for ((((a0, b0), a1), b1), (((c0, e0), c1), e1)) in pieces {
-        back2_shared(form, d, [a0, b0, a1, b1], [c0, e0, c1, e1], a);
-    }
+        )
+        .map(|((((a0, b0), a1), b1), (((c0, e0), c1), e1))| ([a0, b0, a1, b1], [c0, e0, c1, e1]))
 }
 
 /// The backward step of a block on tile bit `q`: `ψ ← D ψ`, `λ ← D λ` (`D = M^†`, of the
@@ -372,20 +381,10 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
         let (pi0, pi1) = pi.split_at_mut(h);
         let (lr0, lr1) = lr.split_at_mut(h);
         let (li0, li1) = li.split_at_mut(h);
-        let subs = pr0
-            .chunks_exact_mut(s)
-            .zip(pi0.chunks_exact_mut(s))
-            .zip(pr1.chunks_exact_mut(s))
-            .zip(pi1.chunks_exact_mut(s))
-            .zip(
-                lr0.chunks_exact_mut(s)
-                    .zip(li0.chunks_exact_mut(s))
-                    .zip(lr1.chunks_exact_mut(s))
-                    .zip(li1.chunks_exact_mut(s)),
-            );
-        for (k, ((((a, b), x), y), (((la, lb), lx), ly))) in subs.enumerate() {
+        let subs = pieces([pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], s);
+        for (k, (p, l)) in subs.enumerate() {
             let acc = if k & 1 == 0 { &mut *acc0 } else { &mut *acc1 };
-            back2_pieces(forms[k & 1], d[k & 1], [a, b, x, y], [la, lb, lx, ly], acc);
+            back2_pieces(forms[k & 1], d[k & 1], p, l, acc);
         }
     }
     for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
