@@ -288,8 +288,8 @@ pub(super) fn rot_bit_ctrl<T: Scalar>(
 
 /// The backward step of [`rot_bit_ctrl`] with `d[j]` the inverse of `m[j]`: the
 /// anti-Hermitian sums of the pairs whose bit `c` is clear (`[0]`) and set (`[1]`), each in
-/// the slots' order, before the step. Each sum adds its runs' sums in index order (lane by
-/// lane within a run of `2^c` pairs), so it does not depend on the thread count.
+/// the slots' order, before the step. Each sum adds its runs' sums in index order (in at most
+/// [`ACC_LANES`] lanes, as the module doc says), so it does not depend on the thread count.
 ///
 /// The run loops here and in [`back_bit_on`] are written out on purpose: one shared helper
 /// taking the run's body as a closure was measured (2026-12-24, AMD EPYC with AVX-512, 20 x 5
