@@ -150,6 +150,27 @@ fn pieces<'a, T>(
         .map(|((((a0, b0), a1), b1), (((c0, e0), c1), e1))| ([a0, b0, a1, b1], [c0, e0, c1, e1]))
 }
 
+/// The runs of `2h` amplitudes of `[ψ re, ψ im, λ re, λ im]`, each split at `h` into the
+/// pairs' slots: ψ's and λ's `[re0, im0, re1, im1]`, in index order.
+#[inline(always)]
+fn runs<'a, T>(
+    bufs: [&'a mut [T]; 4],
+    h: usize,
+) -> impl Iterator<Item = ([&'a mut [T]; 4], [&'a mut [T]; 4])> {
+    let [pr, pi, lr, li] = bufs;
+    pr.chunks_exact_mut(2 * h)
+        .zip(pi.chunks_exact_mut(2 * h))
+        .zip(lr.chunks_exact_mut(2 * h))
+        .zip(li.chunks_exact_mut(2 * h))
+        .map(move |(((pr, pi), lr), li)| {
+            let (pr0, pr1) = pr.split_at_mut(h);
+            let (pi0, pi1) = pi.split_at_mut(h);
+            let (lr0, lr1) = lr.split_at_mut(h);
+            let (li0, li1) = li.split_at_mut(h);
+            ([pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1])
+        })
+}
+
 /// The backward step of a block on tile bit `q`: `ψ ← D ψ`, `λ ← D λ` (`D = M^†`, of the
 /// zero pattern `form` from bit 3 up, as in [`rot_bit_form`]), returning the anti-Hermitian
 /// lanes of `Σ ψ λ^†` before the step (in the order the module doc gives). `acc`: at least
@@ -194,18 +215,8 @@ fn back_bit_on<T: Scalar>(
     let lanes = h.min(ACC_LANES);
     let acc = &mut acc[..4 * lanes];
     acc.fill(T::zero());
-    let [pr, pi, lr, li] = bufs;
-    let runs = pr
-        .chunks_exact_mut(2 * h)
-        .zip(pi.chunks_exact_mut(2 * h))
-        .zip(lr.chunks_exact_mut(2 * h))
-        .zip(li.chunks_exact_mut(2 * h));
-    for (((pr, pi), lr), li) in runs {
-        let (pr0, pr1) = pr.split_at_mut(h);
-        let (pi0, pi1) = pi.split_at_mut(h);
-        let (lr0, lr1) = lr.split_at_mut(h);
-        let (li0, li1) = li.split_at_mut(h);
-        back2_pieces(form, d, [pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], acc);
+    for (p, l) in runs(bufs, h) {
+        back2_pieces(form, d, p, l, acc);
     }
     std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]))
 }
@@ -291,7 +302,7 @@ pub(super) fn rot_bit_ctrl<T: Scalar>(
 /// the slots' order, before the step. Each sum adds its runs' sums in index order (in at most
 /// [`ACC_LANES`] lanes, as the module doc says), so it does not depend on the thread count.
 ///
-/// The run loops here and in [`back_bit_on`] are written out on purpose: one shared helper
+/// The runs come from the [`runs`] iterator, the loop bodies written here: one shared helper
 /// taking the run's body as a closure was measured (2026-12-24, AMD EPYC with AVX-512, 20 x 5
 /// in f32) to make the adjoint gradient 20x slower, its cores no longer vectorised.
 #[inline(always)]
@@ -305,21 +316,10 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
     forms: [Form; 2],
 ) -> [[T; 4]; 2] {
     let mut out = [[T::zero(); 4]; 2];
-    let bufs = [&mut psi.re, &mut psi.im, &mut lam.re, &mut lam.im];
+    let bufs: [&mut [T]; 4] = [&mut psi.re, &mut psi.im, &mut lam.re, &mut lam.im];
     if c > q && (1usize << q) < OCTET {
         // The low cores keep their sums in registers: one call per half.
-        let h = 1usize << c;
-        let [pr, pi, lr, li] = bufs;
-        let chunks = pr
-            .chunks_exact_mut(2 * h)
-            .zip(pi.chunks_exact_mut(2 * h))
-            .zip(lr.chunks_exact_mut(2 * h))
-            .zip(li.chunks_exact_mut(2 * h));
-        for (((pr, pi), lr), li) in chunks {
-            let (pr0, pr1) = pr.split_at_mut(h);
-            let (pi0, pi1) = pi.split_at_mut(h);
-            let (lr0, lr1) = lr.split_at_mut(h);
-            let (li0, li1) = li.split_at_mut(h);
+        for ([pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1]) in runs(bufs, 1usize << c) {
             for (j, half) in [[pr0, pi0, lr0, li0], [pr1, pi1, lr1, li1]]
                 .into_iter()
                 .enumerate()
@@ -339,27 +339,11 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
         let (acc0, acc1) = acc[..8 * lanes].split_at_mut(4 * lanes);
         acc0.fill(T::zero());
         acc1.fill(T::zero());
-        let [pr, pi, lr, li] = bufs;
-        let runs = pr
-            .chunks_exact_mut(2 * h)
-            .zip(pi.chunks_exact_mut(2 * h))
-            .zip(lr.chunks_exact_mut(2 * h))
-            .zip(li.chunks_exact_mut(2 * h));
-        for (r, (((pr, pi), lr), li)) in runs.enumerate() {
+        for (r, (p, l)) in runs(bufs, h).enumerate() {
             // Run `r` starts at `2 r h`: its control bit is bit `c - q - 1` of `r`.
             let j = r >> (c - q - 1) & 1;
             let acc = if j == 0 { &mut *acc0 } else { &mut *acc1 };
-            let (pr0, pr1) = pr.split_at_mut(h);
-            let (pi0, pi1) = pi.split_at_mut(h);
-            let (lr0, lr1) = lr.split_at_mut(h);
-            let (li0, li1) = li.split_at_mut(h);
-            back2_pieces(
-                forms[j],
-                d[j],
-                [pr0, pi0, pr1, pi1],
-                [lr0, li0, lr1, li1],
-                acc,
-            );
+            back2_pieces(forms[j], d[j], p, l, acc);
         }
         for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
             out[j] = std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]));
@@ -370,18 +354,8 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
     let (acc0, acc1) = acc[..8 * lanes].split_at_mut(4 * lanes);
     acc0.fill(T::zero());
     acc1.fill(T::zero());
-    let [pr, pi, lr, li] = bufs;
-    let runs = pr
-        .chunks_exact_mut(2 * h)
-        .zip(pi.chunks_exact_mut(2 * h))
-        .zip(lr.chunks_exact_mut(2 * h))
-        .zip(li.chunks_exact_mut(2 * h));
-    for (((pr, pi), lr), li) in runs {
-        let (pr0, pr1) = pr.split_at_mut(h);
-        let (pi0, pi1) = pi.split_at_mut(h);
-        let (lr0, lr1) = lr.split_at_mut(h);
-        let (li0, li1) = li.split_at_mut(h);
-        let subs = pieces([pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1], s);
+    for (p, l) in runs(bufs, h) {
+        let subs = pieces(p, l, s);
         for (k, (p, l)) in subs.enumerate() {
             let acc = if k & 1 == 0 { &mut *acc0 } else { &mut *acc1 };
             back2_pieces(forms[k & 1], d[k & 1], p, l, acc);
