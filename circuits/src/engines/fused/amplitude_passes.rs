@@ -5,20 +5,22 @@
 //! On tile bit `q` the pairs `(i, i + 2^q)` come in runs of `2^q` contiguous amplitudes. From
 //! `q = 3` a run fills a register block of [`OCTET`] lanes and the lane cores of
 //! [`super::lane_passes`] run on it directly. Below, a run is shorter than a register, so the low
-//! cores take [`OCTET`] pairs at a time out of `2 * OCTET` consecutive amplitudes (a fixed
-//! shuffle for each `q`, `Q` being a const generic), apply the same straight-line lane
-//! arithmetic, and put them back.
+//! cores work on [`OCTET`] consecutive amplitudes in place: each lane reads its pair's two
+//! amplitudes (a fixed shuffle for each `q`, `Q` being a const generic) and computes its own
+//! row of the 2x2 with the pair cores' operations, so the values are theirs bit for bit. Where
+//! AVX2 + FMA run, [`super::low_avx2`] does this with one shuffle per pick (the same bits).
 //!
 //! **Summation order** of a backward step's anti-Hermitian sums: each of at most
 //! [`ACC_LANES`] lanes keeps its own partial sum in index order, and the lanes are added in
 //! lane order at the end; from `q = 3` lane `l` holds the pairs at offsets `o` of each run with
 //! `o % ACC_LANES == l` (a run of `2^q` pairs is swept in pieces of at most `ACC_LANES`
-//! pairs), below it pair `l` of each octet. The cap keeps the lanes in L1 beside the piece
+//! pairs), below it lane `l` of each octet of amplitudes, only the lanes whose bit `q` is
+//! clear summed (the other lane of a pair adds the same terms). The cap keeps the lanes in L1 beside the piece
 //! they sum: lanes as long as the run (up to `2^14` pairs on a 2^15-amplitude tile) were
 //! summed one by one in a dependency chain, which took most of a backward step's time on high
 //! tile bits.
 
-use super::lane_passes::{Form, anti_terms, back2_shared, rot2_block, rot2_shared};
+use super::lane_passes::{Form, anti_terms, back2_shared, rot2_shared, row_dot};
 use crate::kernels::drivers::insert_zero_bit;
 use qsac_autodiff::{Scalar, StateBatch};
 
@@ -46,54 +48,51 @@ pub(super) fn rot_bit_form<T: Scalar>(re: &mut [T], im: &mut [T], q: usize, m: [
     }
 }
 
-/// Index of pair `j`'s first amplitude inside an octet of bit `Q`.
-#[inline(always)]
-const fn low_index<const Q: usize>(j: usize) -> usize {
-    ((j >> Q) << (Q + 1)) | (j & ((1 << Q) - 1))
-}
-
-/// One octet's pairs as lanes: `[x re, x im, y re, y im]`.
-#[inline(always)]
-fn load_octet<T: Scalar, const Q: usize>(re: &[T], im: &[T]) -> [[T; OCTET]; 4] {
-    let mut v = [[T::zero(); OCTET]; 4];
-    for j in 0..OCTET {
-        let i = low_index::<Q>(j);
-        v[0][j] = re[i];
-        v[1][j] = im[i];
-        v[2][j] = re[i + (1 << Q)];
-        v[3][j] = im[i + (1 << Q)];
-    }
-    v
-}
-
-#[inline(always)]
-fn store_octet<T: Scalar, const Q: usize>(re: &mut [T], im: &mut [T], v: [[T; OCTET]; 4]) {
-    for j in 0..OCTET {
-        let i = low_index::<Q>(j);
-        re[i] = v[0][j];
-        im[i] = v[1][j];
-        re[i + (1 << Q)] = v[2][j];
-        im[i + (1 << Q)] = v[3][j];
-    }
-}
-
-/// `M` on one octet's lanes: [`rot2_block`], `m` holding the one matrix in every lane.
-#[inline(always)]
-fn rot_octet<T: Scalar>(m: &[[T; OCTET]; 8], v: [[T; OCTET]; 4]) -> [[T; OCTET]; 4] {
-    rot2_block(m, (v[0], v[1]), (v[2], v[3]))
-}
-
-/// [`rot_bit_form`] for `2^Q < OCTET`, an octet (`2 * OCTET` amplitudes) at a time.
+/// [`rot_bit_form`] for `2^Q < OCTET`, [`OCTET`] consecutive amplitudes at a time
+/// ([`rot_in_place`], or its AVX2 form in [`super::low_avx2`]: the same bits).
 #[inline(always)]
 fn rot_low<T: Scalar, const Q: usize>(re: &mut [T], im: &mut [T], m: [T; 8]) {
-    let lanes = m.map(|c| [c; OCTET]);
-    for (r, i) in re
-        .chunks_exact_mut(2 * OCTET)
-        .zip(im.chunks_exact_mut(2 * OCTET))
-    {
-        let v = load_octet::<T, Q>(r, i);
-        store_octet::<T, Q>(r, i, rot_octet(&lanes, v));
+    let c = low_coefs::<T, Q>(m);
+    #[cfg(target_arch = "x86_64")]
+    if super::low_avx2::rot_low::<T, Q>(re, im, &c) {
+        return;
     }
+    for (r, i) in re.chunks_exact_mut(OCTET).zip(im.chunks_exact_mut(OCTET)) {
+        rot_in_place::<T, Q>(&c, r, i);
+    }
+}
+
+/// A 2x2's coefficients per lane of an octet of amplitudes on bit `Q < 3`, `[first re, first
+/// im, second re, second im]`: lane `l` is the first of its pair where bit `Q` of `l` is
+/// clear (row 0 of `M`), the second where it is set (row 1); `first` multiplies the pair's
+/// first amplitude, `second` its second.
+#[inline(always)]
+fn low_coefs<T: Scalar, const Q: usize>(m: [T; 8]) -> [[T; OCTET]; 4] {
+    let row = |l: usize| if l >> Q & 1 == 1 { 4 } else { 0 };
+    [0, 1, 2, 3].map(|e| std::array::from_fn(|l| m[row(l) + e]))
+}
+
+/// `M` on the pairs of bit `Q < 3` inside [`OCTET`] consecutive amplitudes, without moving
+/// them: each lane reads its pair's first amplitude (lane `l & !2^Q`) and second (`l | 2^Q`)
+/// and computes its own row with [`row_dot`]'s operations in [`row_dot`]'s order, so the
+/// values are those of the pair cores bit for bit.
+#[inline(always)]
+fn rot_in_place<T: Scalar, const Q: usize>(c: &[[T; OCTET]; 4], re: &mut [T], im: &mut [T]) {
+    let h = 1usize << Q;
+    let xr: [T; OCTET] = re[..OCTET].try_into().expect("an octet");
+    let xi: [T; OCTET] = im[..OCTET].try_into().expect("an octet");
+    let mut out = [[T::zero(); OCTET]; 2];
+    for l in 0..OCTET {
+        let (f, s) = (l & !h, l | h);
+        (out[0][l], out[1][l]) = row_dot(
+            (c[0][l], c[1][l]),
+            (c[2][l], c[3][l]),
+            (xr[f], xi[f]),
+            (xr[s], xi[s]),
+        );
+    }
+    re[..OCTET].copy_from_slice(&out[0]);
+    im[..OCTET].copy_from_slice(&out[1]);
 }
 
 /// The most lanes a backward step's sums are kept in (see the module doc): a run of `2^q`
@@ -153,10 +152,7 @@ fn pieces<'a, T>(
 /// The runs of `2h` amplitudes of `[ψ re, ψ im, λ re, λ im]`, each split at `h` into the
 /// pairs' slots: ψ's and λ's `[re0, im0, re1, im1]`, in index order.
 #[inline(always)]
-fn runs<'a, T>(
-    bufs: [&'a mut [T]; 4],
-    h: usize,
-) -> impl Iterator<Item = ([&'a mut [T]; 4], [&'a mut [T]; 4])> {
+fn runs<T>(bufs: [&mut [T]; 4], h: usize) -> impl Iterator<Item = ([&mut [T]; 4], [&mut [T]; 4])> {
     let [pr, pi, lr, li] = bufs;
     pr.chunks_exact_mut(2 * h)
         .zip(pi.chunks_exact_mut(2 * h))
@@ -229,33 +225,51 @@ fn lane_sum<T: Scalar>(lanes: &[T]) -> T {
     t
 }
 
-/// [`back_bit_form`] for `2^Q < OCTET`: per octet, the pairs' anti-Hermitian terms
-/// ([`anti_terms`]) into per-lane sums, then `D` on ψ's and λ's lanes.
+/// [`back_bit_form`] for `2^Q < OCTET`, [`OCTET`] consecutive amplitudes at a time, in place
+/// as [`rot_in_place`]: every lane adds its pair's anti-Hermitian terms ([`anti_terms`]) to
+/// its own sums, then `D` runs on ψ's and λ's lanes. The two lanes of a pair add the same
+/// terms, so only the lanes with bit `Q` clear are summed (in lane order). The AVX2 form in
+/// [`super::low_avx2`] gives the same bits.
 #[inline(always)]
 fn back_low<T: Scalar, const Q: usize>(bufs: [&mut [T]; 4], d: [T; 8]) -> [T; 4] {
-    let lanes = d.map(|c| [c; OCTET]);
+    let c = low_coefs::<T, Q>(d);
     let mut acc = [[T::zero(); OCTET]; 4];
     let [pr, pi, lr, li] = bufs;
-    let octets = pr
-        .chunks_exact_mut(2 * OCTET)
-        .zip(pi.chunks_exact_mut(2 * OCTET))
-        .zip(lr.chunks_exact_mut(2 * OCTET))
-        .zip(li.chunks_exact_mut(2 * OCTET));
-    for (((pr, pi), lr), li) in octets {
-        let x = load_octet::<T, Q>(pr, pi);
-        let y = load_octet::<T, Q>(lr, li);
-        for l in 0..OCTET {
-            let [u, v, p, q] = &mut acc;
-            anti_terms(
-                [&mut u[l], &mut v[l], &mut p[l], &mut q[l]],
-                [(x[0][l], x[1][l]), (x[2][l], x[3][l])],
-                [(y[0][l], y[1][l]), (y[2][l], y[3][l])],
-            );
+    #[cfg(target_arch = "x86_64")]
+    let done =
+        super::low_avx2::back_low::<T, Q>([&mut *pr, &mut *pi, &mut *lr, &mut *li], &c, &mut acc);
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = false;
+    if !done {
+        let h = 1usize << Q;
+        let octets = pr
+            .chunks_exact_mut(OCTET)
+            .zip(pi.chunks_exact_mut(OCTET))
+            .zip(lr.chunks_exact_mut(OCTET))
+            .zip(li.chunks_exact_mut(OCTET));
+        for (((pr, pi), lr), li) in octets {
+            for l in 0..OCTET {
+                let (f, s) = (l & !h, l | h);
+                let [u, v, p, q] = &mut acc;
+                anti_terms(
+                    [&mut u[l], &mut v[l], &mut p[l], &mut q[l]],
+                    [(pr[f], pi[f]), (pr[s], pi[s])],
+                    [(lr[f], li[f]), (lr[s], li[s])],
+                );
+            }
+            rot_in_place::<T, Q>(&c, pr, pi);
+            rot_in_place::<T, Q>(&c, lr, li);
         }
-        store_octet::<T, Q>(pr, pi, rot_octet(&lanes, x));
-        store_octet::<T, Q>(lr, li, rot_octet(&lanes, y));
     }
-    std::array::from_fn(|e| lane_sum(&acc[e]))
+    std::array::from_fn(|e| {
+        let mut t = T::zero();
+        for (l, &v) in acc[e].iter().enumerate() {
+            if l >> Q & 1 == 0 {
+                t += v;
+            }
+        }
+        t
+    })
 }
 
 /// A block on tile bit `q` with a CNOT from tile bit `c` folded into it
@@ -451,6 +465,10 @@ fn flip_octets<T: Scalar, const QT: usize>(v: &mut [T], qc: usize) {
 /// `2^qt` apart exchange the amplitudes whose bit `QC` is set.
 #[inline(always)]
 fn blend_octets<T: Scalar, const QC: usize>(v: &mut [T], qt: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if super::low_avx2::blend_octets::<T, QC>(v, qt) {
+        return;
+    }
     let half = 1usize << qt;
     for chunk in v.chunks_exact_mut(2 * half) {
         let (lo, hi) = chunk.split_at_mut(half);
@@ -537,6 +555,54 @@ mod tests {
         }
     }
 
+    /// The low cores on `s` (forward) and on `(s, l)` (backward) at the calling thread's level.
+    fn low_steps<T: Scalar>(s: &StateBatch<T>, l: &StateBatch<T>, q: usize, m: [T; 8]) -> Vec<T> {
+        let (mut a, mut p, mut l) = (s.clone(), s.clone(), l.clone());
+        rot_bit_form(&mut a.re, &mut a.im, q, m, Form::Full);
+        let mut acc = vec![T::zero(); ACC_LEN];
+        let sums = back_bit_form(&mut p, &mut l, &mut acc, q, m, Form::Full);
+        [a.re, a.im, p.re, p.im, l.re, l.im, sums.to_vec()].concat()
+    }
+
+    fn same_bits_at_every_level<T: Scalar>(rng: &mut ChaCha8Rng) {
+        use qsac_autodiff::simd::{SimdLevel, with_level};
+        let m: [T; 8] = std::array::from_fn(|_| T::from_f64(rng.random_range(-1.0..1.0)));
+        let cast = |s: StateBatch<f64>| {
+            let mut t = StateBatch::<T>::zeros(s.n_qubits, 1);
+            for (d, v) in t.re.iter_mut().zip(&s.re).chain(t.im.iter_mut().zip(&s.im)) {
+                *d = T::from_f64(*v);
+            }
+            t
+        };
+        for bits in [4, 6] {
+            for q in 0..3 {
+                let (s, l) = (cast(random_state(rng, bits)), cast(random_state(rng, bits)));
+                let best = low_steps(&s, &l, q, m);
+                let scalar = with_level(SimdLevel::Scalar, || low_steps(&s, &l, q, m));
+                let bits_of = |v: &[T]| {
+                    v.iter()
+                        .map(|x| Scalar::to_f64(*x).to_bits())
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(
+                    bits_of(&best),
+                    bits_of(&scalar),
+                    "{} bits {bits} q {q}",
+                    T::NAME
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn low_cores_give_the_same_bits_with_and_without_avx2() {
+        // Where the CPU has AVX2 + FMA the hand-written cores of `low_avx2` run; the scalar
+        // level runs the portable ones, which must give the same values and sums.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        same_bits_at_every_level::<f32>(&mut rng);
+        same_bits_at_every_level::<f64>(&mut rng);
+    }
+
     #[test]
     fn backward_sums_keep_at_most_acc_lanes_lanes_in_the_documented_order() {
         let mut rng = ChaCha8Rng::seed_from_u64(6);
@@ -567,24 +633,26 @@ mod tests {
 
     #[test]
     fn slice_swaps_match_element_swaps() {
-        let bits = 7;
-        let v0: Vec<f64> = (0..1 << bits).map(|i| i as f64).collect();
-        for qc in 0..bits {
-            for qt in (0..bits).filter(|&t| t != qc) {
-                let mut a = v0.clone();
-                swap_bits(&mut a, qc, qt);
-                let want: Vec<f64> = (0..1usize << bits)
-                    .map(|i| {
-                        if i >> qc & 1 == 1 {
-                            (i ^ 1 << qt) as f64
-                        } else {
-                            i as f64
-                        }
-                    })
-                    .collect();
-                assert_eq!(a, want, "qc {qc} qt {qt}");
+        // In both types: the AVX2 blends of `low_avx2` take f32 and f64 apart.
+        fn check<T: Scalar>() {
+            let bits = 7;
+            let v0: Vec<T> = (0..1 << bits).map(|i| T::from_f64(i as f64)).collect();
+            for qc in 0..bits {
+                for qt in (0..bits).filter(|&t| t != qc) {
+                    let mut a = v0.clone();
+                    swap_bits(&mut a, qc, qt);
+                    let want: Vec<T> = (0..1usize << bits)
+                        .map(|i| {
+                            let j = if i >> qc & 1 == 1 { i ^ 1 << qt } else { i };
+                            T::from_f64(j as f64)
+                        })
+                        .collect();
+                    assert_eq!(a, want, "{} qc {qc} qt {qt}", T::NAME);
+                }
             }
         }
+        check::<f32>();
+        check::<f64>();
     }
 
     #[test]

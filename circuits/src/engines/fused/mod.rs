@@ -64,6 +64,7 @@
 //! - `tiles`: cache blocking for large states: steps grouped into passes over cache-sized
 //!   tiles of one sample's state, and the split of the state into the tiles' segments;
 //! - `amplitude_passes`: the amplitude layout's cores (a 2x2 on a tile bit, its backward step, a CNOT);
+//! - `low_avx2`: the AVX2 form of the forward core on tile bits 0-2 (the same bits);
 //! - `one_sample`: the amplitude layout (small batches of small states where it was measured
 //!   faster, and large states at a batch of at most one register block): one sample at a time
 //!   through the tiled passes, tiles on rayon threads, forward, backward and the `<Z_q>`
@@ -82,6 +83,8 @@ mod engine;
 mod explain;
 mod lane_passes;
 mod layout;
+#[cfg(target_arch = "x86_64")]
+mod low_avx2;
 mod one_sample;
 mod options;
 mod pauli;
