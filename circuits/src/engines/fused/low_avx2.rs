@@ -6,8 +6,9 @@
 //! Why by hand: the portable core picks each lane's pair out of an octet with fixed index
 //! patterns (`l & !2^Q`, `l | 2^Q`), which LLVM built element by element (`vinsertps`)
 //! instead of as one shuffle, and the low sweeps stayed about 5x slower per pair than those on
-//! bit 3 and up (measured 2026-12-24, AMD EPYC, f32 on a 2^15-amplitude tile: 1.0 against
-//! 0.2 ns a pair). Here each pick is one `vmovsldup`/`vpermilps`/`vperm2f128`-class shuffle.
+//! bit 3 and up (measured 2026-12-24, AMD EPYC, f32 on a 2^15-amplitude tile: 1.07-1.13
+//! against 0.16-0.24 ns a pair). Here each pick is one `vmovsldup`/`vpermilps`/`vperm2f128`
+//! -class shuffle (0.32-0.35 ns a pair; docs/performance.md, "The low cores").
 
 use qsac_autodiff::Scalar;
 use std::any::TypeId;
