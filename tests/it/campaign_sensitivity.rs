@@ -587,13 +587,15 @@ fn the_shipped_sensitivity_campaign_lists_its_cells_cheapest_first_all_to_do() {
             "qsac_critic_clr1e-3",
             "qsac_critic_clr3e-3",
             "qsac_critic_tfq_readout",
+            "full_qsac_tfq_readout",
             "full_qsac_10k",
             "qsac_critic_8x40",
             "qsac_critic_b256",
             "full_qsac_b256",
         ]
     );
-    assert_eq!(c.cells().len(), 42);
+    // 42 declared, plus follow-up F1's five (seeds 3-4 of the S3 arm, Full QSAC with its critic).
+    assert_eq!(c.cells().len(), 47);
     // The base arms are the paper campaign's, at batch 32; S6's are the batch-256 campaign's.
     let arm = |n: &str| &c.arms[c.arm_index(n).unwrap()];
     assert_eq!(
@@ -627,7 +629,7 @@ fn the_shipped_sensitivity_campaign_lists_its_cells_cheapest_first_all_to_do() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(text.contains("0/42 cells done"), "{text}");
+    assert!(text.contains("0/47 cells done"), "{text}");
     assert!(text.contains("follow-up F1"), "{text}");
     assert!(
         text.contains("qsac_critic_b256 (from paper_b256)"),
