@@ -17,9 +17,31 @@ use std::arch::x86_64::*;
 /// Lanes per octet, as [`super::amplitude_passes::OCTET`].
 const OCTET: usize = 8;
 
+/// The element type of the AVX2 forms below.
+enum Elem {
+    F32,
+    F64,
+}
+
+/// Which AVX2 form runs for `T`: `None` where AVX2 + FMA may not run on this thread (or are
+/// absent) or `T` is neither `f32` nor `f64`, and the caller takes the portable core.
+#[inline(always)]
+fn avx2_elem<T: Scalar>() -> Option<Elem> {
+    if !qsac_autodiff::simd::avx2_fma() {
+        return None;
+    }
+    if TypeId::of::<T>() == TypeId::of::<f32>() {
+        Some(Elem::F32)
+    } else if TypeId::of::<T>() == TypeId::of::<f64>() {
+        Some(Elem::F64)
+    } else {
+        None
+    }
+}
+
 /// `M` on the pairs of tile bit `Q < 3` of `re`, `im` (lengths a multiple of [`OCTET`]), with
 /// `c` the lanes' coefficients `[first re, first im, second re, second im]` (the portable
-/// core's `LowCoefs`); `false` (nothing done) where AVX2 + FMA may not run or `T` is neither
+/// core's `low_coefs`); `false` (nothing done) where AVX2 + FMA may not run or `T` is neither
 /// `f32` nor `f64`.
 #[inline(always)]
 pub(super) fn rot_low<T: Scalar, const Q: usize>(
@@ -27,37 +49,19 @@ pub(super) fn rot_low<T: Scalar, const Q: usize>(
     im: &mut [T],
     c: &[[T; OCTET]; 4],
 ) -> bool {
-    if !qsac_autodiff::simd::avx2_fma() {
+    let Some(elem) = avx2_elem::<T>() else {
         return false;
-    }
+    };
     let n = re.len();
     assert!(im.len() == n && n.is_multiple_of(OCTET), "whole octets");
-    if TypeId::of::<T>() == TypeId::of::<f32>() {
-        // SAFETY: `T` is `f32` (same layout), AVX2 + FMA are present (checked above), and
-        // both buffers hold `n` elements, a multiple of 8.
-        unsafe {
-            rot_low_f32::<Q>(
-                re.as_mut_ptr().cast(),
-                im.as_mut_ptr().cast(),
-                n,
-                c.as_ptr().cast(),
-            )
-        };
-        return true;
+    let (re, im, c) = (re.as_mut_ptr(), im.as_mut_ptr(), c.as_ptr());
+    // SAFETY: `T` is the element type `elem` names (same layout), AVX2 + FMA are present
+    // (`avx2_elem`), and both buffers hold `n` elements, a multiple of 8.
+    match elem {
+        Elem::F32 => unsafe { rot_low_f32::<Q>(re.cast(), im.cast(), n, c.cast()) },
+        Elem::F64 => unsafe { rot_low_f64::<Q>(re.cast(), im.cast(), n, c.cast()) },
     }
-    if TypeId::of::<T>() == TypeId::of::<f64>() {
-        // SAFETY: as above, for `f64`.
-        unsafe {
-            rot_low_f64::<Q>(
-                re.as_mut_ptr().cast(),
-                im.as_mut_ptr().cast(),
-                n,
-                c.as_ptr().cast(),
-            )
-        };
-        return true;
-    }
-    false
+    true
 }
 
 /// One lane row of the 2x2: `row_dot((p0, p1), (q0, q1), (fr, fi), (sr, si))` in its order,
@@ -185,41 +189,23 @@ pub(super) fn back_low<T: Scalar, const Q: usize>(
     c: &[[T; OCTET]; 4],
     acc: &mut [[T; OCTET]; 4],
 ) -> bool {
-    if !qsac_autodiff::simd::avx2_fma() {
+    let Some(elem) = avx2_elem::<T>() else {
         return false;
-    }
+    };
     let n = bufs[0].len();
     assert!(
         bufs.iter().all(|b| b.len() == n) && n.is_multiple_of(OCTET),
         "whole octets"
     );
-    let [pr, pi, lr, li] = bufs.map(|b| b.as_mut_ptr());
-    if TypeId::of::<T>() == TypeId::of::<f32>() {
-        // SAFETY: `T` is `f32` (same layout), AVX2 + FMA are present (checked above), the four
-        // buffers hold `n` elements, a multiple of 8, and `c`, `acc` 4 x 8.
-        unsafe {
-            back_low_f32::<Q>(
-                [pr, pi, lr, li].map(|p| p.cast()),
-                n,
-                c.as_ptr().cast(),
-                acc.as_mut_ptr().cast(),
-            )
-        };
-        return true;
+    let b = bufs.map(|b| b.as_mut_ptr());
+    let (c, acc) = (c.as_ptr(), acc.as_mut_ptr());
+    // SAFETY: `T` is the element type `elem` names (same layout), AVX2 + FMA are present
+    // (`avx2_elem`), the four buffers hold `n` elements, a multiple of 8, and `c`, `acc` 4 x 8.
+    match elem {
+        Elem::F32 => unsafe { back_low_f32::<Q>(b.map(|p| p.cast()), n, c.cast(), acc.cast()) },
+        Elem::F64 => unsafe { back_low_f64::<Q>(b.map(|p| p.cast()), n, c.cast(), acc.cast()) },
     }
-    if TypeId::of::<T>() == TypeId::of::<f64>() {
-        // SAFETY: as above, for `f64`.
-        unsafe {
-            back_low_f64::<Q>(
-                [pr, pi, lr, li].map(|p| p.cast()),
-                n,
-                c.as_ptr().cast(),
-                acc.as_mut_ptr().cast(),
-            )
-        };
-        return true;
-    }
-    false
+    true
 }
 
 #[target_feature(enable = "avx2,fma")]
@@ -324,27 +310,23 @@ unsafe fn back_low_f64<const Q: usize>(b: [*mut f64; 4], n: usize, c: *const f64
 /// against about 0.1, measured 2026-12-24, AMD EPYC, f32).
 #[inline(always)]
 pub(super) fn blend_octets<T: Scalar, const QC: usize>(v: &mut [T], qt: usize) -> bool {
-    if !qsac_autodiff::simd::avx2_fma() {
+    let Some(elem) = avx2_elem::<T>() else {
         return false;
-    }
+    };
     let half = 1usize << qt;
     assert!(
         half >= OCTET && v.len().is_multiple_of(2 * half),
         "whole runs of octets"
     );
-    let n = v.len();
-    if TypeId::of::<T>() == TypeId::of::<f32>() {
-        // SAFETY: `T` is `f32` (same layout), AVX2 is present (checked above), and every index
-        // below is under `n` (runs of `2 half` elements, `half` a multiple of 8).
-        unsafe { blend_f32::<QC>(v.as_mut_ptr().cast(), n, half) };
-        return true;
+    let (n, v) = (v.len(), v.as_mut_ptr());
+    // SAFETY: `T` is the element type `elem` names (same layout), AVX2 is present
+    // (`avx2_elem`), and every index below is under `n` (runs of `2 half` elements, `half` a
+    // multiple of 8).
+    match elem {
+        Elem::F32 => unsafe { blend_f32::<QC>(v.cast(), n, half) },
+        Elem::F64 => unsafe { blend_f64::<QC>(v.cast(), n, half) },
     }
-    if TypeId::of::<T>() == TypeId::of::<f64>() {
-        // SAFETY: as above, for `f64`.
-        unsafe { blend_f64::<QC>(v.as_mut_ptr().cast(), n, half) };
-        return true;
-    }
-    false
+    true
 }
 
 #[target_feature(enable = "avx2,fma")]
