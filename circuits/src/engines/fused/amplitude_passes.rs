@@ -20,7 +20,9 @@
 //! summed one by one in a dependency chain, which took most of a backward step's time on high
 //! tile bits.
 
-use super::lane_passes::{Form, anti_terms, back2_shared, rot2_shared, row_dot};
+use super::lane_passes::{
+    Form, FormCore, anti_terms, back2_shared, rot2_shared, row_dot, row_dot_form,
+};
 use crate::kernels::drivers::insert_zero_bit;
 use qsac_autodiff::{Scalar, StateBatch};
 
@@ -309,6 +311,138 @@ pub(super) fn rot_bit_ctrl<T: Scalar>(
             rot2_shared(forms[k & 1], m[k & 1], a, b, x, y);
         }
     }
+}
+
+/// One gate of a [`rot_pair`]: a 2x2 on tile bit `q` for each value of the pair's other bit
+/// (`m[v]`, of zero pattern `forms[v]`): one 2x2 twice for a block, a folded CNOT's two when
+/// its control is that bit.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct QuadGate<T> {
+    pub(super) q: usize,
+    pub(super) m: [[T; 8]; 2],
+    pub(super) forms: [Form; 2],
+}
+
+/// `first`, then `second`, on two different tile bits from 3 up, in one sweep of the tile:
+/// each quad of amplitudes `(i, i + 2^lo, i + 2^hi, i + 2^lo + 2^hi)` is loaded once, goes
+/// through both gates in registers and is stored once, where a sweep per gate loads and
+/// stores it twice. Every amplitude takes the operations of the two sweeps in their order
+/// ([`rot2_regs`]), so the values are theirs bit for bit.
+#[inline(always)]
+pub(super) fn rot_pair<T: Scalar>(
+    re: &mut [T],
+    im: &mut [T],
+    first: &QuadGate<T>,
+    second: &QuadGate<T>,
+) {
+    let (lo, hi) = (first.q.min(second.q), first.q.max(second.q));
+    assert!(
+        lo >= 3 && lo < hi,
+        "a pair's bits are apart and fill a register"
+    );
+    if first.q == lo {
+        pair_quads::<T, true>(re, im, lo, hi, first, second)
+    } else {
+        pair_quads::<T, false>(re, im, lo, hi, first, second)
+    }
+}
+
+/// [`rot_pair`] with `FIRST_LO`: whether `first` is on the lower bit. A quad's slots are
+/// `x{2 * (bit hi) + (bit lo)}`; a gate on `lo` pairs `(x0, x1)` (bit `hi` clear) and `(x2,
+/// x3)`, one on `hi` pairs `(x0, x2)` (bit `lo` clear) and `(x1, x3)`.
+#[inline(always)]
+fn pair_quads<T: Scalar, const FIRST_LO: bool>(
+    re: &mut [T],
+    im: &mut [T],
+    lo: usize,
+    hi: usize,
+    first: &QuadGate<T>,
+    second: &QuadGate<T>,
+) {
+    type Reg<T> = ([T; OCTET], [T; OCTET]);
+    #[inline(always)]
+    fn gate<T: Scalar>(g: &QuadGate<T>, v: usize, x: &mut Reg<T>, y: &mut Reg<T>) {
+        let [xr, xi, yr, yi] = rot2_regs(g.forms[v], &g.m[v], *x, *y);
+        (*x, *y) = ((xr, xi), (yr, yi));
+    }
+    #[inline(always)]
+    fn ld<T: Scalar>(r: &[T], i: &[T], o: usize) -> Reg<T> {
+        let r: [T; OCTET] = r[o..o + OCTET].try_into().expect("an octet");
+        let i: [T; OCTET] = i[o..o + OCTET].try_into().expect("an octet");
+        (r, i)
+    }
+    #[inline(always)]
+    fn st<T: Scalar>(r: &mut [T], i: &mut [T], o: usize, x: Reg<T>) {
+        r[o..o + OCTET].copy_from_slice(&x.0);
+        i[o..o + OCTET].copy_from_slice(&x.1);
+    }
+    let (l, h) = (1usize << lo, 1usize << hi);
+    for (r, i) in re.chunks_exact_mut(2 * h).zip(im.chunks_exact_mut(2 * h)) {
+        let (r0, r1) = r.split_at_mut(h);
+        let (i0, i1) = i.split_at_mut(h);
+        let quads = r0
+            .chunks_exact_mut(2 * l)
+            .zip(i0.chunks_exact_mut(2 * l))
+            .zip(r1.chunks_exact_mut(2 * l))
+            .zip(i1.chunks_exact_mut(2 * l));
+        for (((a, b), c), d) in quads {
+            let (q0r, q1r) = a.split_at_mut(l);
+            let (q0i, q1i) = b.split_at_mut(l);
+            let (q2r, q3r) = c.split_at_mut(l);
+            let (q2i, q3i) = d.split_at_mut(l);
+            for o in (0..l).step_by(OCTET) {
+                let (mut x0, mut x1) = (ld(q0r, q0i, o), ld(q1r, q1i, o));
+                let (mut x2, mut x3) = (ld(q2r, q2i, o), ld(q3r, q3i, o));
+                if FIRST_LO {
+                    gate(first, 0, &mut x0, &mut x1);
+                    gate(first, 1, &mut x2, &mut x3);
+                    gate(second, 0, &mut x0, &mut x2);
+                    gate(second, 1, &mut x1, &mut x3);
+                } else {
+                    gate(first, 0, &mut x0, &mut x2);
+                    gate(first, 1, &mut x1, &mut x3);
+                    gate(second, 0, &mut x0, &mut x1);
+                    gate(second, 1, &mut x2, &mut x3);
+                }
+                st(q0r, q0i, o, x0);
+                st(q1r, q1i, o, x1);
+                st(q2r, q2i, o, x2);
+                st(q3r, q3i, o, x3);
+            }
+        }
+    }
+}
+
+/// One register block of pairs `(x, y)` (`(re, im)` of [`OCTET`] lanes each) through a
+/// shared 2x2 `m` of zero pattern `form`: `rot2_form`'s operations lane by lane, so the
+/// same bits as a sweep of [`rot2_shared`] over those pairs.
+#[inline(always)]
+pub(super) fn rot2_regs<T: Scalar>(
+    form: Form,
+    m: &[T; 8],
+    x: ([T; OCTET], [T; OCTET]),
+    y: ([T; OCTET], [T; OCTET]),
+) -> [[T; OCTET]; 4] {
+    struct Core<'a, T> {
+        m: &'a [T; 8],
+        x: ([T; OCTET], [T; OCTET]),
+        y: ([T; OCTET], [T; OCTET]),
+    }
+    impl<T: Scalar> FormCore for Core<'_, T> {
+        type Out = [[T; OCTET]; 4];
+        #[inline(always)]
+        fn run<const R0: u8, const R1: u8>(self) -> [[T; OCTET]; 4] {
+            let (m, x, y) = (self.m, self.x, self.y);
+            let mut out = [[T::zero(); OCTET]; 4];
+            for l in 0..OCTET {
+                let (p, q) = ((x.0[l], x.1[l]), (y.0[l], y.1[l]));
+                (out[0][l], out[1][l]) = row_dot_form::<T, R0>((m[0], m[1]), (m[2], m[3]), p, q);
+                (out[2][l], out[3][l]) = row_dot_form::<T, R1>((m[4], m[5]), (m[6], m[7]), p, q);
+            }
+            out
+        }
+    }
+    form.run(Core { m, x, y })
 }
 
 /// The backward step of [`rot_bit_ctrl`] with `d[j]` the inverse of `m[j]`: the
@@ -743,5 +877,67 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_pair_sweep_is_its_two_sweeps_bit_for_bit() {
+        // Two gates on bits from 3 up, each a rotation's block (its sparse form) or a block
+        // with a CNOT from the other's bit folded in, in either order of bits, in f32 and f64:
+        // one sweep of `rot_pair` gives the bits of the two sweeps one after the other.
+        fn check<T: Scalar>(rng: &mut ChaCha8Rng) {
+            let bits = 9;
+            let gates = [Gate::Rx, Gate::Ry, Gate::Rz, Gate::U3];
+            let gate = |rng: &mut ChaCha8Rng| {
+                let g = gates[rng.random_range(0..gates.len())];
+                let angles: Vec<f64> = (0..g.n_angles())
+                    .map(|_| rng.random_range(-3.0..3.0))
+                    .collect();
+                let m: [f64; 8] = entries(&g.matrix(&angles));
+                m.map(T::from_f64)
+            };
+            for (qa, qb) in [(3, 4), (4, 3), (3, 8), (8, 5), (6, 7)] {
+                for ctrl in [[false, false], [true, false], [false, true], [true, true]] {
+                    let (ma, mb) = (gate(rng), gate(rng));
+                    // A folded CNOT's second 2x2: `X M` (rows swapped).
+                    let xm = |m: [T; 8]| [m[4], m[5], m[6], m[7], m[0], m[1], m[2], m[3]];
+                    let quad = |q: usize, m: [T; 8], ctrl: bool| {
+                        let m = if ctrl { [m, xm(m)] } else { [m, m] };
+                        QuadGate {
+                            q,
+                            m,
+                            forms: m.map(|m| Form::of(&m)),
+                        }
+                    };
+                    let (a, b) = (quad(qa, ma, ctrl[0]), quad(qb, mb, ctrl[1]));
+                    let mut re: Vec<T> = (0..1 << bits)
+                        .map(|_| T::from_f64(rng.random_range(-1.0..1.0)))
+                        .collect();
+                    let mut im: Vec<T> = (0..1 << bits)
+                        .map(|_| T::from_f64(rng.random_range(-1.0..1.0)))
+                        .collect();
+                    let (mut re2, mut im2) = (re.clone(), im.clone());
+                    rot_pair(&mut re, &mut im, &a, &b);
+                    for (g, other, ctrl) in [(&a, qb, ctrl[0]), (&b, qa, ctrl[1])] {
+                        if ctrl {
+                            rot_bit_ctrl(&mut re2, &mut im2, g.q, other, g.m, g.forms);
+                        } else {
+                            rot_bit_form(&mut re2, &mut im2, g.q, g.m[0], g.forms[0]);
+                        }
+                    }
+                    let bits_of = |v: &[T]| {
+                        v.iter()
+                            .map(|x| Scalar::to_f64(*x).to_bits())
+                            .collect::<Vec<_>>()
+                    };
+                    assert!(
+                        bits_of(&re) == bits_of(&re2) && bits_of(&im) == bits_of(&im2),
+                        "bits {qa} {qb} ctrl {ctrl:?}"
+                    );
+                }
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        check::<f32>(&mut rng);
+        check::<f64>(&mut rng);
     }
 }

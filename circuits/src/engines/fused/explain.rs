@@ -62,6 +62,9 @@ pub struct ExplainedPass {
     /// CNOTs of the pass folded into the block on their target (one sweep of the tile for
     /// both, a 2x2 per control value) rather than swapping rows in a sweep of their own.
     pub folded_cnots: usize,
+    /// Sweeps of each tile in the forward that take two gates at once (a quad of amplitudes
+    /// loaded once for both) rather than one.
+    pub paired_sweeps: usize,
 }
 
 /// How a batch runs.
@@ -156,15 +159,17 @@ impl FusedCircuit {
             let plan = Plan::new(&self.steps, &self.layout, &params);
             let passes = self.passes(&plan, Parallelism::Serial);
             let folded = passes.folded_cnots();
+            let paired = passes.paired_sweeps();
             let passes = passes
                 .groups
                 .into_iter()
-                .zip(folded)
-                .map(|(g, folded_cnots)| ExplainedPass {
+                .zip(folded.into_iter().zip(paired))
+                .map(|(g, (folded_cnots, paired_sweeps))| ExplainedPass {
                     steps: g.steps,
                     low_bits: g.tiling.low,
                     high_bits: g.tiling.high,
                     folded_cnots,
+                    paired_sweeps,
                 })
                 .collect();
             ExplainedLayout::Amplitude {
@@ -276,9 +281,13 @@ impl fmt::Display for Explanation {
                         0 => String::new(),
                         k => format!(", {k} CNOTs folded into blocks"),
                     };
+                    let paired = match p.paired_sweeps {
+                        0 => String::new(),
+                        k => format!(", {k} forward sweeps of two gates"),
+                    };
                     writeln!(
                         f,
-                        "  pass {i:>3}: steps {}..{} ({} blocks{folded}), tile bits 0..{} contiguous + high {:?}",
+                        "  pass {i:>3}: steps {}..{} ({} blocks{folded}{paired}), tile bits 0..{} contiguous + high {:?}",
                         p.steps.start,
                         p.steps.end,
                         blocks(p.steps.clone()),

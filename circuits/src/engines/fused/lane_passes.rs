@@ -232,6 +232,28 @@ impl Form {
     }
 }
 
+/// A core generic over a 2x2's row patterns (`R0`, `R1` as in [`row_dot_form`]), run by
+/// [`Form::run`] with the patterns of a form: the one place that maps forms to patterns.
+pub(super) trait FormCore {
+    type Out;
+    fn run<const R0: u8, const R1: u8>(self) -> Self::Out;
+}
+
+impl Form {
+    /// `core` with this form's row patterns (those of [`Form::PATTERNS`]).
+    #[inline(always)]
+    pub(super) fn run<C: FormCore>(self, core: C) -> C::Out {
+        match self {
+            Form::Full => core.run::<0b1111, 0b1111>(),
+            Form::Diagonal => core.run::<0b0011, 0b1100>(),
+            Form::OffDiagonal => core.run::<0b1100, 0b0011>(),
+            Form::Real => core.run::<0b0101, 0b0101>(),
+            Form::RealDiagonal => core.run::<0b1001, 0b0110>(),
+            Form::RealOffDiagonal => core.run::<0b0110, 0b1001>(),
+        }
+    }
+}
+
 /// [`back2_form`] with `form`'s row patterns, one shared 2x2 `d`, accumulating `A`.
 #[inline(always)]
 pub(super) fn back2_shared<T: Scalar>(
@@ -241,16 +263,21 @@ pub(super) fn back2_shared<T: Scalar>(
     lam: [&mut [T]; 4],
     a: &mut [T],
 ) {
-    let d = d.map(Shared);
-    let acc = Accum::Anti;
-    match form {
-        Form::Full => back2_form::<T, _, 0b1111, 0b1111>(d, psi, lam, acc, a),
-        Form::Diagonal => back2_form::<T, _, 0b0011, 0b1100>(d, psi, lam, acc, a),
-        Form::OffDiagonal => back2_form::<T, _, 0b1100, 0b0011>(d, psi, lam, acc, a),
-        Form::Real => back2_form::<T, _, 0b0101, 0b0101>(d, psi, lam, acc, a),
-        Form::RealDiagonal => back2_form::<T, _, 0b1001, 0b0110>(d, psi, lam, acc, a),
-        Form::RealOffDiagonal => back2_form::<T, _, 0b0110, 0b1001>(d, psi, lam, acc, a),
+    struct Core<'a, 'b, T> {
+        d: [T; 8],
+        psi: [&'a mut [T]; 4],
+        lam: [&'a mut [T]; 4],
+        a: &'b mut [T],
     }
+    impl<T: Scalar> FormCore for Core<'_, '_, T> {
+        type Out = ();
+        #[inline(always)]
+        fn run<const R0: u8, const R1: u8>(self) {
+            let d = self.d.map(Shared);
+            back2_form::<T, _, R0, R1>(d, self.psi, self.lam, Accum::Anti, self.a)
+        }
+    }
+    form.run(Core { d, psi, lam, a })
 }
 
 /// [`rot2_form`] with `form`'s row patterns, one shared 2x2 `m`.
@@ -263,15 +290,22 @@ pub(super) fn rot2_shared<T: Scalar>(
     cr: &mut [T],
     ci: &mut [T],
 ) {
-    let m = m.map(Shared);
-    match form {
-        Form::Full => rot2_form::<T, _, 0b1111, 0b1111>(m, ar, ai, cr, ci),
-        Form::Diagonal => rot2_form::<T, _, 0b0011, 0b1100>(m, ar, ai, cr, ci),
-        Form::OffDiagonal => rot2_form::<T, _, 0b1100, 0b0011>(m, ar, ai, cr, ci),
-        Form::Real => rot2_form::<T, _, 0b0101, 0b0101>(m, ar, ai, cr, ci),
-        Form::RealDiagonal => rot2_form::<T, _, 0b1001, 0b0110>(m, ar, ai, cr, ci),
-        Form::RealOffDiagonal => rot2_form::<T, _, 0b0110, 0b1001>(m, ar, ai, cr, ci),
+    struct Core<'a, T> {
+        m: [T; 8],
+        rows: [&'a mut [T]; 4],
     }
+    impl<T: Scalar> FormCore for Core<'_, T> {
+        type Out = ();
+        #[inline(always)]
+        fn run<const R0: u8, const R1: u8>(self) {
+            let [ar, ai, cr, ci] = self.rows;
+            rot2_form::<T, _, R0, R1>(self.m.map(Shared), ar, ai, cr, ci)
+        }
+    }
+    form.run(Core {
+        m,
+        rows: [ar, ai, cr, ci],
+    })
 }
 
 // ---------------------------------------------------------------------------------------------

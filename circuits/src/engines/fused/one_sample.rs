@@ -19,8 +19,11 @@
 //! rotation's zeros sweeps without their terms (`sparse_forms`, the same values up to the sign
 //! of a zero). Together measured 1.16-1.25x on the forward and 1.11-1.24x on the gradient of
 //! 16- and 20-qubit random circuits, 1.05x on the re-uploading ansatz's forward
-//! (`examples/folding.rs`, docs/performance.md). Below 14 qubits neither applies, so the
-//! forward stays the batch layout's bits. Tiles are disjoint, so a pass
+//! (`examples/folding.rs`, docs/performance.md). The forward then sweeps two consecutive
+//! gates on tile bits from 3 up as one (`pair_gates`): each quad of amplitudes is loaded and
+//! stored once for both, the same operations in the same order, so the same bits. Below 14
+//! qubits none of this applies, so the forward stays the batch layout's bits. Tiles are
+//! disjoint, so a pass
 //! runs them on rayon threads (amplitude parallelism) when [`Parallelism`] allows and the
 //! state has at least `min_elems` amplitudes, and the states are bit-identical whatever the
 //! thread count.
@@ -52,7 +55,8 @@
 //! per step.
 
 use super::amplitude_passes::{
-    ACC_LEN, anti_swapped, back_bit_ctrl, back_bit_form, rot_bit_ctrl, rot_bit_form, swap_bits,
+    ACC_LEN, OCTET, QuadGate, anti_swapped, back_bit_ctrl, back_bit_form, rot_bit_ctrl,
+    rot_bit_form, rot_pair, swap_bits,
 };
 use super::lane_passes::{Form, dagger8, entries_at};
 use super::layout::{LARGE_MIN_QUBITS, Step};
@@ -163,6 +167,8 @@ enum TileStep<T> {
         step: usize,
         wires: Vec<usize>,
     },
+    /// Two consecutive gates swept as one ([`pair_gates`]), in circuit order.
+    Pair(Box<[TileStep<T>; 2]>),
 }
 
 /// Which CNOTs of a pass fold into a block on their target ([`fold_cnots`]).
@@ -200,14 +206,7 @@ fn fold_cnots<T: Scalar>(steps: Vec<TileStep<T>>, tb: usize, fold: Fold) -> Vec<
     if fold == Fold::Never {
         return steps;
     }
-    let touches = |st: &TileStep<T>, bits: u64| -> bool {
-        let mine = match st {
-            TileStep::Block { q, .. } => 1u64 << q,
-            TileStep::Ctrl { q, c, .. } | TileStep::Cx { qc: c, qt: q } => 1u64 << q | 1u64 << c,
-            TileStep::Op { wires, .. } => wires.iter().fold(0, |m, &w| m | 1u64 << (tb - 1 - w)),
-        };
-        mine & bits != 0
-    };
+    let touches = |st: &TileStep<T>, bits: u64| tile_bits_of(st, tb) & bits != 0;
     let mut steps: Vec<Option<TileStep<T>>> = steps.into_iter().map(Some).collect();
     for i in 0..steps.len() {
         let Some(TileStep::Cx { qc, qt }) = steps[i] else {
@@ -255,6 +254,57 @@ fn fold_cnots<T: Scalar>(steps: Vec<TileStep<T>>, tb: usize, fold: Fold) -> Vec<
     steps.into_iter().flatten().collect()
 }
 
+/// The tile bits step `st` touches (`tb`: the tile's bits).
+fn tile_bits_of<T>(st: &TileStep<T>, tb: usize) -> u64 {
+    match st {
+        TileStep::Block { q, .. } => 1u64 << q,
+        TileStep::Ctrl { q, c, .. } | TileStep::Cx { qc: c, qt: q } => 1u64 << q | 1u64 << c,
+        TileStep::Op { wires, .. } => wires.iter().fold(0, |m, &w| m | 1u64 << (tb - 1 - w)),
+        TileStep::Pair(p) => tile_bits_of(&p[0], tb) | tile_bits_of(&p[1], tb),
+    }
+}
+
+/// The forward's steps with each two consecutive gates that [`quad_gates`] pairs swept as
+/// one ([`TileStep::Pair`], [`rot_pair`]), greedily in order: a random circuit's pass is
+/// mostly a rotation on each of a CNOT's two qubits followed by the CNOT folded into one of
+/// them, so most of its gates pair and the pass sweeps the tile about half as many times,
+/// with the same values bit for bit.
+fn pair_gates<T: Scalar>(steps: Vec<TileStep<T>>) -> Vec<TileStep<T>> {
+    let mut out = Vec::with_capacity(steps.len());
+    let mut steps = steps.into_iter().peekable();
+    while let Some(st) = steps.next() {
+        match steps.next_if(|next| quad_gates(&st, next).is_some()) {
+            Some(next) => out.push(TileStep::Pair(Box::new([st, next]))),
+            None => out.push(st),
+        }
+    }
+    out
+}
+
+/// Steps `a` then `b` as the gates of one [`rot_pair`], where they pair: each a block or a
+/// folded CNOT whose control is the other's bit, on two different tile bits from 3 up (runs
+/// that fill a register).
+fn quad_gates<T: Scalar>(a: &TileStep<T>, b: &TileStep<T>) -> Option<[QuadGate<T>; 2]> {
+    let target = |st: &TileStep<T>| match st {
+        TileStep::Block { q, .. } | TileStep::Ctrl { q, .. } => Some(*q),
+        _ => None,
+    };
+    let (qa, qb) = (target(a)?, target(b)?);
+    if qa == qb || 1usize << qa.min(qb) < OCTET {
+        return None;
+    }
+    let gate = |st: &TileStep<T>, other: usize| match *st {
+        TileStep::Block { q, m, form, .. } => Some(QuadGate {
+            q,
+            m: [m, m],
+            forms: [form, form],
+        }),
+        TileStep::Ctrl { q, c, m, forms, .. } if c == other => Some(QuadGate { q, m, forms }),
+        _ => None,
+    };
+    Some([gate(a, qb)?, gate(b, qa)?])
+}
+
 /// The steps with each block's zero pattern ([`Form::of`]): a rotation's 2x2 (a random
 /// circuit's blocks are single `RX`, `RY`, `RZ`) has half its entries zero, and its sweep
 /// then leaves their terms out, the same values up to the sign of a zero.
@@ -278,6 +328,8 @@ pub(super) struct Passes<'a, T> {
     pub(super) threads: bool,
     /// Which CNOTs fold into blocks (from [`LARGE_MIN_QUBITS`] qubits: [`Fold::Fast`]).
     pub(super) fold: Fold,
+    /// Whether the forward sweeps pairs of gates as one ([`pair_gates`]) where CNOTs fold.
+    pub(super) pair: bool,
 }
 
 /// What one sample evaluates once: its key cache, every block's 2x2 (by step), every op's
@@ -387,6 +439,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
             groups,
             threads,
             fold,
+            pair: true,
         }
     }
 
@@ -462,6 +515,33 @@ impl<'a, T: Scalar> Passes<'a, T> {
         }
     }
 
+    /// The group's steps for the forward: [`Passes::tile_steps`], paired where CNOTs fold and
+    /// [`Passes::pair`] allows.
+    fn forward_steps(&self, g: &Group, mats: &[[T; 8]]) -> Vec<TileStep<T>> {
+        let steps = self.tile_steps(g, mats);
+        match self.fold {
+            Fold::Never => steps,
+            _ if !self.pair => steps,
+            _ => pair_gates(steps),
+        }
+    }
+
+    /// Per pass, the sweeps the forward makes of each tile that take two gates at once
+    /// ([`pair_gates`]).
+    pub(super) fn paired_sweeps(&self) -> Vec<usize> {
+        let mats = vec![[T::zero(); 8]; self.steps.len()];
+        self.groups
+            .iter()
+            .map(|g| {
+                let steps = self.forward_steps(g, &mats);
+                steps
+                    .iter()
+                    .filter(|s| matches!(s, TileStep::Pair(_)))
+                    .count()
+            })
+            .collect()
+    }
+
     /// Per pass, the CNOTs folded into blocks ([`fold_cnots`]).
     pub(super) fn folded_cnots(&self) -> Vec<usize> {
         let mats = vec![[T::zero(); 8]; self.steps.len()];
@@ -485,7 +565,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
         psi.re[0] = T::one();
         let pool = Scratches::new();
         for g in &self.groups {
-            let steps = self.tile_steps(g, &smp.mats);
+            let steps = self.forward_steps(g, &smp.mats);
             let tb = g.tiling.bits();
             let tiles = split(vec![&mut psi.re[..], &mut psi.im[..]], n, &g.tiling);
             let run = |s: &mut StateBatch<T>, mut tile: Tile<'_, T>| {
@@ -754,6 +834,10 @@ impl<T: Scalar> pulp::WithSimd for TileForward<'_, T> {
                     swap_bits(&mut s.re, *qc, *qt);
                     swap_bits(&mut s.im, *qc, *qt);
                 }
+                TileStep::Pair(p) => {
+                    let [a, b] = quad_gates(&p[0], &p[1]).expect("pair_gates pairs quad gates");
+                    rot_pair(&mut s.re, &mut s.im, &a, &b)
+                }
                 TileStep::Op { op, step, wires } => {
                     let op = &self.circ.ops()[*op];
                     let a = self.angles[*step].as_ref().expect("an op's angles");
@@ -810,6 +894,9 @@ impl<T: Scalar> pulp::WithSimd for TileBackward<'_, T> {
                         swap_bits(v, *qc, *qt);
                     }
                 }
+                TileStep::Pair(_) => {
+                    unreachable!("the backward takes its steps unpaired (Passes::tile_steps)")
+                }
                 TileStep::Op { op, step, .. } => {
                     let op = &self.circ.ops()[*op];
                     let a = self.angles[*step].as_ref().expect("an op's angles");
@@ -857,8 +944,9 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     /// The passes' states and gradients, CNOTs folded or not, on 1 and 2 threads, against the
-    /// per-gate path; returns how many CNOTs [`Fold::Always`] folded.
-    fn check(circ: &Circuit, blocking: Blocking, rng: &mut ChaCha8Rng) -> usize {
+    /// per-gate path, and the forward's bits with and without paired sweeps; returns how many
+    /// CNOTs [`Fold::Always`] folded and how many sweeps it paired.
+    fn check(circ: &Circuit, blocking: Blocking, rng: &mut ChaCha8Rng) -> (usize, usize) {
         let fc = super::super::FusedCircuit::new(circ);
         let (n, np, ni) = (circ.n_qubits(), circ.n_params(), circ.n_inputs());
         let params = vals(rng, np);
@@ -868,6 +956,7 @@ mod tests {
         let v0 = ref_adjoint::vjp_z(circ, &params, &inputs, 1, &g, Parallelism::Serial).unwrap();
         let mut results = Vec::new();
         let mut fold_counts = std::collections::HashMap::<Fold, usize>::new();
+        let mut pair_counts = std::collections::HashMap::<Fold, usize>::new();
         let runs = [Fold::Never, Fold::Always, Fold::Fast]
             .into_iter()
             .flat_map(|f| {
@@ -882,10 +971,19 @@ mod tests {
             passes.fold = fold;
             let folded: usize = passes.folded_cnots().iter().sum();
             *fold_counts.entry(fold).or_default() += folded;
+            *pair_counts.entry(fold).or_default() += passes.paired_sweeps().iter().sum::<usize>();
             let mut psi = passes.forward(&inputs);
             assert!(
                 psi.max_abs_diff(&want) < 1e-12,
                 "n={n} {blocking:?} {fold:?}"
+            );
+            passes.pair = false;
+            let unpaired = passes.forward(&inputs);
+            passes.pair = true;
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert!(
+                bits(&unpaired.re) == bits(&psi.re) && bits(&unpaired.im) == bits(&psi.im),
+                "paired sweeps change no bit: n={n} {blocking:?} {fold:?}"
             );
             let mut lam = weighted_z(&psi, &g, false);
             let (mut dp, mut di) = (vec![0.0; np], vec![0.0; ni]);
@@ -903,11 +1001,12 @@ mod tests {
             results.push((dp, di));
         }
         assert_eq!(fold_counts[&Fold::Never], 0);
+        assert_eq!(pair_counts[&Fold::Never], 0);
         // Threads change no bit, folded or not.
         for pair in results.chunks(2) {
             assert_eq!(pair[0], pair[1]);
         }
-        fold_counts[&Fold::Always]
+        (fold_counts[&Fold::Always], pair_counts[&Fold::Always])
     }
 
     #[test]
@@ -925,18 +1024,22 @@ mod tests {
                 tile_bits,
                 max_high,
             };
-            let random = check(
+            let (random, random_pairs) = check(
                 &random_circuit(&mut rng, n, 20 * n, 4, 3),
                 blocking,
                 &mut rng,
             );
-            let ansatz = check(&crate::ir::templates::reuploading(n, 2), blocking, &mut rng);
+            let (ansatz, _) = check(&crate::ir::templates::reuploading(n, 2), blocking, &mut rng);
             // Both kinds fold CNOTs: the ring's run downwards (control above the target, after
             // the target's block) and its closing one (control below, before the next layer's).
             assert!(
                 random > 0 && ansatz >= n,
                 "n={n}: {random} and {ansatz} folded"
             );
+            // Tiles of 5 bits and more have two bits from 3 up, where gates pair.
+            if tile_bits >= 5 {
+                assert!(random_pairs > 0, "n={n}: no paired sweep");
+            }
         }
         // A tile as large as the state: one pass.
         check(

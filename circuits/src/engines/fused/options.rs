@@ -25,13 +25,15 @@ pub struct EngineOptions {
 
 /// Whether large states' passes fold a CNOT into the block on its target next to it (one
 /// sweep of the tile for both, a 2x2 per control value) instead of swapping rows on its own,
-/// and sweep a block whose 2x2 has a rotation's zeros without their terms.
+/// sweep a block whose 2x2 has a rotation's zeros without their terms, and in the forward
+/// sweep two consecutive gates on bits from 3 up as one (the same bits).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum CnotFolding {
     /// Wherever the control value's runs fill a register, from 14 qubits; sparse 2x2 forms
     /// there too.
     #[default]
     Measured,
-    /// Never: every CNOT a row swap of its own and every 2x2 taken whole, as before.
+    /// Never: every CNOT a row swap of its own, every 2x2 taken whole and swept on its own,
+    /// as before.
     Off,
 }
