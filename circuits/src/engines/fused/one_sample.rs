@@ -712,13 +712,27 @@ impl<'a, T: Scalar> Passes<'a, T> {
 /// Amplitudes per chunk of the readout passes ([`expect_z`], [`weighted_z`]).
 const READOUT_BITS: usize = 12;
 
+/// Lanes of a large state's readout sums ([`expect_z`]).
+const READOUT_LANES: usize = 16;
+
 /// `<Z_q>` of one sample's state (`[q]`), in one pass over chunks of `2^12` amplitudes (on
 /// rayon threads when `threads`): each chunk's probability mass and mass with bit `p` set
 /// (for its own bits by halving the chunk's probabilities, for the bits above from the chunk
 /// index), added up in chunk order, so the result does not depend on the thread count.
+///
+/// Below [`LARGE_MIN_QUBITS`] qubits each halving's mass is one sum in index order, the
+/// batch layout's bits. From there it is kept in [`READOUT_LANES`] lanes (element `i` of the
+/// half in lane `i % 16`, the lanes added in lane order): one sum was a chain of dependent
+/// scalar adds, 2^13 a chunk, which took about 6% of a 20-qubit gradient bench's time
+/// (`perf`, 2026-12-24).
 pub(super) fn expect_z<T: Scalar>(psi: &StateBatch<T>, threads: bool) -> Vec<T> {
     let n = psi.n_qubits;
     let l = READOUT_BITS.min(n);
+    let lanes = if n >= LARGE_MIN_QUBITS {
+        READOUT_LANES
+    } else {
+        1
+    };
     let part = |(j, (re, im)): (usize, (&[T], &[T]))| -> Vec<T> {
         // [total, mass with bit p set for p in 0..n]
         let mut out = vec![T::zero(); n + 1];
@@ -727,9 +741,25 @@ pub(super) fn expect_z<T: Scalar>(psi: &StateBatch<T>, threads: bool) -> Vec<T> 
         for b in (0..l).rev() {
             let half = len / 2;
             let (lo, hi) = p[..len].split_at_mut(half);
-            for (a, &v) in lo.iter_mut().zip(hi.iter()) {
-                out[1 + b] += v;
-                *a += v;
+            if lanes == 1 || half < READOUT_LANES {
+                for (a, &v) in lo.iter_mut().zip(hi.iter()) {
+                    out[1 + b] += v;
+                    *a += v;
+                }
+            } else {
+                let mut acc = [T::zero(); READOUT_LANES];
+                let blocks = lo
+                    .chunks_exact_mut(READOUT_LANES)
+                    .zip(hi.chunks_exact(READOUT_LANES));
+                for (a, v) in blocks {
+                    for k in 0..READOUT_LANES {
+                        acc[k] += v[k];
+                        a[k] += v[k];
+                    }
+                }
+                for v in acc {
+                    out[1 + b] += v;
+                }
             }
             len = half;
         }
