@@ -267,8 +267,9 @@ fn tile_bits_of<T>(st: &TileStep<T>, tb: usize) -> u64 {
 /// The forward's steps with each two consecutive gates that [`quad_gates`] pairs swept as
 /// one ([`TileStep::Pair`], [`rot_pair`]), greedily in order: a random circuit's pass is
 /// mostly a rotation on each of a CNOT's two qubits followed by the CNOT folded into one of
-/// them, so most of its gates pair and the pass sweeps the tile about half as many times,
-/// with the same values bit for bit.
+/// them, so many of its gates pair (68 of the 100 blocks of the random 20 x 5 circuit, on 34
+/// sweeps) and its passes sweep their tiles a third fewer times, with the same values bit for
+/// bit.
 fn pair_gates<T: Scalar>(steps: Vec<TileStep<T>>) -> Vec<TileStep<T>> {
     let mut out = Vec::with_capacity(steps.len());
     let mut steps = steps.into_iter().peekable();
