@@ -520,42 +520,33 @@ impl<'a, T: Scalar> Passes<'a, T> {
     /// [`Passes::pair`] allows.
     fn forward_steps(&self, g: &Group, mats: &[[T; 8]]) -> Vec<TileStep<T>> {
         let steps = self.tile_steps(g, mats);
-        match self.fold {
-            Fold::Never => steps,
-            _ if !self.pair => steps,
-            _ => pair_gates(steps),
+        if self.fold == Fold::Never || !self.pair {
+            return steps;
         }
+        pair_gates(steps)
     }
 
     /// Per pass, the sweeps the forward makes of each tile that take two gates at once
     /// ([`pair_gates`]).
     pub(super) fn paired_sweeps(&self) -> Vec<usize> {
-        let mats = vec![[T::zero(); 8]; self.steps.len()];
-        self.groups
-            .iter()
-            .map(|g| {
-                let steps = self.forward_steps(g, &mats);
-                steps
-                    .iter()
-                    .filter(|s| matches!(s, TileStep::Pair(_)))
-                    .count()
-            })
-            .collect()
+        self.count_per_pass(Self::forward_steps, |s| matches!(s, TileStep::Pair(_)))
     }
 
     /// Per pass, the CNOTs folded into blocks ([`fold_cnots`]).
     pub(super) fn folded_cnots(&self) -> Vec<usize> {
+        self.count_per_pass(Self::tile_steps, |s| matches!(s, TileStep::Ctrl { .. }))
+    }
+
+    /// Per pass, the steps that `steps_of` makes of it (with placeholder matrices) and `is`
+    /// picks: what [`super::FusedCircuit::explain`] counts.
+    fn count_per_pass(
+        &self,
+        steps_of: impl Fn(&Self, &Group, &[[T; 8]]) -> Vec<TileStep<T>>,
+        is: impl Fn(&TileStep<T>) -> bool,
+    ) -> Vec<usize> {
         let mats = vec![[T::zero(); 8]; self.steps.len()];
-        self.groups
-            .iter()
-            .map(|g| {
-                let steps = self.tile_steps(g, &mats);
-                steps
-                    .iter()
-                    .filter(|s| matches!(s, TileStep::Ctrl { .. }))
-                    .count()
-            })
-            .collect()
+        let count = |g: &Group| steps_of(self, g, &mats).iter().filter(|s| is(s)).count();
+        self.groups.iter().map(count).collect()
     }
 
     /// One sample's final state from `|0..0>` (`inputs`: its row).
