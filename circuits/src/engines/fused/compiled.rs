@@ -522,7 +522,7 @@ impl FusedCircuit {
             &self.circ,
             &self.steps,
             plan,
-            Blocking::for_type::<T>(self.options.tile_bits),
+            Blocking::for_type::<T>(self.options.tile_bits, self.circ.n_qubits()),
             par,
         );
         if self.options.cnot_folding == CnotFolding::Off {

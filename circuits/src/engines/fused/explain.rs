@@ -13,7 +13,6 @@ use crate::ir::gate::Gate;
 use crate::kernels::Parallelism;
 use qsac_autodiff::Scalar;
 use std::fmt;
-use std::ops::Range;
 
 /// One compiled step.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -53,8 +52,10 @@ pub enum ExplainedStep {
 /// tile by tile over a sample's whole state.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ExplainedPass {
-    /// The compiled steps of the pass.
-    pub steps: Range<usize>,
+    /// The compiled steps of the pass (indices into [`Explanation::steps`]), in the order it
+    /// applies them: from 14 qubits a pass may take a later step ahead of steps it commutes
+    /// with, so this need not be one range.
+    pub steps: Vec<usize>,
     /// Basis bits `[0, low_bits)` are contiguous in every segment of a tile.
     pub low_bits: usize,
     /// The tile's strided basis bits, ascending.
@@ -162,18 +163,19 @@ impl FusedCircuit {
             let paired = passes.paired_sweeps();
             let passes = passes
                 .groups
-                .into_iter()
+                .iter()
                 .zip(folded.into_iter().zip(paired))
                 .map(|(g, (folded_cnots, paired_sweeps))| ExplainedPass {
-                    steps: g.steps,
+                    steps: passes.order[g.steps.clone()].to_vec(),
                     low_bits: g.tiling.low,
-                    high_bits: g.tiling.high,
+                    high_bits: g.tiling.high.clone(),
                     folded_cnots,
                     paired_sweeps,
                 })
                 .collect();
             ExplainedLayout::Amplitude {
-                tile_bits: Blocking::for_type::<T>(self.options.tile_bits).tile_bits,
+                tile_bits: Blocking::for_type::<T>(self.options.tile_bits, self.circ.n_qubits())
+                    .tile_bits,
                 passes,
             }
         } else {
@@ -241,14 +243,27 @@ fn bytes(n: u64) -> String {
     }
 }
 
+/// Step indices as runs of consecutive ones, in their order: `0..14, 17, 19..21`.
+fn runs(steps: &[usize]) -> String {
+    let mut out: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < steps.len() {
+        let mut j = i + 1;
+        while j < steps.len() && steps[j] == steps[j - 1] + 1 {
+            j += 1;
+        }
+        out.push(match j - i {
+            1 => steps[i].to_string(),
+            _ => format!("{}..{}", steps[i], steps[j - 1] + 1),
+        });
+        i = j;
+    }
+    out.join(", ")
+}
+
 impl fmt::Display for Explanation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let blocks = |r: Range<usize>| {
-            self.steps[r]
-                .iter()
-                .filter(|s| matches!(s, ExplainedStep::Block { .. }))
-                .count()
-        };
+        let is_block = |i: &usize| matches!(self.steps[*i], ExplainedStep::Block { .. });
         let precision = if self.scalar_bytes == 4 { "f32" } else { "f64" };
         writeln!(
             f,
@@ -256,7 +271,7 @@ impl fmt::Display for Explanation {
             self.n_qubits,
             self.n_ops,
             self.steps.len(),
-            blocks(0..self.steps.len()),
+            (0..self.steps.len()).filter(is_block).count(),
             self.batch
         )?;
         writeln!(f, "steps:")?;
@@ -287,10 +302,9 @@ impl fmt::Display for Explanation {
                     };
                     writeln!(
                         f,
-                        "  pass {i:>3}: steps {}..{} ({} blocks{folded}{paired}), tile bits 0..{} contiguous + high {:?}",
-                        p.steps.start,
-                        p.steps.end,
-                        blocks(p.steps.clone()),
+                        "  pass {i:>3}: steps {} ({} blocks{folded}{paired}), tile bits 0..{} contiguous + high {:?}",
+                        runs(&p.steps),
+                        p.steps.iter().copied().filter(is_block).count(),
                         p.low_bits,
                         p.high_bits
                     )?;
@@ -350,9 +364,17 @@ mod tests {
     }
 
     #[test]
+    fn a_pass_prints_its_steps_as_runs() {
+        assert_eq!(runs(&[0, 1, 2, 5, 7, 8, 3]), "0..3, 5, 7..9, 3");
+        assert_eq!(runs(&[4]), "4");
+        assert_eq!(runs(&[]), "");
+    }
+
+    #[test]
     fn a_large_state_lists_the_passes_the_engine_runs() {
         // 16 qubits at batch 1 take the amplitude layout; the explained passes are the engine's
-        // own (large_state_passes) and cover every step once, in order.
+        // own (large_state_passes) and cover every step once (a pass may take a later step
+        // ahead of steps it commutes with, so not necessarily in order).
         let circ = templates::reuploading(16, 2);
         let fused = FusedCircuit::new(&circ);
         let e = fused.explain::<f32>(1);
@@ -360,12 +382,9 @@ mod tests {
             panic!("16 qubits at batch 1 take the amplitude layout");
         };
         assert_eq!(passes.len(), fused.large_state_passes::<f32>());
-        let mut next = 0;
-        for p in passes {
-            assert_eq!(p.steps.start, next);
-            next = p.steps.end;
-        }
-        assert_eq!(next, e.steps.len());
+        let mut covered: Vec<usize> = passes.iter().flat_map(|p| p.steps.clone()).collect();
+        covered.sort_unstable();
+        assert_eq!(covered, (0..e.steps.len()).collect::<Vec<_>>());
         assert!(e.steps.iter().any(|s| matches!(
             s,
             ExplainedStep::Cx {

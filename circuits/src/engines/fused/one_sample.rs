@@ -7,9 +7,13 @@
 //! memory; and, under [`AmplitudeLayout::Measured`] (the default), for the small batches at
 //! which it was measured faster: one sample from 6 qubits, up to 4 from 8 qubits.
 //!
-//! **Passes.** The compiled steps in circuit order (blocks, CNOTs as row swaps, other ops;
-//! the CNOT relabelling of the batch layout is not used) are grouped into passes
-//! ([`super::tiles::group_steps`]); a pass loads each tile ([`Blocking`]: `2^14` amplitudes in
+//! **Passes.** The compiled steps (blocks, CNOTs as row swaps, other ops; the CNOT
+//! relabelling of the batch layout is not used) are grouped into passes, in circuit order
+//! ([`super::tiles::group_steps`]) or, from [`LARGE_MIN_QUBITS`] qubits, with later steps
+//! taken ahead of steps they commute with ([`super::tiles::schedule_steps`]) where
+//! [`Passes::cost`], the forward's sweeps plus a few for each pass, says that is cheaper
+//! (the random 20 x 5 circuit: 4 passes instead of 9; the re-uploading ansatz, a chain of
+//! CNOTs, keeps circuit order); a pass loads each tile ([`Blocking`]: `2^14` amplitudes in
 //! f64, `2^15` in f32, 256 KiB of re + im, so that ψ's and λ's tiles sit in L2 together) into
 //! a scratch buffer, applies every step of its group there ([`super::amplitude_passes`]) and
 //! writes it back. A state of at most one tile is one pass. From [`LARGE_MIN_QUBITS`] qubits a
@@ -62,7 +66,7 @@ use super::lane_passes::{Form, dagger8, entries_at};
 use super::layout::{LARGE_MIN_QUBITS, Step};
 use super::plan::{BlockPlan, KeyCache, LanesPass, Plan, PlanStep};
 use super::sweep::{ChunkGrads, walk_block};
-use super::tiles::{Group, Tile, gather, group_steps, scatter, split};
+use super::tiles::{Group, PassBits, Tile, gather, group_steps, scatter, schedule_steps, split};
 use crate::engines::reference::adjoint;
 use crate::ir::circuit::{Angle, Circuit};
 use crate::kernels::drivers::bit_of;
@@ -108,29 +112,36 @@ const TILE_BYTES: usize = 256 * 1024;
 /// strided gather streams.
 const MIN_SEGMENT_BITS: usize = 8;
 
-/// The tile shape of the passes.
+/// How the steps become passes: the tile shape, and whether a pass may take steps out of
+/// circuit order.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Blocking {
     /// Bits per tile.
     pub(super) tile_bits: usize,
     /// High (strided) bits per tile at most.
     pub(super) max_high: usize,
+    /// Whether a pass also takes later steps that commute with the ones it leaves
+    /// ([`super::tiles::schedule_steps`]), where that makes fewer passes than circuit order.
+    pub(super) commute: bool,
 }
 
 impl Blocking {
     /// [`TILE_BYTES`] of `T`; `tile_bits` ([`super::EngineOptions::tile_bits`]) overrides
-    /// the tile bits for tuning.
-    pub(super) fn for_type<T>(tile_bits: Option<usize>) -> Self {
+    /// the tile bits for tuning. Steps move past commuting ones from [`LARGE_MIN_QUBITS`]
+    /// qubits (`n`): below, the passes keep circuit order and with it the batch layout's bits.
+    pub(super) fn for_type<T>(tile_bits: Option<usize>, n: usize) -> Self {
         let amps = TILE_BYTES / (2 * std::mem::size_of::<T>());
         let tile_bits = tile_bits.unwrap_or(amps.ilog2() as usize).max(2);
         Blocking {
             tile_bits,
             max_high: tile_bits.saturating_sub(MIN_SEGMENT_BITS).max(2),
+            commute: n >= LARGE_MIN_QUBITS,
         }
     }
 }
 
-/// A compiled step in circuit order, by physical bits.
+/// A compiled step, by physical bits.
+#[derive(Clone, Copy)]
 enum LStep<'a> {
     Block(&'a BlockPlan, usize),
     Cx(usize, usize),
@@ -254,6 +265,34 @@ fn fold_cnots<T: Scalar>(steps: Vec<TileStep<T>>, tb: usize, fold: Fold) -> Vec<
     steps.into_iter().flatten().collect()
 }
 
+/// A pass's read and write of the whole state, in sweeps of a tile ([`Passes::cost`]): from
+/// `perf` on the random 20 x 5 circuit in f32 (2026-12-24), whose 9 passes took about 21% of
+/// the forward's time (the gathers and scatters) and its 77 sweeps the rest, a pass costs
+/// about 2.3 sweeps with the state in L3; more where it streams from memory.
+const PASS_SWEEPS: usize = 3;
+
+/// The steps cut into units that [`schedule_steps`] moves whole: each CNOT with the steps
+/// just before it that touch only its bits (a random circuit's rotations on its two qubits),
+/// so that a pass that takes the CNOT also takes the blocks it folds into and pairs with.
+fn fold_units(steps: &[LStep<'_>], masks: &[u64]) -> Vec<std::ops::Range<usize>> {
+    let mut units: Vec<std::ops::Range<usize>> = Vec::with_capacity(steps.len());
+    for (i, st) in steps.iter().enumerate() {
+        let mut start = i;
+        if let LStep::Cx(..) = st {
+            while let Some(last) = units.last() {
+                let bits = masks[last.clone()].iter().fold(0, |m, &b| m | b);
+                if bits & !masks[i] != 0 {
+                    break;
+                }
+                start = last.start;
+                units.pop();
+            }
+        }
+        units.push(start..i + 1);
+    }
+    units
+}
+
 /// The tile bits step `st` touches (`tb`: the tile's bits).
 fn tile_bits_of<T>(st: &TileStep<T>, tb: usize) -> u64 {
     match st {
@@ -324,7 +363,11 @@ fn sparse_forms<T: Scalar>(mut steps: Vec<TileStep<T>>) -> Vec<TileStep<T>> {
 pub(super) struct Passes<'a, T> {
     circ: &'a Circuit,
     plan: &'a Plan<T>,
+    /// The steps in the order the passes apply them.
     steps: Vec<LStep<'a>>,
+    /// `order[k]`: the compiled step (circuit order) that `steps[k]` is.
+    pub(super) order: Vec<usize>,
+    /// The passes, as ranges of `steps`.
     pub(super) groups: Vec<Group>,
     pub(super) threads: bool,
     /// Which CNOTs fold into blocks (from [`LARGE_MIN_QUBITS`] qubits: [`Fold::Fast`]).
@@ -426,22 +469,51 @@ impl<'a, T: Scalar> Passes<'a, T> {
                     .fold(0, |m, &w| m | 1u64 << bit_of(n, w)),
             })
             .collect();
-        let groups = group_steps(n, &masks, blocking.tile_bits, blocking.max_high);
+        let (tb, mh) = (blocking.tile_bits, blocking.max_high);
+        let mut schedules = vec![((0..steps.len()).collect(), group_steps(n, &masks, tb, mh))];
+        if blocking.commute {
+            let units = fold_units(&steps, &masks);
+            for pick in [PassBits::AsTheyCome, PassBits::MostSteps] {
+                schedules.push(schedule_steps(n, &masks, &units, tb, mh, pick));
+            }
+        }
         let threads = matches!(par, Parallelism::Rayon { min_elems } if (1usize << n) >= min_elems);
         let fold = if n >= LARGE_MIN_QUBITS {
             Fold::Fast
         } else {
             Fold::Never
         };
-        Passes {
+        let passes = |(order, groups): (Vec<usize>, Vec<Group>)| Passes {
             circ,
             plan,
-            steps,
+            steps: order.iter().map(|&i| steps[i]).collect(),
+            order,
             groups,
             threads,
             fold,
             pair: true,
-        }
+        };
+        // Circuit order unless a schedule that moves steps costs less (the first on a tie);
+        // below LARGE_MIN_QUBITS circuit order is the only schedule, and not costed.
+        let mut schedules = schedules.into_iter().map(passes);
+        let in_order = schedules.next().expect("circuit order is a schedule");
+        schedules.fold(in_order, |best, next| {
+            if next.cost() < best.cost() {
+                next
+            } else {
+                best
+            }
+        })
+    }
+
+    /// What a schedule costs, in sweeps of a tile: the forward's sweeps (after folding and
+    /// pairing) and [`PASS_SWEEPS`] for each pass's read and write of the state.
+    pub(super) fn cost(&self) -> usize {
+        let sweeps: usize = self
+            .count_per_pass(Self::forward_steps, |_| true)
+            .iter()
+            .sum();
+        sweeps + PASS_SWEEPS * self.groups.len()
     }
 
     fn sample(&self, inputs: &[T]) -> Sample<T> {
@@ -967,8 +1039,9 @@ mod tests {
 
     /// The passes' states and gradients, CNOTs folded or not, on 1 and 2 threads, against the
     /// per-gate path, and the forward's bits with and without paired sweeps; returns how many
-    /// CNOTs [`Fold::Always`] folded and how many sweeps it paired.
-    fn check(circ: &Circuit, blocking: Blocking, rng: &mut ChaCha8Rng) -> (usize, usize) {
+    /// CNOTs [`Fold::Always`] folded, how many sweeps it paired, and whether a pass took a
+    /// step out of circuit order.
+    fn check(circ: &Circuit, blocking: Blocking, rng: &mut ChaCha8Rng) -> (usize, usize, bool) {
         let fc = super::super::FusedCircuit::new(circ);
         let (n, np, ni) = (circ.n_qubits(), circ.n_params(), circ.n_inputs());
         let params = vals(rng, np);
@@ -979,6 +1052,7 @@ mod tests {
         let mut results = Vec::new();
         let mut fold_counts = std::collections::HashMap::<Fold, usize>::new();
         let mut pair_counts = std::collections::HashMap::<Fold, usize>::new();
+        let mut moved = false;
         let runs = [Fold::Never, Fold::Always, Fold::Fast]
             .into_iter()
             .flat_map(|f| {
@@ -991,6 +1065,8 @@ mod tests {
             let plan = Plan::with_walk(&fc.steps, &fc.layout, &params);
             let mut passes = Passes::new(circ, &fc.steps, &plan, blocking, par);
             passes.fold = fold;
+            moved |= passes.order.iter().enumerate().any(|(k, &i)| k != i);
+            assert!(blocking.commute || !moved, "circuit order without commute");
             let folded: usize = passes.folded_cnots().iter().sum();
             *fold_counts.entry(fold).or_default() += folded;
             *pair_counts.entry(fold).or_default() += passes.paired_sweeps().iter().sum::<usize>();
@@ -1028,12 +1104,17 @@ mod tests {
         for pair in results.chunks(2) {
             assert_eq!(pair[0], pair[1]);
         }
-        (fold_counts[&Fold::Always], pair_counts[&Fold::Always])
+        (
+            fold_counts[&Fold::Always],
+            pair_counts[&Fold::Always],
+            moved,
+        )
     }
 
     #[test]
     fn tiled_passes_match_the_per_gate_path() {
         let mut rng = ChaCha8Rng::seed_from_u64(81);
+        let mut moved_any = false;
         for (n, tile_bits, max_high) in [
             (3, 2, 2),
             (5, 3, 2),
@@ -1042,25 +1123,28 @@ mod tests {
             (8, 5, 2),
             (9, 6, 4),
         ] {
-            let blocking = Blocking {
-                tile_bits,
-                max_high,
-            };
-            let (random, random_pairs) = check(
-                &random_circuit(&mut rng, n, 20 * n, 4, 3),
-                blocking,
-                &mut rng,
-            );
-            let (ansatz, _) = check(&crate::ir::templates::reuploading(n, 2), blocking, &mut rng);
-            // Both kinds fold CNOTs: the ring's run downwards (control above the target, after
-            // the target's block) and its closing one (control below, before the next layer's).
-            assert!(
-                random > 0 && ansatz >= n,
-                "n={n}: {random} and {ansatz} folded"
-            );
-            // Tiles of 5 bits and more have two bits from 3 up, where gates pair.
-            if tile_bits >= 5 {
-                assert!(random_pairs > 0, "n={n}: no paired sweep");
+            let random = random_circuit(&mut rng, n, 20 * n, 4, 3);
+            let ansatz = crate::ir::templates::reuploading(n, 2);
+            for commute in [false, true] {
+                let blocking = Blocking {
+                    tile_bits,
+                    max_high,
+                    commute,
+                };
+                let (random_folded, random_pairs, moved) = check(&random, blocking, &mut rng);
+                let (ansatz_folded, _, _) = check(&ansatz, blocking, &mut rng);
+                moved_any |= moved;
+                // Both kinds fold CNOTs: the ring's run downwards (control above the target,
+                // after the target's block) and its closing one (control below, before the
+                // next layer's).
+                assert!(
+                    random_folded > 0 && ansatz_folded >= n,
+                    "n={n} {blocking:?}: {random_folded} and {ansatz_folded} folded"
+                );
+                // Tiles of 5 bits and more have two bits from 3 up, where gates pair.
+                if tile_bits >= 5 {
+                    assert!(random_pairs > 0, "n={n} {blocking:?}: no paired sweep");
+                }
             }
         }
         // A tile as large as the state: one pass.
@@ -1069,9 +1153,41 @@ mod tests {
             Blocking {
                 tile_bits: 8,
                 max_high: 2,
+                commute: true,
             },
             &mut rng,
         );
+        assert!(moved_any, "no pass took a step out of circuit order");
+    }
+
+    #[test]
+    fn a_random_20_qubit_circuit_takes_fewer_passes_with_commuting_steps_moved() {
+        // The compiled steps' passes (f32 tiles), in circuit order and with later steps taken
+        // past those they commute with; no simulation.
+        let mut rng = ChaCha8Rng::seed_from_u64(87);
+        let circ = random_circuit(&mut rng, 20, 150, 4, 3);
+        let fc = super::super::FusedCircuit::new(&circ);
+        let plan = Plan::new(&fc.steps, &fc.layout, &vec![0.0f32; circ.n_params()]);
+        let passes = |commute| {
+            let blocking = Blocking {
+                commute,
+                ..Blocking::for_type::<f32>(None, 20)
+            };
+            Passes::new(&circ, &fc.steps, &plan, blocking, Parallelism::Serial)
+        };
+        let (in_order, moved) = (passes(false), passes(true));
+        assert!(Blocking::for_type::<f32>(None, 20).commute);
+        assert!(!Blocking::for_type::<f32>(None, 13).commute);
+        assert_eq!(in_order.order, (0..fc.steps.len()).collect::<Vec<_>>());
+        println!(
+            "passes (cost): {} ({}) in order, {} ({}) moved",
+            in_order.groups.len(),
+            in_order.cost(),
+            moved.groups.len(),
+            moved.cost()
+        );
+        assert!(moved.groups.len() < in_order.groups.len());
+        assert!(moved.cost() < in_order.cost());
     }
 
     #[test]

@@ -1,4 +1,5 @@
-//! Cache blocking for large states: the compiled steps grouped into passes ([`group_steps`]),
+//! Cache blocking for large states: the compiled steps grouped into passes ([`group_steps`]
+//! in circuit order, [`schedule_steps`] with steps moved past those they commute with),
 //! each pass's [`Tiling`] of the state into cache-sized tiles, and the split of state buffers
 //! into the tiles' disjoint segments ([`split`]).
 //!
@@ -88,6 +89,154 @@ pub(super) fn group_steps(
         }
     }
     groups
+}
+
+/// Steps grouped into passes as [`group_steps`] does, but a pass also takes later steps
+/// that commute with every step it leaves for a later pass (their bits disjoint, so the two
+/// act on different tensor factors: the same state up to rounding, in either order). The
+/// steps move in `units` (consecutive ranges covering `0..step_bits.len()` in order, each
+/// kept together and in order, so that a CNOT stays beside the blocks it folds and pairs
+/// with). Each pass scans the units not yet applied in circuit order: a unit joins when no
+/// unit left behind shares a bit with it and its bits are in the pass's tile (`pick` says how
+/// the tile's bits are chosen); otherwise it stays, and its bits block every later unit on
+/// them. Returns the order the steps are applied in (`order[k]`: the index in `step_bits` of
+/// the `k`-th) and the passes as ranges of it.
+pub(super) fn schedule_steps(
+    n: usize,
+    step_bits: &[u64],
+    units: &[std::ops::Range<usize>],
+    tile_bits: usize,
+    max_high: usize,
+    pick: PassBits,
+) -> (Vec<usize>, Vec<Group>) {
+    let shape = TileShape {
+        n,
+        tile_bits,
+        max_high,
+    };
+    let bits_of = |u: &std::ops::Range<usize>| step_bits[u.clone()].iter().fold(0, |m, &b| m | b);
+    // A unit no tile spans moves step by step (every pass must take the first unit left).
+    let units: Vec<std::ops::Range<usize>> = (units.iter())
+        .flat_map(|u| match shape.tiling(bits_of(u)) {
+            Some(_) => vec![u.clone()],
+            None => u.clone().map(|i| i..i + 1).collect(),
+        })
+        .collect();
+    let unit_bits: Vec<u64> = units.iter().map(bits_of).collect();
+    let (unit_order, unit_groups) = schedule_with(shape, &unit_bits, pick);
+    let order: Vec<usize> = unit_order.iter().flat_map(|&u| units[u].clone()).collect();
+    // A pass's range of units becomes its range of steps.
+    let mut ends = Vec::with_capacity(unit_order.len() + 1);
+    ends.push(0);
+    for &u in &unit_order {
+        ends.push(ends[ends.len() - 1] + units[u].len());
+    }
+    let groups = unit_groups
+        .into_iter()
+        .map(|g| Group {
+            steps: ends[g.steps.start]..ends[g.steps.end],
+            tiling: g.tiling,
+        })
+        .collect();
+    (order, groups)
+}
+
+/// The bounds a pass's tile keeps to (see [`Tiling::for_bits`]).
+#[derive(Clone, Copy)]
+struct TileShape {
+    n: usize,
+    tile_bits: usize,
+    max_high: usize,
+}
+
+impl TileShape {
+    fn tiling(self, mask: u64) -> Option<Tiling> {
+        Tiling::for_bits(mask, self.n, self.tile_bits, self.max_high)
+    }
+}
+
+/// How [`schedule_steps`] picks a pass's tile bits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum PassBits {
+    /// Each step that joins adds its bits while one tiling spans them.
+    AsTheyCome,
+    /// Fixed before the scan: the first step's bits, then bit by bit the one with which the
+    /// most steps join, while one tiling spans them.
+    MostSteps,
+}
+
+fn schedule_with(shape: TileShape, step_bits: &[u64], pick: PassBits) -> (Vec<usize>, Vec<Group>) {
+    let mut order: Vec<usize> = Vec::with_capacity(step_bits.len());
+    let mut groups: Vec<Group> = Vec::new();
+    let mut left: Vec<usize> = (0..step_bits.len()).collect();
+    while !left.is_empty() {
+        let (taken, later) = match pick {
+            PassBits::AsTheyCome => {
+                let mut grown = 0u64;
+                scan_pass(step_bits, &left, |bits| {
+                    let fits = shape.tiling(grown | bits).is_some();
+                    grown |= if fits { bits } else { 0 };
+                    fits
+                })
+            }
+            PassBits::MostSteps => {
+                let allowed = most_steps_bits(shape, step_bits, &left);
+                scan_pass(step_bits, &left, |bits| bits & !allowed == 0)
+            }
+        };
+        let mask = taken.iter().fold(0, |m, &i| m | step_bits[i]);
+        groups.push(Group {
+            steps: order.len()..order.len() + taken.len(),
+            tiling: shape
+                .tiling(mask)
+                .expect("the first step left joins, and a tile spans a step's bits"),
+        });
+        order.extend(taken);
+        left = later;
+    }
+    (order, groups)
+}
+
+/// One pass's scan of the steps `left` (circuit order): a step joins when no step left
+/// behind shares a bit with it and `joins` takes its bits; returns (joined, left behind).
+fn scan_pass(
+    step_bits: &[u64],
+    left: &[usize],
+    mut joins: impl FnMut(u64) -> bool,
+) -> (Vec<usize>, Vec<usize>) {
+    let (mut taken, mut later) = (Vec::new(), Vec::with_capacity(left.len()));
+    let mut blocked = 0u64;
+    for &i in left {
+        let bits = step_bits[i];
+        if bits & blocked == 0 && joins(bits) {
+            taken.push(i);
+        } else {
+            blocked |= bits;
+            later.push(i);
+        }
+    }
+    (taken, later)
+}
+
+/// [`PassBits::MostSteps`]'s tile bits for the steps `left` (circuit order).
+fn most_steps_bits(shape: TileShape, step_bits: &[u64], left: &[usize]) -> u64 {
+    let joining = |allowed: u64| {
+        scan_pass(step_bits, left, |bits| bits & !allowed == 0)
+            .0
+            .len()
+    };
+    let mut allowed = step_bits[left[0]];
+    loop {
+        // The lowest of the best bits on a tie, which keeps the contiguous part long.
+        let best = (0..shape.n)
+            .filter(|&p| allowed >> p & 1 == 0 && shape.tiling(allowed | 1 << p).is_some())
+            .map(|p| (joining(allowed | 1 << p), std::cmp::Reverse(p)))
+            .max();
+        match best {
+            Some((_, std::cmp::Reverse(p))) => allowed |= 1 << p,
+            None => return allowed,
+        }
+    }
 }
 
 /// One tile's segments of each buffer: `[buffer][segment]`, segment `j` the amplitudes whose
@@ -212,6 +361,80 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn scheduled_passes_move_steps_only_past_steps_they_commute_with() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (n, tile_bits, max_high) = (12, 7, 3);
+        let mut fewer = [0; 2];
+        for round in 0..40 {
+            let pick = [PassBits::AsTheyCome, PassBits::MostSteps][round % 2];
+            // One- and two-bit steps on random bits, as a random circuit's blocks and CNOTs.
+            let steps: Vec<u64> = (0..60)
+                .map(|_| {
+                    let a = rng.random_range(0..n);
+                    let b = rng.random_range(0..n);
+                    if rng.random_bool(0.4) {
+                        1 << a | 1 << b
+                    } else {
+                        1 << a
+                    }
+                })
+                .collect();
+            // Units of one to three steps.
+            let mut units = Vec::new();
+            while units.last().map_or(0, |u: &std::ops::Range<usize>| u.end) < steps.len() {
+                let start = units.last().map_or(0, |u| u.end);
+                let end = (start + rng.random_range(1..4)).min(steps.len());
+                units.push(start..end);
+            }
+            let (order, groups) = schedule_steps(n, &steps, &units, tile_bits, max_high, pick);
+            // A unit's steps stay together, in order, where one tile spans them.
+            let spanned = |u: &&std::ops::Range<usize>| {
+                let bits = steps[(*u).clone()].iter().fold(0, |m, &b| m | b);
+                Tiling::for_bits(bits, n, tile_bits, max_high).is_some()
+            };
+            for u in units.iter().filter(spanned) {
+                let at = order.iter().position(|&i| i == u.start).expect("scheduled");
+                assert_eq!(order[at..at + u.len()], u.clone().collect::<Vec<_>>());
+            }
+            let mut sorted = order.clone();
+            sorted.sort_unstable();
+            assert_eq!(
+                sorted,
+                (0..steps.len()).collect::<Vec<_>>(),
+                "a permutation"
+            );
+            // Two steps that share a bit keep their circuit order.
+            for (x, &i) in order.iter().enumerate() {
+                for &j in &order[x + 1..] {
+                    assert!(i < j || steps[i] & steps[j] == 0, "{i} moved after {j}");
+                }
+            }
+            // The passes cover the order, and each pass's tiling spans its steps' bits.
+            assert_eq!(groups.first().map(|g| g.steps.start), Some(0));
+            assert_eq!(groups.last().map(|g| g.steps.end), Some(steps.len()));
+            for (g, h) in groups.iter().zip(&groups[1..]) {
+                assert_eq!(g.steps.end, h.steps.start);
+            }
+            for g in &groups {
+                let t = &g.tiling;
+                assert!(t.bits() <= tile_bits && t.high.len() <= max_high);
+                for &i in &order[g.steps.clone()] {
+                    for p in (0..n).filter(|p| steps[i] >> p & 1 == 1) {
+                        assert!(p < t.low || t.high.contains(&p), "bit {p} outside {t:?}");
+                    }
+                }
+            }
+            let in_order = group_steps(n, &steps, tile_bits, max_high).len();
+            fewer[round % 2] += usize::from(groups.len() < in_order);
+        }
+        assert!(
+            fewer.iter().all(|&f| f > 0),
+            "commuting steps never saved a pass: {fewer:?}"
+        );
     }
 
     #[test]
