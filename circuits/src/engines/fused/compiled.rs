@@ -10,6 +10,7 @@ use super::layout::{Layout, Step, fuse};
 use super::one_sample::{self, Blocking, Fold, Passes, takes_amplitude_layout};
 use super::options::{CnotFolding, EngineOptions};
 use super::plan::{KeyCache, Plan};
+use super::state_pool::StatePool;
 use super::sweep::{ChunkGrads, backward_chunk, forward_chunk};
 use crate::grad::{Wanted, ZVjp};
 use crate::ir::circuit::{Bound, Circuit};
@@ -36,6 +37,8 @@ pub struct FusedCircuit {
     pub(super) layout: Arc<Layout>,
     /// The layout rule, chunk size and tile size ([`EngineOptions`]).
     pub(super) options: EngineOptions,
+    /// Large one-sample states a call is done with, for the next call ([`StatePool`]).
+    states: StatePool,
 }
 
 /// Samples per chunk for `n_qubits` and `T`: about 32 KiB per state, so that the chunk stays
@@ -78,7 +81,20 @@ impl FusedCircuit {
             steps,
             layout,
             options: EngineOptions::default(),
+            states: StatePool::default(),
         }
+    }
+
+    /// Free the large states (from 14 qubits, at most two: a gradient's state and adjoint)
+    /// that calls in the amplitude layout keep for the next call, so that it need not have
+    /// new memory faulted in and zeroed.
+    pub fn release_states(&self) {
+        self.states.clear();
+    }
+
+    /// Bytes of the states kept for the next call ([`FusedCircuit::release_states`]).
+    pub fn kept_state_bytes(&self) -> usize {
+        self.states.bytes()
     }
 
     /// This circuit run with `options` (layout rule, chunk size, tile size) instead of the
@@ -552,14 +568,17 @@ impl FusedCircuit {
         if batch == 1 {
             return passes.forward(&inputs[..ni]);
         }
-        let mut out = StateBatch::zeros(self.circ.n_qubits(), batch);
+        let n = self.circ.n_qubits();
+        let mut out = StateBatch::zeros(n, batch);
+        let mut s = self.states.take(n);
         for b in 0..batch {
-            let s = passes.forward(&inputs[b * ni..(b + 1) * ni]);
+            passes.forward_into(&inputs[b * ni..(b + 1) * ni], &mut s);
             for (k, (r, i)) in s.re.iter().zip(&s.im).enumerate() {
                 out.re[k * batch + b] = *r;
                 out.im[k * batch + b] = *i;
             }
         }
+        self.states.give(s);
         out
     }
 
@@ -575,12 +594,17 @@ impl FusedCircuit {
         let ni = self.circ.n_inputs();
         let plan = Plan::new(&self.steps, &self.layout, params);
         let passes = self.passes(&plan, par);
+        let n = self.circ.n_qubits();
         let (mut z, mut kept) = (Vec::new(), Vec::new());
         for b in 0..batch {
-            let s = passes.forward(&inputs[b * ni..(b + 1) * ni]);
+            // A kept state comes back to the pool from `vjp_amplitudes`.
+            let mut s = self.states.take(n);
+            passes.forward_into(&inputs[b * ni..(b + 1) * ni], &mut s);
             z.extend(one_sample::expect_z(&s, passes.threads));
             if keep {
                 kept.push(s);
+            } else {
+                self.states.give(s);
             }
         }
         (z, kept)
@@ -611,22 +635,28 @@ impl FusedCircuit {
         let mut z = Vec::with_capacity(batch * n);
         let mut d_params = vec![T::zero(); np];
         let mut d_inputs = vec![T::zero(); batch * ni];
+        let mut lam = self.states.take(n);
         for b in 0..batch {
             let row = &inputs[b * ni..(b + 1) * ni];
             let mut psi = match kept.as_mut() {
                 Some(it) => it.next().expect("one kept state per sample"),
-                None => passes.forward(row),
+                None => {
+                    let mut psi = self.states.take(n);
+                    passes.forward_into(row, &mut psi);
+                    psi
+                }
             };
             z.extend(one_sample::expect_z(&psi, passes.threads));
             let gb = &g[b * n..(b + 1) * n];
             // A zero upstream row contributes nothing.
-            if gb.iter().all(|v| *v == T::zero()) {
-                continue;
+            if gb.iter().any(|v| *v != T::zero()) {
+                one_sample::weighted_z(&psi, gb, passes.threads, &mut lam);
+                let di = &mut d_inputs[b * ni..(b + 1) * ni];
+                passes.backward(row, &mut psi, &mut lam, &mut d_params, di);
             }
-            let mut lam = one_sample::weighted_z(&psi, gb, passes.threads);
-            let di = &mut d_inputs[b * ni..(b + 1) * ni];
-            passes.backward(row, &mut psi, &mut lam, &mut d_params, di);
+            self.states.give(psi);
         }
+        self.states.give(lam);
         d_params.truncate(wanted.params_len(np));
         ZVjp {
             z,

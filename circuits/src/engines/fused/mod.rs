@@ -69,6 +69,7 @@
 //!   faster, and large states at a batch of at most one register block): one sample at a time
 //!   through the tiled passes, tiles on rayon threads, forward, backward and the `<Z_q>`
 //!   readout;
+//! - `state_pool`: the large states a call is done with, kept for the next call;
 //! - `compiled`: [`FusedCircuit`], the batch in chunks and threads, or through `one_sample`;
 //! - `explain`: the steps, layout and passes of one call, in words ([`Explanation`]).
 //!
@@ -91,6 +92,7 @@ mod pauli;
 mod plan;
 #[cfg(test)]
 mod simd_level_tests;
+mod state_pool;
 mod sweep;
 mod tiles;
 mod trig;

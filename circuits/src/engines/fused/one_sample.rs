@@ -621,20 +621,35 @@ impl<'a, T: Scalar> Passes<'a, T> {
         self.groups.iter().map(count).collect()
     }
 
-    /// One sample's final state from `|0..0>` (`inputs`: its row).
-    pub(super) fn forward(&self, inputs: &[T]) -> StateBatch<T> {
+    /// One sample's final state from `|0..0>` (`inputs`: its row), written over `psi` (one
+    /// sample of the circuit's qubits, whatever it holds): the first pass starts each tile
+    /// from `|0..0>`'s amplitudes instead of reading them, and writes every amplitude.
+    pub(super) fn forward_into(&self, inputs: &[T], psi: &mut StateBatch<T>) {
         let n = self.circ.n_qubits();
+        debug_assert!(psi.n_qubits == n && psi.batch == 1);
         let smp = self.sample(inputs);
-        let mut psi = StateBatch::zeros(n, 1);
-        psi.re[0] = T::one();
+        if self.groups.is_empty() {
+            psi.re.fill(T::zero());
+            psi.im.fill(T::zero());
+            psi.re[0] = T::one();
+        }
         let pool = Scratches::new();
-        for g in &self.groups {
+        for (gi, g) in self.groups.iter().enumerate() {
             let steps = self.forward_steps(g, &smp.mats);
             let tb = g.tiling.bits();
             let tiles = split(vec![&mut psi.re[..], &mut psi.im[..]], n, &g.tiling);
-            let run = |s: &mut StateBatch<T>, mut tile: Tile<'_, T>| {
-                gather(&tile[0], &mut s.re);
-                gather(&tile[1], &mut s.im);
+            let run = |s: &mut StateBatch<T>, (k, mut tile): (usize, Tile<'_, T>)| {
+                if gi == 0 {
+                    // |0..0>: amplitude 0 is the first of tile 0 (see `split`).
+                    s.re.fill(T::zero());
+                    s.im.fill(T::zero());
+                    if k == 0 {
+                        s.re[0] = T::one();
+                    }
+                } else {
+                    gather(&tile[0], &mut s.re);
+                    gather(&tile[1], &mut s.im);
+                }
                 qsac_autodiff::simd::dispatch(TileForward {
                     circ: self.circ,
                     steps: &steps,
@@ -645,7 +660,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
                 scatter(&s.im, &mut tile[1]);
             };
             if self.threads && tiles.len() > 1 {
-                tiles.into_par_iter().for_each(|t| {
+                tiles.into_par_iter().enumerate().for_each(|t| {
                     pool.with(
                         || StateBatch::zeros(tb, 1),
                         |s| s.n_qubits == tb,
@@ -656,10 +671,16 @@ impl<'a, T: Scalar> Passes<'a, T> {
                 pool.with(
                     || StateBatch::zeros(tb, 1),
                     |s| s.n_qubits == tb,
-                    |s| tiles.into_iter().for_each(|t| run(s, t)),
+                    |s| tiles.into_iter().enumerate().for_each(|t| run(s, t)),
                 );
             }
         }
+    }
+
+    /// One sample's final state from `|0..0>` in a fresh buffer ([`Passes::forward_into`]).
+    pub(super) fn forward(&self, inputs: &[T]) -> StateBatch<T> {
+        let mut psi = StateBatch::zeros(self.circ.n_qubits(), 1);
+        self.forward_into(inputs, &mut psi);
         psi
     }
 
@@ -859,8 +880,14 @@ pub(super) fn expect_z<T: Scalar>(psi: &StateBatch<T>, threads: bool) -> Vec<T> 
 
 /// `λ = Σ_q g_q Z_q ψ` for one sample, in one pass (on rayon threads when `threads`): the
 /// weight of row `k`, `Σ_q ±g_q`, is a table entry for `k`'s low 12 bits plus one for the
-/// bits above, so no weight vector of the state's size is built.
-pub(super) fn weighted_z<T: Scalar>(psi: &StateBatch<T>, g: &[T], threads: bool) -> StateBatch<T> {
+/// bits above, so no weight vector of the state's size is built. Written over `lam` (one
+/// sample of ψ's qubits, whatever it holds: every amplitude is written).
+pub(super) fn weighted_z<T: Scalar>(
+    psi: &StateBatch<T>,
+    g: &[T],
+    threads: bool,
+    lam: &mut StateBatch<T>,
+) {
     let n = psi.n_qubits;
     let l = READOUT_BITS.min(n);
     // Weights over the bits `bits` (a table indexed by those bits, lowest first).
@@ -876,7 +903,7 @@ pub(super) fn weighted_z<T: Scalar>(psi: &StateBatch<T>, g: &[T], threads: bool)
         w
     };
     let (w_lo, w_hi) = (table(0..l), table(l..n));
-    let mut lam = StateBatch::zeros(n, 1);
+    debug_assert!(lam.n_qubits == n && lam.batch == 1);
     // (chunk index, ((λ re, λ im), (ψ re, ψ im)))
     type Rows<'r, T> = (usize, ((&'r mut [T], &'r mut [T]), (&'r [T], &'r [T])));
     let run = |(j, ((lr, li), (pr, pi))): Rows<'_, T>| {
@@ -899,7 +926,6 @@ pub(super) fn weighted_z<T: Scalar>(psi: &StateBatch<T>, g: &[T], threads: bool)
     } else {
         out.zip(inp).enumerate().for_each(run);
     }
-    lam
 }
 
 /// A pass's steps on one tile (`s`: the tile, `2^tb` amplitudes of one sample), inside `pulp`
@@ -1041,6 +1067,14 @@ mod tests {
     /// per-gate path, and the forward's bits with and without paired sweeps; returns how many
     /// CNOTs [`Fold::Always`] folded, how many sweeps it paired, and whether a pass took a
     /// step out of circuit order.
+    /// A one-sample state of NaNs: a buffer whose contents must not reach a result.
+    fn nans(n: usize) -> StateBatch<f64> {
+        let mut s = StateBatch::zeros(n, 1);
+        s.re.fill(f64::NAN);
+        s.im.fill(f64::NAN);
+        s
+    }
+
     fn check(circ: &Circuit, blocking: Blocking, rng: &mut ChaCha8Rng) -> (usize, usize, bool) {
         let fc = super::super::FusedCircuit::new(circ);
         let (n, np, ni) = (circ.n_qubits(), circ.n_params(), circ.n_inputs());
@@ -1076,14 +1110,17 @@ mod tests {
                 "n={n} {blocking:?} {fold:?}"
             );
             passes.pair = false;
-            let unpaired = passes.forward(&inputs);
+            // Over a state of NaNs: the forward reads none of what its buffer held.
+            let mut unpaired = nans(n);
+            passes.forward_into(&inputs, &mut unpaired);
             passes.pair = true;
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert!(
                 bits(&unpaired.re) == bits(&psi.re) && bits(&unpaired.im) == bits(&psi.im),
                 "paired sweeps change no bit: n={n} {blocking:?} {fold:?}"
             );
-            let mut lam = weighted_z(&psi, &g, false);
+            let mut lam = nans(n);
+            weighted_z(&psi, &g, false, &mut lam);
             let (mut dp, mut di) = (vec![0.0; np], vec![0.0; ni]);
             passes.backward(&inputs, &mut psi, &mut lam, &mut dp, &mut di);
             assert!(
@@ -1200,10 +1237,9 @@ mod tests {
             let l0 = crate::ir::observable::apply_weighted_z(&psi, &g);
             for threads in [false, true] {
                 assert!(max_diff(&expect_z(&psi, threads), &z0) < 1e-13, "n={n}");
-                assert!(
-                    weighted_z(&psi, &g, threads).max_abs_diff(&l0) < 1e-13,
-                    "n={n}"
-                );
+                let mut lam = nans(n);
+                weighted_z(&psi, &g, threads, &mut lam);
+                assert!(lam.max_abs_diff(&l0) < 1e-13, "n={n}");
             }
             assert_eq!(expect_z(&psi, false), expect_z(&psi, true));
         }
@@ -1256,6 +1292,44 @@ mod tests {
         let up = |x: &[f32]| x.iter().map(|&v| v as f64).collect::<Vec<f64>>();
         assert!(max_diff(&up(&v1.d_params), &v0.d_params) < 1e-4);
         assert!(max_diff(&up(&v1.z), &v0.z) < 1e-5);
+    }
+
+    #[test]
+    fn calls_that_reuse_kept_states_give_the_bits_of_a_fresh_circuit() {
+        // A large circuit keeps its states for the next call; what they held must not reach
+        // a result: every call on one circuit gives the bits of the same call on a fresh one.
+        use super::super::FusedCircuit;
+        let mut rng = ChaCha8Rng::seed_from_u64(84);
+        let n = 15;
+        let circ = random_circuit(&mut rng, n, 60, 4, 3);
+        let params = vals(&mut rng, circ.n_params());
+        let (batch, par) = (2, Parallelism::AUTO);
+        let inputs = vals(&mut rng, batch * circ.n_inputs());
+        let g = vals(&mut rng, batch * n);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let used = FusedCircuit::new(&circ);
+        assert_eq!(used.kept_state_bytes(), 0);
+        for _ in 0..2 {
+            let fresh = FusedCircuit::new(&circ);
+            let (a, b) = (
+                used.vjp_z(&params, &inputs, batch, &g, par).unwrap(),
+                fresh.vjp_z(&params, &inputs, batch, &g, par).unwrap(),
+            );
+            assert_eq!(bits(&a.d_params), bits(&b.d_params));
+            assert_eq!(bits(&a.d_inputs), bits(&b.d_inputs));
+            assert_eq!(bits(&a.z), bits(&b.z));
+            let fresh = FusedCircuit::new(&circ);
+            let (a, b) = (
+                used.forward(&params, &inputs, batch, par).unwrap(),
+                fresh.forward(&params, &inputs, batch, par).unwrap(),
+            );
+            assert_eq!(bits(&a.re), bits(&b.re));
+            assert_eq!(bits(&a.im), bits(&b.im));
+        }
+        // A gradient's state and adjoint, 2 x 2^15 amplitudes of 16 bytes.
+        assert_eq!(used.kept_state_bytes(), (2 * 16) << n);
+        used.release_states();
+        assert_eq!(used.kept_state_bytes(), 0);
     }
 
     /// One call's arguments.
