@@ -4,14 +4,16 @@ JSON (results/large_circuits/rounds.sh with OUT set to this folder): per round a
 f32 before (OLD) and after (NEW) and qsim, forward and qsac's gradient; then the paper's sizes
 before and after (paper_sizes.jsonl from rounds.sh, paper_sizes_rerun.jsonl the same loop run
 again right after: medians of the round medians, and the rounds).
-Run: python3 results/large_circuits/2026-12-24-schedule/table.py"""
+Run: python3 results/large_circuits/2026-12-24-schedule/table.py [FOLDER] (another folder
+rounds.sh wrote, instead of this one)"""
 import glob
 import json
 import os
 import re
 import statistics
+import sys
 
-HERE = os.path.dirname(os.path.abspath(__file__))
+HERE = sys.argv[1] if len(sys.argv) > 1 else os.path.dirname(os.path.abspath(__file__))
 
 
 def load(q, rnd, tag):

@@ -1,13 +1,17 @@
 #!/usr/bin/env python3
-"""The side-by-side table of docs/performance.md (2026-12-24) from this folder's JSON files:
-qsac f32 against qsim (complex64), qsac f64 against the fastest complex128 tool, and the
-paper's sizes before and after. Run: python3 results/large_circuits/2026-12-24/table.py"""
+"""The side-by-side tables of docs/performance.md (2026-12-24) from a folder's JSON files
+(this one, or the folder given, as `side_by_side.sh` writes them): qsac f32 against qsim
+(complex64), qsac f64 against the fastest complex128 tool, two threads over one, the 24-qubit
+forward against the stream-copy floor where the folder has `stream.jsonl`, and the paper's
+sizes before and after where it has `paper_sizes.jsonl`.
+Run: python3 results/large_circuits/2026-12-24/table.py [FOLDER]"""
 import collections
 import json
 import os
 import statistics
+import sys
 
-HERE = os.path.dirname(os.path.abspath(__file__))
+HERE = sys.argv[1] if len(sys.argv) > 1 else os.path.dirname(os.path.abspath(__file__))
 
 
 def fmt(x):
@@ -47,9 +51,31 @@ for c in circuits:
     one, two = by[("qsac-f32", c, 1)], by[("qsac-f32", c, 2)]
     print(f"| {c} | {one['forward_ms'] / two['forward_ms']:.2f} "
           f"| {one['gradient_ms'] / two['gradient_ms']:.2f} |")
+stream = os.path.join(HERE, "stream.jsonl")
+if os.path.exists(stream):
+    # The forward's bytes: every pass reads and writes the f32 state (`qsac circuit explain`).
+    print()
+    print("| forward (qsac f32) | threads | passes | bytes moved | ms | stream-copy floor (ms) "
+          "| over the floor |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    copies = {r["stream_copy_qubits"]: r for r in map(json.loads, open(stream))}
+    passes = json.load(open(os.path.join(HERE, "passes.json")))
+    for c in circuits:
+        n = int(c.split("-")[1].split("x")[0])
+        if n not in copies or c not in passes:
+            continue
+        moved = passes[c] * 2 * copies[n]["bytes"]
+        floor = moved / (copies[n]["gb_per_s"] * 1e9) * 1e3
+        for t in (1, 2):
+            ms = by[("qsac-f32", c, t)]["forward_ms"]
+            print(f"| {c} | {t} | {passes[c]} | {moved / 2**30:.2f} GiB | {fmt(ms)} "
+                  f"| {fmt(floor)} | {ms / floor:.1f}x |")
+paper = os.path.join(HERE, "paper_sizes.jsonl")
+if not os.path.exists(paper):
+    sys.exit(0)
 print()
 runs = collections.defaultdict(list)
-for line in open(os.path.join(HERE, "paper_sizes.jsonl")):
+for line in open(paper):
     r = json.loads(line)
     g = r["gradients"]
     key = (f"{g['qubits']} x {g['layers']}", g["batch"], g["method"],

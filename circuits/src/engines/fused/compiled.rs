@@ -38,7 +38,7 @@ pub struct FusedCircuit {
     /// The layout rule, chunk size and tile size ([`EngineOptions`]).
     pub(super) options: EngineOptions,
     /// Large one-sample states a call is done with, for the next call ([`StatePool`]).
-    states: StatePool,
+    pub(super) states: StatePool,
 }
 
 /// Samples per chunk for `n_qubits` and `T`: about 32 KiB per state, so that the chunk stays
@@ -85,9 +85,9 @@ impl FusedCircuit {
         }
     }
 
-    /// Free the large states (from 14 qubits, at most two: a gradient's state and adjoint)
-    /// that calls in the amplitude layout keep for the next call, so that it need not have
-    /// new memory faulted in and zeroed.
+    /// Free the large states (from 23 qubits in f32 and 22 in f64, at most two: a
+    /// gradient's state and adjoint) that calls keep for the next call, so that it need not
+    /// have new memory faulted in and zeroed.
     pub fn release_states(&self) {
         self.states.clear();
     }

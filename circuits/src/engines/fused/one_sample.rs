@@ -1307,7 +1307,9 @@ mod tests {
         let inputs = vals(&mut rng, batch * circ.n_inputs());
         let g = vals(&mut rng, batch * n);
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        let used = FusedCircuit::new(&circ);
+        let mut used = FusedCircuit::new(&circ);
+        // Keep states of this size (by default only from 32 MiB a buffer).
+        used.states = super::super::state_pool::StatePool::keeping_from(8 << n);
         assert_eq!(used.kept_state_bytes(), 0);
         for _ in 0..2 {
             let fresh = FusedCircuit::new(&circ);
