@@ -80,7 +80,9 @@ for line in open(paper):
     g = r["gradients"]
     key = (f"{g['qubits']} x {g['layers']}", g["batch"], g["method"],
            2 if r["threads"] else 1)
-    runs[key, r["binary"]].append((g["forward_ms"], g["gradient_ms"]))
+    # quiet_run_2026-12-24.sh tags the binaries before/after, rounds.sh OLD/NEW.
+    tag = {"OLD": "before", "NEW": "after"}.get(r["binary"], r["binary"])
+    runs[key, tag].append((g["forward_ms"], g["gradient_ms"]))
 print("| circuit | batch | path | threads | forward before / after (ms) | gradient before / after "
       "(ms) | gradient rounds before; after |")
 print("| --- | ---: | --- | ---: | ---: | ---: | --- |")
