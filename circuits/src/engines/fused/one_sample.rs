@@ -1063,10 +1063,6 @@ mod tests {
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
-    /// The passes' states and gradients, CNOTs folded or not, on 1 and 2 threads, against the
-    /// per-gate path, and the forward's bits with and without paired sweeps; returns how many
-    /// CNOTs [`Fold::Always`] folded, how many sweeps it paired, and whether a pass took a
-    /// step out of circuit order.
     /// A one-sample state of NaNs: a buffer whose contents must not reach a result.
     fn nans(n: usize) -> StateBatch<f64> {
         let mut s = StateBatch::zeros(n, 1);
@@ -1075,6 +1071,10 @@ mod tests {
         s
     }
 
+    /// The passes' states and gradients, CNOTs folded or not, on 1 and 2 threads, against the
+    /// per-gate path, and the forward's bits with and without paired sweeps; returns how many
+    /// CNOTs [`Fold::Always`] folded, how many sweeps it paired, and whether a pass took a
+    /// step out of circuit order.
     fn check(circ: &Circuit, blocking: Blocking, rng: &mut ChaCha8Rng) -> (usize, usize, bool) {
         let fc = super::super::FusedCircuit::new(circ);
         let (n, np, ni) = (circ.n_qubits(), circ.n_params(), circ.n_inputs());
