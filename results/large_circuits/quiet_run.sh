@@ -36,19 +36,7 @@ for round in 1 2 3; do
     done
   done
 done
-"$PY" - > $out/stream.jsonl <<'PY'
-import json, time
-import numpy as np
-for n in (20, 24):
-    a = np.ones(2 << n)          # an n-qubit f64 state: re and im
-    b = np.empty_like(a)
-    ts = []
-    for _ in range(10 if n == 24 else 20):
-        t = time.perf_counter(); np.copyto(b, a); ts.append(time.perf_counter() - t)
-    t = float(np.median(ts))
-    print(json.dumps({"stream_copy_qubits": n, "bytes": a.nbytes, "median_s": t,
-                      "gb_per_s": 2 * a.nbytes / t / 1e9}))
-PY
+"$PY" results/large_circuits/stream_copy.py 20,24 float64 > $out/stream.jsonl
 "$PY" benches/compare/large_tools.py --qubits 6,8,12,16,20 --qsac "$NEW" \
   --out $out/side_by_side.json --timeout 3600 | tee $out/side_by_side.md
 "$PY" benches/compare/large_tools.py --qubits 24 --circuits reup --no-shift \

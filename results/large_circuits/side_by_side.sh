@@ -23,16 +23,4 @@ common=(--no-shift --omp-wait-policy passive --qsac "$NEW" --timeout 1800)
 "$PY" benches/compare/large_tools.py --qubits 26 --circuits reup,random "${common[@]}" \
   --tools qsac-f32,qsim --repeats-large 3 \
   --out "$OUT/side_by_side_26.json" | tee "$OUT/side_by_side_26.md"
-"$PY" - > "$OUT/stream.jsonl" <<'PY'
-import json, time
-import numpy as np
-for n in (20, 24, 26):
-    a = np.ones(2 << n, dtype=np.float32)  # an n-qubit f32 state: re and im
-    b = np.empty_like(a)
-    ts = []
-    for _ in range(20 if n == 20 else 10):
-        t = time.perf_counter(); np.copyto(b, a); ts.append(time.perf_counter() - t)
-    t = float(np.median(ts))
-    print(json.dumps({"stream_copy_qubits": n, "bytes": a.nbytes, "median_s": t,
-                      "min_s": min(ts), "max_s": max(ts), "gb_per_s": 2 * a.nbytes / t / 1e9}))
-PY
+"$PY" results/large_circuits/stream_copy.py 20,24,26 float32 > "$OUT/stream.jsonl"
