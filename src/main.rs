@@ -57,13 +57,14 @@ fn main() {
     // Tapes free and reallocate the same buffers every step: keep them in the process.
     qsac_autodiff::alloc::tune_malloc_for_tapes();
     let cli = Cli::parse();
-    // `QSAC_SIMD=scalar` forces every kernel to scalar code: the same bits, slower (for
-    // proving that, and for debugging). Read here, at the edge, never inside the libraries.
+    // `QSAC_SIMD=scalar` forces every kernel to scalar code, `QSAC_SIMD=avx2` the large-state
+    // passes down from AVX-512: the same bits, slower (for proving that, and for debugging).
+    // Read here, at the edge, never inside the libraries.
     if let Ok(level) = std::env::var("QSAC_SIMD") {
         match qsac_autodiff::simd::SimdLevel::parse(&level) {
             Some(l) => qsac_autodiff::simd::set_level(l),
             None => {
-                eprintln!("error: QSAC_SIMD={level:?}: expected `best` or `scalar`");
+                eprintln!("error: QSAC_SIMD={level:?}: expected `best`, `avx2` or `scalar`");
                 std::process::exit(2);
             }
         }

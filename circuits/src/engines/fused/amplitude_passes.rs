@@ -29,11 +29,34 @@ use qsac_autodiff::{Scalar, StateBatch};
 /// Pairs per step of the low cores: the lane width of [`rot2`]'s register blocks.
 pub(super) const OCTET: usize = 8;
 
+/// Amplitudes per register block of the forward cores under the dispatched level `S`: 16
+/// for f32 under AVX-512 (one 512-bit register), else [`OCTET`] (f64 fills a 512-bit
+/// register at 8). Every amplitude takes the same operations in the same order at either
+/// width (a block is straight-line code over its lanes, no lane adds into another), so the
+/// width changes no bit; runs shorter than 16 go through blocks of 8. The backward cores
+/// keep blocks of 8 at every level (random 20 x 5 in f32, one thread, forward+gradient,
+/// medians of interleaved runs: all 16 wide 110.6 ms against 83.8, 7 runs; 16-wide updates
+/// of ψ and λ with the sums in blocks of 8 80.2 against 81.9, 5 runs).
+#[inline(always)]
+pub(super) fn block_width<S: pulp::Simd, T>() -> usize {
+    if std::mem::size_of::<S::f32s>() == 64 && std::mem::size_of::<T>() == 4 {
+        16
+    } else {
+        OCTET
+    }
+}
+
 /// `(a, c) ← M (a, c)` on every pair of tile bit `q` of one sample (`re`, `im`: its
 /// amplitudes), `M` of the zero pattern `form` ([`rot2_shared`]: the terms of its zero
 /// entries left out) from bit 3 up; the low cores below take every entry.
 #[inline(always)]
-pub(super) fn rot_bit_form<T: Scalar>(re: &mut [T], im: &mut [T], q: usize, m: [T; 8], form: Form) {
+pub(super) fn rot_bit_form<T: Scalar, const W: usize>(
+    re: &mut [T],
+    im: &mut [T],
+    q: usize,
+    m: [T; 8],
+    form: Form,
+) {
     let h = 1usize << q;
     if h < OCTET && re.len() >= 2 * OCTET {
         match q {
@@ -46,7 +69,7 @@ pub(super) fn rot_bit_form<T: Scalar>(re: &mut [T], im: &mut [T], q: usize, m: [
     for (r, i) in re.chunks_exact_mut(2 * h).zip(im.chunks_exact_mut(2 * h)) {
         let (r0, r1) = r.split_at_mut(h);
         let (i0, i1) = i.split_at_mut(h);
-        rot2_shared(form, m, r0, i0, r1, i1);
+        rot2_shared::<T, W>(form, m, r0, i0, r1, i1);
     }
 }
 
@@ -280,7 +303,7 @@ fn back_low<T: Scalar, const Q: usize>(bufs: [&mut [T]; 4], d: [T; 8]) -> [T; 4]
 /// pairs below `q`, of whole `2^c`-amplitude halves above it), each through the cores above,
 /// so a folded CNOT costs no pass of its own.
 #[inline(always)]
-pub(super) fn rot_bit_ctrl<T: Scalar>(
+pub(super) fn rot_bit_ctrl<T: Scalar, const W: usize>(
     re: &mut [T],
     im: &mut [T],
     q: usize,
@@ -293,8 +316,8 @@ pub(super) fn rot_bit_ctrl<T: Scalar>(
         for (r, i) in re.chunks_exact_mut(2 * h).zip(im.chunks_exact_mut(2 * h)) {
             let (r0, r1) = r.split_at_mut(h);
             let (i0, i1) = i.split_at_mut(h);
-            rot_bit_form(r0, i0, q, m[0], forms[0]);
-            rot_bit_form(r1, i1, q, m[1], forms[1]);
+            rot_bit_form::<T, W>(r0, i0, q, m[0], forms[0]);
+            rot_bit_form::<T, W>(r1, i1, q, m[1], forms[1]);
         }
         return;
     }
@@ -308,7 +331,7 @@ pub(super) fn rot_bit_ctrl<T: Scalar>(
             .zip(r1.chunks_exact_mut(s))
             .zip(i1.chunks_exact_mut(s));
         for (k, (((a, b), x), y)) in subs.enumerate() {
-            rot2_shared(forms[k & 1], m[k & 1], a, b, x, y);
+            rot2_shared::<T, W>(forms[k & 1], m[k & 1], a, b, x, y);
         }
     }
 }
@@ -329,7 +352,7 @@ pub(super) struct QuadGate<T> {
 /// stores it twice. Every amplitude takes the operations of the two sweeps in their order
 /// ([`rot2_regs`]), so the values are theirs bit for bit.
 #[inline(always)]
-pub(super) fn rot_pair<T: Scalar>(
+pub(super) fn rot_pair<T: Scalar, const W: usize>(
     re: &mut [T],
     im: &mut [T],
     first: &QuadGate<T>,
@@ -340,10 +363,13 @@ pub(super) fn rot_pair<T: Scalar>(
         lo >= 3 && lo < hi,
         "a pair's bits are apart and fill a register"
     );
-    if first.q == lo {
-        pair_quads::<T, true>(re, im, lo, hi, first, second)
-    } else {
-        pair_quads::<T, false>(re, im, lo, hi, first, second)
+    // Quads in runs shorter than `W` go through registers of 8 (the same operations per
+    // amplitude, so the same bits).
+    match (first.q == lo, W > OCTET && (1usize << lo) < W) {
+        (true, false) => pair_quads::<T, true, W>(re, im, lo, hi, first, second),
+        (false, false) => pair_quads::<T, false, W>(re, im, lo, hi, first, second),
+        (true, true) => pair_quads::<T, true, OCTET>(re, im, lo, hi, first, second),
+        (false, true) => pair_quads::<T, false, OCTET>(re, im, lo, hi, first, second),
     }
 }
 
@@ -351,7 +377,7 @@ pub(super) fn rot_pair<T: Scalar>(
 /// `x{2 * (bit hi) + (bit lo)}`; a gate on `lo` pairs `(x0, x1)` (bit `hi` clear) and `(x2,
 /// x3)`, one on `hi` pairs `(x0, x2)` (bit `lo` clear) and `(x1, x3)`.
 #[inline(always)]
-fn pair_quads<T: Scalar, const FIRST_LO: bool>(
+fn pair_quads<T: Scalar, const FIRST_LO: bool, const W: usize>(
     re: &mut [T],
     im: &mut [T],
     lo: usize,
@@ -359,22 +385,27 @@ fn pair_quads<T: Scalar, const FIRST_LO: bool>(
     first: &QuadGate<T>,
     second: &QuadGate<T>,
 ) {
-    type Reg<T> = ([T; OCTET], [T; OCTET]);
+    type Reg<T, const W: usize> = ([T; W], [T; W]);
     #[inline(always)]
-    fn gate<T: Scalar>(g: &QuadGate<T>, v: usize, x: &mut Reg<T>, y: &mut Reg<T>) {
-        let [xr, xi, yr, yi] = rot2_regs(g.forms[v], &g.m[v], *x, *y);
+    fn gate<T: Scalar, const W: usize>(
+        g: &QuadGate<T>,
+        v: usize,
+        x: &mut Reg<T, W>,
+        y: &mut Reg<T, W>,
+    ) {
+        let [xr, xi, yr, yi] = rot2_regs::<T, W>(g.forms[v], &g.m[v], *x, *y);
         (*x, *y) = ((xr, xi), (yr, yi));
     }
     #[inline(always)]
-    fn ld<T: Scalar>(r: &[T], i: &[T], o: usize) -> Reg<T> {
-        let r: [T; OCTET] = r[o..o + OCTET].try_into().expect("an octet");
-        let i: [T; OCTET] = i[o..o + OCTET].try_into().expect("an octet");
+    fn ld<T: Scalar, const W: usize>(r: &[T], i: &[T], o: usize) -> Reg<T, W> {
+        let r: [T; W] = r[o..o + W].try_into().expect("a register block");
+        let i: [T; W] = i[o..o + W].try_into().expect("a register block");
         (r, i)
     }
     #[inline(always)]
-    fn st<T: Scalar>(r: &mut [T], i: &mut [T], o: usize, x: Reg<T>) {
-        r[o..o + OCTET].copy_from_slice(&x.0);
-        i[o..o + OCTET].copy_from_slice(&x.1);
+    fn st<T: Scalar, const W: usize>(r: &mut [T], i: &mut [T], o: usize, x: Reg<T, W>) {
+        r[o..o + W].copy_from_slice(&x.0);
+        i[o..o + W].copy_from_slice(&x.1);
     }
     let (l, h) = (1usize << lo, 1usize << hi);
     for (r, i) in re.chunks_exact_mut(2 * h).zip(im.chunks_exact_mut(2 * h)) {
@@ -390,9 +421,9 @@ fn pair_quads<T: Scalar, const FIRST_LO: bool>(
             let (q0i, q1i) = b.split_at_mut(l);
             let (q2r, q3r) = c.split_at_mut(l);
             let (q2i, q3i) = d.split_at_mut(l);
-            for o in (0..l).step_by(OCTET) {
-                let (mut x0, mut x1) = (ld(q0r, q0i, o), ld(q1r, q1i, o));
-                let (mut x2, mut x3) = (ld(q2r, q2i, o), ld(q3r, q3i, o));
+            for o in (0..l).step_by(W) {
+                let (mut x0, mut x1) = (ld::<T, W>(q0r, q0i, o), ld::<T, W>(q1r, q1i, o));
+                let (mut x2, mut x3) = (ld::<T, W>(q2r, q2i, o), ld::<T, W>(q3r, q3i, o));
                 if FIRST_LO {
                     gate(first, 0, &mut x0, &mut x1);
                     gate(first, 1, &mut x2, &mut x3);
@@ -417,24 +448,24 @@ fn pair_quads<T: Scalar, const FIRST_LO: bool>(
 /// shared 2x2 `m` of zero pattern `form`: `rot2_form`'s operations lane by lane, so the
 /// same bits as a sweep of [`rot2_shared`] over those pairs.
 #[inline(always)]
-pub(super) fn rot2_regs<T: Scalar>(
+pub(super) fn rot2_regs<T: Scalar, const W: usize>(
     form: Form,
     m: &[T; 8],
-    x: ([T; OCTET], [T; OCTET]),
-    y: ([T; OCTET], [T; OCTET]),
-) -> [[T; OCTET]; 4] {
-    struct Core<'a, T> {
+    x: ([T; W], [T; W]),
+    y: ([T; W], [T; W]),
+) -> [[T; W]; 4] {
+    struct Core<'a, T, const W: usize> {
         m: &'a [T; 8],
-        x: ([T; OCTET], [T; OCTET]),
-        y: ([T; OCTET], [T; OCTET]),
+        x: ([T; W], [T; W]),
+        y: ([T; W], [T; W]),
     }
-    impl<T: Scalar> FormCore for Core<'_, T> {
-        type Out = [[T; OCTET]; 4];
+    impl<T: Scalar, const W: usize> FormCore for Core<'_, T, W> {
+        type Out = [[T; W]; 4];
         #[inline(always)]
-        fn run<const R0: u8, const R1: u8>(self) -> [[T; OCTET]; 4] {
+        fn run<const R0: u8, const R1: u8>(self) -> [[T; W]; 4] {
             let (m, x, y) = (self.m, self.x, self.y);
-            let mut out = [[T::zero(); OCTET]; 4];
-            for l in 0..OCTET {
+            let mut out = [[T::zero(); W]; 4];
+            for l in 0..W {
                 let (p, q) = ((x.0[l], x.1[l]), (y.0[l], y.1[l]));
                 (out[0][l], out[1][l]) = row_dot_form::<T, R0>((m[0], m[1]), (m[2], m[3]), p, q);
                 (out[2][l], out[3][l]) = row_dot_form::<T, R1>((m[4], m[5]), (m[6], m[7]), p, q);
@@ -442,7 +473,7 @@ pub(super) fn rot2_regs<T: Scalar>(
             out
         }
     }
-    form.run(Core { m, x, y })
+    form.run(Core::<T, W> { m, x, y })
 }
 
 /// The backward step of [`rot_bit_ctrl`] with `d[j]` the inverse of `m[j]`: the
@@ -659,7 +690,7 @@ mod tests {
             for q in 0..3 {
                 let s0 = random_state(&mut rng, bits);
                 let (mut a, mut b) = (s0.clone(), s0.clone());
-                rot_bit_form(&mut a.re, &mut a.im, q, m, Form::Full);
+                rot_bit_form::<_, OCTET>(&mut a.re, &mut a.im, q, m, Form::Full);
                 rot_runs(&mut b, q, m);
                 // Same arithmetic per pair: the same bits.
                 assert_eq!(a.re, b.re, "bits {bits} q {q}");
@@ -692,7 +723,7 @@ mod tests {
     /// The low cores on `s` (forward) and on `(s, l)` (backward) at the calling thread's level.
     fn low_steps<T: Scalar>(s: &StateBatch<T>, l: &StateBatch<T>, q: usize, m: [T; 8]) -> Vec<T> {
         let (mut a, mut p, mut l) = (s.clone(), s.clone(), l.clone());
-        rot_bit_form(&mut a.re, &mut a.im, q, m, Form::Full);
+        rot_bit_form::<_, OCTET>(&mut a.re, &mut a.im, q, m, Form::Full);
         let mut acc = vec![T::zero(); ACC_LEN];
         let sums = back_bit_form(&mut p, &mut l, &mut acc, q, m, Form::Full);
         [a.re, a.im, p.re, p.im, l.re, l.im, sums.to_vec()].concat()
@@ -802,8 +833,8 @@ mod tests {
         for (q, c) in [(0, 4), (2, 5), (3, 6), (5, 3), (6, 4), (4, 0), (1, 2)] {
             let s0 = random_state(&mut rng, bits);
             let (mut a, mut b) = (s0.clone(), s0.clone());
-            rot_bit_ctrl(&mut a.re, &mut a.im, q, c, [m, xm], [Form::Full; 2]);
-            rot_bit_form(&mut b.re, &mut b.im, q, m, Form::Full);
+            rot_bit_ctrl::<_, OCTET>(&mut a.re, &mut a.im, q, c, [m, xm], [Form::Full; 2]);
+            rot_bit_form::<_, OCTET>(&mut b.re, &mut b.im, q, m, Form::Full);
             swap_bits(&mut b.re, c, q);
             swap_bits(&mut b.im, c, q);
             assert_eq!((&a.re, &a.im), (&b.re, &b.im), "q {q} c {c}");
@@ -863,8 +894,8 @@ mod tests {
                 for q in [3, 5, 7] {
                     let s0 = random_state(&mut rng, bits);
                     let (mut a, mut b) = (s0.clone(), s0.clone());
-                    rot_bit_form(&mut a.re, &mut a.im, q, mat, form);
-                    rot_bit_form(&mut b.re, &mut b.im, q, mat, Form::Full);
+                    rot_bit_form::<_, OCTET>(&mut a.re, &mut a.im, q, mat, form);
+                    rot_bit_form::<_, OCTET>(&mut b.re, &mut b.im, q, mat, Form::Full);
                     assert!(a.re == b.re && a.im == b.im, "{gate:?} {form:?} q {q}");
                     let l0 = random_state(&mut rng, bits);
                     let (mut p, mut l, mut p2, mut l2) = (a.clone(), l0.clone(), a, l0);
@@ -916,12 +947,16 @@ mod tests {
                         .map(|_| T::from_f64(rng.random_range(-1.0..1.0)))
                         .collect();
                     let (mut re2, mut im2) = (re.clone(), im.clone());
-                    rot_pair(&mut re, &mut im, &a, &b);
+                    // The pair in blocks of 16 (f32 under AVX-512) against the two sweeps
+                    // in blocks of 8: the width changes no bit either.
+                    let (mut re8, mut im8) = (re.clone(), im.clone());
+                    rot_pair::<_, 16>(&mut re, &mut im, &a, &b);
+                    rot_pair::<_, OCTET>(&mut re8, &mut im8, &a, &b);
                     for (g, other, ctrl) in [(&a, qb, ctrl[0]), (&b, qa, ctrl[1])] {
                         if ctrl {
-                            rot_bit_ctrl(&mut re2, &mut im2, g.q, other, g.m, g.forms);
+                            rot_bit_ctrl::<_, OCTET>(&mut re2, &mut im2, g.q, other, g.m, g.forms);
                         } else {
-                            rot_bit_form(&mut re2, &mut im2, g.q, g.m[0], g.forms[0]);
+                            rot_bit_form::<_, OCTET>(&mut re2, &mut im2, g.q, g.m[0], g.forms[0]);
                         }
                     }
                     let bits_of = |v: &[T]| {
@@ -933,10 +968,56 @@ mod tests {
                         bits_of(&re) == bits_of(&re2) && bits_of(&im) == bits_of(&im2),
                         "bits {qa} {qb} ctrl {ctrl:?}"
                     );
+                    assert!(
+                        bits_of(&re8) == bits_of(&re2) && bits_of(&im8) == bits_of(&im2),
+                        "bits {qa} {qb} ctrl {ctrl:?}, blocks of 8"
+                    );
                 }
             }
         }
         let mut rng = ChaCha8Rng::seed_from_u64(8);
+        check::<f32>(&mut rng);
+        check::<f64>(&mut rng);
+    }
+
+    #[test]
+    fn the_forward_cores_give_the_same_bits_in_blocks_of_16_as_of_8() {
+        // A block (each rotation's sparse form and a full one) and a block with a folded
+        // CNOT, on every tile bit from 0 up of a 10-bit tile, control below and above: the
+        // cores in blocks of 16 (f32 under AVX-512, [`block_width`]) against blocks of 8.
+        fn check<T: Scalar>(rng: &mut ChaCha8Rng) {
+            let bits = 10;
+            let bits_of =
+                |v: &[T]| -> Vec<u64> { v.iter().map(|x| Scalar::to_f64(*x).to_bits()).collect() };
+            let state = |rng: &mut ChaCha8Rng| -> Vec<T> {
+                (0..1 << bits)
+                    .map(|_| T::from_f64(rng.random_range(-1.0..1.0)))
+                    .collect()
+            };
+            for gate in [Gate::Rx, Gate::Ry, Gate::Rz, Gate::U3] {
+                let angles: Vec<f64> = (0..gate.n_angles())
+                    .map(|_| rng.random_range(-3.0..3.0))
+                    .collect();
+                let m: [T; 8] = entries::<f64>(&gate.matrix(&angles)).map(T::from_f64);
+                let xm = [m[4], m[5], m[6], m[7], m[0], m[1], m[2], m[3]];
+                let forms = [Form::of(&m), Form::of(&xm)];
+                for q in 0..bits {
+                    let (re, im) = (state(rng), state(rng));
+                    let (mut a, mut b) = ((re.clone(), im.clone()), (re.clone(), im.clone()));
+                    rot_bit_form::<T, 16>(&mut a.0, &mut a.1, q, m, forms[0]);
+                    rot_bit_form::<T, OCTET>(&mut b.0, &mut b.1, q, m, forms[0]);
+                    assert!(bits_of(&a.0) == bits_of(&b.0) && bits_of(&a.1) == bits_of(&b.1));
+                    for c in [3, 4, 6, 9].into_iter().filter(|&c| c != q && q >= 3) {
+                        let (mut a, mut b) = ((re.clone(), im.clone()), (re.clone(), im.clone()));
+                        rot_bit_ctrl::<T, 16>(&mut a.0, &mut a.1, q, c, [m, xm], forms);
+                        rot_bit_ctrl::<T, OCTET>(&mut b.0, &mut b.1, q, c, [m, xm], forms);
+                        let same = bits_of(&a.0) == bits_of(&b.0) && bits_of(&a.1) == bits_of(&b.1);
+                        assert!(same, "{gate:?} q {q} c {c} {}", T::NAME);
+                    }
+                }
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(16);
         check::<f32>(&mut rng);
         check::<f64>(&mut rng);
     }

@@ -95,7 +95,7 @@ pub(super) fn rot2<T: Scalar, Co: Coef<T>>(
     cr: &mut [T],
     ci: &mut [T],
 ) {
-    rot2_form::<T, Co, FULL_ROW, FULL_ROW>(m, ar, ai, cr, ci)
+    rot2_form::<T, Co, FULL_ROW, FULL_ROW, 8>(m, ar, ai, cr, ci)
 }
 
 /// A row of a 2x2 with every coefficient possibly nonzero (see [`row_dot_form`]).
@@ -105,7 +105,7 @@ pub(super) const FULL_ROW: u8 = 0b1111;
 /// the terms of coefficients known to be zero are left out, the others summed in
 /// [`row_dot`]'s order, so the result is [`rot2`]'s up to the sign of a zero.
 #[inline(always)]
-pub(super) fn rot2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8>(
+pub(super) fn rot2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, const W: usize>(
     m: [Co; 8],
     ar: &mut [T],
     ai: &mut [T],
@@ -118,9 +118,33 @@ pub(super) fn rot2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8>(
     // Blocks of `W` samples through fixed-size arrays: straight-line code that vectorises
     // without the runtime alias checks and epilogues a plain loop over 12 streams gets
     // (those cost about 40 ns per call, measured, as much as 128 samples of arithmetic).
-    const W: usize = 8;
+    // `W` is 8, or 16 (the amplitude layout's forward in f32 under AVX-512,
+    // [`super::amplitude_passes::block_width`]), whose remainder then goes in blocks of 8:
+    // every sample takes the same operations at every width, so the width changes no bit.
     let full = n / W * W;
-    for o in (0..full).step_by(W) {
+    rot2_blocks::<T, Co, R0, R1, W>(&m, [&mut *ar, &mut *ai, &mut *cr, &mut *ci], 0..full);
+    let full8 = n / 8 * 8;
+    if W > 8 && full8 > full {
+        rot2_blocks::<T, Co, R0, R1, 8>(&m, [&mut *ar, &mut *ai, &mut *cr, &mut *ci], full..full8);
+    }
+    for b in full.max(full8)..n {
+        let (x, y) = ((ar[b], ai[b]), (cr[b], ci[b]));
+        let at = |e: usize| (m[e].at(b), m[e + 1].at(b));
+        (ar[b], ai[b]) = row_dot_form::<T, R0>(at(0), at(2), x, y);
+        (cr[b], ci[b]) = row_dot_form::<T, R1>(at(4), at(6), x, y);
+    }
+}
+
+/// [`rot2_form`]'s blocks of `W` samples over `range` (a multiple of `W` long) of the rows
+/// `[ar, ai, cr, ci]`.
+#[inline(always)]
+fn rot2_blocks<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, const W: usize>(
+    m: &[Co; 8],
+    rows: [&mut [T]; 4],
+    range: std::ops::Range<usize>,
+) {
+    let [ar, ai, cr, ci] = rows;
+    for o in range.step_by(W) {
         let ld = |v: &[T]| -> [T; W] { v[o..o + W].try_into().expect("W samples") };
         let (xr, xi, yr, yi) = (ld(ar), ld(ai), ld(cr), ld(ci));
         let [m0r, m0i, m1r, m1i] = [
@@ -147,12 +171,6 @@ pub(super) fn rot2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8>(
         ai[o..o + W].copy_from_slice(&out[1]);
         cr[o..o + W].copy_from_slice(&out[2]);
         ci[o..o + W].copy_from_slice(&out[3]);
-    }
-    for b in full..n {
-        let (x, y) = ((ar[b], ai[b]), (cr[b], ci[b]));
-        let at = |e: usize| (m[e].at(b), m[e + 1].at(b));
-        (ar[b], ai[b]) = row_dot_form::<T, R0>(at(0), at(2), x, y);
-        (cr[b], ci[b]) = row_dot_form::<T, R1>(at(4), at(6), x, y);
     }
 }
 
@@ -282,7 +300,7 @@ pub(super) fn back2_shared<T: Scalar>(
 
 /// [`rot2_form`] with `form`'s row patterns, one shared 2x2 `m`.
 #[inline(always)]
-pub(super) fn rot2_shared<T: Scalar>(
+pub(super) fn rot2_shared<T: Scalar, const W: usize>(
     form: Form,
     m: [T; 8],
     ar: &mut [T],
@@ -290,19 +308,19 @@ pub(super) fn rot2_shared<T: Scalar>(
     cr: &mut [T],
     ci: &mut [T],
 ) {
-    struct Core<'a, T> {
+    struct Core<'a, T, const W: usize> {
         m: [T; 8],
         rows: [&'a mut [T]; 4],
     }
-    impl<T: Scalar> FormCore for Core<'_, T> {
+    impl<T: Scalar, const W: usize> FormCore for Core<'_, T, W> {
         type Out = ();
         #[inline(always)]
         fn run<const R0: u8, const R1: u8>(self) {
             let [ar, ai, cr, ci] = self.rows;
-            rot2_form::<T, _, R0, R1>(self.m.map(Shared), ar, ai, cr, ci)
+            rot2_form::<T, _, R0, R1, W>(self.m.map(Shared), ar, ai, cr, ci)
         }
     }
-    form.run(Core {
+    form.run(Core::<T, W> {
         m,
         rows: [ar, ai, cr, ci],
     })
@@ -458,8 +476,8 @@ pub(super) fn back2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8>(
             a,
         );
     }
-    rot2_form::<T, Co, R0, R1>(d, pr0, pi0, pr1, pi1);
-    rot2_form::<T, Co, R0, R1>(d, lr0, li0, lr1, li1);
+    rot2_form::<T, Co, R0, R1, 8>(d, pr0, pi0, pr1, pi1);
+    rot2_form::<T, Co, R0, R1, 8>(d, lr0, li0, lr1, li1);
     if let Accum::Probe(p) = accum {
         for (j, aj) in a.iter_mut().enumerate().take(pr0.len()) {
             let x = [(pr0[j], pi0[j]), (pr1[j], pi1[j])];

@@ -49,6 +49,18 @@
 //! the actions in training, is unchanged, and training batches (32, 256) stay in batch
 //! chunks: the paper campaign's numerics fingerprints are the same before and after.
 //!
+//! **SIMD level.** From [`LARGE_MIN_QUBITS`] qubits a pass's tiles run at the widest level
+//! present ([`qsac_autodiff::simd::dispatch_wide`]: AVX-512 where the CPU has it), below at
+//! AVX2 + FMA as everything else. The cores are plain Rust over fixed-size arrays, whose
+//! floating-point results the instruction set does not change; the forward takes register
+//! blocks of 16 f32 under AVX-512 ([`super::amplitude_passes::block_width`]), 8 elsewhere,
+//! every amplitude through the same operations at either width. So an AVX-512 Xeon and an
+//! AVX2 EPYC give the same bits (tested: `simd_level_tests`). Measured against AVX2 only
+//! (2026-12-24, AMD EPYC Zen 5 VM, `qsac bench gradients`, 5 interleaved runs, medians):
+//! the forward of random 20 x 5 14.3 against 17.3 ms in f32 and 31.9 against 39.0 in f64,
+//! of random 24 x 5 in f32 302 against 357 ms; forward+gradient level in f32 (72.8 against
+//! 72.8 ms at 20 qubits), 138 against 157 ms in f64.
+//!
 //! **Readout.** `<Z_q>` ([`expect_z`]) and the adjoint's start `λ = Σ_q g_q Z_q ψ`
 //! ([`weighted_z`]) are one pass each over chunks of the state, on threads like the passes,
 //! with chunk partial sums added in chunk order.
@@ -59,8 +71,8 @@
 //! per step.
 
 use super::amplitude_passes::{
-    ACC_LEN, OCTET, QuadGate, anti_swapped, back_bit_ctrl, back_bit_form, rot_bit_ctrl,
-    rot_bit_form, rot_pair, swap_bits,
+    ACC_LEN, OCTET, QuadGate, anti_swapped, back_bit_ctrl, back_bit_form, block_width,
+    rot_bit_ctrl, rot_bit_form, rot_pair, swap_bits,
 };
 use super::lane_passes::{Form, dagger8, entries_at};
 use super::layout::{LARGE_MIN_QUBITS, Step};
@@ -650,12 +662,15 @@ impl<'a, T: Scalar> Passes<'a, T> {
                     gather(&tile[0], &mut s.re);
                     gather(&tile[1], &mut s.im);
                 }
-                qsac_autodiff::simd::dispatch(TileForward {
-                    circ: self.circ,
-                    steps: &steps,
-                    angles: &smp.angles,
-                    s,
-                });
+                dispatch_tiles(
+                    n,
+                    TileForward {
+                        circ: self.circ,
+                        steps: &steps,
+                        angles: &smp.angles,
+                        s,
+                    },
+                );
                 scatter(&s.re, &mut tile[0]);
                 scatter(&s.im, &mut tile[1]);
             };
@@ -729,13 +744,16 @@ impl<'a, T: Scalar> Passes<'a, T> {
                     dp: vec![T::zero(); if has_op { np } else { 0 }],
                     di: vec![T::zero(); if has_op { ni } else { 0 }],
                 };
-                qsac_autodiff::simd::dispatch(TileBackward {
-                    circ: self.circ,
-                    steps: &steps,
-                    angles,
-                    sc,
-                    part: &mut part,
-                });
+                dispatch_tiles(
+                    n,
+                    TileBackward {
+                        circ: self.circ,
+                        steps: &steps,
+                        angles,
+                        sc,
+                        part: &mut part,
+                    },
+                );
                 scatter(&sc.psi.re, &mut tile[0]);
                 scatter(&sc.psi.im, &mut tile[1]);
                 scatter(&sc.lam.re, &mut tile[2]);
@@ -791,6 +809,18 @@ impl<'a, T: Scalar> Passes<'a, T> {
                 }
             }
         }
+    }
+}
+
+/// `op` (a pass on one tile of an `n`-qubit state) at the widest SIMD level present from
+/// [`LARGE_MIN_QUBITS`] qubits, at the level of every other kernel below (see the module
+/// doc: the same bits either way; below, the paths training uses stay as they were).
+#[inline(always)]
+fn dispatch_tiles<Op: pulp::WithSimd>(n: usize, op: Op) -> Op::Output {
+    if n >= LARGE_MIN_QUBITS {
+        qsac_autodiff::simd::dispatch_wide(op)
+    } else {
+        qsac_autodiff::simd::dispatch(op)
     }
 }
 
@@ -941,14 +971,26 @@ impl<T: Scalar> pulp::WithSimd for TileForward<'_, T> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        if block_width::<S, T>() == 16 {
+            self.run::<16>()
+        } else {
+            self.run::<OCTET>()
+        }
+    }
+}
+
+impl<T: Scalar> TileForward<'_, T> {
+    /// The steps, the cores' register blocks `W` wide ([`block_width`]).
+    #[inline(always)]
+    fn run<const W: usize>(self) {
         let s = self.s;
         for st in self.steps {
             match st {
                 TileStep::Block { q, m, form, .. } => {
-                    rot_bit_form(&mut s.re, &mut s.im, *q, *m, *form)
+                    rot_bit_form::<T, W>(&mut s.re, &mut s.im, *q, *m, *form)
                 }
                 TileStep::Ctrl { q, c, m, forms, .. } => {
-                    rot_bit_ctrl(&mut s.re, &mut s.im, *q, *c, *m, *forms)
+                    rot_bit_ctrl::<T, W>(&mut s.re, &mut s.im, *q, *c, *m, *forms)
                 }
                 TileStep::Cx { qc, qt } => {
                     swap_bits(&mut s.re, *qc, *qt);
@@ -956,7 +998,7 @@ impl<T: Scalar> pulp::WithSimd for TileForward<'_, T> {
                 }
                 TileStep::Pair(p) => {
                     let [a, b] = quad_gates(&p[0], &p[1]).expect("pair_gates pairs quad gates");
-                    rot_pair(&mut s.re, &mut s.im, &a, &b)
+                    rot_pair::<T, W>(&mut s.re, &mut s.im, &a, &b)
                 }
                 TileStep::Op { op, step, wires } => {
                     let op = &self.circ.ops()[*op];

@@ -1,8 +1,10 @@
 //! The compiled engine computes the same bits at every SIMD level: every case runs forward
-//! and VJP under the dispatched level (AVX2 + FMA where present) and forced to scalar code,
-//! and compares bit for bit. With the widest level capped at AVX2 (`qsac_autodiff::simd`),
-//! this is what makes a result the same on an AVX-512 Xeon, an AVX2 EPYC and under
-//! `qemu-x86_64 -cpu Haswell`.
+//! and VJP under the dispatched level (AVX2 + FMA where present; AVX-512 where present for
+//! the passes over large states), capped at AVX2 and forced to scalar code, and compares bit
+//! for bit. With every other kernel capped at AVX2 (`qsac_autodiff::simd`), this is what
+//! makes a result the same on an AVX-512 Xeon, an AVX2 EPYC and under `qemu-x86_64 -cpu
+//! Haswell`. (On a CPU without AVX-512 the first two levels are one; the AVX-512 machines
+//! this suite runs on compare all three.)
 
 use super::{AmplitudeLayout, FusedCircuit};
 use crate::kernels::Parallelism;
@@ -43,13 +45,16 @@ fn check<T: Scalar>(fc: &FusedCircuit, rng: &mut ChaCha8Rng, batch: usize, what:
     let inputs = to(vals(rng, batch * c.n_inputs()));
     let g = to(vals(rng, batch * c.n_qubits()));
     let best = run(fc, &params, &inputs, &g, batch, SimdLevel::Best);
+    let avx2 = run(fc, &params, &inputs, &g, batch, SimdLevel::Avx2);
     let scalar = run(fc, &params, &inputs, &g, batch, SimdLevel::Scalar);
     for (k, name) in ["<Z>", "d params", "d inputs"].iter().enumerate() {
-        assert!(
-            best[k] == scalar[k],
-            "{what} {} batch {batch}: {name} differs between the dispatched level and scalar",
-            T::NAME
-        );
+        for (level, got) in [("the dispatched level", &best), ("AVX2", &avx2)] {
+            assert!(
+                got[k] == scalar[k],
+                "{what} {} batch {batch}: {name} differs between {level} and scalar",
+                T::NAME
+            );
+        }
     }
 }
 
@@ -92,4 +97,18 @@ fn dispatched_and_scalar_code_give_the_same_bits() {
     ));
     check::<f32>(&large, &mut rng, 1, "reuploading 14x2");
     check::<f64>(&large, &mut rng, 2, "reuploading 14x2");
+    // Random circuits over every gate on the tiled path (folded CNOTs, paired sweeps,
+    // unfused ops inside a pass), in the default tiles and in tiles of 2^10 (many tiles and
+    // passes, strided segments).
+    let n = super::layout::LARGE_MIN_QUBITS;
+    let circ = random_circuit(&mut rng, n, 60, 4, 2);
+    for tile_bits in [None, Some(10)] {
+        let fc = FusedCircuit::new(&circ).with_options(super::EngineOptions {
+            tile_bits,
+            ..Default::default()
+        });
+        let what = format!("random circuit ({n} qubits, tile bits {tile_bits:?})");
+        check::<f32>(&fc, &mut rng, 1, &what);
+        check::<f64>(&fc, &mut rng, 1, &what);
+    }
 }
