@@ -121,13 +121,12 @@ pub(super) fn rot2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, cons
     // `W` is 8, or 16 (the amplitude layout's forward in f32 under AVX-512,
     // [`super::amplitude_passes::block_width`]), whose remainder then goes in blocks of 8:
     // every sample takes the same operations at every width, so the width changes no bit.
-    let full = n / W * W;
+    let (full, full8) = (n / W * W, n / 8 * 8);
     rot2_blocks::<T, Co, R0, R1, W>(&m, [&mut *ar, &mut *ai, &mut *cr, &mut *ci], 0..full);
-    let full8 = n / 8 * 8;
-    if W > 8 && full8 > full {
+    if W > 8 {
         rot2_blocks::<T, Co, R0, R1, 8>(&m, [&mut *ar, &mut *ai, &mut *cr, &mut *ci], full..full8);
     }
-    for b in full.max(full8)..n {
+    for b in full8..n {
         let (x, y) = ((ar[b], ai[b]), (cr[b], ci[b]));
         let at = |e: usize| (m[e].at(b), m[e + 1].at(b));
         (ar[b], ai[b]) = row_dot_form::<T, R0>(at(0), at(2), x, y);
