@@ -29,14 +29,13 @@ use qsac_autodiff::{Scalar, StateBatch};
 /// Pairs per step of the low cores: the lane width of [`rot2`]'s register blocks.
 pub(super) const OCTET: usize = 8;
 
-/// Amplitudes per register block of the forward cores under the dispatched level `S`: 16
-/// for f32 under AVX-512 (one 512-bit register), else [`OCTET`] (f64 fills a 512-bit
-/// register at 8). Every amplitude takes the same operations in the same order at either
-/// width (a block is straight-line code over its lanes, no lane adds into another), so the
-/// width changes no bit; runs shorter than 16 go through blocks of 8. The backward cores
-/// keep blocks of 8 at every level (random 20 x 5 in f32, one thread, forward+gradient,
-/// medians of interleaved runs: all 16 wide 110.6 ms against 83.8, 7 runs; 16-wide updates
-/// of ψ and λ with the sums in blocks of 8 80.2 against 81.9, 5 runs).
+/// Amplitudes per register block of the forward and backward cores under the dispatched
+/// level `S`: 16 for f32 under AVX-512 (one 512-bit register), else [`OCTET`] (f64 fills a
+/// 512-bit register at 8). Every amplitude takes the same operations in the same order at
+/// either width (a block is straight-line code over its lanes, no lane adds into another,
+/// and each lane of a backward step's sums is its own), so the width changes no bit; runs
+/// shorter than 16 go through blocks of 8. The backward took 16 only once its sums and its
+/// two updates ran in one sweep (`back2_anti`): over three sweeps, 16 wide was slower.
 #[inline(always)]
 pub(super) fn block_width<S: pulp::Simd, T>() -> usize {
     if std::mem::size_of::<S::f32s>() == 64 && std::mem::size_of::<T>() == 4 {
@@ -130,10 +129,10 @@ pub(super) const ACC_LEN: usize = 8 * ACC_LANES;
 
 /// [`back2_shared`] on one run's slots (`psi`, `lam`: `[re0, im0, re1, im1]` of equal length,
 /// a power of two) in pieces of at most [`ACC_LANES`] pairs, each into the same lanes of `a`
-/// (4 entries of `min(len, ACC_LANES)` lanes): the piece's three sweeps (the sums, `D` on ψ,
-/// `D` on λ) run while it is in L1.
+/// (4 entries of `min(len, ACC_LANES)` lanes): the sums and `D` on ψ and λ in one sweep of
+/// the piece, its lanes in L1 beside it.
 #[inline(always)]
-fn back2_pieces<T: Scalar>(
+fn back2_pieces<T: Scalar, const W: usize>(
     form: Form,
     d: [T; 8],
     psi: [&mut [T]; 4],
@@ -142,12 +141,12 @@ fn back2_pieces<T: Scalar>(
 ) {
     let n = psi[0].len();
     if n <= ACC_LANES {
-        back2_shared(form, d, psi, lam, &mut a[..4 * n]);
+        back2_shared::<T, W>(form, d, psi, lam, &mut a[..4 * n]);
         return;
     }
     let a = &mut a[..4 * ACC_LANES];
     for (p, l) in pieces(psi, lam, ACC_LANES) {
-        back2_shared(form, d, p, l, a);
+        back2_shared::<T, W>(form, d, p, l, a);
     }
 }
 
@@ -197,7 +196,7 @@ fn runs<T>(bufs: [&mut [T]; 4], h: usize) -> impl Iterator<Item = ([&mut [T]; 4]
 /// lanes of `Σ ψ λ^†` before the step (in the order the module doc gives). `acc`: at least
 /// [`ACC_LEN`] lanes of scratch.
 #[inline(always)]
-pub(super) fn back_bit_form<T: Scalar>(
+pub(super) fn back_bit_form<T: Scalar, const W: usize>(
     psi: &mut StateBatch<T>,
     lam: &mut StateBatch<T>,
     acc: &mut [T],
@@ -205,7 +204,7 @@ pub(super) fn back_bit_form<T: Scalar>(
     d: [T; 8],
     form: Form,
 ) -> [T; 4] {
-    back_bit_on(
+    back_bit_on::<T, W>(
         [&mut psi.re, &mut psi.im, &mut lam.re, &mut lam.im],
         acc,
         q,
@@ -217,7 +216,7 @@ pub(super) fn back_bit_form<T: Scalar>(
 /// [`back_bit_form`] on `[ψ re, ψ im, λ re, λ im]` of equal lengths (a state or a part of one
 /// that holds whole pairs of bit `q`).
 #[inline(always)]
-fn back_bit_on<T: Scalar>(
+fn back_bit_on<T: Scalar, const W: usize>(
     bufs: [&mut [T]; 4],
     acc: &mut [T],
     q: usize,
@@ -237,7 +236,7 @@ fn back_bit_on<T: Scalar>(
     let acc = &mut acc[..4 * lanes];
     acc.fill(T::zero());
     for (p, l) in runs(bufs, h) {
-        back2_pieces(form, d, p, l, acc);
+        back2_pieces::<T, W>(form, d, p, l, acc);
     }
     std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]))
 }
@@ -485,7 +484,7 @@ pub(super) fn rot2_regs<T: Scalar, const W: usize>(
 /// taking the run's body as a closure was measured (2026-12-24, AMD EPYC with AVX-512, 20 x 5
 /// in f32) to make the adjoint gradient 20x slower, its cores no longer vectorised.
 #[inline(always)]
-pub(super) fn back_bit_ctrl<T: Scalar>(
+pub(super) fn back_bit_ctrl<T: Scalar, const W: usize>(
     psi: &mut StateBatch<T>,
     lam: &mut StateBatch<T>,
     acc: &mut [T],
@@ -503,7 +502,7 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
                 .into_iter()
                 .enumerate()
             {
-                let a = back_bit_on(half, acc, q, d[j], forms[j]);
+                let a = back_bit_on::<T, W>(half, acc, q, d[j], forms[j]);
                 for e in 0..4 {
                     out[j][e] += a[e];
                 }
@@ -522,7 +521,7 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
             // Run `r` starts at `2 r h`: its control bit is bit `c - q - 1` of `r`.
             let j = r >> (c - q - 1) & 1;
             let acc = if j == 0 { &mut *acc0 } else { &mut *acc1 };
-            back2_pieces(forms[j], d[j], p, l, acc);
+            back2_pieces::<T, W>(forms[j], d[j], p, l, acc);
         }
         for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
             out[j] = std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]));
@@ -537,7 +536,7 @@ pub(super) fn back_bit_ctrl<T: Scalar>(
         let subs = pieces(p, l, s);
         for (k, (p, l)) in subs.enumerate() {
             let acc = if k & 1 == 0 { &mut *acc0 } else { &mut *acc1 };
-            back2_pieces(forms[k & 1], d[k & 1], p, l, acc);
+            back2_pieces::<T, W>(forms[k & 1], d[k & 1], p, l, acc);
         }
     }
     for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
@@ -654,7 +653,7 @@ mod tests {
     //! The low cores against the run cores they stand in for, at every low bit, the
     //! slice-swapping CNOT against the element-wise one, folded CNOTs and sparse forms
     //! against the steps they stand for.
-    use super::super::lane_passes::{entries, rot2};
+    use super::super::lane_passes::{dagger8, entries, rot2};
     use super::*;
     use crate::ir::gate::Gate;
     use crate::kernels::structure_loops::Shared;
@@ -699,7 +698,7 @@ mod tests {
                 let (mut p, mut l) = (s0.clone(), random_state(&mut rng, bits));
                 let (mut p2, mut l2) = (p.clone(), l.clone());
                 let mut acc = vec![0.0; ACC_LEN];
-                let got = back_bit_form(&mut p, &mut l, &mut acc, q, m, Form::Full);
+                let got = back_bit_form::<_, OCTET>(&mut p, &mut l, &mut acc, q, m, Form::Full);
                 // The reference: the anti-Hermitian sums pair by pair, then `D` by runs.
                 let mut want = [0.0; 4];
                 let h = 1 << q;
@@ -725,7 +724,7 @@ mod tests {
         let (mut a, mut p, mut l) = (s.clone(), s.clone(), l.clone());
         rot_bit_form::<_, OCTET>(&mut a.re, &mut a.im, q, m, Form::Full);
         let mut acc = vec![T::zero(); ACC_LEN];
-        let sums = back_bit_form(&mut p, &mut l, &mut acc, q, m, Form::Full);
+        let sums = back_bit_form::<_, OCTET>(&mut p, &mut l, &mut acc, q, m, Form::Full);
         [a.re, a.im, p.re, p.im, l.re, l.im, sums.to_vec()].concat()
     }
 
@@ -777,7 +776,7 @@ mod tests {
             let (mut p, mut l) = (random_state(&mut rng, bits), random_state(&mut rng, bits));
             let (p0, l0) = (p.clone(), l.clone());
             let mut acc = vec![0.0; ACC_LEN];
-            let got = back_bit_form(&mut p, &mut l, &mut acc, q, m, Form::Full);
+            let got = back_bit_form::<_, OCTET>(&mut p, &mut l, &mut acc, q, m, Form::Full);
             // The module doc's order: lane `o % ACC_LANES` of each run in index order, then
             // the lanes in lane order.
             let (h, lanes) = (1usize << q, (1usize << q).min(ACC_LANES));
@@ -822,7 +821,6 @@ mod tests {
 
     #[test]
     fn a_folded_cnot_is_the_block_then_the_swap_bit_for_bit() {
-        use super::super::lane_passes::dagger8;
         // Block on q, then CNOT c -> q: one sweep with `X M` where c reads 1, the same
         // arithmetic as the two sweeps; and its backward step, whose sums on the control's
         // pairs read in swapped slots, against the CNOT undone then the block's backward step.
@@ -842,7 +840,7 @@ mod tests {
             let (mut p, mut l) = (a.clone(), random_state(&mut rng, bits));
             let (mut p2, mut l2) = (p.clone(), l.clone());
             let mut acc = vec![0.0; ACC_LEN];
-            let [a0, a1] = back_bit_ctrl(
+            let [a0, a1] = back_bit_ctrl::<_, OCTET>(
                 &mut p,
                 &mut l,
                 &mut acc,
@@ -854,7 +852,8 @@ mod tests {
             for v in [&mut p2.re, &mut p2.im, &mut l2.re, &mut l2.im] {
                 swap_bits(v, c, q);
             }
-            let want = back_bit_form(&mut p2, &mut l2, &mut acc, q, dagger8(m), Form::Full);
+            let want =
+                back_bit_form::<_, OCTET>(&mut p2, &mut l2, &mut acc, q, dagger8(m), Form::Full);
             let swapped = anti_swapped(a1);
             for e in 0..4 {
                 let got = a0[e] + swapped[e];
@@ -900,9 +899,10 @@ mod tests {
                     let l0 = random_state(&mut rng, bits);
                     let (mut p, mut l, mut p2, mut l2) = (a.clone(), l0.clone(), a, l0);
                     let mut acc = vec![0.0; ACC_LEN];
-                    let d = super::super::lane_passes::dagger8(mat);
-                    let got = back_bit_form(&mut p, &mut l, &mut acc, q, d, form);
-                    let full = back_bit_form(&mut p2, &mut l2, &mut acc, q, d, Form::Full);
+                    let d = dagger8(mat);
+                    let got = back_bit_form::<_, OCTET>(&mut p, &mut l, &mut acc, q, d, form);
+                    let full =
+                        back_bit_form::<_, OCTET>(&mut p2, &mut l2, &mut acc, q, d, Form::Full);
                     assert_eq!(got, full, "{gate:?} {form:?} q {q}");
                     assert!(p.re == p2.re && p.im == p2.im && l.re == l2.re && l.im == l2.im);
                 }
@@ -981,10 +981,11 @@ mod tests {
     }
 
     #[test]
-    fn the_forward_cores_give_the_same_bits_in_blocks_of_16_as_of_8() {
+    fn the_cores_give_the_same_bits_in_blocks_of_16_as_of_8() {
         // A block (each rotation's sparse form and a full one) and a block with a folded
         // CNOT, on every tile bit from 0 up of a 10-bit tile, control below and above: the
-        // cores in blocks of 16 (f32 under AVX-512, [`block_width`]) against blocks of 8.
+        // cores in blocks of 16 (f32 under AVX-512, [`block_width`]) against blocks of 8,
+        // forward and backward (ψ, λ and the sums).
         fn check<T: Scalar>(rng: &mut ChaCha8Rng) {
             let bits = 10;
             let bits_of =
@@ -1012,6 +1013,42 @@ mod tests {
                         rot_bit_ctrl::<T, 16>(&mut a.0, &mut a.1, q, c, [m, xm], forms);
                         rot_bit_ctrl::<T, OCTET>(&mut b.0, &mut b.1, q, c, [m, xm], forms);
                         let same = bits_of(&a.0) == bits_of(&b.0) && bits_of(&a.1) == bits_of(&b.1);
+                        assert!(same, "{gate:?} q {q} c {c} {}", T::NAME);
+                    }
+                    let d = dagger8(m);
+                    let dforms = [Form::of(&d), Form::of(&dagger8(xm))];
+                    let one_sample = |re: Vec<T>, im: Vec<T>| StateBatch {
+                        n_qubits: bits,
+                        batch: 1,
+                        re,
+                        im,
+                    };
+                    let lam = one_sample(state(rng), state(rng));
+                    let psi = one_sample(re.clone(), im.clone());
+                    let mut acc = vec![T::zero(); ACC_LEN];
+                    let states_bits = |p: &StateBatch<T>, l: &StateBatch<T>| {
+                        [&p.re, &p.im, &l.re, &l.im].map(|v| bits_of(v))
+                    };
+                    let (mut p16, mut l16) = (psi.clone(), lam.clone());
+                    let (mut p8, mut l8) = (psi.clone(), lam.clone());
+                    let s16 = back_bit_form::<T, 16>(&mut p16, &mut l16, &mut acc, q, d, dforms[0]);
+                    let s8 = back_bit_form::<T, OCTET>(&mut p8, &mut l8, &mut acc, q, d, dforms[0]);
+                    assert!(bits_of(&s16) == bits_of(&s8), "sums, {gate:?} q {q}");
+                    assert!(
+                        states_bits(&p16, &l16) == states_bits(&p8, &l8),
+                        "{gate:?} q {q}"
+                    );
+                    for c in [3, 4, 6, 9].into_iter().filter(|&c| c != q && q >= 3) {
+                        let ds = [d, dagger8(xm)];
+                        let (mut p16, mut l16) = (psi.clone(), lam.clone());
+                        let (mut p8, mut l8) = (psi.clone(), lam.clone());
+                        let s16 =
+                            back_bit_ctrl::<T, 16>(&mut p16, &mut l16, &mut acc, q, c, ds, dforms);
+                        let s8 =
+                            back_bit_ctrl::<T, OCTET>(&mut p8, &mut l8, &mut acc, q, c, ds, dforms);
+                        let sums = s16.iter().zip(&s8).all(|(a, b)| bits_of(a) == bits_of(b));
+                        assert!(sums, "sums, {gate:?} q {q} c {c}");
+                        let same = states_bits(&p16, &l16) == states_bits(&p8, &l8);
                         assert!(same, "{gate:?} q {q} c {c} {}", T::NAME);
                     }
                 }

@@ -158,19 +158,32 @@ fn rot2_blocks<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, const W: usiz
             m[6].block::<W>(o),
             m[7].block::<W>(o),
         ];
-        let mut out = [[T::zero(); W]; 4];
-        for l in 0..W {
-            let (x, y) = ((xr[l], xi[l]), (yr[l], yi[l]));
-            (out[0][l], out[1][l]) =
-                row_dot_form::<T, R0>((m0r[l], m0i[l]), (m1r[l], m1i[l]), x, y);
-            (out[2][l], out[3][l]) =
-                row_dot_form::<T, R1>((m2r[l], m2i[l]), (m3r[l], m3i[l]), x, y);
-        }
+        let mb = [m0r, m0i, m1r, m1i, m2r, m2i, m3r, m3i];
+        let out = rot2_form_block::<T, R0, R1, W>(&mb, [xr, xi, yr, yi]);
         ar[o..o + W].copy_from_slice(&out[0]);
         ai[o..o + W].copy_from_slice(&out[1]);
         cr[o..o + W].copy_from_slice(&out[2]);
         ci[o..o + W].copy_from_slice(&out[3]);
     }
+}
+
+/// `(x, y) ← M (x, y)` on one register block of `W` samples (`[xr, xi, yr, yi]`), `M`'s
+/// rows of the zero patterns `R0`, `R1` ([`row_dot_form`]), its coefficients `mb` as blocks.
+#[inline(always)]
+fn rot2_form_block<T: Scalar, const R0: u8, const R1: u8, const W: usize>(
+    mb: &[[T; W]; 8],
+    xy: [[T; W]; 4],
+) -> [[T; W]; 4] {
+    let [xr, xi, yr, yi] = xy;
+    let mut out = [[T::zero(); W]; 4];
+    for l in 0..W {
+        let (x, y) = ((xr[l], xi[l]), (yr[l], yi[l]));
+        (out[0][l], out[1][l]) =
+            row_dot_form::<T, R0>((mb[0][l], mb[1][l]), (mb[2][l], mb[3][l]), x, y);
+        (out[2][l], out[3][l]) =
+            row_dot_form::<T, R1>((mb[4][l], mb[5][l]), (mb[6][l], mb[7][l]), x, y);
+    }
+    out
 }
 
 /// `p x + q y` for complex numbers as `(re, im)`: one output of a 2x2 applied to `(x, y)`.
@@ -271,30 +284,31 @@ impl Form {
     }
 }
 
-/// [`back2_form`] with `form`'s row patterns, one shared 2x2 `d`, accumulating `A`.
+/// [`back2_form`] with `form`'s row patterns, one shared 2x2 `d`, accumulating `A`, in
+/// register blocks of `W` (8, or 16: [`super::amplitude_passes::block_width`]).
 #[inline(always)]
-pub(super) fn back2_shared<T: Scalar>(
+pub(super) fn back2_shared<T: Scalar, const W: usize>(
     form: Form,
     d: [T; 8],
     psi: [&mut [T]; 4],
     lam: [&mut [T]; 4],
     a: &mut [T],
 ) {
-    struct Core<'a, 'b, T> {
+    struct Core<'a, 'b, T, const W: usize> {
         d: [T; 8],
         psi: [&'a mut [T]; 4],
         lam: [&'a mut [T]; 4],
         a: &'b mut [T],
     }
-    impl<T: Scalar> FormCore for Core<'_, '_, T> {
+    impl<T: Scalar, const W: usize> FormCore for Core<'_, '_, T, W> {
         type Out = ();
         #[inline(always)]
         fn run<const R0: u8, const R1: u8>(self) {
             let d = self.d.map(Shared);
-            back2_form::<T, _, R0, R1>(d, self.psi, self.lam, Accum::Anti, self.a)
+            back2_form::<T, _, R0, R1, W>(d, self.psi, self.lam, Accum::Anti, self.a)
         }
     }
-    form.run(Core { d, psi, lam, a })
+    form.run(Core::<T, W> { d, psi, lam, a })
 }
 
 /// [`rot2_form`] with `form`'s row patterns, one shared 2x2 `m`.
@@ -423,14 +437,7 @@ pub(super) fn acc_anti<T: Scalar>(psi: [&[T]; 4], lam: [&[T]; 4], a4: &mut [T]) 
     for o in (0..full).step_by(W) {
         let ld = |v: &[T]| -> [T; W] { v[o..o + W].try_into().expect("W samples") };
         let (x, y) = (psi.map(ld), lam.map(ld));
-        let [mut bu, mut bv, mut bp, mut bq] = [ld(u), ld(v), ld(p), ld(q)];
-        for l in 0..W {
-            anti_terms(
-                [&mut bu[l], &mut bv[l], &mut bp[l], &mut bq[l]],
-                [(x[0][l], x[1][l]), (x[2][l], x[3][l])],
-                [(y[0][l], y[1][l]), (y[2][l], y[3][l])],
-            );
-        }
+        let [bu, bv, bp, bq] = anti_block([ld(u), ld(v), ld(p), ld(q)], &x, &y);
         u[o..o + W].copy_from_slice(&bu);
         v[o..o + W].copy_from_slice(&bv);
         p[o..o + W].copy_from_slice(&bp);
@@ -441,6 +448,25 @@ pub(super) fn acc_anti<T: Scalar>(psi: [&[T]; 4], lam: [&[T]; 4], a4: &mut [T]) 
         let y = [(lam[0][j], lam[1][j]), (lam[2][j], lam[3][j])];
         anti_terms([&mut u[j], &mut v[j], &mut p[j], &mut q[j]], x, y);
     }
+}
+
+/// [`anti_terms`] lane by lane over one register block: `acc` the 4 sums' lanes, `x`, `y`
+/// ψ's and λ's `[re0, im0, re1, im1]`.
+#[inline(always)]
+fn anti_block<T: Scalar, const W: usize>(
+    mut acc: [[T; W]; 4],
+    x: &[[T; W]; 4],
+    y: &[[T; W]; 4],
+) -> [[T; W]; 4] {
+    let [u, v, p, q] = &mut acc;
+    for l in 0..W {
+        anti_terms(
+            [&mut u[l], &mut v[l], &mut p[l], &mut q[l]],
+            [(x[0][l], x[1][l]), (x[2][l], x[3][l])],
+            [(y[0][l], y[1][l]), (y[2][l], y[3][l])],
+        );
+    }
+    acc
 }
 
 /// The fused backward step on one amplitude pair, row by row: `ψ ← D ψ`, `λ ← D λ` with
@@ -454,27 +480,30 @@ pub(super) fn back2<T: Scalar, Co: Coef<T>>(
     accum: Accum,
     a: &mut [T],
 ) {
-    back2_form::<T, Co, FULL_ROW, FULL_ROW>(d, psi, lam, accum, a)
+    back2_form::<T, Co, FULL_ROW, FULL_ROW, 8>(d, psi, lam, accum, a)
 }
 
-/// [`back2`] with `D`'s rows of the zero patterns `R0`, `R1` ([`rot2_form`]).
+/// [`back2`] with `D`'s rows of the zero patterns `R0`, `R1` ([`rot2_form`]); `A` in one
+/// sweep with the step ([`back2_anti`], in register blocks of `W` where they fill the row,
+/// else of 8), a probe in a sweep after it.
 #[inline(always)]
-pub(super) fn back2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8>(
+pub(super) fn back2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, const W: usize>(
     d: [Co; 8],
     psi: [&mut [T]; 4],
     lam: [&mut [T]; 4],
     accum: Accum,
     a: &mut [T],
 ) {
+    if accum == Accum::Anti {
+        if W > 8 && psi[0].len().is_multiple_of(W) {
+            back2_anti::<T, Co, R0, R1, W>(d, psi, lam, a);
+        } else {
+            back2_anti::<T, Co, R0, R1, 8>(d, psi, lam, a);
+        }
+        return;
+    }
     let [pr0, pi0, pr1, pi1] = psi;
     let [lr0, li0, lr1, li1] = lam;
-    if accum == Accum::Anti {
-        acc_anti(
-            [&*pr0, &*pi0, &*pr1, &*pi1],
-            [&*lr0, &*li0, &*lr1, &*li1],
-            a,
-        );
-    }
     rot2_form::<T, Co, R0, R1, 8>(d, pr0, pi0, pr1, pi1);
     rot2_form::<T, Co, R0, R1, 8>(d, lr0, li0, lr1, li1);
     if let Accum::Probe(p) = accum {
@@ -483,6 +512,63 @@ pub(super) fn back2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8>(
             let y = [(lr0[j], li0[j]), (lr1[j], li1[j])];
             *aj = probe_term(p, *aj, x, y);
         }
+    }
+}
+
+/// [`back2_form`] accumulating `A`, in one sweep: each register block of `W` samples adds its
+/// pairs' terms to `a` ([`acc_anti`]'s) and takes `D` on ψ and λ ([`rot2_form`]'s) while it
+/// is in registers, where three sweeps loaded ψ and λ twice. Every sample takes the same
+/// operations in the same order as in the three sweeps, so the same bits, whatever `W`.
+#[inline(always)]
+fn back2_anti<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, const W: usize>(
+    d: [Co; 8],
+    psi: [&mut [T]; 4],
+    lam: [&mut [T]; 4],
+    a4: &mut [T],
+) {
+    let n = psi[0].len();
+    let [pr0, pi0, pr1, pi1] = psi;
+    let [lr0, li0, lr1, li1] = lam;
+    let (pi0, pr1, pi1) = (&mut pi0[..n], &mut pr1[..n], &mut pi1[..n]);
+    let (lr0, li0, lr1, li1) = (&mut lr0[..n], &mut li0[..n], &mut lr1[..n], &mut li1[..n]);
+    let (u, rest) = a4.split_at_mut(n);
+    let (v, rest) = rest.split_at_mut(n);
+    let (p, q) = rest.split_at_mut(n);
+    let q = &mut q[..n];
+    let d = each8(&d, |c| c.fit(n));
+    let full = n / W * W;
+    for o in (0..full).step_by(W) {
+        let ld = |v: &[T]| -> [T; W] { v[o..o + W].try_into().expect("W samples") };
+        let x = [ld(pr0), ld(pi0), ld(pr1), ld(pi1)];
+        let y = [ld(lr0), ld(li0), ld(lr1), ld(li1)];
+        let [bu, bv, bp, bq] = anti_block([ld(u), ld(v), ld(p), ld(q)], &x, &y);
+        let db = each8(&d, |c| c.block::<W>(o));
+        let [xr0, xi0, xr1, xi1] = rot2_form_block::<T, R0, R1, W>(&db, x);
+        let [yr0, yi0, yr1, yi1] = rot2_form_block::<T, R0, R1, W>(&db, y);
+        // Stored one by one: a loop over an array of (row, block) pairs took the
+        // forward+gradient to 1.9x (190 against 100 ms, random 20 x 5 f32, same run).
+        u[o..o + W].copy_from_slice(&bu);
+        v[o..o + W].copy_from_slice(&bv);
+        p[o..o + W].copy_from_slice(&bp);
+        q[o..o + W].copy_from_slice(&bq);
+        pr0[o..o + W].copy_from_slice(&xr0);
+        pi0[o..o + W].copy_from_slice(&xi0);
+        pr1[o..o + W].copy_from_slice(&xr1);
+        pi1[o..o + W].copy_from_slice(&xi1);
+        lr0[o..o + W].copy_from_slice(&yr0);
+        li0[o..o + W].copy_from_slice(&yi0);
+        lr1[o..o + W].copy_from_slice(&yr1);
+        li1[o..o + W].copy_from_slice(&yi1);
+    }
+    for j in full..n {
+        let x = [(pr0[j], pi0[j]), (pr1[j], pi1[j])];
+        let y = [(lr0[j], li0[j]), (lr1[j], li1[j])];
+        anti_terms([&mut u[j], &mut v[j], &mut p[j], &mut q[j]], x, y);
+        let at = |e: usize| (d[e].at(j), d[e + 1].at(j));
+        (pr0[j], pi0[j]) = row_dot_form::<T, R0>(at(0), at(2), x[0], x[1]);
+        (pr1[j], pi1[j]) = row_dot_form::<T, R1>(at(4), at(6), x[0], x[1]);
+        (lr0[j], li0[j]) = row_dot_form::<T, R0>(at(0), at(2), y[0], y[1]);
+        (lr1[j], li1[j]) = row_dot_form::<T, R1>(at(4), at(6), y[0], y[1]);
     }
 }
 
@@ -1018,5 +1104,65 @@ mod tests {
         check::<4>(&mut rng);
         check::<8>(&mut rng);
         check::<16>(&mut rng);
+    }
+
+    #[test]
+    fn the_backward_step_with_its_sums_in_one_sweep_gives_the_bits_of_three_sweeps() {
+        // back2_anti against what it replaced: the sums (acc_anti), then D on ψ and on λ
+        // (rot2_form), bit for bit, for a full and a sparse form, shared and per-sample
+        // coefficients, blocks of 8 and 16, lengths with and without a remainder.
+        fn rows(v: &mut [f64], n: usize) -> [&mut [f64]; 4] {
+            let (a, rest) = v.split_at_mut(n);
+            let (b, rest) = rest.split_at_mut(n);
+            let (c, d) = rest.split_at_mut(n);
+            [a, b, c, d]
+        }
+        fn check<const R0: u8, const R1: u8, const W: usize>(
+            rng: &mut ChaCha8Rng,
+            n: usize,
+            shared: bool,
+        ) {
+            let m = vals(rng, 8 * n);
+            let lane: [Lane<'_, f64>; 8] = std::array::from_fn(|e| Lane(&m[e * n..(e + 1) * n]));
+            let one: [Shared<f64>; 8] = std::array::from_fn(|e| Shared(m[e * n]));
+            let (psi, lam, a) = (vals(rng, 4 * n), vals(rng, 4 * n), vals(rng, 4 * n));
+            let (mut p1, mut l1, mut a1) = (psi.clone(), lam.clone(), a.clone());
+            let (mut p2, mut l2, mut a2) = (psi, lam, a);
+            if shared {
+                back2_anti::<f64, _, R0, R1, W>(one, rows(&mut p1, n), rows(&mut l1, n), &mut a1);
+            } else {
+                back2_anti::<f64, _, R0, R1, W>(lane, rows(&mut p1, n), rows(&mut l1, n), &mut a1);
+            }
+            {
+                let ([pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1]) =
+                    (rows(&mut p2, n), rows(&mut l2, n));
+                acc_anti(
+                    [&*pr0, &*pi0, &*pr1, &*pi1],
+                    [&*lr0, &*li0, &*lr1, &*li1],
+                    &mut a2,
+                );
+                if shared {
+                    rot2_form::<f64, _, R0, R1, 8>(one, pr0, pi0, pr1, pi1);
+                    rot2_form::<f64, _, R0, R1, 8>(one, lr0, li0, lr1, li1);
+                } else {
+                    rot2_form::<f64, _, R0, R1, 8>(lane, pr0, pi0, pr1, pi1);
+                    rot2_form::<f64, _, R0, R1, 8>(lane, lr0, li0, lr1, li1);
+                }
+            }
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let what = format!("n={n} shared={shared} R0={R0:#06b} W={W}");
+            assert_eq!(bits(&p1), bits(&p2), "ψ, {what}");
+            assert_eq!(bits(&l1), bits(&l2), "λ, {what}");
+            assert_eq!(bits(&a1), bits(&a2), "A, {what}");
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(75);
+        for n in [1, 7, 8, 13, 16, 24, 64] {
+            for shared in [true, false] {
+                check::<FULL_ROW, FULL_ROW, 8>(&mut rng, n, shared);
+                check::<0b1001, 0b0110, 8>(&mut rng, n, shared);
+                check::<FULL_ROW, FULL_ROW, 16>(&mut rng, n, shared);
+                check::<0b1001, 0b0110, 16>(&mut rng, n, shared);
+            }
+        }
     }
 }

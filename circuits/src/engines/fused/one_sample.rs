@@ -52,14 +52,14 @@
 //! **SIMD level.** From [`LARGE_MIN_QUBITS`] qubits a pass's tiles run at the widest level
 //! present ([`qsac_autodiff::simd::dispatch_wide`]: AVX-512 where the CPU has it), below at
 //! AVX2 + FMA as everything else. The cores are plain Rust over fixed-size arrays, whose
-//! floating-point results the instruction set does not change; the forward takes register
-//! blocks of 16 f32 under AVX-512 ([`super::amplitude_passes::block_width`]), 8 elsewhere,
-//! every amplitude through the same operations at either width. So an AVX-512 Xeon and an
-//! AVX2 EPYC give the same bits (tested: `simd_level_tests`). Measured against AVX2 only
-//! (2026-12-24, AMD EPYC Zen 5 VM, `qsac bench gradients`, 5 interleaved runs, medians):
-//! the forward of random 20 x 5 14.3 against 17.3 ms in f32 and 31.9 against 39.0 in f64,
-//! of random 24 x 5 in f32 302 against 357 ms; forward+gradient level in f32 (72.8 against
-//! 72.8 ms at 20 qubits), 138 against 157 ms in f64.
+//! floating-point results the instruction set does not change; the forward and the backward
+//! take register blocks of 16 f32 under AVX-512 ([`super::amplitude_passes::block_width`]),
+//! 8 elsewhere, every amplitude through the same operations at either width. So an AVX-512
+//! Xeon and an AVX2 EPYC give the same bits (tested: `simd_level_tests`). Measured against
+//! AVX2 only (2026-12-24, AMD EPYC Zen 5 VM, `qsac bench gradients`, 5 interleaved runs,
+//! medians): the forward of random 20 x 5 14.3 against 17.3 ms in f32 and 31.9 against 39.0
+//! in f64, of random 24 x 5 in f32 302 against 357 ms. The backward's 16-wide blocks came
+//! with its single sweep (docs/performance.md, 2026-12-25).
 //!
 //! **Readout.** `<Z_q>` ([`expect_z`]) and the adjoint's start `λ = Σ_q g_q Z_q ψ`
 //! ([`weighted_z`]) are one pass each over chunks of the state, on threads like the passes,
@@ -1023,12 +1023,25 @@ impl<T: Scalar> pulp::WithSimd for TileBackward<'_, T> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        if block_width::<S, T>() == 16 {
+            self.run::<16>()
+        } else {
+            self.run::<OCTET>()
+        }
+    }
+}
+
+impl<T: Scalar> TileBackward<'_, T> {
+    /// The steps last first, the block cores' register blocks `W` wide ([`block_width`]).
+    #[inline(always)]
+    fn run<const W: usize>(self) {
         let (sc, part) = (self.sc, self.part);
         for st in self.steps.iter().rev() {
             match st {
                 TileStep::Block { q, m, k, form } => {
                     let (psi, lam) = (&mut sc.psi, &mut sc.lam);
-                    part.anti[*k] = back_bit_form(psi, lam, &mut sc.acc, *q, dagger8(*m), *form);
+                    part.anti[*k] =
+                        back_bit_form::<T, W>(psi, lam, &mut sc.acc, *q, dagger8(*m), *form);
                 }
                 TileStep::Ctrl {
                     q,
@@ -1040,7 +1053,7 @@ impl<T: Scalar> pulp::WithSimd for TileBackward<'_, T> {
                 } => {
                     let d = m.map(dagger8);
                     let (psi, lam) = (&mut sc.psi, &mut sc.lam);
-                    let [a0, a1] = back_bit_ctrl(psi, lam, &mut sc.acc, *q, *c, d, *forms);
+                    let [a0, a1] = back_bit_ctrl::<T, W>(psi, lam, &mut sc.acc, *q, *c, d, *forms);
                     // The block's output: the slots (the CNOT came first) or, on the pairs
                     // with the control set, the slots swapped back.
                     let a1 = if *after { anti_swapped(a1) } else { a1 };
