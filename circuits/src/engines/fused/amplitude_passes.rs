@@ -21,7 +21,7 @@
 //! tile bits.
 
 use super::lane_passes::{
-    Form, FormCore, anti_terms, back2_shared, rot2_shared, row_dot, row_dot_form,
+    Form, FormCore, anti_terms, back2_shared, each8, rot2_form_block, rot2_shared, row_dot,
 };
 use crate::kernels::drivers::insert_zero_bit;
 use qsac_autodiff::{Scalar, StateBatch};
@@ -462,14 +462,9 @@ pub(super) fn rot2_regs<T: Scalar, const W: usize>(
         type Out = [[T; W]; 4];
         #[inline(always)]
         fn run<const R0: u8, const R1: u8>(self) -> [[T; W]; 4] {
-            let (m, x, y) = (self.m, self.x, self.y);
-            let mut out = [[T::zero(); W]; 4];
-            for l in 0..W {
-                let (p, q) = ((x.0[l], x.1[l]), (y.0[l], y.1[l]));
-                (out[0][l], out[1][l]) = row_dot_form::<T, R0>((m[0], m[1]), (m[2], m[3]), p, q);
-                (out[2][l], out[3][l]) = row_dot_form::<T, R1>((m[4], m[5]), (m[6], m[7]), p, q);
-            }
-            out
+            // The shared coefficients broadcast to blocks: the same operations per lane.
+            let mb = each8(self.m, |c| [c; W]);
+            rot2_form_block::<T, R0, R1, W>(&mb, [self.x.0, self.x.1, self.y.0, self.y.1])
         }
     }
     form.run(Core::<T, W> { m, x, y })

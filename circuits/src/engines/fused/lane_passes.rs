@@ -146,19 +146,7 @@ fn rot2_blocks<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, const W: usiz
     for o in range.step_by(W) {
         let ld = |v: &[T]| -> [T; W] { v[o..o + W].try_into().expect("W samples") };
         let (xr, xi, yr, yi) = (ld(ar), ld(ai), ld(cr), ld(ci));
-        let [m0r, m0i, m1r, m1i] = [
-            m[0].block::<W>(o),
-            m[1].block::<W>(o),
-            m[2].block::<W>(o),
-            m[3].block::<W>(o),
-        ];
-        let [m2r, m2i, m3r, m3i] = [
-            m[4].block::<W>(o),
-            m[5].block::<W>(o),
-            m[6].block::<W>(o),
-            m[7].block::<W>(o),
-        ];
-        let mb = [m0r, m0i, m1r, m1i, m2r, m2i, m3r, m3i];
+        let mb = each8(m, |c| c.block::<W>(o));
         let out = rot2_form_block::<T, R0, R1, W>(&mb, [xr, xi, yr, yi]);
         ar[o..o + W].copy_from_slice(&out[0]);
         ai[o..o + W].copy_from_slice(&out[1]);
@@ -170,7 +158,7 @@ fn rot2_blocks<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, const W: usiz
 /// `(x, y) ← M (x, y)` on one register block of `W` samples (`[xr, xi, yr, yi]`), `M`'s
 /// rows of the zero patterns `R0`, `R1` ([`row_dot_form`]), its coefficients `mb` as blocks.
 #[inline(always)]
-fn rot2_form_block<T: Scalar, const R0: u8, const R1: u8, const W: usize>(
+pub(super) fn rot2_form_block<T: Scalar, const R0: u8, const R1: u8, const W: usize>(
     mb: &[[T; W]; 8],
     xy: [[T; W]; 4],
 ) -> [[T; W]; 4] {
@@ -587,7 +575,7 @@ pub(super) fn lane_width<T>(c: usize) -> Option<usize> {
 /// inlined, and its out-of-line call copied the 512-byte result once per register block
 /// (with its `memcpy`, 2.5% of the samples in a profile of a training run).
 #[inline(always)]
-fn each8<A: Copy, B>(m: &[A; 8], f: impl Fn(A) -> B) -> [B; 8] {
+pub(super) fn each8<A: Copy, B>(m: &[A; 8], f: impl Fn(A) -> B) -> [B; 8] {
     [
         f(m[0]),
         f(m[1]),
