@@ -599,20 +599,15 @@ pub(super) fn st<T: Scalar, const W: usize>(v: &mut [T], r: usize, c: usize, o: 
     v[r * c + o..r * c + o + W].copy_from_slice(&x);
 }
 
-/// `(x, y) ← M (x, y)` on one register block: `x`, `y` as `(re, im)`.
+/// `(x, y) ← M (x, y)` on one register block: `x`, `y` as `(re, im)`, every entry of `M`
+/// taken ([`rot2_form_block`] with full rows, so [`row_dot`]'s bits).
 #[inline(always)]
 pub(super) fn rot2_block<T: Scalar, const W: usize>(
     m: &[[T; W]; 8],
     x: ([T; W], [T; W]),
     y: ([T; W], [T; W]),
 ) -> [[T; W]; 4] {
-    let mut out = [[T::zero(); W]; 4];
-    for l in 0..W {
-        let (p, q) = ((x.0[l], x.1[l]), (y.0[l], y.1[l]));
-        (out[0][l], out[1][l]) = row_dot((m[0][l], m[1][l]), (m[2][l], m[3][l]), p, q);
-        (out[2][l], out[3][l]) = row_dot((m[4][l], m[5][l]), (m[6][l], m[7][l]), p, q);
-    }
-    out
+    rot2_form_block::<T, FULL_ROW, FULL_ROW, W>(m, [x.0, x.1, y.0, y.1])
 }
 
 /// [`rot2`] over every row pair of a chunk, one register block of `W` samples at a time:
