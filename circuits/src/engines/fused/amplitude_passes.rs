@@ -21,7 +21,8 @@
 //! tile bits.
 
 use super::lane_passes::{
-    Form, FormCore, anti_terms, back2_shared, each8, rot2_form_block, rot2_shared, row_dot,
+    ACC_ANTI, ACC_PROBE_X, ACC_PROBE_Y, ACC_PROBE_Z, Axis, Form, FormCore, anti_terms,
+    back2_shared, code_lanes, each8, rot2_form_block, rot2_shared, row_dot,
 };
 use crate::kernels::drivers::insert_zero_bit;
 use qsac_autodiff::{Scalar, StateBatch};
@@ -36,8 +37,9 @@ pub(super) const OCTET: usize = 8;
 /// and each lane of a backward step's sums is its own), so the width changes no bit; runs
 /// shorter than 16 go through blocks of 8. The backward took 16 only once its sums and its
 /// two updates ran in one sweep (`back2_anti`): over three sweeps, 16 wide was slower.
-#[inline(always)]
-pub(super) fn block_width<S: pulp::Simd, T>() -> usize {
+/// A `const fn`, for callers to pick the width in a `const` block: the width not taken is
+/// then never instantiated for that level and scalar.
+pub(super) const fn block_width<S: pulp::Simd, T>() -> usize {
     if std::mem::size_of::<S::f32s>() == 64 && std::mem::size_of::<T>() == 4 {
         16
     } else {
@@ -129,24 +131,25 @@ pub(super) const ACC_LEN: usize = 8 * ACC_LANES;
 
 /// [`back2_shared`] on one run's slots (`psi`, `lam`: `[re0, im0, re1, im1]` of equal length,
 /// a power of two) in pieces of at most [`ACC_LANES`] pairs, each into the same lanes of `a`
-/// (4 entries of `min(len, ACC_LANES)` lanes): the sums and `D` on ψ and λ in one sweep of
-/// the piece, its lanes in L1 beside it.
+/// ([`code_lanes`] entries of `min(len, ACC_LANES)` lanes): what the code `ACC` asks for
+/// ([`super::lane_passes::accum_code`]) and `D` on ψ and λ in one sweep of the piece, its
+/// lanes in L1 beside it.
 #[inline(always)]
-fn back2_pieces<T: Scalar, const W: usize>(
+fn back2_pieces<T: Scalar, const W: usize, const ACC: u8>(
     form: Form,
     d: [T; 8],
     psi: [&mut [T]; 4],
     lam: [&mut [T]; 4],
     a: &mut [T],
 ) {
-    let n = psi[0].len();
+    let (n, k) = (psi[0].len(), code_lanes(ACC));
     if n <= ACC_LANES {
-        back2_shared::<T, W>(form, d, psi, lam, &mut a[..4 * n]);
+        back2_shared::<T, W, ACC>(form, d, psi, lam, &mut a[..k * n]);
         return;
     }
-    let a = &mut a[..4 * ACC_LANES];
+    let a = &mut a[..k * ACC_LANES];
     for (p, l) in pieces(psi, lam, ACC_LANES) {
-        back2_shared::<T, W>(form, d, p, l, a);
+        back2_shared::<T, W, ACC>(form, d, p, l, a);
     }
 }
 
@@ -204,7 +207,7 @@ pub(super) fn back_bit_form<T: Scalar, const W: usize>(
     d: [T; 8],
     form: Form,
 ) -> [T; 4] {
-    back_bit_on::<T, W>(
+    back_bit_on::<T, W, ACC_ANTI>(
         [&mut psi.re, &mut psi.im, &mut lam.re, &mut lam.im],
         acc,
         q,
@@ -213,10 +216,35 @@ pub(super) fn back_bit_form<T: Scalar, const W: usize>(
     )
 }
 
-/// [`back_bit_form`] on `[ψ re, ψ im, λ re, λ im]` of equal lengths (a state or a part of one
-/// that holds whole pairs of bit `q`).
+/// [`back_bit_form`]'s step with the probe of `axis` for the sums
+/// ([`super::lane_passes::Accum::Probe`]): the block's `Im Tr(P Σ ψ λ^†)` at its input, one
+/// lane where `A` is four. For `q` from 3 up
+/// (below, [`back_bit_form`]'s registers hold their four sums anyway).
 #[inline(always)]
-fn back_bit_on<T: Scalar, const W: usize>(
+pub(super) fn back_bit_probe<T: Scalar, const W: usize>(
+    psi: &mut StateBatch<T>,
+    lam: &mut StateBatch<T>,
+    acc: &mut [T],
+    q: usize,
+    d: [T; 8],
+    form: Form,
+    axis: Axis,
+) -> T {
+    debug_assert!(1usize << q >= OCTET, "a probe from tile bit 3 up");
+    let bufs = [&mut psi.re[..], &mut psi.im, &mut lam.re, &mut lam.im];
+    let sums = match axis {
+        Axis::X => back_bit_on::<T, W, ACC_PROBE_X>(bufs, acc, q, d, form),
+        Axis::Y => back_bit_on::<T, W, ACC_PROBE_Y>(bufs, acc, q, d, form),
+        Axis::Z => back_bit_on::<T, W, ACC_PROBE_Z>(bufs, acc, q, d, form),
+    };
+    sums[0]
+}
+
+/// [`back_bit_form`] on `[ψ re, ψ im, λ re, λ im]` of equal lengths (a state or a part of one
+/// that holds whole pairs of bit `q`), the sums those of the code `ACC`
+/// ([`super::lane_passes::accum_code`]; its lanes first, zeros after).
+#[inline(always)]
+fn back_bit_on<T: Scalar, const W: usize, const ACC: u8>(
     bufs: [&mut [T]; 4],
     acc: &mut [T],
     q: usize,
@@ -224,7 +252,7 @@ fn back_bit_on<T: Scalar, const W: usize>(
     form: Form,
 ) -> [T; 4] {
     let h = 1usize << q;
-    if h < OCTET && bufs[0].len() >= 2 * OCTET {
+    if ACC == ACC_ANTI && h < OCTET && bufs[0].len() >= 2 * OCTET {
         match q {
             0 => return back_low::<T, 0>(bufs, d),
             1 => return back_low::<T, 1>(bufs, d),
@@ -233,12 +261,23 @@ fn back_bit_on<T: Scalar, const W: usize>(
         }
     }
     let lanes = h.min(ACC_LANES);
-    let acc = &mut acc[..4 * lanes];
+    let acc = &mut acc[..code_lanes(ACC) * lanes];
     acc.fill(T::zero());
     for (p, l) in runs(bufs, h) {
-        back2_pieces::<T, W>(form, d, p, l, acc);
+        back2_pieces::<T, W, ACC>(form, d, p, l, acc);
     }
-    std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]))
+    lane_sums::<T, ACC>(acc, lanes)
+}
+
+/// The sums of `acc`'s lanes of the code `ACC`, `lanes` per sum, zeros after them.
+fn lane_sums<T: Scalar, const ACC: u8>(acc: &[T], lanes: usize) -> [T; 4] {
+    std::array::from_fn(|e| {
+        if e < code_lanes(ACC) {
+            lane_sum(&acc[e * lanes..(e + 1) * lanes])
+        } else {
+            T::zero()
+        }
+    })
 }
 
 fn lane_sum<T: Scalar>(lanes: &[T]) -> T {
@@ -472,14 +511,15 @@ pub(super) fn rot2_regs<T: Scalar, const W: usize>(
 
 /// The backward step of [`rot_bit_ctrl`] with `d[j]` the inverse of `m[j]`: the
 /// anti-Hermitian sums of the pairs whose bit `c` is clear (`[0]`) and set (`[1]`), each in
-/// the slots' order, before the step. Each sum adds its runs' sums in index order (in at most
+/// the slots' order, before the step (or, for a probe's code `ACC`, each half's trace after
+/// it, in lane 0). Each sum adds its runs' sums in index order (in at most
 /// [`ACC_LANES`] lanes, as the module doc says), so it does not depend on the thread count.
 ///
 /// The runs come from the [`runs`] iterator, the loop bodies written here: one shared helper
 /// taking the run's body as a closure was measured (2026-12-24, AMD EPYC with AVX-512, 20 x 5
 /// in f32) to make the adjoint gradient 20x slower, its cores no longer vectorised.
 #[inline(always)]
-pub(super) fn back_bit_ctrl<T: Scalar, const W: usize>(
+pub(super) fn back_bit_ctrl<T: Scalar, const W: usize, const ACC: u8>(
     psi: &mut StateBatch<T>,
     lam: &mut StateBatch<T>,
     acc: &mut [T],
@@ -490,14 +530,16 @@ pub(super) fn back_bit_ctrl<T: Scalar, const W: usize>(
 ) -> [[T; 4]; 2] {
     let mut out = [[T::zero(); 4]; 2];
     let bufs: [&mut [T]; 4] = [&mut psi.re, &mut psi.im, &mut lam.re, &mut lam.im];
-    if c > q && (1usize << q) < OCTET {
-        // The low cores keep their sums in registers: one call per half.
+    let (k, sums) = (code_lanes(ACC), lane_sums::<T, ACC>);
+    if ACC == ACC_ANTI && c > q && (1usize << q) < OCTET {
+        // The low cores keep their sums in registers: one call per half (a probe is taken
+        // from bit 3 up only, [`back_bit_probe`]).
         for ([pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1]) in runs(bufs, 1usize << c) {
             for (j, half) in [[pr0, pi0, lr0, li0], [pr1, pi1, lr1, li1]]
                 .into_iter()
                 .enumerate()
             {
-                let a = back_bit_on::<T, W>(half, acc, q, d[j], forms[j]);
+                let a = back_bit_on::<T, W, ACC>(half, acc, q, d[j], forms[j]);
                 for e in 0..4 {
                     out[j][e] += a[e];
                 }
@@ -509,35 +551,29 @@ pub(super) fn back_bit_ctrl<T: Scalar, const W: usize>(
     if c > q {
         // Runs of `2^q` pairs, those of each control value into one set of lane sums.
         let lanes = h.min(ACC_LANES);
-        let (acc0, acc1) = acc[..8 * lanes].split_at_mut(4 * lanes);
+        let (acc0, acc1) = acc[..2 * k * lanes].split_at_mut(k * lanes);
         acc0.fill(T::zero());
         acc1.fill(T::zero());
         for (r, (p, l)) in runs(bufs, h).enumerate() {
             // Run `r` starts at `2 r h`: its control bit is bit `c - q - 1` of `r`.
             let j = r >> (c - q - 1) & 1;
             let acc = if j == 0 { &mut *acc0 } else { &mut *acc1 };
-            back2_pieces::<T, W>(forms[j], d[j], p, l, acc);
+            back2_pieces::<T, W, ACC>(forms[j], d[j], p, l, acc);
         }
-        for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
-            out[j] = std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]));
-        }
-        return out;
+        return [sums(acc0, lanes), sums(acc1, lanes)];
     }
     let lanes = s.min(ACC_LANES);
-    let (acc0, acc1) = acc[..8 * lanes].split_at_mut(4 * lanes);
+    let (acc0, acc1) = acc[..2 * k * lanes].split_at_mut(k * lanes);
     acc0.fill(T::zero());
     acc1.fill(T::zero());
     for (p, l) in runs(bufs, h) {
         let subs = pieces(p, l, s);
-        for (k, (p, l)) in subs.enumerate() {
-            let acc = if k & 1 == 0 { &mut *acc0 } else { &mut *acc1 };
-            back2_pieces::<T, W>(forms[k & 1], d[k & 1], p, l, acc);
+        for (i, (p, l)) in subs.enumerate() {
+            let acc = if i & 1 == 0 { &mut *acc0 } else { &mut *acc1 };
+            back2_pieces::<T, W, ACC>(forms[i & 1], d[i & 1], p, l, acc);
         }
     }
-    for (j, acc) in [&*acc0, &*acc1].into_iter().enumerate() {
-        out[j] = std::array::from_fn(|e| lane_sum(&acc[e * lanes..(e + 1) * lanes]));
-    }
-    out
+    [sums(acc0, lanes), sums(acc1, lanes)]
 }
 
 /// The anti-Hermitian part `[Im R00, Im R11, Re R01 - Re R10, Im R01 + Im R10]` of `X R X`
@@ -835,7 +871,7 @@ mod tests {
             let (mut p, mut l) = (a.clone(), random_state(&mut rng, bits));
             let (mut p2, mut l2) = (p.clone(), l.clone());
             let mut acc = vec![0.0; ACC_LEN];
-            let [a0, a1] = back_bit_ctrl::<_, OCTET>(
+            let [a0, a1] = back_bit_ctrl::<_, OCTET, ACC_ANTI>(
                 &mut p,
                 &mut l,
                 &mut acc,
@@ -1037,10 +1073,12 @@ mod tests {
                         let ds = [d, dagger8(xm)];
                         let (mut p16, mut l16) = (psi.clone(), lam.clone());
                         let (mut p8, mut l8) = (psi.clone(), lam.clone());
-                        let s16 =
-                            back_bit_ctrl::<T, 16>(&mut p16, &mut l16, &mut acc, q, c, ds, dforms);
-                        let s8 =
-                            back_bit_ctrl::<T, OCTET>(&mut p8, &mut l8, &mut acc, q, c, ds, dforms);
+                        let s16 = back_bit_ctrl::<T, 16, ACC_ANTI>(
+                            &mut p16, &mut l16, &mut acc, q, c, ds, dforms,
+                        );
+                        let s8 = back_bit_ctrl::<T, OCTET, ACC_ANTI>(
+                            &mut p8, &mut l8, &mut acc, q, c, ds, dforms,
+                        );
                         let sums = s16.iter().zip(&s8).all(|(a, b)| bits_of(a) == bits_of(b));
                         assert!(sums, "sums, {gate:?} q {q} c {c}");
                         let same = states_bits(&p16, &l16) == states_bits(&p8, &l8);

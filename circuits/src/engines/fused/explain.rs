@@ -66,6 +66,9 @@ pub struct ExplainedPass {
     /// Sweeps of each tile in the forward that take two gates at once (a quad of amplitudes
     /// loaded once for both) rather than one.
     pub paired_sweeps: usize,
+    /// Blocks of the pass whose one slot's gradient the backward takes from one probed trace
+    /// rather than the anti-Hermitian sums and the walk.
+    pub probed_blocks: usize,
 }
 
 /// How a batch runs.
@@ -161,17 +164,21 @@ impl FusedCircuit {
             let passes = self.passes(&plan, Parallelism::Serial);
             let folded = passes.folded_cnots();
             let paired = passes.paired_sweeps();
+            let probed = passes.probed_blocks();
             let passes = passes
                 .groups
                 .iter()
-                .zip(folded.into_iter().zip(paired))
-                .map(|(g, (folded_cnots, paired_sweeps))| ExplainedPass {
-                    steps: passes.order[g.steps.clone()].to_vec(),
-                    low_bits: g.tiling.low,
-                    high_bits: g.tiling.high.clone(),
-                    folded_cnots,
-                    paired_sweeps,
-                })
+                .zip(folded.into_iter().zip(paired).zip(probed))
+                .map(
+                    |(g, ((folded_cnots, paired_sweeps), probed_blocks))| ExplainedPass {
+                        steps: passes.order[g.steps.clone()].to_vec(),
+                        low_bits: g.tiling.low,
+                        high_bits: g.tiling.high.clone(),
+                        folded_cnots,
+                        paired_sweeps,
+                        probed_blocks,
+                    },
+                )
                 .collect();
             ExplainedLayout::Amplitude {
                 tile_bits: Blocking::for_type::<T>(self.options.tile_bits, self.circ.n_qubits())
@@ -300,9 +307,13 @@ impl fmt::Display for Explanation {
                         0 => String::new(),
                         k => format!(", {k} forward sweeps of two gates"),
                     };
+                    let probed = match p.probed_blocks {
+                        0 => String::new(),
+                        k => format!(", {k} blocks' gradients probed"),
+                    };
                     writeln!(
                         f,
-                        "  pass {i:>3}: steps {} ({} blocks{folded}{paired}), tile bits 0..{} contiguous + high {:?}",
+                        "  pass {i:>3}: steps {} ({} blocks{folded}{paired}{probed}), tile bits 0..{} contiguous + high {:?}",
                         runs(&p.steps),
                         p.steps.iter().copied().filter(is_block).count(),
                         p.low_bits,

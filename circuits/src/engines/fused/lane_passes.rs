@@ -241,13 +241,73 @@ impl Form {
     /// The sparsest form that holds every nonzero entry of `m` (`[re, im]` of `m00, m01,
     /// m10, m11`).
     pub(super) fn of<T: Scalar>(m: &[T; 8]) -> Form {
-        let nonzero =
-            |rows: [u8; 2]| (0..8).all(|e| m[e] == T::zero() || rows[e / 4] >> (e % 4) & 1 == 1);
         Self::PATTERNS
             .iter()
-            .find(|(_, r0, r1)| nonzero([*r0, *r1]))
-            .map_or(Form::Full, |(f, _, _)| *f)
+            .map(|&(f, _, _)| f)
+            .find(|f| f.holds(m))
+            .unwrap_or(Form::Full)
     }
+
+    /// Whether this form's row patterns hold every nonzero entry of `m`.
+    pub(super) fn holds<T: Scalar>(self, m: &[T; 8]) -> bool {
+        let rows = self.rows();
+        (0..8).all(|e| m[e] == T::zero() || rows[e / 4] >> (e % 4) & 1 == 1)
+    }
+
+    /// The `(R0, R1)` row patterns ([`Form::PATTERNS`]; full rows for [`Form::Full`]).
+    const fn rows(self) -> [u8; 2] {
+        let mut i = 0;
+        while i < Self::PATTERNS.len() {
+            let (f, r0, r1) = Self::PATTERNS[i];
+            if f as u8 == self as u8 {
+                return [r0, r1];
+            }
+            i += 1;
+        }
+        [FULL_ROW, FULL_ROW]
+    }
+
+    /// The axis of the one-qubit Pauli rotation whose 2x2 (alone, or with an `X` before or
+    /// after it) takes this form: the one axis a probed block of this form may have
+    /// ([`back2_shared`] instantiates a probe's core only for its axis's forms). `None` for
+    /// [`Form::Full`].
+    pub(super) const fn probe_axis(self) -> Option<Axis> {
+        match self {
+            Form::Full => None,
+            Form::Diagonal | Form::OffDiagonal => Some(Axis::Z),
+            Form::Real => Some(Axis::Y),
+            Form::RealDiagonal | Form::RealOffDiagonal => Some(Axis::X),
+        }
+    }
+
+    /// The first of `axis`'s forms ([`Form::probe_axis`]) that holds `m`, if one does: the
+    /// form a probed block's sweep takes, whatever extra zeros its angle gives `m`.
+    pub(super) fn of_probe<T: Scalar>(axis: Axis, m: &[T; 8]) -> Option<Form> {
+        Self::PATTERNS
+            .iter()
+            .map(|&(f, _, _)| f)
+            .find(|f| f.probe_axis() == Some(axis) && f.holds(m))
+    }
+}
+
+/// Whether the code `acc` runs on the row patterns `(r0, r1)`: the sums and the step on any,
+/// a probe only on a form of its axis ([`Form::probe_axis`]).
+const fn code_runs_on(acc: u8, r0: u8, r1: u8) -> bool {
+    let axis = match acc {
+        ACC_PROBE_X => Axis::X,
+        ACC_PROBE_Y => Axis::Y,
+        ACC_PROBE_Z => Axis::Z,
+        _ => return true,
+    };
+    let mut i = 0;
+    while i < Form::PATTERNS.len() {
+        let (f, p0, p1) = Form::PATTERNS[i];
+        if p0 == r0 && p1 == r1 {
+            return matches!(f.probe_axis(), Some(a) if a as u8 == axis as u8);
+        }
+        i += 1;
+    }
+    false
 }
 
 /// A core generic over a 2x2's row patterns (`R0`, `R1` as in [`row_dot_form`]), run by
@@ -272,31 +332,38 @@ impl Form {
     }
 }
 
-/// [`back2_form`] with `form`'s row patterns, one shared 2x2 `d`, accumulating `A`, in
-/// register blocks of `W` (8, or 16: [`super::amplitude_passes::block_width`]).
+/// [`back2_code`] with `form`'s row patterns, one shared 2x2 `d`, accumulating what the code
+/// `ACC` asks for, in register blocks of `W` (8, or 16:
+/// [`super::amplitude_passes::block_width`]). A probe's `form` is one of its axis's
+/// ([`Form::probe_axis`]); it panics on another.
 #[inline(always)]
-pub(super) fn back2_shared<T: Scalar, const W: usize>(
+pub(super) fn back2_shared<T: Scalar, const W: usize, const ACC: u8>(
     form: Form,
     d: [T; 8],
     psi: [&mut [T]; 4],
     lam: [&mut [T]; 4],
     a: &mut [T],
 ) {
-    struct Core<'a, 'b, T, const W: usize> {
+    struct Core<'a, 'b, T, const W: usize, const ACC: u8> {
         d: [T; 8],
         psi: [&'a mut [T]; 4],
         lam: [&'a mut [T]; 4],
         a: &'b mut [T],
     }
-    impl<T: Scalar, const W: usize> FormCore for Core<'_, '_, T, W> {
+    impl<T: Scalar, const W: usize, const ACC: u8> FormCore for Core<'_, '_, T, W, ACC> {
         type Out = ();
         #[inline(always)]
         fn run<const R0: u8, const R1: u8>(self) {
+            // A probe's core for its axis's forms only: the others would be compiled for
+            // every scalar, SIMD level and width, and never run.
+            if !const { code_runs_on(ACC, R0, R1) } {
+                unreachable!("a probe of code {ACC} on rows {R0:#06b}, {R1:#06b}");
+            }
             let d = self.d.map(Shared);
-            back2_form::<T, _, R0, R1, W>(d, self.psi, self.lam, Accum::Anti, self.a)
+            back2_code::<T, _, R0, R1, W, ACC>(d, self.psi, self.lam, self.a)
         }
     }
-    form.run(Core::<T, W> { d, psi, lam, a })
+    form.run(Core::<T, W, ACC> { d, psi, lam, a })
 }
 
 /// [`rot2_form`] with `form`'s row patterns, one shared 2x2 `m`.
@@ -372,11 +439,7 @@ impl Axis {
 
 /// The lanes an [`Accum`] fills per sample (0, 1 or 4).
 pub(super) fn accum_lanes(a: Accum) -> usize {
-    match a {
-        Accum::Anti => 4,
-        Accum::Probe(_) => 1,
-        Accum::Skip => 0,
-    }
+    code_lanes(accum_code(a))
 }
 
 /// A pair's contribution to `A` (`acc`: 4 values) from `ψ = (x0, x1)` and `λ = (y0, y1)`
@@ -472,8 +535,8 @@ pub(super) fn back2<T: Scalar, Co: Coef<T>>(
 }
 
 /// [`back2`] with `D`'s rows of the zero patterns `R0`, `R1` ([`rot2_form`]); `A` in one
-/// sweep with the step ([`back2_anti`], in register blocks of `W` where they fill the row,
-/// else of 8), a probe in a sweep after it.
+/// sweep with the step ([`back2_code`]), a probe in a sweep after it (the batch layout's
+/// rows of few samples; the amplitude layout takes [`back2_code`]'s one sweep).
 #[inline(always)]
 pub(super) fn back2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, const W: usize>(
     d: [Co; 8],
@@ -482,24 +545,124 @@ pub(super) fn back2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, con
     accum: Accum,
     a: &mut [T],
 ) {
-    if accum == Accum::Anti {
-        if W > 8 && psi[0].len().is_multiple_of(W) {
-            back2_anti::<T, Co, R0, R1, W>(d, psi, lam, a);
-        } else {
-            back2_anti::<T, Co, R0, R1, 8>(d, psi, lam, a);
+    match accum {
+        Accum::Anti => back2_code::<T, Co, R0, R1, W, ACC_ANTI>(d, psi, lam, a),
+        _ => {
+            let [pr0, pi0, pr1, pi1] = psi;
+            let [lr0, li0, lr1, li1] = lam;
+            rot2_form::<T, Co, R0, R1, 8>(d, pr0, pi0, pr1, pi1);
+            rot2_form::<T, Co, R0, R1, 8>(d, lr0, li0, lr1, li1);
+            if let Accum::Probe(p) = accum {
+                for (j, aj) in a.iter_mut().enumerate().take(pr0.len()) {
+                    let x = [(pr0[j], pi0[j]), (pr1[j], pi1[j])];
+                    let y = [(lr0[j], li0[j]), (lr1[j], li1[j])];
+                    *aj = probe_term(p, *aj, x, y);
+                }
+            }
         }
-        return;
     }
+}
+
+/// [`back2_form`] accumulating what the code `ACC` asks for ([`accum_code`]), one body per
+/// code: `A` ([`back2_anti`]) or a probe ([`back2_probe`]) in one sweep with the step, in
+/// register blocks of `W` where they fill the row, else of 8 (the same bits either way).
+#[inline(always)]
+pub(super) fn back2_code<
+    T: Scalar,
+    Co: Coef<T>,
+    const R0: u8,
+    const R1: u8,
+    const W: usize,
+    const ACC: u8,
+>(
+    d: [Co; 8],
+    psi: [&mut [T]; 4],
+    lam: [&mut [T]; 4],
+    a: &mut [T],
+) {
+    let wide = W > 8 && psi[0].len().is_multiple_of(W);
+    match (ACC, wide) {
+        (ACC_ANTI, true) => back2_anti::<T, Co, R0, R1, W>(d, psi, lam, a),
+        (ACC_ANTI, false) => back2_anti::<T, Co, R0, R1, 8>(d, psi, lam, a),
+        (ACC_SKIP, _) => {
+            let [pr0, pi0, pr1, pi1] = psi;
+            let [lr0, li0, lr1, li1] = lam;
+            rot2_form::<T, Co, R0, R1, W>(d, pr0, pi0, pr1, pi1);
+            rot2_form::<T, Co, R0, R1, W>(d, lr0, li0, lr1, li1);
+        }
+        (_, true) => back2_probe::<T, Co, R0, R1, W, ACC>(d, psi, lam, a),
+        (_, false) => back2_probe::<T, Co, R0, R1, 8, ACC>(d, psi, lam, a),
+    }
+}
+
+/// [`back2_code`] with the probe of code `ACC`, in one sweep: each register block of `W`
+/// samples takes `D` on ψ and λ ([`rot2_form`]'s) and adds its pairs' probe terms
+/// ([`probe_term`], after the step: at the block's input) to `a` while they are in
+/// registers. Every sample takes the operations of the step's two sweeps and a probe sweep
+/// after them, in their order, so the same bits, whatever `W`.
+#[inline(always)]
+fn back2_probe<
+    T: Scalar,
+    Co: Coef<T>,
+    const R0: u8,
+    const R1: u8,
+    const W: usize,
+    const ACC: u8,
+>(
+    d: [Co; 8],
+    psi: [&mut [T]; 4],
+    lam: [&mut [T]; 4],
+    a: &mut [T],
+) {
+    let axis = match ACC {
+        ACC_PROBE_X => Axis::X,
+        ACC_PROBE_Y => Axis::Y,
+        _ => Axis::Z,
+    };
+    let n = psi[0].len();
     let [pr0, pi0, pr1, pi1] = psi;
     let [lr0, li0, lr1, li1] = lam;
-    rot2_form::<T, Co, R0, R1, 8>(d, pr0, pi0, pr1, pi1);
-    rot2_form::<T, Co, R0, R1, 8>(d, lr0, li0, lr1, li1);
-    if let Accum::Probe(p) = accum {
-        for (j, aj) in a.iter_mut().enumerate().take(pr0.len()) {
-            let x = [(pr0[j], pi0[j]), (pr1[j], pi1[j])];
-            let y = [(lr0[j], li0[j]), (lr1[j], li1[j])];
-            *aj = probe_term(p, *aj, x, y);
+    let (pi0, pr1, pi1) = (&mut pi0[..n], &mut pr1[..n], &mut pi1[..n]);
+    let (lr0, li0, lr1, li1) = (&mut lr0[..n], &mut li0[..n], &mut lr1[..n], &mut li1[..n]);
+    let a = &mut a[..n];
+    let d = each8(&d, |c| c.fit(n));
+    let full = n / W * W;
+    for o in (0..full).step_by(W) {
+        let ld = |v: &[T]| -> [T; W] { v[o..o + W].try_into().expect("W samples") };
+        let db = each8(&d, |c| c.block::<W>(o));
+        let x = rot2_form_block::<T, R0, R1, W>(&db, [ld(pr0), ld(pi0), ld(pr1), ld(pi1)]);
+        let y = rot2_form_block::<T, R0, R1, W>(&db, [ld(lr0), ld(li0), ld(lr1), ld(li1)]);
+        let mut s = ld(a);
+        for l in 0..W {
+            let (xl, yl) = (
+                [(x[0][l], x[1][l]), (x[2][l], x[3][l])],
+                [(y[0][l], y[1][l]), (y[2][l], y[3][l])],
+            );
+            s[l] = probe_term(axis, s[l], xl, yl);
         }
+        a[o..o + W].copy_from_slice(&s);
+        pr0[o..o + W].copy_from_slice(&x[0]);
+        pi0[o..o + W].copy_from_slice(&x[1]);
+        pr1[o..o + W].copy_from_slice(&x[2]);
+        pi1[o..o + W].copy_from_slice(&x[3]);
+        lr0[o..o + W].copy_from_slice(&y[0]);
+        li0[o..o + W].copy_from_slice(&y[1]);
+        lr1[o..o + W].copy_from_slice(&y[2]);
+        li1[o..o + W].copy_from_slice(&y[3]);
+    }
+    for j in full..n {
+        let at = |e: usize| (d[e].at(j), d[e + 1].at(j));
+        let (x, y) = (
+            [(pr0[j], pi0[j]), (pr1[j], pi1[j])],
+            [(lr0[j], li0[j]), (lr1[j], li1[j])],
+        );
+        (pr0[j], pi0[j]) = row_dot_form::<T, R0>(at(0), at(2), x[0], x[1]);
+        (pr1[j], pi1[j]) = row_dot_form::<T, R1>(at(4), at(6), x[0], x[1]);
+        (lr0[j], li0[j]) = row_dot_form::<T, R0>(at(0), at(2), y[0], y[1]);
+        (lr1[j], li1[j]) = row_dot_form::<T, R1>(at(4), at(6), y[0], y[1]);
+        let x = [(pr0[j], pi0[j]), (pr1[j], pi1[j])];
+        let y = [(lr0[j], li0[j]), (lr1[j], li1[j])];
+        a[j] = probe_term(axis, a[j], x, y);
     }
 }
 
@@ -695,12 +858,7 @@ pub(super) fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize, const ACC: u8>
             st(lr, rb, c, o, l1r);
             st(li, rb, c, o, l1i);
         }
-        let lanes = match ACC {
-            ACC_ANTI => 4,
-            ACC_SKIP => 0,
-            _ => 1,
-        };
-        for (e, v) in acc.iter().enumerate().take(lanes) {
+        for (e, v) in acc.iter().enumerate().take(code_lanes(ACC)) {
             for l in 0..W {
                 a[e * c + o + l] += v[l];
             }
@@ -708,12 +866,21 @@ pub(super) fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize, const ACC: u8>
     }
 }
 
-/// [`back2_lanes`]'s `ACC` codes.
+/// [`back2_lanes`]'s and [`back2_code`]'s `ACC` codes.
 pub(super) const ACC_ANTI: u8 = 0;
 pub(super) const ACC_PROBE_X: u8 = 1;
 pub(super) const ACC_PROBE_Y: u8 = 2;
 pub(super) const ACC_PROBE_Z: u8 = 3;
 pub(super) const ACC_SKIP: u8 = 4;
+
+/// The lanes the code `acc` fills per sample ([`accum_lanes`] of its [`Accum`]).
+pub(super) const fn code_lanes(acc: u8) -> usize {
+    match acc {
+        ACC_ANTI => 4,
+        ACC_SKIP => 0,
+        _ => 1,
+    }
+}
 
 /// An [`Accum`] as a [`back2_lanes`] code.
 pub(super) fn accum_code(a: Accum) -> u8 {
@@ -1092,8 +1259,9 @@ mod tests {
     #[test]
     fn the_backward_step_with_its_sums_in_one_sweep_gives_the_bits_of_three_sweeps() {
         // back2_anti against what it replaced: the sums (acc_anti), then D on ψ and on λ
-        // (rot2_form), bit for bit, for a full and a sparse form, shared and per-sample
-        // coefficients, blocks of 8 and 16, lengths with and without a remainder.
+        // (rot2_form), and back2_probe against D on both then the probe terms, bit for bit,
+        // for a full and a sparse form, shared and per-sample coefficients, blocks of 8 and
+        // 16, lengths with and without a remainder.
         fn rows(v: &mut [f64], n: usize) -> [&mut [f64]; 4] {
             let (a, rest) = v.split_at_mut(n);
             let (b, rest) = rest.split_at_mut(n);
@@ -1109,6 +1277,17 @@ mod tests {
             let lane: [Lane<'_, f64>; 8] = std::array::from_fn(|e| Lane(&m[e * n..(e + 1) * n]));
             let one: [Shared<f64>; 8] = std::array::from_fn(|e| Shared(m[e * n]));
             let (psi, lam, a) = (vals(rng, 4 * n), vals(rng, 4 * n), vals(rng, 4 * n));
+            let what = format!("n={n} shared={shared} R0={R0:#06b} W={W}");
+            let a1 = &a[..n];
+            if shared {
+                probe_against_sweeps::<_, R0, R1, W, ACC_PROBE_X>(one, &psi, &lam, a1, &what);
+                probe_against_sweeps::<_, R0, R1, W, ACC_PROBE_Y>(one, &psi, &lam, a1, &what);
+                probe_against_sweeps::<_, R0, R1, W, ACC_PROBE_Z>(one, &psi, &lam, a1, &what);
+            } else {
+                probe_against_sweeps::<_, R0, R1, W, ACC_PROBE_X>(lane, &psi, &lam, a1, &what);
+                probe_against_sweeps::<_, R0, R1, W, ACC_PROBE_Y>(lane, &psi, &lam, a1, &what);
+                probe_against_sweeps::<_, R0, R1, W, ACC_PROBE_Z>(lane, &psi, &lam, a1, &what);
+            }
             let (mut p1, mut l1, mut a1) = (psi.clone(), lam.clone(), a.clone());
             let (mut p2, mut l2, mut a2) = (psi, lam, a);
             if shared {
@@ -1137,6 +1316,40 @@ mod tests {
             assert_eq!(bits(&p1), bits(&p2), "ψ, {what}");
             assert_eq!(bits(&l1), bits(&l2), "λ, {what}");
             assert_eq!(bits(&a1), bits(&a2), "A, {what}");
+        }
+        /// back2_code's probe against D on ψ and on λ (rot2_form), then the probe terms.
+        fn probe_against_sweeps<
+            Co: Coef<f64>,
+            const R0: u8,
+            const R1: u8,
+            const W: usize,
+            const ACC: u8,
+        >(
+            d: [Co; 8],
+            psi: &[f64],
+            lam: &[f64],
+            a: &[f64],
+            what: &str,
+        ) {
+            let axis = [Axis::X, Axis::Y, Axis::Z][ACC as usize - 1];
+            let what = format!("probe {axis:?}, {what}");
+            let n = a.len();
+            let (mut p1, mut l1, mut a1) = (psi.to_vec(), lam.to_vec(), a.to_vec());
+            let (p, l) = (rows(&mut p1, n), rows(&mut l1, n));
+            back2_code::<f64, _, R0, R1, W, ACC>(d, p, l, &mut a1);
+            let (mut p2, mut l2, mut a2) = (psi.to_vec(), lam.to_vec(), a.to_vec());
+            let ([pr0, pi0, pr1, pi1], [lr0, li0, lr1, li1]) = (rows(&mut p2, n), rows(&mut l2, n));
+            rot2_form::<f64, _, R0, R1, 8>(d, pr0, pi0, pr1, pi1);
+            rot2_form::<f64, _, R0, R1, 8>(d, lr0, li0, lr1, li1);
+            for (j, aj) in a2.iter_mut().enumerate() {
+                let x = [(pr0[j], pi0[j]), (pr1[j], pi1[j])];
+                let y = [(lr0[j], li0[j]), (lr1[j], li1[j])];
+                *aj = probe_term(axis, *aj, x, y);
+            }
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&p1), bits(&p2), "ψ, {what}");
+            assert_eq!(bits(&l1), bits(&l2), "λ, {what}");
+            assert_eq!(bits(&a1), bits(&a2), "the probe, {what}");
         }
         let mut rng = ChaCha8Rng::seed_from_u64(75);
         for n in [1, 7, 8, 13, 16, 24, 64] {

@@ -340,7 +340,19 @@ pub(super) struct BlockLayout {
     /// inputs' gradient needs one trace at the block's input
     /// (see [`super::lane_passes::Accum::Probe`]).
     pub(super) probe: Option<Probe>,
+    /// The block's only slot is its first constituent, a Pauli rotation: every gradient it
+    /// has is one probed trace at its input, where the amplitude layout takes it.
+    pub(super) sole: Option<SoleSlot>,
     pub(super) rot: Option<RotFactor>,
+}
+
+/// The one slot of a block whose only slot is its first constituent `exp(-i c θ P)`, and
+/// where its gradient goes.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct SoleSlot {
+    pub(super) axis: Axis,
+    pub(super) c: f64,
+    pub(super) angle: Angle,
 }
 
 /// The gradient of a block's first constituent `exp(-i c θ P)`, `θ` = input `input`.
@@ -357,14 +369,30 @@ impl Probe {
         let (Some(&(0, _, Angle::Input(input))), None) = (inputs.next(), inputs.next()) else {
             return None;
         };
-        let gate = b.gates()[0].0;
-        if gate.arity() != 1 || gate.n_angles() != 1 {
-            return None;
-        }
-        let (c, g) = gate.generator(&[0.0], 0);
-        let axis = Axis::of(&entries::<f64>(&g))?;
+        let (axis, c) = first_pauli_rotation(b)?;
         Some(Probe { axis, c, input })
     }
+}
+
+impl SoleSlot {
+    fn of(b: &FusedBlock, slots: &[(usize, MatSource, Angle)]) -> Option<Self> {
+        let [(0, _, angle)] = *slots else {
+            return None;
+        };
+        let (axis, c) = first_pauli_rotation(b)?;
+        Some(SoleSlot { axis, c, angle })
+    }
+}
+
+/// The axis and scale `c` of block `b`'s first constituent where it is `exp(-i c θ P)` on one
+/// qubit, `P` a Pauli matrix.
+fn first_pauli_rotation(b: &FusedBlock) -> Option<(Axis, f64)> {
+    let gate = b.gates()[0].0;
+    if gate.arity() != 1 || gate.n_angles() != 1 {
+        return None;
+    }
+    let (c, g) = gate.generator(&[0.0], 0);
+    Some((Axis::of(&entries::<f64>(&g))?, c))
 }
 
 impl BlockLayout {
@@ -430,6 +458,7 @@ impl BlockLayout {
         }
         let reads_inputs = slots.iter().any(|s| matches!(s.2, Angle::Input(_)));
         let probe = Probe::of(b, &slots);
+        let sole = SoleSlot::of(b, &slots);
         let rot = match (factors.as_slice(), b.gates()[0].1.as_slice()) {
             ([MatSource::Key(_)], [Angle::Input(i)])
             | ([MatSource::Key(_), MatSource::PerCall(_)], [Angle::Input(i)]) => {
@@ -460,6 +489,7 @@ impl BlockLayout {
             call,
             reads_inputs,
             probe,
+            sole,
             rot,
         }
     }

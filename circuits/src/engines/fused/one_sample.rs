@@ -37,11 +37,16 @@
 //! its tile (in the lane order of [`super::amplitude_passes`]; a folded block the pairs of
 //! each control value apart, those read in swapped slots turned back, `X A X`, before they
 //! are added), and an unfused op's adjoint step
-//! ([`adjoint::step`]) contracts over the tile. **Summation order**: every tile's partial
-//! sums are kept, then added in tile order (tile 0 first, the order of
-//! [`super::tiles::split`]), and each block's gradient walk ([`walk_block`]) runs once on the
-//! sum, the group's blocks last first. No sum depends on which thread ran which tile, so the
-//! gradients are the same bits for any thread count, serial included, and from run to run.
+//! ([`adjoint::step`]) contracts over the tile. From [`LARGE_MIN_QUBITS`] qubits a block
+//! whose one slot is its first constituent, a Pauli rotation `exp(-i c θ P)` (most blocks of
+//! a random circuit), on tile bit 3 or up, sums one lane instead, the probe `Im Tr(P ψ λ^†)`
+//! at its input, its gradient `2 c` times the sum, with no walk ([`Passes::probe`]), in a
+//! form of its axis (`settle_probes`).
+//! **Summation order**: every tile's partial sums are kept, then added in tile order (tile 0
+//! first, the order of [`super::tiles::split`]), and each block's gradient walk
+//! ([`walk_block`]) or probe runs once on the sum, the group's blocks last first. No sum
+//! depends on which thread ran which tile, so the gradients are the same bits for any thread
+//! count, serial included, and from run to run.
 //! The batch layout sums in other orders, so the two layouts' gradients agree to rounding
 //! (1e-12 in f64 in the tests), not bit for bit. Their forward states and `<Z_q>` below 13
 //! qubits are the same bits (tested): every amplitude goes through the same arithmetic, and
@@ -71,10 +76,12 @@
 //! per step.
 
 use super::amplitude_passes::{
-    ACC_LEN, OCTET, QuadGate, anti_swapped, back_bit_ctrl, back_bit_form, block_width,
-    rot_bit_ctrl, rot_bit_form, rot_pair, swap_bits,
+    ACC_LEN, OCTET, QuadGate, anti_swapped, back_bit_ctrl, back_bit_form, back_bit_probe,
+    block_width, rot_bit_ctrl, rot_bit_form, rot_pair, swap_bits,
 };
-use super::lane_passes::{Form, dagger8, entries_at};
+use super::lane_passes::{
+    ACC_ANTI, ACC_PROBE_X, ACC_PROBE_Y, ACC_PROBE_Z, Axis, Form, dagger8, entries_at,
+};
 use super::layout::{LARGE_MIN_QUBITS, Step};
 use super::plan::{BlockPlan, KeyCache, LanesPass, Plan, PlanStep};
 use super::sweep::{ChunkGrads, walk_block};
@@ -162,12 +169,15 @@ enum LStep<'a> {
 
 /// A step of one pass, on tile bits.
 enum TileStep<T> {
-    /// A block's 2x2 `m` on tile bit `q`; `k`: the block's place among the group's blocks.
+    /// A block's 2x2 `m` on tile bit `q`; `k`: the block's place among the group's blocks;
+    /// `probe`: the axis whose trace the backward takes for the block's one slot
+    /// ([`Passes::probe`]), else it takes the anti-Hermitian sums.
     Block {
         q: usize,
         m: [T; 8],
         k: usize,
         form: Form,
+        probe: Option<Axis>,
     },
     /// A block on tile bit `q` with a CNOT from tile bit `c` onto `q` folded into it
     /// ([`fold_cnots`]): `m[0] = M` on the pairs whose bit `c` is clear and `m[1]` on the
@@ -179,6 +189,7 @@ enum TileStep<T> {
         k: usize,
         after: bool,
         forms: [Form; 2],
+        probe: Option<Axis>,
     },
     Cx {
         qc: usize,
@@ -254,7 +265,7 @@ fn fold_cnots<T: Scalar>(steps: Vec<TileStep<T>>, tb: usize, fold: Fold) -> Vec<
         let Some((j, cx_after)) = target else {
             continue;
         };
-        let Some(TileStep::Block { q, m, k, .. }) = steps[j].take() else {
+        let Some(TileStep::Block { q, m, k, probe, .. }) = steps[j].take() else {
             unreachable!("the target is a block");
         };
         let swapped = if cx_after {
@@ -271,6 +282,7 @@ fn fold_cnots<T: Scalar>(steps: Vec<TileStep<T>>, tb: usize, fold: Fold) -> Vec<
             k,
             after: cx_after,
             forms: [Form::Full; 2],
+            probe,
         });
         steps[i] = None;
     }
@@ -357,6 +369,40 @@ fn quad_gates<T: Scalar>(a: &TileStep<T>, b: &TileStep<T>) -> Option<[QuadGate<T
     Some([gate(a, qb)?, gate(b, qa)?])
 }
 
+/// The steps with each probed block ([`Passes::probe`]) in a form of its axis
+/// ([`Form::of_probe`]: the probe's cores exist for those alone; a rotation's 2x2, with or
+/// without a CNOT folded in, always has one), its probe dropped where none holds its 2x2
+/// (fixed gates after its rotation): there the backward takes the sums.
+fn settle_probes<T: Scalar>(mut steps: Vec<TileStep<T>>) -> Vec<TileStep<T>> {
+    for st in &mut steps {
+        match st {
+            TileStep::Block {
+                m,
+                form,
+                probe: probe @ Some(_),
+                ..
+            } => match Form::of_probe(probe.expect("a probe"), m) {
+                Some(f) => *form = f,
+                None => *probe = None,
+            },
+            TileStep::Ctrl {
+                m,
+                forms,
+                probe: probe @ Some(_),
+                ..
+            } => {
+                let axis = probe.expect("a probe");
+                match (Form::of_probe(axis, &m[0]), Form::of_probe(axis, &m[1])) {
+                    (Some(f0), Some(f1)) => *forms = [f0, f1],
+                    _ => *probe = None,
+                }
+            }
+            _ => {}
+        }
+    }
+    steps
+}
+
 /// The steps with each block's zero pattern ([`Form::of`]): a rotation's 2x2 (a random
 /// circuit's blocks are single `RX`, `RY`, `RZ`) has half its entries zero, and its sweep
 /// then leaves their terms out, the same values up to the sign of a zero.
@@ -386,6 +432,11 @@ pub(super) struct Passes<'a, T> {
     pub(super) fold: Fold,
     /// Whether the forward sweeps pairs of gates as one ([`pair_gates`]) where CNOTs fold.
     pub(super) pair: bool,
+    /// Whether the backward takes the gradient of a block with one slot, its first
+    /// constituent a Pauli rotation on tile bit 3 or up ([`super::layout::SoleSlot`]), from
+    /// one probed trace (4 FMAs a pair) instead of the anti-Hermitian sums (12) and the walk
+    /// (from [`LARGE_MIN_QUBITS`] qubits: most blocks of a random circuit are one rotation).
+    pub(super) probe: bool,
 }
 
 /// What one sample evaluates once: its key cache, every block's 2x2 (by step), every op's
@@ -504,6 +555,7 @@ impl<'a, T: Scalar> Passes<'a, T> {
             threads,
             fold,
             pair: true,
+            probe: n >= LARGE_MIN_QUBITS,
         };
         // Circuit order unless a schedule that moves steps costs less (the first on a tie);
         // below LARGE_MIN_QUBITS circuit order is the only schedule, and not costed.
@@ -566,13 +618,17 @@ impl<'a, T: Scalar> Passes<'a, T> {
             .steps
             .clone()
             .map(|i| match &self.steps[i] {
-                LStep::Block(_, p) => {
+                LStep::Block(bp, p) => {
                     k += 1;
+                    let q = t.local(*p);
+                    let sole = self.plan.block(bp).layout.sole;
+                    let probe = sole.filter(|_| self.probe && 1usize << q >= OCTET);
                     TileStep::Block {
-                        q: t.local(*p),
+                        q,
                         m: mats[i],
                         k: k - 1,
                         form: Form::Full,
+                        probe: probe.map(|s| s.axis),
                     }
                 }
                 LStep::Cx(c, tt) => TileStep::Cx {
@@ -594,10 +650,10 @@ impl<'a, T: Scalar> Passes<'a, T> {
                 }
             })
             .collect();
-        match self.fold {
+        settle_probes(match self.fold {
             Fold::Never => steps,
             _ => sparse_forms(fold_cnots(steps, tb, self.fold)),
-        }
+        })
     }
 
     /// The group's steps for the forward: [`Passes::tile_steps`], paired where CNOTs fold and
@@ -614,6 +670,17 @@ impl<'a, T: Scalar> Passes<'a, T> {
     /// ([`pair_gates`]).
     pub(super) fn paired_sweeps(&self) -> Vec<usize> {
         self.count_per_pass(Self::forward_steps, |s| matches!(s, TileStep::Pair(_)))
+    }
+
+    /// Per pass, the blocks whose gradient the backward probes ([`Passes::probe`]).
+    pub(super) fn probed_blocks(&self) -> Vec<usize> {
+        let probed = |s: &TileStep<T>| {
+            matches!(
+                s,
+                TileStep::Block { probe: Some(_), .. } | TileStep::Ctrl { probe: Some(_), .. }
+            )
+        };
+        self.count_per_pass(Self::tile_steps, probed)
     }
 
     /// Per pass, the CNOTs folded into blocks ([`fold_cnots`]).
@@ -725,6 +792,13 @@ impl<'a, T: Scalar> Passes<'a, T> {
                 .filter(|s| matches!(s, TileStep::Block { .. } | TileStep::Ctrl { .. }))
                 .count();
             let has_op = steps.iter().any(|s| matches!(s, TileStep::Op { .. }));
+            // Which blocks the tiles probed (their sums' first lane is the trace).
+            let mut probed = vec![false; nb];
+            for st in &steps {
+                if let TileStep::Block { k, probe, .. } | TileStep::Ctrl { k, probe, .. } = st {
+                    probed[*k] = probe.is_some();
+                }
+            }
             let tb = g.tiling.bits();
             let bufs = vec![
                 &mut psi.re[..],
@@ -797,6 +871,16 @@ impl<'a, T: Scalar> Passes<'a, T> {
                 if let LStep::Block(bp, _) = st {
                     k -= 1;
                     let br = self.plan.block(bp);
+                    if probed[k] {
+                        let sole = br.layout.sole.expect("a probed block has one slot");
+                        let g = T::from_f64(2.0 * sole.c) * anti[k][0];
+                        match sole.angle {
+                            Angle::Param(p) => dp[p] += g,
+                            Angle::Input(i) => di[i] += g,
+                            Angle::Const(_) => unreachable!("a slot's angle is not constant"),
+                        }
+                        continue;
+                    }
                     LanesPass::run(self.plan, br, &mut smp.cache, &mut m, &mut tmp);
                     let mut s = anti[k];
                     let mut acc = [T::zero()];
@@ -971,7 +1055,7 @@ impl<T: Scalar> pulp::WithSimd for TileForward<'_, T> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        if block_width::<S, T>() == 16 {
+        if const { block_width::<S, T>() == 16 } {
             self.run::<16>()
         } else {
             self.run::<OCTET>()
@@ -1023,7 +1107,7 @@ impl<T: Scalar> pulp::WithSimd for TileBackward<'_, T> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        if block_width::<S, T>() == 16 {
+        if const { block_width::<S, T>() == 16 } {
             self.run::<16>()
         } else {
             self.run::<OCTET>()
@@ -1038,10 +1122,21 @@ impl<T: Scalar> TileBackward<'_, T> {
         let (sc, part) = (self.sc, self.part);
         for st in self.steps.iter().rev() {
             match st {
-                TileStep::Block { q, m, k, form } => {
-                    let (psi, lam) = (&mut sc.psi, &mut sc.lam);
-                    part.anti[*k] =
-                        back_bit_form::<T, W>(psi, lam, &mut sc.acc, *q, dagger8(*m), *form);
+                TileStep::Block {
+                    q,
+                    m,
+                    k,
+                    form,
+                    probe,
+                } => {
+                    let (psi, lam, acc, d) = (&mut sc.psi, &mut sc.lam, &mut sc.acc, dagger8(*m));
+                    part.anti[*k] = match *probe {
+                        Some(axis) => {
+                            let t = back_bit_probe::<T, W>(psi, lam, acc, *q, d, *form, axis);
+                            [t, T::zero(), T::zero(), T::zero()]
+                        }
+                        None => back_bit_form::<T, W>(psi, lam, acc, *q, d, *form),
+                    };
                 }
                 TileStep::Ctrl {
                     q,
@@ -1050,14 +1145,42 @@ impl<T: Scalar> TileBackward<'_, T> {
                     k,
                     after,
                     forms,
+                    probe,
                 } => {
                     let d = m.map(dagger8);
                     let (psi, lam) = (&mut sc.psi, &mut sc.lam);
-                    let [a0, a1] = back_bit_ctrl::<T, W>(psi, lam, &mut sc.acc, *q, *c, d, *forms);
-                    // The block's output: the slots (the CNOT came first) or, on the pairs
-                    // with the control set, the slots swapped back.
-                    let a1 = if *after { anti_swapped(a1) } else { a1 };
-                    part.anti[*k] = std::array::from_fn(|e| a0[e] + a1[e]);
+                    let acc = &mut sc.acc;
+                    let [a0, a1] = match probe {
+                        None => back_bit_ctrl::<T, W, ACC_ANTI>(psi, lam, acc, *q, *c, d, *forms),
+                        Some(Axis::X) => {
+                            back_bit_ctrl::<T, W, ACC_PROBE_X>(psi, lam, acc, *q, *c, d, *forms)
+                        }
+                        Some(Axis::Y) => {
+                            back_bit_ctrl::<T, W, ACC_PROBE_Y>(psi, lam, acc, *q, *c, d, *forms)
+                        }
+                        Some(Axis::Z) => {
+                            back_bit_ctrl::<T, W, ACC_PROBE_Z>(psi, lam, acc, *q, *c, d, *forms)
+                        }
+                    };
+                    part.anti[*k] = match *probe {
+                        // The traces at the block's input: the slots' input, or (the CNOT
+                        // first) on the pairs with the control set the CNOT's, where the
+                        // slots' trace of `P` is that of `X P X` (`-P` for `Y`, `Z`).
+                        Some(axis) => {
+                            let t1 = if *after || axis == Axis::X {
+                                a1[0]
+                            } else {
+                                -a1[0]
+                            };
+                            [a0[0] + t1, T::zero(), T::zero(), T::zero()]
+                        }
+                        // The block's output: the slots (the CNOT came first) or, on the
+                        // pairs with the control set, the slots swapped back.
+                        None => {
+                            let a1 = if *after { anti_swapped(a1) } else { a1 };
+                            std::array::from_fn(|e| a0[e] + a1[e])
+                        }
+                    };
                 }
                 TileStep::Cx { qc, qt } => {
                     for v in [
@@ -1114,9 +1237,33 @@ mod tests {
     //! small enough that a few qubits cross many tile and group boundaries.
     use super::*;
     use crate::engines::reference::{adjoint as ref_adjoint, simulate};
+    use crate::ir::gate::Gate;
     use crate::tests::{max_diff, random_circuit, vals};
-    use rand::SeedableRng;
+    use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    /// Layers of one random Pauli rotation per qubit (a parameter's angle, or now and then an
+    /// input's) and a ring of CNOTs: the benchmarks' random circuits, whose blocks are one
+    /// rotation each, with a CNOT folded into many.
+    fn rotation_layers(rng: &mut ChaCha8Rng, n: usize, layers: usize) -> Circuit {
+        let mut c = Circuit::new(n).unwrap();
+        c.reserve_params(n * layers);
+        c.reserve_inputs(2);
+        for l in 0..layers {
+            for q in 0..n {
+                let gate = [Gate::Rx, Gate::Ry, Gate::Rz][rng.random_range(0..3)];
+                let angle = match rng.random_range(0..4) {
+                    0 => Angle::Input(q % 2),
+                    _ => Angle::Param(l * n + q),
+                };
+                c.push(gate, &[q], &[angle]).unwrap();
+            }
+            for q in 0..n {
+                c.push(Gate::Cx, &[q, (q + 1) % n], &[]).unwrap();
+            }
+        }
+        c
+    }
 
     /// A one-sample state of NaNs: a buffer whose contents must not reach a result.
     fn nans(n: usize) -> StateBatch<f64> {
@@ -1127,10 +1274,11 @@ mod tests {
     }
 
     /// The passes' states and gradients, CNOTs folded or not, on 1 and 2 threads, against the
-    /// per-gate path, and the forward's bits with and without paired sweeps; returns how many
-    /// CNOTs [`Fold::Always`] folded, how many sweeps it paired, and whether a pass took a
-    /// step out of circuit order.
-    fn check(circ: &Circuit, blocking: Blocking, rng: &mut ChaCha8Rng) -> (usize, usize, bool) {
+    /// per-gate path, and the forward's bits with and without paired sweeps, the backward with
+    /// and without probed blocks; returns how many CNOTs [`Fold::Always`] folded, how many
+    /// sweeps it paired, how many blocks' gradients the runs probed, and whether a pass took
+    /// a step out of circuit order.
+    fn check(circ: &Circuit, blocking: Blocking, rng: &mut ChaCha8Rng) -> Checked {
         let fc = super::super::FusedCircuit::new(circ);
         let (n, np, ni) = (circ.n_qubits(), circ.n_params(), circ.n_inputs());
         let params = vals(rng, np);
@@ -1144,16 +1292,26 @@ mod tests {
         let mut moved = false;
         let runs = [Fold::Never, Fold::Always, Fold::Fast]
             .into_iter()
-            .flat_map(|f| {
+            .flat_map(|f| [(f, false), (f, true)])
+            .flat_map(|(f, probe)| {
                 [
-                    (f, Parallelism::Serial),
-                    (f, Parallelism::Rayon { min_elems: 0 }),
+                    (f, probe, Parallelism::Serial),
+                    (f, probe, Parallelism::Rayon { min_elems: 0 }),
                 ]
             });
-        for (fold, par) in runs {
+        let (mut probed, mut probed_folded) = (0, 0);
+        for (fold, probe, par) in runs {
             let plan = Plan::with_walk(&fc.steps, &fc.layout, &params);
             let mut passes = Passes::new(circ, &fc.steps, &plan, blocking, par);
             passes.fold = fold;
+            passes.probe = probe;
+            probed += passes.probed_blocks().iter().sum::<usize>();
+            let folded_probe =
+                |s: &TileStep<f64>| matches!(s, TileStep::Ctrl { probe: Some(_), .. });
+            probed_folded += passes
+                .count_per_pass(Passes::tile_steps, folded_probe)
+                .iter()
+                .sum::<usize>();
             moved |= passes.order.iter().enumerate().any(|(k, &i)| k != i);
             assert!(blocking.commute || !moved, "circuit order without commute");
             let folded: usize = passes.folded_cnots().iter().sum();
@@ -1196,17 +1354,29 @@ mod tests {
         for pair in results.chunks(2) {
             assert_eq!(pair[0], pair[1]);
         }
-        (
-            fold_counts[&Fold::Always],
-            pair_counts[&Fold::Always],
+        Checked {
+            folded: fold_counts[&Fold::Always],
+            paired: pair_counts[&Fold::Always],
+            probed,
+            probed_folded,
             moved,
-        )
+        }
+    }
+
+    /// What [`check`] counted.
+    struct Checked {
+        folded: usize,
+        paired: usize,
+        probed: usize,
+        /// Of those, blocks with a CNOT folded in.
+        probed_folded: usize,
+        moved: bool,
     }
 
     #[test]
     fn tiled_passes_match_the_per_gate_path() {
         let mut rng = ChaCha8Rng::seed_from_u64(81);
-        let mut moved_any = false;
+        let (mut moved_any, mut probed, mut probed_folded) = (false, 0, 0);
         for (n, tile_bits, max_high) in [
             (3, 2, 2),
             (5, 3, 2),
@@ -1223,9 +1393,10 @@ mod tests {
                     max_high,
                     commute,
                 };
-                let (random_folded, random_pairs, moved) = check(&random, blocking, &mut rng);
-                let (ansatz_folded, _, _) = check(&ansatz, blocking, &mut rng);
-                moved_any |= moved;
+                let random_checked = check(&random, blocking, &mut rng);
+                let ansatz_folded = check(&ansatz, blocking, &mut rng).folded;
+                let (random_folded, random_pairs) = (random_checked.folded, random_checked.paired);
+                moved_any |= random_checked.moved;
                 // Both kinds fold CNOTs: the ring's run downwards (control above the target,
                 // after the target's block) and its closing one (control below, before the
                 // next layer's).
@@ -1236,6 +1407,11 @@ mod tests {
                 // Tiles of 5 bits and more have two bits from 3 up, where gates pair.
                 if tile_bits >= 5 {
                     assert!(random_pairs > 0, "n={n} {blocking:?}: no paired sweep");
+                }
+                let layers_checked = check(&rotation_layers(&mut rng, n, 3), blocking, &mut rng);
+                for c in [&random_checked, &layers_checked] {
+                    probed += c.probed;
+                    probed_folded += c.probed_folded;
                 }
             }
         }
@@ -1250,6 +1426,10 @@ mod tests {
             &mut rng,
         );
         assert!(moved_any, "no pass took a step out of circuit order");
+        // Blocks of one slot on tile bits from 3 up took their gradient from a probe.
+        assert!(probed > 0, "no block probed");
+        assert!(probed_folded > 0, "no block with a CNOT folded in probed");
+        println!("blocks probed: {probed}, {probed_folded} with a CNOT folded in");
     }
 
     #[test]
