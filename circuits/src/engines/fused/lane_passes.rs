@@ -293,11 +293,8 @@ impl Form {
 /// Whether the code `acc` runs on the row patterns `(r0, r1)`: the sums and the step on any,
 /// a probe only on a form of its axis ([`Form::probe_axis`]).
 const fn code_runs_on(acc: u8, r0: u8, r1: u8) -> bool {
-    let axis = match acc {
-        ACC_PROBE_X => Axis::X,
-        ACC_PROBE_Y => Axis::Y,
-        ACC_PROBE_Z => Axis::Z,
-        _ => return true,
+    let Some(axis) = code_axis(acc) else {
+        return true;
     };
     let mut i = 0;
     while i < Form::PATTERNS.len() {
@@ -614,10 +611,8 @@ fn back2_probe<
     lam: [&mut [T]; 4],
     a: &mut [T],
 ) {
-    let axis = match ACC {
-        ACC_PROBE_X => Axis::X,
-        ACC_PROBE_Y => Axis::Y,
-        _ => Axis::Z,
+    let Some(axis) = code_axis(ACC) else {
+        unreachable!("back2_code runs a probe's code only here");
     };
     let n = psi[0].len();
     let [pr0, pi0, pr1, pi1] = psi;
@@ -814,12 +809,7 @@ pub(super) fn back2_lanes<T: Scalar, Co: Coef<T>, const W: usize, const ACC: u8>
 ) {
     let ([pr, pi], [lr, li]) = (psi, lam);
     let d = each8(&d, |x| x.fit(c));
-    let probe = match ACC {
-        ACC_PROBE_X => Some(Axis::X),
-        ACC_PROBE_Y => Some(Axis::Y),
-        ACC_PROBE_Z => Some(Axis::Z),
-        _ => None,
-    };
+    let probe = code_axis(ACC);
     for o in (0..c).step_by(W) {
         let db = each8(&d, |x| x.block::<W>(o));
         let mut acc = [[T::zero(); W]; 4];
@@ -872,6 +862,16 @@ pub(super) const ACC_PROBE_X: u8 = 1;
 pub(super) const ACC_PROBE_Y: u8 = 2;
 pub(super) const ACC_PROBE_Z: u8 = 3;
 pub(super) const ACC_SKIP: u8 = 4;
+
+/// The axis of a probe's code `acc`, `None` for the others.
+pub(super) const fn code_axis(acc: u8) -> Option<Axis> {
+    match acc {
+        ACC_PROBE_X => Some(Axis::X),
+        ACC_PROBE_Y => Some(Axis::Y),
+        ACC_PROBE_Z => Some(Axis::Z),
+        _ => None,
+    }
+}
 
 /// The lanes the code `acc` fills per sample ([`accum_lanes`] of its [`Accum`]).
 pub(super) const fn code_lanes(acc: u8) -> usize {
@@ -1331,7 +1331,7 @@ mod tests {
             a: &[f64],
             what: &str,
         ) {
-            let axis = [Axis::X, Axis::Y, Axis::Z][ACC as usize - 1];
+            let axis = code_axis(ACC).expect("a probe's code");
             let what = format!("probe {axis:?}, {what}");
             let n = a.len();
             let (mut p1, mut l1, mut a1) = (psi.to_vec(), lam.to_vec(), a.to_vec());
