@@ -79,6 +79,29 @@ pub(crate) fn random_circuit(
     c
 }
 
+/// Layers of one random Pauli rotation per qubit (a parameter's angle, or now and then an
+/// input's) and a ring of CNOTs: the benchmarks' random circuits, whose blocks are one
+/// rotation each, with a CNOT folded into many.
+pub(crate) fn rotation_layers(rng: &mut ChaCha8Rng, n: usize, layers: usize) -> Circuit {
+    let mut c = Circuit::new(n).unwrap();
+    c.reserve_params(n * layers);
+    c.reserve_inputs(2);
+    for l in 0..layers {
+        for q in 0..n {
+            let gate = [Gate::Rx, Gate::Ry, Gate::Rz][rng.random_range(0..3)];
+            let angle = match rng.random_range(0..4) {
+                0 => Angle::Input(q % 2),
+                _ => Angle::Param(l * n + q),
+            };
+            c.push(gate, &[q], &[angle]).unwrap();
+        }
+        for q in 0..n {
+            c.push(Gate::Cx, &[q, (q + 1) % n], &[]).unwrap();
+        }
+    }
+    c
+}
+
 pub(crate) fn random_observable(n: usize, rng: &mut ChaCha8Rng) -> Observable {
     let mut o = Observable::empty();
     for _ in 0..3 {

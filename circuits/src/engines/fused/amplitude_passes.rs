@@ -31,21 +31,30 @@ use qsac_autodiff::{Scalar, StateBatch};
 pub(super) const OCTET: usize = 8;
 
 /// Amplitudes per register block of the forward and backward cores under the dispatched
-/// level `S`: 16 for f32 under AVX-512 (one 512-bit register), else [`OCTET`] (f64 fills a
-/// 512-bit register at 8). Every amplitude takes the same operations in the same order at
-/// either width (a block is straight-line code over its lanes, no lane adds into another,
-/// and each lane of a backward step's sums is its own), so the width changes no bit; runs
-/// shorter than 16 go through blocks of 8. The backward took 16 only once its sums and its
+/// level `S`: 16 for f32 under AVX-512 (one 512-bit register), [`SCALAR_WIDTH`] at the scalar
+/// level, else [`OCTET`] (f64 fills a 512-bit register at 8). Every amplitude takes the same
+/// operations in the same order at any width (a block is straight-line code over its lanes,
+/// no lane adds into another, and each lane of a backward step's sums is its own), so the
+/// width changes no bit; runs shorter than 16 go through blocks of 8. The backward took 16 only once its sums and its
 /// two updates ran in one sweep (`back2_anti`): over three sweeps, 16 wide was slower.
 /// A `const fn`, for callers to pick the width in a `const` block: the width not taken is
 /// then never instantiated for that level and scalar.
 pub(super) const fn block_width<S: pulp::Simd, T>() -> usize {
-    if std::mem::size_of::<S::f32s>() == 64 && std::mem::size_of::<T>() == 4 {
+    let lane_bytes = std::mem::size_of::<S::f32s>();
+    if lane_bytes == 64 && std::mem::size_of::<T>() == 4 {
         16
+    } else if lane_bytes == std::mem::size_of::<f32>() {
+        SCALAR_WIDTH
     } else {
         OCTET
     }
 }
+
+/// [`block_width`] at the scalar level (`pulp::Scalar`: no AVX2, or `QSAC_SIMD=scalar`): one
+/// amplitude a block. That level is there for the same bits without AVX2, not for speed, and
+/// at 8 its unrolled scalar FMA calls were most of this crate's code (the tile walks' scalar
+/// copies 7.6 of the unit-test binary's 18.5 MB of text, 2026-12-25) and of its compile time.
+const SCALAR_WIDTH: usize = 1;
 
 /// `(a, c) ← M (a, c)` on every pair of tile bit `q` of one sample (`re`, `im`: its
 /// amplitudes), `M` of the zero pattern `form` ([`rot2_shared`]: the terms of its zero
@@ -402,12 +411,15 @@ pub(super) fn rot_pair<T: Scalar, const W: usize>(
         "a pair's bits are apart and fill a register"
     );
     // Quads in runs shorter than `W` go through registers of 8 (the same operations per
-    // amplitude, so the same bits).
-    match (first.q == lo, W > OCTET && (1usize << lo) < W) {
-        (true, false) => pair_quads::<T, true, W>(re, im, lo, hi, first, second),
-        (false, false) => pair_quads::<T, false, W>(re, im, lo, hi, first, second),
-        (true, true) => pair_quads::<T, true, OCTET>(re, im, lo, hi, first, second),
-        (false, true) => pair_quads::<T, false, OCTET>(re, im, lo, hi, first, second),
+    // amplitude, so the same bits); a `const` test, so that widths of 8 and less instantiate
+    // no other.
+    if const { W > OCTET } && (1usize << lo) < W {
+        return rot_pair::<T, OCTET>(re, im, first, second);
+    }
+    if first.q == lo {
+        pair_quads::<T, true, W>(re, im, lo, hi, first, second)
+    } else {
+        pair_quads::<T, false, W>(re, im, lo, hi, first, second)
     }
 }
 

@@ -118,12 +118,13 @@ pub(super) fn rot2_form<T: Scalar, Co: Coef<T>, const R0: u8, const R1: u8, cons
     // Blocks of `W` samples through fixed-size arrays: straight-line code that vectorises
     // without the runtime alias checks and epilogues a plain loop over 12 streams gets
     // (those cost about 40 ns per call, measured, as much as 128 samples of arithmetic).
-    // `W` is 8, or 16 (the amplitude layout's forward in f32 under AVX-512,
-    // [`super::amplitude_passes::block_width`]), whose remainder then goes in blocks of 8:
-    // every sample takes the same operations at every width, so the width changes no bit.
-    let (full, full8) = (n / W * W, n / 8 * 8);
+    // `W` is 8, 16 (the amplitude layout's forward in f32 under AVX-512), whose remainder
+    // then goes in blocks of 8, or 1 (its scalar level; see
+    // [`super::amplitude_passes::block_width`]): every sample takes the same operations at
+    // every width, so the width changes no bit.
+    let (full, full8) = (n / W * W, (n / 8 * 8).max(n / W * W));
     rot2_blocks::<T, Co, R0, R1, W>(&m, [&mut *ar, &mut *ai, &mut *cr, &mut *ci], 0..full);
-    if W > 8 {
+    if const { W > 8 } {
         rot2_blocks::<T, Co, R0, R1, 8>(&m, [&mut *ar, &mut *ai, &mut *cr, &mut *ci], full..full8);
     }
     for b in full8..n {
@@ -577,18 +578,20 @@ pub(super) fn back2_code<
     lam: [&mut [T]; 4],
     a: &mut [T],
 ) {
-    let wide = W > 8 && psi[0].len().is_multiple_of(W);
-    match (ACC, wide) {
-        (ACC_ANTI, true) => back2_anti::<T, Co, R0, R1, W>(d, psi, lam, a),
-        (ACC_ANTI, false) => back2_anti::<T, Co, R0, R1, 8>(d, psi, lam, a),
-        (ACC_SKIP, _) => {
+    // A `const` test, so that a width of 8 or less (1: the scalar level,
+    // [`super::amplitude_passes::block_width`]) instantiates no cores of 8 besides its own.
+    if const { W > 8 } && !psi[0].len().is_multiple_of(W) {
+        return back2_code::<T, Co, R0, R1, 8, ACC>(d, psi, lam, a);
+    }
+    match ACC {
+        ACC_ANTI => back2_anti::<T, Co, R0, R1, W>(d, psi, lam, a),
+        ACC_SKIP => {
             let [pr0, pi0, pr1, pi1] = psi;
             let [lr0, li0, lr1, li1] = lam;
             rot2_form::<T, Co, R0, R1, W>(d, pr0, pi0, pr1, pi1);
             rot2_form::<T, Co, R0, R1, W>(d, lr0, li0, lr1, li1);
         }
-        (_, true) => back2_probe::<T, Co, R0, R1, W, ACC>(d, psi, lam, a),
-        (_, false) => back2_probe::<T, Co, R0, R1, 8, ACC>(d, psi, lam, a),
+        _ => back2_probe::<T, Co, R0, R1, W, ACC>(d, psi, lam, a),
     }
 }
 

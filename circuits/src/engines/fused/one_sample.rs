@@ -1057,8 +1057,10 @@ impl<T: Scalar> pulp::WithSimd for TileForward<'_, T> {
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         if const { block_width::<S, T>() == 16 } {
             self.run::<16>()
-        } else {
+        } else if const { block_width::<S, T>() == OCTET } {
             self.run::<OCTET>()
+        } else {
+            self.run::<1>()
         }
     }
 }
@@ -1109,8 +1111,10 @@ impl<T: Scalar> pulp::WithSimd for TileBackward<'_, T> {
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
         if const { block_width::<S, T>() == 16 } {
             self.run::<16>()
-        } else {
+        } else if const { block_width::<S, T>() == OCTET } {
             self.run::<OCTET>()
+        } else {
+            self.run::<1>()
         }
     }
 }
@@ -1237,33 +1241,9 @@ mod tests {
     //! small enough that a few qubits cross many tile and group boundaries.
     use super::*;
     use crate::engines::reference::{adjoint as ref_adjoint, simulate};
-    use crate::ir::gate::Gate;
-    use crate::tests::{max_diff, random_circuit, vals};
-    use rand::{RngExt, SeedableRng};
+    use crate::tests::{max_diff, random_circuit, rotation_layers, vals};
+    use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
-
-    /// Layers of one random Pauli rotation per qubit (a parameter's angle, or now and then an
-    /// input's) and a ring of CNOTs: the benchmarks' random circuits, whose blocks are one
-    /// rotation each, with a CNOT folded into many.
-    fn rotation_layers(rng: &mut ChaCha8Rng, n: usize, layers: usize) -> Circuit {
-        let mut c = Circuit::new(n).unwrap();
-        c.reserve_params(n * layers);
-        c.reserve_inputs(2);
-        for l in 0..layers {
-            for q in 0..n {
-                let gate = [Gate::Rx, Gate::Ry, Gate::Rz][rng.random_range(0..3)];
-                let angle = match rng.random_range(0..4) {
-                    0 => Angle::Input(q % 2),
-                    _ => Angle::Param(l * n + q),
-                };
-                c.push(gate, &[q], &[angle]).unwrap();
-            }
-            for q in 0..n {
-                c.push(Gate::Cx, &[q, (q + 1) % n], &[]).unwrap();
-            }
-        }
-        c
-    }
 
     /// A one-sample state of NaNs: a buffer whose contents must not reach a result.
     fn nans(n: usize) -> StateBatch<f64> {

@@ -8,7 +8,7 @@
 
 use super::{AmplitudeLayout, FusedCircuit};
 use crate::kernels::Parallelism;
-use crate::tests::{random_circuit, vals};
+use crate::tests::{random_circuit, rotation_layers, vals};
 use qsac_autodiff::Scalar;
 use qsac_autodiff::simd::{SimdLevel, with_level};
 use rand::SeedableRng;
@@ -111,4 +111,10 @@ fn dispatched_and_scalar_code_give_the_same_bits() {
         check::<f32>(&fc, &mut rng, 1, &what);
         check::<f64>(&fc, &mut rng, 1, &what);
     }
+    // Layers of Pauli rotations with CNOT rings: blocks whose gradient comes from a probe,
+    // many with a CNOT folded in (each level in its own block width: 16 for f32 under
+    // AVX-512, 8, 1 in scalar code).
+    let fc = FusedCircuit::new(&rotation_layers(&mut rng, n, 3));
+    check::<f32>(&fc, &mut rng, 1, "rotation layers");
+    check::<f64>(&fc, &mut rng, 1, "rotation layers");
 }
