@@ -58,7 +58,7 @@ mod reversible_tests;
 
 pub use parallelism::MatmulPar;
 pub use params::{ParamError, ParamId, ParamStore};
-pub use scalar::Scalar;
+pub use scalar::{Concrete, OverScalar, Scalar};
 pub use state::StateBatch;
 pub use tape::{BackwardCtx, Gradients, Op, Tape, TapeError, TapeStats, Var};
 pub use tensor::{Tensor, TensorError};

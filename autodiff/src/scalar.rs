@@ -28,6 +28,32 @@ pub trait Scalar:
     fn from_f64(x: f64) -> Self;
     /// Widening conversion to `f64`.
     fn to_f64(self) -> f64;
+
+    /// `x`, a value built on `Self` ([`OverScalar`]), as the concrete scalar's: how generic
+    /// code hands its arguments to a function compiled once for `f32` and once for `f64` in
+    /// the crate that defines it. (An optimised build compiles a generic function again in
+    /// every crate that instantiates it, a non-generic one only in its own.)
+    fn concrete<W: OverScalar>(x: W::Of<Self>) -> Concrete<W>;
+
+    /// [`Scalar::concrete`]'s inverse: the value back at `Self`. Panics on the other
+    /// scalar's value.
+    fn from_concrete<W: OverScalar>(x: Concrete<W>) -> W::Of<Self>;
+}
+
+/// A type built on a scalar (a slice of it, a state batch, a tuple or struct of them), named
+/// for each scalar `T` as `Of<T>`: what [`Scalar::concrete`] moves between a generic `T` and
+/// `f32` or `f64`.
+pub trait OverScalar {
+    /// The type at the scalar `T`.
+    type Of<T: Scalar>;
+}
+
+/// A value of the [`OverScalar`] type `W` at the scalar it was built on.
+pub enum Concrete<W: OverScalar> {
+    /// At `f32`.
+    F32(W::Of<f32>),
+    /// At `f64`.
+    F64(W::Of<f64>),
 }
 
 impl Scalar for f32 {
@@ -40,6 +66,17 @@ impl Scalar for f32 {
     fn to_f64(self) -> f64 {
         self as f64
     }
+    #[inline(always)]
+    fn concrete<W: OverScalar>(x: W::Of<f32>) -> Concrete<W> {
+        Concrete::F32(x)
+    }
+    #[inline(always)]
+    fn from_concrete<W: OverScalar>(x: Concrete<W>) -> W::Of<f32> {
+        match x {
+            Concrete::F32(x) => x,
+            Concrete::F64(_) => panic!("an f64 value where f32 was given"),
+        }
+    }
 }
 
 impl Scalar for f64 {
@@ -51,5 +88,16 @@ impl Scalar for f64 {
     #[inline(always)]
     fn to_f64(self) -> f64 {
         self
+    }
+    #[inline(always)]
+    fn concrete<W: OverScalar>(x: W::Of<f64>) -> Concrete<W> {
+        Concrete::F64(x)
+    }
+    #[inline(always)]
+    fn from_concrete<W: OverScalar>(x: Concrete<W>) -> W::Of<f64> {
+        match x {
+            Concrete::F64(x) => x,
+            Concrete::F32(_) => panic!("an f32 value where f64 was given"),
+        }
     }
 }

@@ -17,8 +17,9 @@ use crate::ir::circuit::{Bound, Circuit};
 use crate::ir::error::CircuitError;
 use crate::ir::observable;
 use crate::kernels::Parallelism;
-use qsac_autodiff::{Scalar, StateBatch};
+use qsac_autodiff::{Concrete, OverScalar, Scalar, StateBatch};
 use rayon::prelude::*;
+use std::marker::PhantomData;
 use std::sync::Arc;
 
 /// The final states of a batch, as the chunks [`FusedCircuit`] simulated them (padding lanes
@@ -211,6 +212,17 @@ impl FusedCircuit {
         batch: usize,
         par: Parallelism,
     ) -> Result<StateBatch<T>, CircuitError> {
+        let out = self.forward_compiled(T::concrete::<Args>((params, inputs)), batch, par);
+        T::from_concrete::<StatesOut>(out)
+    }
+
+    fn forward_at<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        par: Parallelism,
+    ) -> Result<StateBatch<T>, CircuitError> {
         self.circ.check_args(params, inputs, batch)?;
         let n = self.circ.n_qubits();
         if self.amplitude_layout::<T>(batch) {
@@ -261,6 +273,18 @@ impl FusedCircuit {
     }
 
     fn z_expectations_inner<T: Scalar>(
+        &self,
+        params: &[T],
+        inputs: &[T],
+        batch: usize,
+        par: Parallelism,
+        keep: bool,
+    ) -> Result<(Vec<T>, Vec<StateBatch<T>>), CircuitError> {
+        let args = T::concrete::<Args>((params, inputs));
+        T::from_concrete::<ZOut>(self.z_expectations_compiled(args, batch, par, keep))
+    }
+
+    fn z_expectations_at<T: Scalar>(
         &self,
         params: &[T],
         inputs: &[T],
@@ -334,13 +358,7 @@ impl FusedCircuit {
             }
             self.check_vjp_args(params, inputs, batch, g)?;
             let kept = Some(states.chunks);
-            return Ok(self.vjp_amplitudes(
-                Bound::new(params, inputs, batch),
-                g,
-                par,
-                kept,
-                wanted,
-            ));
+            return self.vjp_z_inner(Bound::new(params, inputs, batch), g, par, kept, wanted);
         }
         let (c, nc) = self.chunks::<T>(batch);
         let fits = states.chunks.len() == nc
@@ -461,6 +479,18 @@ impl FusedCircuit {
         states: Option<Vec<StateBatch<T>>>,
         wanted: Wanted,
     ) -> Result<ZVjp<T>, CircuitError> {
+        let args = T::concrete::<VjpArgs>((args, g, states));
+        T::from_concrete::<VjpOut>(self.vjp_z_compiled(args, par, wanted))
+    }
+
+    fn vjp_z_at<T: Scalar>(
+        &self,
+        args: Bound<'_, T>,
+        g: &[T],
+        par: Parallelism,
+        states: Option<Vec<StateBatch<T>>>,
+        wanted: Wanted,
+    ) -> Result<ZVjp<T>, CircuitError> {
         let Bound {
             params,
             inputs,
@@ -523,6 +553,85 @@ impl FusedCircuit {
             d_params,
             d_inputs,
         })
+    }
+}
+
+// The entry points compiled here once. The passes are generic over the scalar, and an
+// optimised build compiles a generic function again in every crate that instantiates it:
+// qsac, its unit and integration tests, each example and the Python module each compiled the
+// whole engine again. These three are not generic (their arguments and results go through
+// [`Concrete`]), so the engine under them is compiled for `f32` and `f64` in this crate only;
+// the generic methods above are a conversion and a call.
+
+/// `(params, inputs)`.
+struct Args<'a>(PhantomData<&'a ()>);
+impl<'a> OverScalar for Args<'a> {
+    type Of<T: Scalar> = (&'a [T], &'a [T]);
+}
+
+/// [`FusedCircuit::forward`]'s result.
+struct StatesOut;
+impl OverScalar for StatesOut {
+    type Of<T: Scalar> = Result<StateBatch<T>, CircuitError>;
+}
+
+/// `<Z_q>` and the kept states.
+struct ZOut;
+impl OverScalar for ZOut {
+    type Of<T: Scalar> = Result<(Vec<T>, Vec<StateBatch<T>>), CircuitError>;
+}
+
+/// A VJP's arguments, upstream gradient and kept states.
+struct VjpArgs<'a>(PhantomData<&'a ()>);
+impl<'a> OverScalar for VjpArgs<'a> {
+    type Of<T: Scalar> = (Bound<'a, T>, &'a [T], Option<Vec<StateBatch<T>>>);
+}
+
+/// A VJP's result.
+struct VjpOut;
+impl OverScalar for VjpOut {
+    type Of<T: Scalar> = Result<ZVjp<T>, CircuitError>;
+}
+
+impl FusedCircuit {
+    #[inline(never)]
+    fn forward_compiled(
+        &self,
+        args: Concrete<Args<'_>>,
+        batch: usize,
+        par: Parallelism,
+    ) -> Concrete<StatesOut> {
+        match args {
+            Concrete::F32((p, i)) => Concrete::F32(self.forward_at(p, i, batch, par)),
+            Concrete::F64((p, i)) => Concrete::F64(self.forward_at(p, i, batch, par)),
+        }
+    }
+
+    #[inline(never)]
+    fn z_expectations_compiled(
+        &self,
+        args: Concrete<Args<'_>>,
+        batch: usize,
+        par: Parallelism,
+        keep: bool,
+    ) -> Concrete<ZOut> {
+        match args {
+            Concrete::F32((p, i)) => Concrete::F32(self.z_expectations_at(p, i, batch, par, keep)),
+            Concrete::F64((p, i)) => Concrete::F64(self.z_expectations_at(p, i, batch, par, keep)),
+        }
+    }
+
+    #[inline(never)]
+    fn vjp_z_compiled(
+        &self,
+        args: Concrete<VjpArgs<'_>>,
+        par: Parallelism,
+        wanted: Wanted,
+    ) -> Concrete<VjpOut> {
+        match args {
+            Concrete::F32((a, g, s)) => Concrete::F32(self.vjp_z_at(a, g, par, s, wanted)),
+            Concrete::F64((a, g, s)) => Concrete::F64(self.vjp_z_at(a, g, par, s, wanted)),
+        }
     }
 }
 
