@@ -1099,8 +1099,9 @@ mod tests {
                 }
             }
         }
+        // f32 only: no level runs f64 in blocks of 16 ([`block_width`]), and each scalar's
+        // check is about 1.4 MB of this test binary's code.
         let mut rng = ChaCha8Rng::seed_from_u64(16);
         check::<f32>(&mut rng);
-        check::<f64>(&mut rng);
     }
 }
